@@ -1,0 +1,36 @@
+//! `bodyhand bench <stage>`: the benchmark behind each performance claim.
+
+use crate::report::Ctx;
+use anyhow::Result;
+use bodyhand_robot::{step_timing, Robot};
+use serde_json::json;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(clap::Subcommand)]
+enum Cmd {
+    /// Raw mj_step throughput of a robot model on one core.
+    Step {
+        #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
+        robot: PathBuf,
+        #[arg(long, default_value_t = 20000)]
+        steps: usize,
+    },
+}
+
+pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
+    match args.cmd {
+        Cmd::Step { robot, steps } => {
+            let r = Robot::load(&robot)?;
+            let s = step_timing(&r, steps.max(1));
+            let v = json!({"robot": r.name, "steps": steps, "us_per_step": s * 1e6, "steps_per_s": 1.0 / s});
+            ctx.emit(&v, || format!("{}: {:.2} us per mj_step ({:.0} steps/s, one core)", r.name, s * 1e6, 1.0 / s));
+            Ok(())
+        }
+    }
+}

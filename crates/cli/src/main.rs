@@ -1,0 +1,43 @@
+//! `bodyhand`: the command line over the pipeline crates. Each subcommand lives in
+//! `commands/<name>.rs`, parses its arguments, calls library code, prints a human
+//! summary (stderr) or a machine-readable one (`--json`, stdout).
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+mod report;
+
+#[derive(Parser)]
+#[command(name = "bodyhand", version, about = "Whole-body humanoid teleoperation with gated residual body-hand coordination")]
+struct Cli {
+    /// Print a machine-readable JSON summary on stdout.
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Inspect or check a robot (MJCF + profile).
+    Robot(commands::robot::Args),
+    /// Benchmarks of each stage.
+    Bench(commands::bench::Args),
+    /// Run the whole pipeline end to end on bundled data.
+    Demo(commands::demo::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let ctx = report::Ctx { json: cli.json };
+    let result = match cli.command {
+        Command::Robot(a) => commands::robot::run(&ctx, a),
+        Command::Bench(a) => commands::bench::run(&ctx, a),
+        Command::Demo(a) => commands::demo::run(&ctx, a),
+    };
+    if let Err(e) = result {
+        let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+        eprintln!("error: {}", msg.join(": "));
+        std::process::exit(1);
+    }
+}
