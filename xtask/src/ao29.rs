@@ -104,36 +104,78 @@ impl Gen {
     /// One hand in its palm frame: x = palm normal, z = wrist→middle finger,
     /// `s` = the side of the thumb along y (left −1, right +1).
     fn hand(&mut self, p: &str, s: f64) {
-        self.line("<geom class=\"hand\" type=\"box\" pos=\"0 0 0.045\" size=\"0.011 0.040 0.045\" mass=\"0.25\"/>");
+        fn unit(v: [f64; 3]) -> [f64; 3] {
+            let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            [v[0] / n, v[1] / n, v[2] / n]
+        }
+        fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        }
+        // The palm is offset away from the thumb so that the middle finger sits on z.
+        self.line(&format!(
+            "<geom class=\"hand\" type=\"box\" pos=\"0 {} 0.045\" size=\"0.011 0.040 0.045\" mass=\"0.25\"/>",
+            f(-0.004 * s)
+        ));
         self.site(&format!("{p}wrist"), [0., 0., 0.], None);
         self.site(&format!("{p}palm"), [0., 0., 0.045], None);
         let (arm_f, eff_f) = (0.0012, 0.8);
-        // Thumb: metacarpal frame turned so its z runs along the thumb at rest.
-        let alpha: f64 = -s * (0.6f64).atan2(0.8);
-        let q = [(alpha / 2.0).cos(), (alpha / 2.0).sin(), 0.0, 0.0];
+        // Thumb, human-sized (metacarpal 46 mm, proximal 34 mm, distal 29 mm), its CMC at
+        // the palm's thumb-side base. The metacarpal frame's z runs along the thumb at
+        // rest (sideways and up), its x is the flexion axis shared by CMC flexion, MCP
+        // and IP. The opposition axis leans toward the palm normal: every fingertip lies
+        // in one of the flexion planes it sweeps, so the thumb can oppose each finger.
+        let rest_dir = unit([0.0, 0.8 * s, 0.6]);
+        let opposition = unit([0.3, 0.0, 1.0]);
+        let mut flex = unit(cross(rest_dir, opposition));
+        if cross(flex, rest_dir)[1] * s > 0.0 {
+            flex = [-flex[0], -flex[1], -flex[2]]; // positive flexion turns the thumb toward the fingers
+        }
+        let side = cross(rest_dir, flex);
+        let rot = [[flex[0], side[0], rest_dir[0]], [flex[1], side[1], rest_dir[1]], [flex[2], side[2], rest_dir[2]]];
+        let tr = rot[0][0] + rot[1][1] + rot[2][2];
+        let q = if tr > 0.0 {
+            let w = (tr + 1.0).sqrt() * 2.0;
+            [0.25 * w, (rot[2][1] - rot[1][2]) / w, (rot[0][2] - rot[2][0]) / w, (rot[1][0] - rot[0][1]) / w]
+        } else if rot[0][0] > rot[1][1] && rot[0][0] > rot[2][2] {
+            let w = (1.0 + rot[0][0] - rot[1][1] - rot[2][2]).sqrt() * 2.0;
+            [(rot[2][1] - rot[1][2]) / w, 0.25 * w, (rot[0][1] + rot[1][0]) / w, (rot[0][2] + rot[2][0]) / w]
+        } else if rot[1][1] > rot[2][2] {
+            let w = (1.0 + rot[1][1] - rot[0][0] - rot[2][2]).sqrt() * 2.0;
+            [(rot[0][2] - rot[2][0]) / w, (rot[0][1] + rot[1][0]) / w, 0.25 * w, (rot[1][2] + rot[2][1]) / w]
+        } else {
+            let w = (1.0 + rot[2][2] - rot[0][0] - rot[1][1]).sqrt() * 2.0;
+            [(rot[1][0] - rot[0][1]) / w, (rot[0][2] + rot[2][0]) / w, (rot[1][2] + rot[2][1]) / w, 0.25 * w]
+        };
+        // Opposition (positive toward the palm normal), in the metacarpal frame.
+        let a = [-s * opposition[0], -s * opposition[1], -s * opposition[2]];
+        let abd_axis = [
+            rot[0][0] * a[0] + rot[1][0] * a[1] + rot[2][0] * a[2],
+            rot[0][1] * a[0] + rot[1][1] * a[1] + rot[2][1] * a[2],
+            rot[0][2] * a[0] + rot[1][2] * a[1] + rot[2][2] * a[2],
+        ];
         self.open(&format!(
-            "<body name=\"{p}thumb_meta\" pos=\"0.006 {} 0.018\" quat=\"{} {} {} {}\">",
-            f(0.022 * s), f(q[0]), f(q[1]), f(q[2]), f(q[3])
+            "<body name=\"{p}thumb_meta\" pos=\"0.015 {} 0.035\" quat=\"{} {} {} {}\">",
+            f(0.020 * s), f(q[0]), f(q[1]), f(q[2]), f(q[3])
         ));
-        self.joint(&format!("{p}thumb_cmc_abd"), [0., 0.6, -0.8 * s], [0.0, 1.8], arm_f, eff_f, 0.35, true);
-        self.joint(&format!("{p}thumb_cmc_flex"), [s, 0., 0.], [-0.3, 1.0], arm_f, eff_f, 0.1, true);
-        self.capsule([0., 0., 0.], [0., 0., 0.040], 0.010, 0.02, "finger");
-        self.open(&format!("<body name=\"{p}thumb_prox\" pos=\"0 0 0.040\">"));
-        self.joint(&format!("{p}thumb_mcp"), [s, 0., 0.], [-0.2, 1.0], arm_f, eff_f, 0.1, true);
-        self.capsule([0., 0., 0.], [0., 0., 0.032], 0.009, 0.012, "finger");
-        self.open(&format!("<body name=\"{p}thumb_dist\" pos=\"0 0 0.032\">"));
-        self.joint(&format!("{p}thumb_ip"), [s, 0., 0.], [-0.2, 1.3], arm_f, eff_f, 0.1, true);
-        self.capsule([0., 0., 0.], [0., 0., 0.020], 0.0085, 0.008, "finger");
-        self.site(&format!("{p}thumb_tip"), [0., 0., 0.028], None);
+        self.joint(&format!("{p}thumb_cmc_abd"), abd_axis, [0.0, 1.8], arm_f, eff_f, 0.35, true);
+        self.joint(&format!("{p}thumb_cmc_flex"), [1., 0., 0.], [-0.3, 1.2], arm_f, eff_f, 0.1, true);
+        self.capsule([0., 0., 0.], [0., 0., 0.046], 0.010, 0.022, "finger");
+        self.open(&format!("<body name=\"{p}thumb_prox\" pos=\"0 0 0.046\">"));
+        self.joint(&format!("{p}thumb_mcp"), [1., 0., 0.], [-0.2, 1.0], arm_f, eff_f, 0.1, true);
+        self.capsule([0., 0., 0.], [0., 0., 0.034], 0.009, 0.013, "finger");
+        self.open(&format!("<body name=\"{p}thumb_dist\" pos=\"0 0 0.034\">"));
+        self.joint(&format!("{p}thumb_ip"), [1., 0., 0.], [-0.2, 1.3], arm_f, eff_f, 0.1, true);
+        self.capsule([0., 0., 0.], [0., 0., 0.0205], 0.0085, 0.008, "finger");
+        self.site(&format!("{p}thumb_tip"), [0., 0., 0.029], None);
         self.close("body");
         self.close("body");
         self.close("body");
         // name, lateral offset (toward the thumb is +), base height, phalanx lengths, radius
         let fingers = [
-            ("index", 0.026, 0.090, [0.038, 0.024, 0.020], 0.0085),
-            ("middle", 0.0087, 0.093, [0.042, 0.027, 0.021], 0.0085),
-            ("ring", -0.0087, 0.090, [0.039, 0.025, 0.020], 0.0082),
-            ("little", -0.026, 0.083, [0.031, 0.019, 0.018], 0.0075),
+            ("index", 0.023, 0.090, [0.038, 0.024, 0.020], 0.0085),
+            ("middle", 0.0, 0.093, [0.042, 0.027, 0.021], 0.0085),
+            ("ring", -0.018, 0.090, [0.039, 0.025, 0.020], 0.0082),
+            ("little", -0.034, 0.083, [0.031, 0.019, 0.018], 0.0075),
         ];
         for (name, y, z, len, r) in fingers {
             self.open(&format!("<body name=\"{p}{name}_prox\" pos=\"0 {} {}\">", f(y * s), f(z)));

@@ -86,24 +86,24 @@
               <joint name="l_wrist_yaw" axis="0 0 1" range="-2.6 2.6" armature="0.004" damping="0" frictionloss="0.002"/>
               <joint name="l_wrist_pitch" axis="0 1 0" range="-1.4 1.4" armature="0.004" damping="0" frictionloss="0.002"/>
               <joint name="l_wrist_roll" axis="1 0 0" range="-0.6 0.6" armature="0.004" damping="0" frictionloss="0.002"/>
-              <geom class="hand" type="box" pos="0 0 0.045" size="0.011 0.040 0.045" mass="0.25"/>
+              <geom class="hand" type="box" pos="0 0.004 0.045" size="0.011 0.040 0.045" mass="0.25"/>
               <site name="l_wrist" pos="0 0 0" size="0.008"/>
               <site name="l_palm" pos="0 0 0.045" size="0.008"/>
-              <body name="l_thumb_meta" pos="0.006 -0.022 0.018" quat="0.94868 0.31623 0 0">
-                <joint name="l_thumb_cmc_abd" axis="0 0.6 0.8" range="0 1.8" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="l_thumb_cmc_flex" axis="-1 0 0" range="-0.3 1" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.04" size="0.01" mass="0.02"/>
-                <body name="l_thumb_prox" pos="0 0 0.040">
-                  <joint name="l_thumb_mcp" axis="-1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0.002"/>
-                  <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.032" size="0.009" mass="0.012"/>
-                  <body name="l_thumb_dist" pos="0 0 0.032">
-                    <joint name="l_thumb_ip" axis="-1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0.002"/>
-                    <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.02" size="0.0085" mass="0.008"/>
-                    <site name="l_thumb_tip" pos="0 0 0.028" size="0.008"/>
+              <body name="l_thumb_meta" pos="0.015 -0.02 0.035" quat="0.15959 0.07979 -0.44004 0.88007">
+                <joint name="l_thumb_cmc_abd" axis="0 -0.81837 0.5747" range="0 1.8" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="l_thumb_cmc_flex" axis="1 0 0" range="-0.3 1.2" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.046" size="0.01" mass="0.022"/>
+                <body name="l_thumb_prox" pos="0 0 0.046">
+                  <joint name="l_thumb_mcp" axis="1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.034" size="0.009" mass="0.013"/>
+                  <body name="l_thumb_dist" pos="0 0 0.034">
+                    <joint name="l_thumb_ip" axis="1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0.002"/>
+                    <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0205" size="0.0085" mass="0.008"/>
+                    <site name="l_thumb_tip" pos="0 0 0.029" size="0.008"/>
                   </body>
                 </body>
               </body>
-              <body name="l_index_prox" pos="0 -0.026 0.09">
+              <body name="l_index_prox" pos="0 -0.023 0.09">
                 <joint name="l_index_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="l_index_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.038" size="0.0085" mass="0.015"/>
@@ -117,7 +117,7 @@
                   </body>
                 </body>
               </body>
-              <body name="l_middle_prox" pos="0 -0.0087 0.093">
+              <body name="l_middle_prox" pos="0 0 0.093">
                 <joint name="l_middle_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="l_middle_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.042" size="0.0085" mass="0.015"/>
@@ -131,7 +131,7 @@
                   </body>
                 </body>
               </body>
-              <body name="l_ring_prox" pos="0 0.0087 0.09">
+              <body name="l_ring_prox" pos="0 0.018 0.09">
                 <joint name="l_ring_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="l_ring_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.039" size="0.0082" mass="0.015"/>
@@ -145,7 +145,7 @@
                   </body>
                 </body>
               </body>
-              <body name="l_little_prox" pos="0 0.026 0.083">
+              <body name="l_little_prox" pos="0 0.034 0.083">
                 <joint name="l_little_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="l_little_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.031" size="0.0075" mass="0.015"/>
@@ -174,24 +174,24 @@
               <joint name="r_wrist_yaw" axis="0 0 1" range="-2.6 2.6" armature="0.004" damping="0" frictionloss="0.002"/>
               <joint name="r_wrist_pitch" axis="0 1 0" range="-1.4 1.4" armature="0.004" damping="0" frictionloss="0.002"/>
               <joint name="r_wrist_roll" axis="1 0 0" range="-0.6 0.6" armature="0.004" damping="0" frictionloss="0.002"/>
-              <geom class="hand" type="box" pos="0 0 0.045" size="0.011 0.040 0.045" mass="0.25"/>
+              <geom class="hand" type="box" pos="0 -0.004 0.045" size="0.011 0.040 0.045" mass="0.25"/>
               <site name="r_wrist" pos="0 0 0" size="0.008"/>
               <site name="r_palm" pos="0 0 0.045" size="0.008"/>
-              <body name="r_thumb_meta" pos="0.006 0.022 0.018" quat="0.94868 -0.31623 0 0">
-                <joint name="r_thumb_cmc_abd" axis="0 0.6 -0.8" range="0 1.8" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="r_thumb_cmc_flex" axis="1 0 0" range="-0.3 1" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.04" size="0.01" mass="0.02"/>
-                <body name="r_thumb_prox" pos="0 0 0.040">
+              <body name="r_thumb_meta" pos="0.015 0.02 0.035" quat="0.88007 -0.44004 0.07979 0.15959">
+                <joint name="r_thumb_cmc_abd" axis="0 0.81837 -0.5747" range="0 1.8" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="r_thumb_cmc_flex" axis="1 0 0" range="-0.3 1.2" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.046" size="0.01" mass="0.022"/>
+                <body name="r_thumb_prox" pos="0 0 0.046">
                   <joint name="r_thumb_mcp" axis="1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0.002"/>
-                  <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.032" size="0.009" mass="0.012"/>
-                  <body name="r_thumb_dist" pos="0 0 0.032">
+                  <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.034" size="0.009" mass="0.013"/>
+                  <body name="r_thumb_dist" pos="0 0 0.034">
                     <joint name="r_thumb_ip" axis="1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0.002"/>
-                    <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.02" size="0.0085" mass="0.008"/>
-                    <site name="r_thumb_tip" pos="0 0 0.028" size="0.008"/>
+                    <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0205" size="0.0085" mass="0.008"/>
+                    <site name="r_thumb_tip" pos="0 0 0.029" size="0.008"/>
                   </body>
                 </body>
               </body>
-              <body name="r_index_prox" pos="0 0.026 0.09">
+              <body name="r_index_prox" pos="0 0.023 0.09">
                 <joint name="r_index_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="r_index_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.038" size="0.0085" mass="0.015"/>
@@ -205,7 +205,7 @@
                   </body>
                 </body>
               </body>
-              <body name="r_middle_prox" pos="0 0.0087 0.093">
+              <body name="r_middle_prox" pos="0 0 0.093">
                 <joint name="r_middle_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="r_middle_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.042" size="0.0085" mass="0.015"/>
@@ -219,7 +219,7 @@
                   </body>
                 </body>
               </body>
-              <body name="r_ring_prox" pos="0 -0.0087 0.09">
+              <body name="r_ring_prox" pos="0 -0.018 0.09">
                 <joint name="r_ring_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="r_ring_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.039" size="0.0082" mass="0.015"/>
@@ -233,7 +233,7 @@
                   </body>
                 </body>
               </body>
-              <body name="r_little_prox" pos="0 -0.026 0.083">
+              <body name="r_little_prox" pos="0 -0.034 0.083">
                 <joint name="r_little_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <joint name="r_little_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.031" size="0.0075" mass="0.015"/>
@@ -291,7 +291,7 @@
     <position name="l_wrist_pitch" joint="l_wrist_pitch" kp="15.79137" kv="1.00531" ctrlrange="-1.4 1.4" forcerange="-5 5"/>
     <position name="l_wrist_roll" joint="l_wrist_roll" kp="15.79137" kv="1.00531" ctrlrange="-0.6 0.6" forcerange="-5 5"/>
     <position name="l_thumb_cmc_abd" joint="l_thumb_cmc_abd" kp="4.73741" kv="0.30159" ctrlrange="0 1.8" forcerange="-0.8 0.8"/>
-    <position name="l_thumb_cmc_flex" joint="l_thumb_cmc_flex" kp="4.73741" kv="0.30159" ctrlrange="-0.3 1" forcerange="-0.8 0.8"/>
+    <position name="l_thumb_cmc_flex" joint="l_thumb_cmc_flex" kp="4.73741" kv="0.30159" ctrlrange="-0.3 1.2" forcerange="-0.8 0.8"/>
     <position name="l_thumb_mcp" joint="l_thumb_mcp" kp="4.73741" kv="0.30159" ctrlrange="-0.2 1" forcerange="-0.8 0.8"/>
     <position name="l_thumb_ip" joint="l_thumb_ip" kp="4.73741" kv="0.30159" ctrlrange="-0.2 1.3" forcerange="-0.8 0.8"/>
     <position name="l_index_mcp_abd" joint="l_index_mcp_abd" kp="4.73741" kv="0.30159" ctrlrange="-0.35 0.35" forcerange="-0.8 0.8"/>
@@ -314,7 +314,7 @@
     <position name="r_wrist_pitch" joint="r_wrist_pitch" kp="15.79137" kv="1.00531" ctrlrange="-1.4 1.4" forcerange="-5 5"/>
     <position name="r_wrist_roll" joint="r_wrist_roll" kp="15.79137" kv="1.00531" ctrlrange="-0.6 0.6" forcerange="-5 5"/>
     <position name="r_thumb_cmc_abd" joint="r_thumb_cmc_abd" kp="4.73741" kv="0.30159" ctrlrange="0 1.8" forcerange="-0.8 0.8"/>
-    <position name="r_thumb_cmc_flex" joint="r_thumb_cmc_flex" kp="4.73741" kv="0.30159" ctrlrange="-0.3 1" forcerange="-0.8 0.8"/>
+    <position name="r_thumb_cmc_flex" joint="r_thumb_cmc_flex" kp="4.73741" kv="0.30159" ctrlrange="-0.3 1.2" forcerange="-0.8 0.8"/>
     <position name="r_thumb_mcp" joint="r_thumb_mcp" kp="4.73741" kv="0.30159" ctrlrange="-0.2 1" forcerange="-0.8 0.8"/>
     <position name="r_thumb_ip" joint="r_thumb_ip" kp="4.73741" kv="0.30159" ctrlrange="-0.2 1.3" forcerange="-0.8 0.8"/>
     <position name="r_index_mcp_abd" joint="r_index_mcp_abd" kp="4.73741" kv="0.30159" ctrlrange="-0.35 0.35" forcerange="-0.8 0.8"/>

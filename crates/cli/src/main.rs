@@ -5,6 +5,7 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
+mod inputs;
 mod report;
 
 #[derive(Parser)]
@@ -21,6 +22,14 @@ struct Cli {
 enum Command {
     /// Inspect or check a robot (MJCF + profile).
     Robot(commands::robot::Args),
+    /// Morphology calibration from paired human/robot poses.
+    Calibrate(commands::calibrate::Args),
+    /// Body IK retargeting of clips or corpora (and --compare, Table I).
+    Retarget(commands::retarget::Args),
+    /// DexPilot hand retargeting of a clip: per-frame hand joint targets and metrics.
+    Hands(commands::hands::Args),
+    /// Human motion files: inspect, convert (BVH of any rig, SMPL .npz, canonical clips).
+    Motion(commands::motion::Args),
     /// Benchmarks of each stage.
     Bench(commands::bench::Args),
     /// Run the whole pipeline end to end on bundled data.
@@ -32,6 +41,10 @@ fn main() {
     let ctx = report::Ctx { json: cli.json };
     let result = match cli.command {
         Command::Robot(a) => commands::robot::run(&ctx, a),
+        Command::Calibrate(a) => commands::calibrate::run(&ctx, a),
+        Command::Retarget(a) => commands::retarget::run(&ctx, a),
+        Command::Hands(a) => commands::hands::run(&ctx, a),
+        Command::Motion(a) => commands::motion::run(&ctx, a),
         Command::Bench(a) => commands::bench::run(&ctx, a),
         Command::Demo(a) => commands::demo::run(&ctx, a),
     };

@@ -3,6 +3,8 @@
 //! directory, flushed, then renamed over the destination, so a killed run never leaves
 //! a half-written artifact behind.
 
+pub mod npz;
+
 use std::io::Write;
 use std::path::Path;
 

@@ -14,6 +14,12 @@ pub struct Args {
 
 #[derive(clap::Subcommand)]
 enum Cmd {
+    /// BVH parse + canonical conversion frames/s (default: 10 min at 120 Hz, 77 joints).
+    Bvh(super::bench_bvh::Args),
+    /// Body-IK frames/s per core on a corpus, and output jitter vs the source's.
+    Retarget(super::bench_retarget::Args),
+    /// DexPilot hand retargeting: time per hand per frame (p50/p99) and iterations, one core.
+    Hands(super::bench_hands::Args),
     /// Raw mj_step throughput of a robot model on one core.
     Step {
         #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
@@ -25,6 +31,9 @@ enum Cmd {
 
 pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
     match args.cmd {
+        Cmd::Bvh(a) => super::bench_bvh::run(ctx, a),
+        Cmd::Retarget(a) => super::bench_retarget::run(ctx, a),
+        Cmd::Hands(a) => super::bench_hands::run(ctx, a),
         Cmd::Step { robot, steps } => {
             let r = Robot::load(&robot)?;
             let s = step_timing(&r, steps.max(1));

@@ -1,3 +1,10 @@
 pub mod bench;
+pub mod bench_hands;
+pub mod bench_retarget;
+pub mod calibrate;
 pub mod demo;
+pub mod hands;
+pub mod retarget;
 pub mod robot;
+pub mod bench_bvh;
+pub mod motion;

@@ -1,0 +1,64 @@
+//! `bodyhand bench bvh`: BVH parse + canonical conversion throughput on a generated clip
+//! (SOMA rig padded to the requested joint count, every channel moving).
+
+use crate::report::Ctx;
+use anyhow::Result;
+use bodyhand_motion::bvh::generate::soma_test_clip;
+use bodyhand_motion::bvh::Bvh;
+use bodyhand_motion::rig::{to_canonical, RigMapping};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Clip length in seconds.
+    #[arg(long, default_value_t = 600.0)]
+    seconds: f64,
+    #[arg(long, default_value_t = 120.0)]
+    fps: f64,
+    /// Joints in the rig (the 53-joint SOMA rig padded with extra joints).
+    #[arg(long, default_value_t = 77)]
+    joints: usize,
+    #[arg(long, default_value = "assets/rigs/soma.toml")]
+    mapping: PathBuf,
+}
+
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    let frames = (a.seconds * a.fps).round().max(1.0) as usize;
+    let mapping = RigMapping::load(&a.mapping)?;
+    ctx.info(format!("generating a {} s, {} Hz clip of a {}-joint rig ({frames} frames)", a.seconds, a.fps, a.joints.max(53)));
+    let text = soma_test_clip(a.joints, frames, a.fps, 0).to_bvh_string();
+    let t0 = Instant::now();
+    let bvh = Bvh::parse(text.as_bytes())?;
+    let parse_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let clip = to_canonical(&bvh, &mapping, "generated.bvh")?;
+    let convert_s = t1.elapsed().as_secs_f64();
+    let total = parse_s + convert_s;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let v = json!({
+        "frames": clip.frames.len(),
+        "joints": bvh.joints.len(),
+        "channels": bvh.num_channels(),
+        "bytes": text.len(),
+        "threads": threads,
+        "parse_s": parse_s,
+        "convert_s": convert_s,
+        "total_s": total,
+        "parse_frames_per_s": frames as f64 / parse_s,
+        "convert_frames_per_s": frames as f64 / convert_s,
+        "frames_per_s": frames as f64 / total,
+    });
+    ctx.emit(&v, || {
+        format!(
+            "bvh: {frames} frames x {} joints ({:.0} MB): parse {parse_s:.3} s ({:.0} frames/s), convert {convert_s:.3} s ({:.0} frames/s), total {total:.3} s = {:.0} frames/s on {threads} threads",
+            bvh.joints.len(),
+            text.len() as f64 / 1e6,
+            frames as f64 / parse_s,
+            frames as f64 / convert_s,
+            frames as f64 / total
+        )
+    });
+    Ok(())
+}

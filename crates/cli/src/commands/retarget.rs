@@ -1,0 +1,128 @@
+//! `bodyhand retarget`: canonical clips -> robot motion on all cores (resumable), and
+//! `--compare scalar,triaxial`, the paper's Table I on the same clips.
+
+use crate::inputs::{corpus_labels, motion_files, MotionSource};
+use crate::report::Ctx;
+use anyhow::{bail, Context, Result};
+use bodyhand_calibrate::{calibrate, Calibration, Mode, PairSet};
+use bodyhand_retarget::{retarget_batch, Export, IkConfig, Manifest, Retargeter};
+use bodyhand_robot::Robot;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
+    robot: PathBuf,
+    /// Calibration JSON from `bodyhand calibrate` (not with --compare).
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// A motion file or a directory of them.
+    #[arg(long)]
+    input: PathBuf,
+    #[arg(long)]
+    out: PathBuf,
+    /// Extra outputs per clip: beyondmimic (motion .npz), soma-csv.
+    #[arg(long, value_delimiter = ',')]
+    export: Vec<Export>,
+    /// Compare calibration modes on the same clips, e.g. scalar,triaxial (Table I).
+    #[arg(long, value_delimiter = ',')]
+    compare: Vec<Mode>,
+    /// Paired poses, used with --compare to calibrate each mode.
+    #[arg(long, default_value = "assets/calibration/ao29_pairs.json")]
+    pairs: PathBuf,
+    #[command(flatten)]
+    source: MotionSource,
+}
+
+/// Retargets `files` with `cal` into `out`, with a progress bar.
+pub fn run_batch(ctx: &Ctx, robot: &Robot, cal: &Calibration, files: &[PathBuf], input_dir: &Path, source: &MotionSource, out: &Path, exports: &[Export], label: &str) -> Result<Manifest> {
+    let retargeter = Retargeter::new(robot, cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
+    let labels = corpus_labels(input_dir);
+    let pb = ctx.progress(files.len() as u64, label);
+    let manifest = retarget_batch(
+        &retargeter,
+        files,
+        out,
+        exports,
+        |p| {
+            let mut clip = source.load(p).map_err(|e| format!("{e:#}"))?;
+            if clip.regime.is_none() {
+                let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
+                clip.regime = labels.get(stem).cloned();
+            }
+            Ok(clip)
+        },
+        || pb.inc(1),
+    )
+    .with_context(|| format!("writing into {}", out.display()))?;
+    pb.finish_and_clear();
+    for (src, e) in &manifest.failed {
+        ctx.info(format!("failed: {src}: {e}"));
+    }
+    Ok(manifest)
+}
+
+fn summary(m: &Manifest) -> serde_json::Value {
+    let t = m.totals();
+    json!({
+        "clips": m.clips.len(),
+        "resumed": m.clips.iter().filter(|c| c.resumed).count(),
+        "failed": m.failed.len(),
+        "frames": t.frames,
+        "root_mm": t.root_mm(),
+        "wrist_mm": t.wrist_mm(),
+        "ankle_mm": t.ankle_mm(),
+        "max_wrist_mm": t.max_wrist * 1e3,
+        "mean_iterations": m.clips.iter().map(|c| c.mean_iterations * c.frames as f64).sum::<f64>() / t.frames.max(1) as f64,
+    })
+}
+
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    let robot = Robot::load(&a.robot)?;
+    let files = motion_files(&a.input)?;
+    let input_dir = if a.input.is_dir() { a.input.clone() } else { a.input.parent().map(Path::to_path_buf).unwrap_or_default() };
+    if !a.compare.is_empty() {
+        let pairs = PairSet::load(&a.pairs)?;
+        let mut table = serde_json::Map::new();
+        let mut md = String::from("| Method | Root (mm) | Wrist (mm) | Ankle (mm) |\n|---|---:|---:|---:|\n");
+        for mode in &a.compare {
+            let name = match mode { Mode::Scalar => "scalar", Mode::Triaxial => "triaxial" };
+            let cal = calibrate(&robot, &pairs, *mode, &a.pairs)?;
+            let dir = a.out.join(name);
+            bodyhand_fileio::write_json_atomic(&dir.join("calibration.json"), &cal)?;
+            let m = run_batch(ctx, &robot, &cal, &files, &input_dir, &a.source, &dir, &a.export, name)?;
+            if m.clips.is_empty() {
+                bail!("no clip could be retargeted with the {name} calibration");
+            }
+            let s = summary(&m);
+            md += &format!(
+                "| {} | {:.2} | {:.2} | {:.2} |\n",
+                match mode { Mode::Scalar => format!("Scalar, 1 pose"), Mode::Triaxial => format!("Triaxial, {} poses", pairs.poses.len()) },
+                s["root_mm"].as_f64().unwrap_or(f64::NAN), s["wrist_mm"].as_f64().unwrap_or(f64::NAN), s["ankle_mm"].as_f64().unwrap_or(f64::NAN)
+            );
+            table.insert(name.to_string(), s);
+        }
+        bodyhand_fileio::write_atomic(&a.out.join("table1.md"), md.as_bytes())?;
+        let v = serde_json::Value::Object(table);
+        bodyhand_fileio::write_json_atomic(&a.out.join("table1.json"), &v)?;
+        ctx.emit(&v, || format!("Post-IK position errors, frame-wise over {} clips:\n{md}", files.len()));
+        return Ok(());
+    }
+    let calib = a.calib.as_ref().context("--calib is required (or use --compare with --pairs)")?;
+    let text = std::fs::read_to_string(calib).with_context(|| format!("{}: cannot read", calib.display()))?;
+    let cal: Calibration = serde_json::from_str(&text).with_context(|| format!("{}: not a calibration file", calib.display()))?;
+    let m = run_batch(ctx, &robot, &cal, &files, &input_dir, &a.source, &a.out, &a.export, "retarget")?;
+    let v = summary(&m);
+    ctx.emit(&v, || {
+        format!(
+            "retargeted {} clips ({} resumed, {} failed), {} frames: post-IK root {:.2} mm, wrist {:.2} mm, ankle {:.2} mm; manifest {}",
+            v["clips"], v["resumed"], v["failed"], v["frames"], v["root_mm"].as_f64().unwrap_or(0.0), v["wrist_mm"].as_f64().unwrap_or(0.0),
+            v["ankle_mm"].as_f64().unwrap_or(0.0), a.out.join("manifest.json").display()
+        )
+    });
+    if m.clips.is_empty() {
+        bail!("no clip could be retargeted");
+    }
+    Ok(())
+}

@@ -1,0 +1,138 @@
+//! `bodyhand train`: PPO on a registered task (bodyhand-learn). The config defaults to
+//! `configs/<task>.toml`; `--resume DIR` continues the run checkpointed in DIR.
+//! Ctrl-C finishes the current iteration, writes a checkpoint and the policy, and exits.
+
+use crate::report::Ctx;
+use anyhow::{bail, Context, Result};
+use bodyhand_learn::{runner, Outcome, Runner, TrainConfig};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Task name from the registry (e.g. cartpole); selects configs/<task>.toml unless
+    /// --config is given.
+    #[arg(long)]
+    task: Option<String>,
+    /// Run directory (logs, curves, checkpoint, exported policy).
+    #[arg(long)]
+    out: PathBuf,
+    /// Training config (TOML).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Continue the run checkpointed in this directory.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Override runner.seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override runner.max_iterations.
+    #[arg(long)]
+    max_iterations: Option<usize>,
+}
+
+/// The config a `train` or `bench ppo` invocation runs under: --config, else
+/// configs/<task>.toml; the task named on the command line must match the config's.
+pub fn resolve_config(task: Option<&str>, config: Option<&Path>) -> Result<TrainConfig> {
+    let path = match (config, task) {
+        (Some(p), _) => p.to_path_buf(),
+        (None, Some(t)) => PathBuf::from(format!("configs/{t}.toml")),
+        (None, None) => bail!("give --task or --config"),
+    };
+    let cfg = TrainConfig::load(&path)?;
+    if let Some(t) = task {
+        if cfg.task.name != t {
+            bail!("{}: configures task '{}', not '{t}'", path.display(), cfg.task.name);
+        }
+    }
+    Ok(cfg)
+}
+
+/// Raised by Ctrl-C; the runner checkpoints and stops after the current iteration.
+pub fn install_stop_flag() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || {
+        if !s.swap(true, Ordering::SeqCst) {
+            eprintln!("\ninterrupt: finishing this iteration, then writing a checkpoint");
+        }
+    })
+    .context("installing the Ctrl-C handler")?;
+    Ok(stop)
+}
+
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    let mut runner = match &a.resume {
+        Some(dir) => {
+            let mut cfg = match (&a.config, &a.task) {
+                (None, None) => runner::checkpoint_config(dir)?,
+                _ => resolve_config(a.task.as_deref(), a.config.as_deref())?,
+            };
+            if let Some(s) = a.seed {
+                cfg.runner.seed = s;
+            }
+            if let Some(m) = a.max_iterations {
+                cfg.runner.max_iterations = m;
+            }
+            let r = Runner::resume(dir, Some(cfg))?;
+            ctx.info(format!("resuming {} at iteration {} ({} env steps)", dir.display(), r.iteration, r.env_steps));
+            r
+        }
+        None => {
+            let mut cfg = resolve_config(a.task.as_deref(), a.config.as_deref())?;
+            if let Some(s) = a.seed {
+                cfg.runner.seed = s;
+            }
+            if let Some(m) = a.max_iterations {
+                cfg.runner.max_iterations = m;
+            }
+            Runner::new(cfg)?
+        }
+    };
+    let stop = install_stop_flag()?;
+    let pb = ctx.progress(runner.cfg.runner.max_iterations as u64, "train");
+    let t0 = Instant::now();
+    let outcome = runner.train(&a.out, &stop, Some(&pb))?;
+    pb.finish_and_clear();
+    let wall_s = t0.elapsed().as_secs_f64();
+    let last = runner.log.last();
+    let v = json!({
+        "task": runner.spec.task,
+        "out": a.out,
+        "outcome": outcome,
+        "iterations": runner.iteration,
+        "env_steps": runner.env_steps,
+        "mean_return": last.map(|r| r.mean_return).filter(|v| v.is_finite()),
+        "success_return": runner.cfg.runner.success_return,
+        "solved": runner.solved,
+        "wall_s": wall_s,
+        "checkpoint": a.out.join(runner::CHECKPOINT_FILE),
+        "policy_onnx": a.out.join("policy.onnx"),
+        "policy_metadata": a.out.join("policy.json"),
+        "log_csv": a.out.join("log.csv"),
+        "curves_png": a.out.join("curves.png"),
+    });
+    ctx.emit(&v, || {
+        let how = match outcome {
+            Outcome::Finished => "finished",
+            Outcome::Solved => "solved",
+            Outcome::Interrupted => "interrupted (resume with --resume)",
+        };
+        format!(
+            "{}: {how} after {} iterations, {} env steps, {:.1} s; mean return {}; solved: {}\n  checkpoint {}\n  policy {}\n  curves {}",
+            runner.spec.task,
+            runner.iteration,
+            runner.env_steps,
+            wall_s,
+            last.map(|r| format!("{:.1}", r.mean_return)).unwrap_or_else(|| "-".into()),
+            runner.solved.map(|s| format!("at {} env steps", s.env_steps)).unwrap_or_else(|| "no".into()),
+            a.out.join(runner::CHECKPOINT_FILE).display(),
+            a.out.join("policy.onnx").display(),
+            a.out.join("curves.png").display()
+        )
+    });
+    Ok(())
+}

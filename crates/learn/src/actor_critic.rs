@@ -1,0 +1,154 @@
+//! The actor-critic network (burn module): an ELU MLP actor giving the mean of a
+//! Gaussian policy with a learnable, state-independent, bounded log standard deviation,
+//! and an ELU MLP critic with its own input (the privileged observation).
+//! In: normalized actor / critic observations (`rows x dim` tensors). Out: action means,
+//! log-probabilities, entropy, values.
+
+use crate::config::PolicyConfig;
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::activation::elu;
+use burn::tensor::{DType, Device, Tensor, TensorData};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// `dims` = [input, hidden..., output]. Weights and biases follow torch's default
+    /// Linear initialization, U(-1/sqrt(fan_in), 1/sqrt(fan_in)), drawn from `rng`.
+    fn new(dims: &[usize], zero_last: bool, rng: &mut ChaCha8Rng, device: &Device, dtype: DType) -> Self {
+        let n = dims.len() - 1;
+        let layers = (0..n)
+            .map(|i| {
+                let (din, dout) = (dims[i], dims[i + 1]);
+                let bound = 1.0 / (din as f64).sqrt();
+                let zero = zero_last && i == n - 1;
+                let mut draw = |len: usize| -> Vec<f64> {
+                    (0..len).map(|_| if zero { 0.0 } else { rng.gen_range(-bound..bound) }).collect()
+                };
+                let w = draw(din * dout);
+                let b = draw(dout);
+                Linear {
+                    weight: Param::from_tensor(tensor(w, [din, dout], device, dtype)),
+                    bias: Some(Param::from_tensor(tensor(b, [dout], device, dtype))),
+                }
+            })
+            .collect();
+        Mlp { layers }
+    }
+
+    pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.forward(x);
+            if i < last {
+                x = elu(x, 1.0);
+            }
+        }
+        x
+    }
+
+    /// Each layer's weight (`in x out`, row-major) and bias, as f64.
+    pub fn weights(&self) -> Vec<(usize, usize, Vec<f64>, Vec<f64>)> {
+        self.layers
+            .iter()
+            .map(|l| {
+                let [din, dout] = l.weight.val().dims();
+                let w = to_vec(l.weight.val());
+                let b = l.bias.as_ref().map(|b| to_vec(b.val())).unwrap_or_else(|| vec![0.0; dout]);
+                (din, dout, w, b)
+            })
+            .collect()
+    }
+}
+
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub actor: Mlp,
+    pub critic: Mlp,
+    pub log_std: Param<Tensor<1>>,
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+}
+
+impl ActorCritic {
+    pub fn new(
+        obs_dim: usize,
+        critic_obs_dim: usize,
+        action_dim: usize,
+        cfg: &PolicyConfig,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        dtype: DType,
+    ) -> Self {
+        let dims = |input: usize, hidden: &[usize], out: usize| {
+            let mut d = vec![input];
+            d.extend_from_slice(hidden);
+            d.push(out);
+            d
+        };
+        let actor = Mlp::new(&dims(obs_dim, &cfg.actor_hidden_dims, action_dim), cfg.zero_init_actor_output, rng, device, dtype);
+        let critic = Mlp::new(&dims(critic_obs_dim, &cfg.critic_hidden_dims, 1), false, rng, device, dtype);
+        let log_std = Param::from_tensor(tensor(vec![cfg.init_noise_std.ln(); action_dim], [action_dim], device, dtype));
+        ActorCritic { actor, critic, log_std, log_std_min: cfg.log_std_min, log_std_max: cfg.log_std_max }
+    }
+
+    pub fn action_dim(&self) -> usize {
+        self.log_std.val().dims()[0]
+    }
+
+    /// Deterministic action (the Gaussian mean), `rows x action_dim`.
+    pub fn action_mean(&self, obs: Tensor<2>) -> Tensor<2> {
+        self.actor.forward(obs)
+    }
+
+    /// State value, `rows x 1`.
+    pub fn value(&self, critic_obs: Tensor<2>) -> Tensor<2> {
+        self.critic.forward(critic_obs)
+    }
+
+    /// The bounded log standard deviation, `action_dim`.
+    pub fn bounded_log_std(&self) -> Tensor<1> {
+        self.log_std.val().clamp(self.log_std_min, self.log_std_max)
+    }
+
+    /// Current standard deviations as plain numbers.
+    pub fn std(&self) -> Vec<f64> {
+        to_vec(self.bounded_log_std()).into_iter().map(f64::exp).collect()
+    }
+
+    /// log N(actions | mean, diag(exp(log_std))^2), summed over action components: `rows`.
+    pub fn log_prob(mean: Tensor<2>, log_std: Tensor<1>, actions: Tensor<2>) -> Tensor<1> {
+        let log_std = log_std.unsqueeze_dim::<2>(0);
+        let z = (actions - mean).div(log_std.clone().exp());
+        let per_dim = z.square().mul_scalar(-0.5).sub(log_std).sub_scalar(0.5 * LN_2PI);
+        per_dim.sum_dim(1).reshape([-1])
+    }
+
+    /// Entropy of the (state-independent) Gaussian, a 1-element tensor.
+    pub fn entropy(log_std: Tensor<1>) -> Tensor<1> {
+        let a = log_std.dims()[0] as f64;
+        log_std.sum().add_scalar(0.5 * a * (1.0 + LN_2PI))
+    }
+}
+
+/// A float tensor of the given shape and dtype from f64 values.
+pub fn tensor<const D: usize>(values: Vec<f64>, shape: [usize; D], device: &Device, dtype: DType) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(values, shape), (device, dtype))
+}
+
+/// A float tensor from f32 values (kept f32).
+pub fn tensor_f32<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(values, shape), (device, DType::F32))
+}
+
+/// A tensor's values as f64, whatever its float dtype.
+pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f64> {
+    t.into_data().convert::<f64>().to_vec::<f64>().expect("float tensor converts to f64")
+}

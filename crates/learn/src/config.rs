@@ -1,0 +1,245 @@
+//! The training configuration: one TOML file holds the task, the policy, every PPO
+//! hyperparameter and the runner's schedule. Defaults follow rsl_rl.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub task: TaskConfig,
+    #[serde(default)]
+    pub policy: PolicyConfig,
+    #[serde(default)]
+    pub algorithm: PpoConfig,
+    #[serde(default)]
+    pub runner: RunnerConfig,
+}
+
+/// Which environment to build and how many copies of it; the remaining keys belong to
+/// the task and are checked by its constructor.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TaskConfig {
+    pub name: String,
+    pub num_envs: usize,
+    #[serde(flatten)]
+    pub params: toml::Table,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    pub actor_hidden_dims: Vec<usize>,
+    pub critic_hidden_dims: Vec<usize>,
+    /// Standard deviation of the Gaussian policy at initialization.
+    pub init_noise_std: f64,
+    /// Bounds on the learnable log standard deviation.
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+    /// Zero the actor's last layer so the initial mean action is exactly zero (the residual
+    /// policy starts as direct composition this way).
+    pub zero_init_actor_output: bool,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            actor_hidden_dims: vec![256, 256, 256],
+            critic_hidden_dims: vec![256, 256, 256],
+            init_noise_std: 1.0,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+            zero_init_actor_output: false,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum LrSchedule {
+    /// Learning rate adapted to keep the policy KL near `desired_kl`.
+    Adaptive,
+    Fixed,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    pub clip_param: f64,
+    pub gamma: f64,
+    pub lam: f64,
+    pub value_loss_coef: f64,
+    pub use_clipped_value_loss: bool,
+    pub entropy_coef: f64,
+    pub num_learning_epochs: usize,
+    pub num_mini_batches: usize,
+    pub learning_rate: f64,
+    pub schedule: LrSchedule,
+    pub desired_kl: f64,
+    /// The adaptive schedule keeps the learning rate inside [lr_min, lr_max].
+    pub lr_min: f64,
+    pub lr_max: f64,
+    pub max_grad_norm: f64,
+    /// Advantages normalized over the whole rollout batch (not per minibatch).
+    pub normalize_advantage: bool,
+    pub adam_beta1: f64,
+    pub adam_beta2: f64,
+    /// torch's Adam default; burn's own default (1e-5) is not used.
+    pub adam_eps: f64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            clip_param: 0.2,
+            gamma: 0.99,
+            lam: 0.95,
+            value_loss_coef: 1.0,
+            use_clipped_value_loss: true,
+            entropy_coef: 0.005,
+            num_learning_epochs: 5,
+            num_mini_batches: 4,
+            learning_rate: 1e-3,
+            schedule: LrSchedule::Adaptive,
+            desired_kl: 0.01,
+            lr_min: 1e-5,
+            lr_max: 1e-2,
+            max_grad_norm: 1.0,
+            normalize_advantage: true,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_eps: 1e-8,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunnerConfig {
+    pub seed: u64,
+    pub num_steps_per_env: usize,
+    pub max_iterations: usize,
+    /// A checkpoint every this many iterations (and at the end, and on SIGINT).
+    pub save_interval: usize,
+    pub empirical_normalization: bool,
+    /// Start each environment at a random point of its first episode, so that episodes
+    /// don't all end on the same step.
+    pub init_at_random_ep_len: bool,
+    /// The task counts as solved once the mean return of the last `return_window` episodes
+    /// reaches this value.
+    pub success_return: f64,
+    pub return_window: usize,
+    /// Stop as soon as the success return is reached.
+    pub stop_when_solved: bool,
+}
+
+impl Default for RunnerConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            num_steps_per_env: 24,
+            max_iterations: 1500,
+            save_interval: 50,
+            empirical_normalization: true,
+            init_at_random_ep_len: true,
+            success_return: f64::INFINITY,
+            return_window: 100,
+            stop_when_solved: false,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Parse { path: String, source: toml::de::Error },
+    #[error("{path}: {msg}")]
+    Invalid { path: String, msg: String },
+}
+
+impl TrainConfig {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
+        Self::parse(&text, &p)
+    }
+
+    /// Parses and validates; `origin` names the source in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: TrainConfig =
+            toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
+        cfg.validate().map_err(|msg| ConfigError::Invalid { path: origin.to_string(), msg })?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let a = &self.algorithm;
+        let r = &self.runner;
+        let p = &self.policy;
+        let finite_pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} must be a positive number, got {v}"))
+            }
+        };
+        if self.task.num_envs == 0 {
+            return Err("task.num_envs must be at least 1".into());
+        }
+        finite_pos("algorithm.clip_param", a.clip_param)?;
+        finite_pos("algorithm.learning_rate", a.learning_rate)?;
+        finite_pos("algorithm.desired_kl", a.desired_kl)?;
+        finite_pos("algorithm.max_grad_norm", a.max_grad_norm)?;
+        finite_pos("algorithm.adam_eps", a.adam_eps)?;
+        finite_pos("algorithm.lr_min", a.lr_min)?;
+        finite_pos("algorithm.lr_max", a.lr_max)?;
+        finite_pos("policy.init_noise_std", p.init_noise_std)?;
+        if a.lr_min > a.lr_max {
+            return Err(format!("algorithm.lr_min ({}) exceeds lr_max ({})", a.lr_min, a.lr_max));
+        }
+        for (name, v) in [("gamma", a.gamma), ("lam", a.lam)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("algorithm.{name} must lie in [0, 1], got {v}"));
+            }
+        }
+        for (name, v) in [("adam_beta1", a.adam_beta1), ("adam_beta2", a.adam_beta2)] {
+            if !(0.0..1.0).contains(&v) {
+                return Err(format!("algorithm.{name} must lie in [0, 1), got {v}"));
+            }
+        }
+        if !(a.value_loss_coef >= 0.0 && a.entropy_coef >= 0.0) {
+            return Err("algorithm.value_loss_coef and entropy_coef must be non-negative".into());
+        }
+        if a.num_learning_epochs == 0 || a.num_mini_batches == 0 {
+            return Err("algorithm.num_learning_epochs and num_mini_batches must be at least 1".into());
+        }
+        let batch = self.task.num_envs * r.num_steps_per_env;
+        if r.num_steps_per_env == 0 || batch < a.num_mini_batches {
+            return Err(format!(
+                "a rollout of {} envs x {} steps cannot be split into {} minibatches",
+                self.task.num_envs, r.num_steps_per_env, a.num_mini_batches
+            ));
+        }
+        if r.save_interval == 0 || r.return_window == 0 {
+            return Err("runner.save_interval and return_window must be at least 1".into());
+        }
+        let log_std0 = p.init_noise_std.ln();
+        if !(p.log_std_min < p.log_std_max && log_std0 >= p.log_std_min && log_std0 <= p.log_std_max) {
+            return Err(format!(
+                "policy: log(init_noise_std) = {:.3} must lie inside [log_std_min, log_std_max] = [{}, {}]",
+                log_std0,
+                p.log_std_min,
+                p.log_std_max
+            ));
+        }
+        if p.actor_hidden_dims.contains(&0) || p.critic_hidden_dims.contains(&0) {
+            return Err("policy hidden layer sizes must be positive".into());
+        }
+        if r.success_return.is_nan() {
+            return Err("runner.success_return is NaN".into());
+        }
+        Ok(())
+    }
+}

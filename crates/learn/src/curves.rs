@@ -1,0 +1,214 @@
+//! Training logs: one row per iteration, written as CSV and drawn as PNG curves
+//! (return and episode length over environment steps, KL and learning rate, losses,
+//! entropy and action std).
+
+use anyhow::{Context, Result};
+use plotters::prelude::*;
+pub use plotters::style::RGBColor;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct IterationLog {
+    pub iteration: usize,
+    pub env_steps: u64,
+    /// Mean return and length of the last `return_window` finished episodes (NaN before
+    /// the first episode ends).
+    pub mean_return: f64,
+    pub mean_episode_length: f64,
+    pub episodes: u64,
+    pub kl: f64,
+    pub learning_rate: f64,
+    pub value_loss: f64,
+    pub surrogate_loss: f64,
+    pub entropy: f64,
+    pub action_std: f64,
+    pub grad_norm: f64,
+    pub env_steps_per_s: f64,
+    pub collection_s: f64,
+    pub update_ms: f64,
+}
+
+pub const CSV_HEADER: &str = "iteration,env_steps,mean_return,mean_episode_length,episodes,kl,learning_rate,value_loss,surrogate_loss,entropy,action_std,grad_norm,env_steps_per_s,collection_s,update_ms";
+
+pub fn write_csv(path: &Path, rows: &[IterationLog]) -> Result<()> {
+    let mut s = String::with_capacity(64 + rows.len() * 160);
+    s.push_str(CSV_HEADER);
+    s.push('\n');
+    let f = |v: f64| if v.is_finite() { format!("{v}") } else { String::new() };
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.iteration,
+            r.env_steps,
+            f(r.mean_return),
+            f(r.mean_episode_length),
+            r.episodes,
+            f(r.kl),
+            f(r.learning_rate),
+            f(r.value_loss),
+            f(r.surrogate_loss),
+            f(r.entropy),
+            f(r.action_std),
+            f(r.grad_norm),
+            f(r.env_steps_per_s),
+            f(r.collection_s),
+            f(r.update_ms)
+        ));
+    }
+    bodyhand_fileio::write_atomic(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
+}
+
+/// One named series of (x, y) points.
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+}
+
+impl Series {
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Self {
+        Self { label: label.into(), points: points.into_iter().filter(|p| p.0.is_finite() && p.1.is_finite()).collect(), color }
+    }
+}
+
+/// A panel: title, x label, series, optional horizontal reference line.
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub series: Vec<Series>,
+    pub hline: Option<(f64, String)>,
+    pub log_y: bool,
+}
+
+/// The standard four panels of one run.
+pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
+    let x = |r: &IterationLog| r.env_steps as f64;
+    let pts = |f: &dyn Fn(&IterationLog) -> f64| rows.iter().map(|r| (x(r), f(r))).collect::<Vec<_>>();
+    vec![
+        Panel {
+            title: "mean episode return".into(),
+            x_label: "env steps".into(),
+            series: vec![Series::new("return", pts(&|r| r.mean_return), BLUE)],
+            hline: success_return.is_finite().then(|| (success_return, format!("success {success_return}"))),
+            log_y: false,
+        },
+        Panel {
+            title: "mean episode length".into(),
+            x_label: "env steps".into(),
+            series: vec![Series::new("length", pts(&|r| r.mean_episode_length), BLUE)],
+            hline: None,
+            log_y: false,
+        },
+        Panel {
+            title: "KL and learning rate".into(),
+            x_label: "env steps".into(),
+            series: vec![
+                Series::new("kl", pts(&|r| r.kl), RED),
+                Series::new("learning rate", pts(&|r| r.learning_rate), BLUE),
+            ],
+            hline: None,
+            log_y: true,
+        },
+        Panel {
+            title: "losses, entropy, action std".into(),
+            x_label: "env steps".into(),
+            series: vec![
+                Series::new("value loss", pts(&|r| r.value_loss), RED),
+                Series::new("surrogate", pts(&|r| r.surrogate_loss), GREEN),
+                Series::new("entropy", pts(&|r| r.entropy), MAGENTA),
+                Series::new("action std", pts(&|r| r.action_std), BLUE),
+            ],
+            hline: None,
+            log_y: false,
+        },
+    ]
+}
+
+/// Draws panels in a grid (two per row) into a PNG. The picture is rendered to a temporary
+/// file beside `path` and renamed over it, so a reader never sees half a file.
+pub fn plot(path: &Path, title: &str, panels: &[Panel]) -> Result<()> {
+    let cols = 2usize.min(panels.len().max(1));
+    let rows = panels.len().div_ceil(cols);
+    let (w, h) = (640 * cols as u32, 420 * rows as u32 + 40);
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let tmp = path.with_extension("tmp.png");
+    let drawn = (|| -> Result<()> {
+        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_err)?;
+        let root = root.titled(title, ("sans-serif", 24)).map_err(draw_err)?;
+        let areas = root.split_evenly((rows, cols));
+        for (panel, area) in panels.iter().zip(areas.iter()) {
+            draw_panel(area, panel)?;
+        }
+        root.present().map_err(draw_err)?;
+        Ok(())
+    })();
+    if let Err(e) = drawn {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e.context(format!("drawing {}", path.display())));
+    }
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let all: Vec<(f64, f64)> = p.series.iter().flat_map(|s| s.points.iter().copied()).filter(|q| !p.log_y || q.1 > 0.0).collect();
+    let (mut x0, mut x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, q| (a.0.min(q.0), a.1.max(q.0)));
+    let (mut y0, mut y1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, q| (a.0.min(q.1), a.1.max(q.1)));
+    if let Some((v, _)) = &p.hline {
+        y0 = y0.min(*v);
+        y1 = y1.max(*v);
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, if p.log_y { 1e-3 } else { 0.0 }, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        y1 = y0 + y0.abs().max(1e-3);
+    }
+    let mut b = ChartBuilder::on(area);
+    b.caption(&p.title, ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(60);
+    let x_fmt = |v: &f64| if v.abs() >= 1e6 { format!("{:.1}M", v / 1e6) } else if v.abs() >= 1e3 { format!("{:.0}k", v / 1e3) } else { format!("{v:.0}") };
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart.configure_mesh().x_desc(&p.x_label).x_label_formatter(&x_fmt).draw().map_err(draw_err)?;
+            for s in &p.series {
+                let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|q| !p.log_y || q.1 > 0.0).collect();
+                let color = s.color;
+                chart
+                    .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                    .map_err(draw_err)?
+                    .label(&s.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            }
+            if let Some((v, label)) = &p.hline {
+                let v = *v;
+                chart
+                    .draw_series(LineSeries::new(vec![(x0, v), (x1, v)], BLACK.stroke_width(1)))
+                    .map_err(draw_err)?
+                    .label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK));
+            }
+            chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(draw_err)?;
+        }};
+    }
+    if p.log_y {
+        body!(b.build_cartesian_2d(x0..x1, (y0.max(1e-12)..y1 * 1.2).log_scale()).map_err(draw_err)?);
+    } else {
+        let pad = 0.05 * (y1 - y0);
+        body!(b.build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad)).map_err(draw_err)?);
+    }
+    Ok(())
+}
+
+fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("drawing curves: {e:?}")
+}

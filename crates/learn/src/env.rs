@@ -1,0 +1,90 @@
+//! The environment interface the runner trains against: a batch of `num_envs` copies
+//! stepped together. Actor and critic observations are separate (an asymmetric critic
+//! is the normal case, not an add-on). Environments reset themselves when an episode
+//! ends, so the observation returned for a finished environment is its next episode's first.
+
+use serde::{Deserialize, Serialize};
+
+/// A named, contiguous slice of an observation or action vector.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Segment {
+    pub name: String,
+    pub offset: usize,
+    pub len: usize,
+}
+
+/// Builds a layout from `(name, len)` pairs, offsets accumulated in order.
+pub fn layout(parts: &[(&str, usize)]) -> Vec<Segment> {
+    let mut offset = 0;
+    parts
+        .iter()
+        .map(|&(name, len)| {
+            let s = Segment { name: name.to_string(), offset, len };
+            offset += len;
+            s
+        })
+        .collect()
+}
+
+/// What a policy needs to know about an environment, and what ships with an exported policy.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EnvSpec {
+    pub task: String,
+    pub num_envs: usize,
+    pub obs_dim: usize,
+    pub critic_obs_dim: usize,
+    pub action_dim: usize,
+    pub obs_layout: Vec<Segment>,
+    pub critic_obs_layout: Vec<Segment>,
+    /// One name per action component (joint or actuator names).
+    pub action_names: Vec<String>,
+    /// Command = default_action + action_scale * action.
+    pub action_scale: Vec<f64>,
+    pub default_action: Vec<f64>,
+    /// Control period (s).
+    pub dt: f64,
+    /// Episode length limit (steps); reaching it is a timeout, not a failure.
+    pub max_episode_steps: usize,
+}
+
+/// Per-step outputs, one row per environment, written by the environment into buffers the
+/// runner owns (allocated once).
+#[derive(Debug, Clone)]
+pub struct StepBuffers {
+    pub obs: Vec<f32>,
+    pub critic_obs: Vec<f32>,
+    pub rewards: Vec<f32>,
+    /// The episode ended this step (terminated or timed out).
+    pub dones: Vec<bool>,
+    /// The episode ended because of the time limit; the runner bootstraps its value.
+    pub timeouts: Vec<bool>,
+}
+
+impl StepBuffers {
+    pub fn new(spec: &EnvSpec) -> Self {
+        let n = spec.num_envs;
+        Self {
+            obs: vec![0.0; n * spec.obs_dim],
+            critic_obs: vec![0.0; n * spec.critic_obs_dim],
+            rewards: vec![0.0; n],
+            dones: vec![false; n],
+            timeouts: vec![false; n],
+        }
+    }
+}
+
+pub trait Env: Send {
+    fn spec(&self) -> &EnvSpec;
+
+    /// Starts every environment afresh from `seed` and writes the first observations.
+    /// With `random_episode_start`, each environment's step counter starts at a random point
+    /// of its first episode.
+    fn reset(&mut self, seed: u64, random_episode_start: bool, out: &mut StepBuffers);
+
+    /// Applies `actions` (`num_envs x action_dim`, row-major) and writes the outcome.
+    fn step(&mut self, actions: &[f32], out: &mut StepBuffers);
+
+    /// Everything needed to continue bit-for-bit later (physics state, counters, RNG).
+    fn save_state(&self) -> Vec<u8>;
+    fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
+}

@@ -1,0 +1,508 @@
+//! The on-policy runner: collects rollouts from the batched environment (stepped in
+//! parallel by the environment itself) with batched policy inference, runs the PPO update,
+//! logs every iteration (CSV + PNG curves + progress bar), writes atomic checkpoints every
+//! `save_interval` iterations, at the end and when asked to stop (SIGINT), resumes from one
+//! bit-for-bit, and exports the final actor as ONNX with its metadata JSON.
+//! In: a [`TrainConfig`]. Out, under the run directory: `log.csv`, `curves.png`,
+//! `checkpoint.ckpt`, `policy.onnx`, `policy.json`, `config.toml`.
+
+use crate::actor_critic::{tensor_f32, ActorCritic};
+use crate::checkpoint;
+use crate::config::TrainConfig;
+use crate::curves::{self, IterationLog};
+use crate::env::{Env, EnvSpec, StepBuffers};
+use crate::normalizer::Normalizer;
+use crate::onnx;
+use crate::ppo::{Ppo, UpdateStats};
+use crate::storage::RolloutStorage;
+use crate::tasks;
+use anyhow::{bail, Context, Result};
+use burn::module::Module;
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, DType, Device};
+use indicatif::ProgressBar;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+pub const CHECKPOINT_FILE: &str = "checkpoint.ckpt";
+
+/// When the success return was first reached.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Solved {
+    pub iteration: usize,
+    pub env_steps: u64,
+}
+
+pub struct Runner {
+    pub cfg: TrainConfig,
+    env: Box<dyn Env>,
+    pub spec: EnvSpec,
+    pub ppo: Ppo,
+    pub obs_norm: Normalizer,
+    pub critic_norm: Normalizer,
+    storage: RolloutStorage,
+    step_out: StepBuffers,
+    /// Current normalized observations (the policy's next input).
+    norm_obs: Vec<f32>,
+    norm_critic_obs: Vec<f32>,
+    actions: Vec<f32>,
+    rng: ChaCha8Rng,
+    pub iteration: usize,
+    pub env_steps: u64,
+    ep_return: Vec<f64>,
+    ep_len: Vec<u64>,
+    recent: VecDeque<(f64, f64)>,
+    pub episodes: u64,
+    pub log: Vec<IterationLog>,
+    pub solved: Option<Solved>,
+    infer_device: Device,
+}
+
+/// How a call to [`Runner::train`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Finished,
+    Solved,
+    Interrupted,
+}
+
+/// The runner's own state in a checkpoint. Floats travel as their bit patterns so that a
+/// resumed run continues exactly.
+#[derive(Serialize, Deserialize)]
+struct RunnerState {
+    iteration: usize,
+    env_steps: u64,
+    episodes: u64,
+    learning_rate: u64,
+    obs_norm: NormState,
+    critic_norm: NormState,
+    norm_obs: Vec<u32>,
+    norm_critic_obs: Vec<u32>,
+    rng_seed: Vec<u8>,
+    rng_stream: u64,
+    rng_word_pos: String,
+    ep_return: Vec<u64>,
+    ep_len: Vec<u64>,
+    recent: Vec<(u64, u64)>,
+    solved: Option<Solved>,
+    log: Vec<IterationLog>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct NormState {
+    mean: Vec<u64>,
+    var: Vec<u64>,
+    count: u64,
+    enabled: bool,
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+fn unbits(v: &[u64]) -> Vec<f64> {
+    v.iter().map(|&b| f64::from_bits(b)).collect()
+}
+
+impl NormState {
+    fn of(n: &Normalizer) -> Self {
+        Self { mean: bits(&n.mean), var: bits(&n.var), count: n.count, enabled: n.enabled }
+    }
+    fn restore(&self, n: &mut Normalizer) -> Result<()> {
+        if self.mean.len() != n.dim() || self.var.len() != n.dim() {
+            bail!("normalizer of size {} in the checkpoint, {} expected", self.mean.len(), n.dim());
+        }
+        n.mean = unbits(&self.mean);
+        n.var = unbits(&self.var);
+        n.count = self.count;
+        n.enabled = self.enabled;
+        Ok(())
+    }
+}
+
+impl Runner {
+    pub fn new(cfg: TrainConfig) -> Result<Self> {
+        cfg.validate().map_err(|m| anyhow::anyhow!("config: {m}"))?;
+        let mut env = tasks::make_env(&cfg.task)?;
+        let spec = env.spec().clone();
+        let seed = cfg.runner.seed;
+        let mut init_rng = ChaCha8Rng::seed_from_u64(seed);
+        init_rng.set_stream(1);
+        let device = Device::flex().autodiff();
+        let net = ActorCritic::new(spec.obs_dim, spec.critic_obs_dim, spec.action_dim, &cfg.policy, &mut init_rng, &device, DType::F32);
+        let ppo = Ppo::new(cfg.algorithm.clone(), net, device);
+        let n = spec.num_envs;
+        let norm_enabled = cfg.runner.empirical_normalization;
+        let mut step_out = StepBuffers::new(&spec);
+        env.reset(seed, cfg.runner.init_at_random_ep_len, &mut step_out);
+        let mut runner = Self {
+            storage: RolloutStorage::new(n, cfg.runner.num_steps_per_env, spec.obs_dim, spec.critic_obs_dim, spec.action_dim),
+            obs_norm: Normalizer::new(spec.obs_dim, norm_enabled),
+            critic_norm: Normalizer::new(spec.critic_obs_dim, norm_enabled),
+            norm_obs: vec![0.0; n * spec.obs_dim],
+            norm_critic_obs: vec![0.0; n * spec.critic_obs_dim],
+            actions: vec![0.0; n * spec.action_dim],
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            iteration: 0,
+            env_steps: 0,
+            ep_return: vec![0.0; n],
+            ep_len: vec![0; n],
+            recent: VecDeque::with_capacity(cfg.runner.return_window),
+            episodes: 0,
+            log: Vec::new(),
+            solved: None,
+            infer_device: Device::flex(),
+            step_out,
+            env,
+            spec,
+            ppo,
+            cfg,
+        };
+        runner.normalize_current();
+        Ok(runner)
+    }
+
+    fn normalize_current(&mut self) {
+        self.obs_norm.update(&self.step_out.obs);
+        self.critic_norm.update(&self.step_out.critic_obs);
+        self.obs_norm.apply(&self.step_out.obs, &mut self.norm_obs);
+        self.critic_norm.apply(&self.step_out.critic_obs, &mut self.norm_critic_obs);
+    }
+
+    pub fn mean_recent_return(&self) -> f64 {
+        if self.recent.is_empty() {
+            return f64::NAN;
+        }
+        self.recent.iter().map(|r| r.0).sum::<f64>() / self.recent.len() as f64
+    }
+
+    fn mean_recent_length(&self) -> f64 {
+        if self.recent.is_empty() {
+            return f64::NAN;
+        }
+        self.recent.iter().map(|r| r.1).sum::<f64>() / self.recent.len() as f64
+    }
+
+    /// One iteration: a rollout of `num_steps_per_env` steps, then the PPO update.
+    pub fn iterate(&mut self) -> IterationLog {
+        let t0 = Instant::now();
+        let (n, od, cd, ad) = (self.spec.num_envs, self.spec.obs_dim, self.spec.critic_obs_dim, self.spec.action_dim);
+        let gamma = self.cfg.algorithm.gamma;
+        let window = self.cfg.runner.return_window;
+        let net = self.ppo.inference_net();
+        let sigma: Vec<f64> = net.std();
+        let log_norm: f64 = sigma.iter().map(|s| s.ln()).sum::<f64>() + 0.5 * ad as f64 * LN_2PI;
+        self.storage.clear();
+        for _ in 0..self.cfg.runner.num_steps_per_env {
+            let mean = f32s(net.action_mean(tensor_f32(self.norm_obs.clone(), [n, od], &self.infer_device)));
+            let values = f32s(net.value(tensor_f32(self.norm_critic_obs.clone(), [n, cd], &self.infer_device)));
+            let slot = self.storage.slot();
+            slot.obs.copy_from_slice(&self.norm_obs);
+            slot.critic_obs.copy_from_slice(&self.norm_critic_obs);
+            slot.values.copy_from_slice(&values);
+            slot.mu.copy_from_slice(&mean);
+            for e in 0..n {
+                let mut sq = 0.0f64;
+                for j in 0..ad {
+                    let z: f64 = self.rng.sample(StandardNormal);
+                    let i = e * ad + j;
+                    let a = mean[i] as f64 + sigma[j] * z;
+                    self.actions[i] = a as f32;
+                    slot.sigma[i] = sigma[j] as f32;
+                    let zz = (self.actions[i] as f64 - mean[i] as f64) / sigma[j];
+                    sq += zz * zz;
+                }
+                slot.log_probs[e] = (-0.5 * sq - log_norm) as f32;
+            }
+            slot.actions.copy_from_slice(&self.actions);
+
+            self.env.step(&self.actions, &mut self.step_out);
+
+            let slot = self.storage.slot();
+            for e in 0..n {
+                let r = self.step_out.rewards[e] as f64;
+                self.ep_return[e] += r;
+                self.ep_len[e] += 1;
+                let timeout = if self.step_out.timeouts[e] { 1.0 } else { 0.0 };
+                slot.rewards[e] = (r + gamma * values[e] as f64 * timeout) as f32;
+                slot.dones[e] = self.step_out.dones[e];
+                if self.step_out.dones[e] {
+                    if self.recent.len() == window {
+                        self.recent.pop_front();
+                    }
+                    self.recent.push_back((self.ep_return[e], self.ep_len[e] as f64));
+                    self.episodes += 1;
+                    self.ep_return[e] = 0.0;
+                    self.ep_len[e] = 0;
+                }
+            }
+            self.storage.advance();
+            self.normalize_current();
+        }
+        let last_values = f32s(net.value(tensor_f32(self.norm_critic_obs.clone(), [n, cd], &self.infer_device)));
+        let a = &self.cfg.algorithm;
+        self.storage.compute_returns(&last_values, a.gamma, a.lam, a.normalize_advantage);
+        let collection_s = t0.elapsed().as_secs_f64();
+
+        let t1 = Instant::now();
+        let stats: UpdateStats = self.ppo.update(&mut self.storage, &mut self.rng);
+        let update_ms = t1.elapsed().as_secs_f64() * 1e3;
+
+        let steps = (n * self.cfg.runner.num_steps_per_env) as u64;
+        self.env_steps += steps;
+        self.iteration += 1;
+        let mean_return = self.mean_recent_return();
+        if self.solved.is_none() && self.recent.len() == window && mean_return >= self.cfg.runner.success_return {
+            self.solved = Some(Solved { iteration: self.iteration, env_steps: self.env_steps });
+        }
+        let std_now = self.ppo.net.std();
+        let row = IterationLog {
+            iteration: self.iteration,
+            env_steps: self.env_steps,
+            mean_return,
+            mean_episode_length: self.mean_recent_length(),
+            episodes: self.episodes,
+            kl: stats.kl,
+            learning_rate: stats.learning_rate,
+            value_loss: stats.value_loss,
+            surrogate_loss: stats.surrogate_loss,
+            entropy: stats.entropy,
+            action_std: std_now.iter().sum::<f64>() / std_now.len() as f64,
+            grad_norm: stats.grad_norm,
+            env_steps_per_s: steps as f64 / collection_s,
+            collection_s,
+            update_ms,
+        };
+        self.log.push(row.clone());
+        row
+    }
+
+    /// Trains until `runner.max_iterations` (or the success return with
+    /// `stop_when_solved`, or `stop` being raised), checkpointing into `out`.
+    pub fn train(&mut self, out: &Path, stop: &AtomicBool, progress: Option<&ProgressBar>) -> Result<Outcome> {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        bodyhand_fileio::write_atomic(&out.join("config.toml"), self.config_toml()?.as_bytes())
+            .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
+        let max = self.cfg.runner.max_iterations;
+        if let Some(pb) = progress {
+            pb.set_length(max as u64);
+            pb.set_position(self.iteration as u64);
+        }
+        let outcome = loop {
+            if stop.load(Ordering::SeqCst) {
+                break Outcome::Interrupted;
+            }
+            if self.iteration >= max {
+                break Outcome::Finished;
+            }
+            if self.cfg.runner.stop_when_solved && self.solved.is_some() {
+                break Outcome::Solved;
+            }
+            let row = self.iterate();
+            if let Some(pb) = progress {
+                pb.set_position(self.iteration as u64);
+                pb.set_message(format!("return {:.1}", row.mean_return));
+            }
+            if self.iteration % self.cfg.runner.save_interval == 0 {
+                self.save(out)?;
+            }
+        };
+        self.save(out)?;
+        self.export(out)?;
+        Ok(outcome)
+    }
+
+    fn config_toml(&self) -> Result<String> {
+        toml::to_string_pretty(&self.cfg).context("serializing the config")
+    }
+
+    /// Checkpoint, CSV log and curves.
+    pub fn save(&self, out: &Path) -> Result<()> {
+        let model = self.ppo.net.clone().into_record().into_bytes().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let optim = self.ppo.optim.into_bytes().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let state = RunnerState {
+            iteration: self.iteration,
+            env_steps: self.env_steps,
+            episodes: self.episodes,
+            learning_rate: self.ppo.learning_rate.to_bits(),
+            obs_norm: NormState::of(&self.obs_norm),
+            critic_norm: NormState::of(&self.critic_norm),
+            norm_obs: self.norm_obs.iter().map(|x| x.to_bits()).collect(),
+            norm_critic_obs: self.norm_critic_obs.iter().map(|x| x.to_bits()).collect(),
+            rng_seed: self.rng.get_seed().to_vec(),
+            rng_stream: self.rng.get_stream(),
+            rng_word_pos: self.rng.get_word_pos().to_string(),
+            ep_return: bits(&self.ep_return),
+            ep_len: self.ep_len.clone(),
+            recent: self.recent.iter().map(|r| (r.0.to_bits(), r.1.to_bits())).collect(),
+            solved: self.solved,
+            log: self.log.clone(),
+        };
+        let state = serde_json::to_vec(&state)?;
+        let meta = serde_json::to_vec_pretty(&serde_json::json!({
+            "task": self.spec.task,
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "mean_return": finite(self.mean_recent_return()),
+        }))?;
+        let config = self.config_toml()?;
+        let env_state = self.env.save_state();
+        checkpoint::write(
+            &out.join(CHECKPOINT_FILE),
+            &[
+                ("meta.json", &meta),
+                ("config.toml", config.as_bytes()),
+                ("model.bpk", &model),
+                ("optimizer.bpk", &optim),
+                ("env.bin", &env_state),
+                ("runner.json", &state),
+            ],
+        )?;
+        curves::write_csv(&out.join("log.csv"), &self.log)?;
+        let title = format!("PPO {} (seed {})", self.spec.task, self.cfg.runner.seed);
+        curves::plot(&out.join("curves.png"), &title, &curves::run_panels(&self.log, self.cfg.runner.success_return))?;
+        Ok(())
+    }
+
+    /// Resumes the run whose checkpoint is `dir/checkpoint.ckpt`. With `config`, the run
+    /// continues under it; it may change only the runner's schedule
+    /// (max_iterations, save_interval, stop_when_solved).
+    pub fn resume(dir: &Path, config: Option<TrainConfig>) -> Result<Self> {
+        let path = dir.join(CHECKPOINT_FILE);
+        let s = checkpoint::Sections::read(&path)?;
+        let p = s.path().to_string();
+        let saved = checkpoint_config(dir)?;
+        let cfg = match config {
+            None => saved,
+            Some(new) => {
+                let mut same = new.clone();
+                same.runner.max_iterations = saved.runner.max_iterations;
+                same.runner.save_interval = saved.runner.save_interval;
+                same.runner.stop_when_solved = saved.runner.stop_when_solved;
+                if same != saved {
+                    bail!("{p}: the given config differs from the checkpoint's in more than max_iterations, save_interval and stop_when_solved");
+                }
+                new
+            }
+        };
+        let mut r = Runner::new(cfg)?;
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec()))
+            .map_err(|e| anyhow::anyhow!("{p}: network record: {e}"))?;
+        r.ppo.net = r.ppo.net.clone().try_load_record(record).map_err(|e| anyhow::anyhow!("{p}: network record: {e}"))?;
+        let optim = std::mem::replace(&mut r.ppo.optim, crate::ppo::adam(&r.cfg.algorithm));
+        r.ppo.optim = optim
+            .from_bytes(Bytes::from_bytes_vec(s.get("optimizer.bpk")?.to_vec()))
+            .map_err(|e| anyhow::anyhow!("{p}: optimizer record: {e}"))?;
+        r.env.load_state(s.get("env.bin")?).with_context(|| format!("{p}: environment state"))?;
+        let st: RunnerState = serde_json::from_slice(s.get("runner.json")?).with_context(|| format!("{p}: runner state"))?;
+        if st.norm_obs.len() != r.norm_obs.len() || st.norm_critic_obs.len() != r.norm_critic_obs.len() || st.ep_return.len() != r.ep_return.len() {
+            bail!("{p}: runner state does not match {} environments of this task", r.spec.num_envs);
+        }
+        r.iteration = st.iteration;
+        r.env_steps = st.env_steps;
+        r.episodes = st.episodes;
+        r.ppo.learning_rate = f64::from_bits(st.learning_rate);
+        st.obs_norm.restore(&mut r.obs_norm).with_context(|| p.clone())?;
+        st.critic_norm.restore(&mut r.critic_norm).with_context(|| p.clone())?;
+        r.norm_obs = st.norm_obs.iter().map(|&b| f32::from_bits(b)).collect();
+        r.norm_critic_obs = st.norm_critic_obs.iter().map(|&b| f32::from_bits(b)).collect();
+        let seed: [u8; 32] = st.rng_seed.as_slice().try_into().with_context(|| format!("{p}: bad RNG seed"))?;
+        r.rng = ChaCha8Rng::from_seed(seed);
+        r.rng.set_stream(st.rng_stream);
+        r.rng.set_word_pos(st.rng_word_pos.parse().with_context(|| format!("{p}: bad RNG position"))?);
+        r.ep_return = unbits(&st.ep_return);
+        r.ep_len = st.ep_len;
+        r.recent = st.recent.iter().map(|&(a, b)| (f64::from_bits(a), f64::from_bits(b))).collect();
+        r.solved = st.solved;
+        r.log = st.log;
+        Ok(r)
+    }
+
+    /// Metadata shipped with the exported policy.
+    pub fn policy_metadata(&self) -> serde_json::Value {
+        let (scale, offset) = self.obs_norm.affine();
+        serde_json::json!({
+            "format": "bodyhand policy 1",
+            "task": self.spec.task,
+            "onnx": {"input": "obs", "output": "actions", "opset": onnx::OPSET,
+                     "normalization": "folded into the first layer: feed raw observations"},
+            "obs_dim": self.spec.obs_dim,
+            "action_dim": self.spec.action_dim,
+            "observation_layout": self.spec.obs_layout,
+            "critic_observation_layout": self.spec.critic_obs_layout,
+            "action_names": self.spec.action_names,
+            "joint_names": self.spec.action_names,
+            "action_scale": self.spec.action_scale,
+            "default_pose": self.spec.default_action,
+            "command": "default_pose + action_scale * actions",
+            "control_dt": self.spec.dt,
+            "obs_normalization": {"mean": offset, "scale": scale, "eps": crate::normalizer::NORM_EPS},
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "seed": self.cfg.runner.seed,
+            "mean_return": finite(self.mean_recent_return()),
+        })
+    }
+
+    /// Writes `policy.onnx` and `policy.json` into `out`.
+    pub fn export(&self, out: &Path) -> Result<(PathBuf, PathBuf)> {
+        let meta = self.policy_metadata();
+        let meta_text = serde_json::to_string(&meta)?;
+        let net = self.ppo.inference_net();
+        let bytes = onnx::export_actor(&net, &self.obs_norm, &self.spec, &meta_text);
+        let (op, jp) = (out.join("policy.onnx"), out.join("policy.json"));
+        bodyhand_fileio::write_atomic(&op, &bytes).with_context(|| format!("writing {}", op.display()))?;
+        bodyhand_fileio::write_json_atomic(&jp, &meta).with_context(|| format!("writing {}", jp.display()))?;
+        Ok((op, jp))
+    }
+
+    /// The deterministic actor on raw observations (`rows x obs_dim`), normalization frozen.
+    pub fn act_deterministic(&self, raw_obs: &[f32]) -> Vec<f32> {
+        let rows = raw_obs.len() / self.spec.obs_dim;
+        let mut normed = vec![0.0; raw_obs.len()];
+        self.obs_norm.apply(raw_obs, &mut normed);
+        let net = self.ppo.inference_net();
+        f32s(net.action_mean(tensor_f32(normed, [rows, self.spec.obs_dim], &self.infer_device)))
+    }
+
+    /// All trainable parameters, flattened in module order (for comparisons).
+    pub fn flat_parameters(&self) -> Vec<f64> {
+        let net = self.ppo.inference_net();
+        let mut v = Vec::new();
+        for mlp in [&net.actor, &net.critic] {
+            for (_, _, w, b) in mlp.weights() {
+                v.extend(w);
+                v.extend(b);
+            }
+        }
+        v.extend(crate::actor_critic::to_vec(net.log_std.val()));
+        v
+    }
+}
+
+/// The config stored in the checkpoint of the run in `dir`.
+pub fn checkpoint_config(dir: &Path) -> Result<TrainConfig> {
+    let s = checkpoint::Sections::read(&dir.join(CHECKPOINT_FILE))?;
+    let p = s.path().to_string();
+    let text = std::str::from_utf8(s.get("config.toml")?).with_context(|| format!("{p}: config is not UTF-8"))?;
+    Ok(TrainConfig::parse(text, &format!("{p} (config section)"))?)
+}
+
+fn finite(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+fn f32s<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
+    t.into_data().convert::<f32>().to_vec::<f32>().expect("float tensor")
+}
