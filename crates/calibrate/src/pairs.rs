@@ -95,3 +95,30 @@ impl RobotPose {
         Ok(RobotPoseFk { site_pos, site_rot })
     }
 }
+
+impl RobotPoseFk {
+    /// A canonical human frame whose calibrated effectors are this robot pose's own,
+    /// seen through known morphology differences: root-relative positions divided by
+    /// `stretch` (per human-root axis, the root upright) and the root height divided by
+    /// `height_ratio`. Calibrating pairs made this way must recover `stretch`, zero
+    /// offsets and `height_ratio` exactly — a self-check for a new robot profile.
+    /// Canonical joints that are not effectors stay at the root.
+    pub fn as_stretched_human(&self, robot: &Robot, stretch: [f64; 3], height_ratio: f64) -> HumanFrame {
+        use bodyhand_motion::canonical::{body_joint_index, HandFrame};
+        let root = robot.effectors.iter().position(|e| e.name == "root").expect("profiles used for calibration have a root effector");
+        let rp = self.site_pos[root];
+        let hroot = Vector3::new(rp.x / height_ratio, rp.y / height_ratio, rp.z / height_ratio);
+        let mut f = HumanFrame {
+            body_pos: [hroot.into(); 22],
+            body_quat: [[1.0, 0.0, 0.0, 0.0]; 22],
+            hands: [HandFrame { keypoints: [hroot.into(); 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2],
+        };
+        for (i, e) in robot.effectors.iter().enumerate() {
+            let Some(j) = body_joint_index(&e.human_joint) else { continue };
+            let rel = (self.site_pos[i] - rp).component_div(&Vector3::from(stretch));
+            f.body_pos[j] = if i == root { hroot.into() } else { (hroot + rel).into() };
+            f.body_quat[j] = crate::rotation::mat_to_quat(&self.site_rot[i]);
+        }
+        f
+    }
+}

@@ -1,7 +1,7 @@
 //! The calibration fit recovers known parameters, and refuses unidentifiable pose sets.
 
 use bodyhand_calibrate::{calibrate, fit_triaxial, quat_to_mat, EffectorSample, Mode, PairSet, PosePair, RobotPose};
-use bodyhand_motion::canonical::{HandFrame, HumanFrame};
+use bodyhand_motion::canonical::HumanFrame;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -61,18 +61,7 @@ fn ao29() -> bodyhand_robot::Robot {
 
 /// A human frame read off the robot itself at `pose` (so pairs are consistent).
 fn human_from_robot(robot: &bodyhand_robot::Robot, pose: &RobotPose) -> HumanFrame {
-    let fk = pose.forward(robot).unwrap();
-    let mut f = HumanFrame {
-        body_pos: [[0.0; 3]; 22],
-        body_quat: [[1.0, 0.0, 0.0, 0.0]; 22],
-        hands: [HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2],
-    };
-    for (i, e) in robot.effectors.iter().enumerate() {
-        let j = bodyhand_motion::canonical::body_joint_index(&e.human_joint).unwrap();
-        f.body_pos[j] = fk.site_pos[i].into();
-        f.body_quat[j] = bodyhand_calibrate::mat_to_quat(&fk.site_rot[i]);
-    }
-    f
+    pose.forward(robot).unwrap().as_stretched_human(robot, [1.0; 3], 1.0)
 }
 
 #[test]
@@ -137,13 +126,7 @@ fn triaxial_calibration_of_robot_derived_pairs_has_small_residuals() {
             root_quat: [1.0, 0.0, 0.0, 0.0],
             joints: js.into_iter().map(|(k, v)| (k.to_string(), v)).collect(),
         };
-        let mut human = human_from_robot(&robot, &pose);
-        // stretch the human away from the robot by known root-frame scales
-        let root = Vector3::from(human.body_pos[0]);
-        for p in human.body_pos.iter_mut() {
-            let rel = Vector3::from(*p) - root;
-            *p = (Vector3::new(root.x, root.y, root.z * 1.1) + rel.component_div(&scale)).into();
-        }
+        let human = pose.forward(&robot).unwrap().as_stretched_human(&robot, scale.into(), 1.0 / 1.1);
         set.poses.push(PosePair { name: name.into(), human, robot: pose });
     }
     let cal = calibrate(&robot, &set, Mode::Triaxial, Path::new("pairs.json")).unwrap();

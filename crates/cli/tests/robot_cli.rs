@@ -29,7 +29,7 @@ fn robot_info_on_a_second_robot_needs_no_code_change() {
     let out = bodyhand().args(["robot", "info", "--robot", p.to_str().unwrap(), "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["body_dofs"], 10);
+    assert_eq!(v["body_dofs"], 12);
     assert_eq!(v["hand_dofs"], 0);
     assert_eq!(v["groups"]["legs"], 6);
 }

@@ -37,12 +37,17 @@ struct ChainJoint {
     /// This joint's own qpos0 (to rebuild a full MuJoCo qpos).
     qpos0: f64,
     qpos_adr: usize,
+    /// `Some((k, sign))` when the axis is ±(unit vector k): a cheaper rotation.
+    principal: Option<(usize, f64)>,
+    anchored: bool,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
 struct ChainBody {
     pos: [f64; 3],
     rot: [[f64; 3]; 3],
+    /// `rot` is the identity (most finger bodies are pure offsets).
+    unrotated: bool,
     joints: (usize, usize),
 }
 
@@ -170,6 +175,19 @@ fn axis_angle(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
     ]
 }
 
+/// rot ← rot · Rot(e_k, angle), touching only the two columns that change.
+#[inline(always)]
+fn rotate_about_principal(rot: &mut [[f64; 3]; 3], k: usize, angle: f64) {
+    let (s, c) = angle.sin_cos();
+    // Rot(e_k): columns (i, j) = (k+1, k+2) mod 3 turn as c_i' = c·c_i + s·c_j, c_j' = −s·c_i + c·c_j.
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    for row in rot.iter_mut() {
+        let (a, b) = (row[i], row[j]);
+        row[i] = c * a + s * b;
+        row[j] = -s * a + c * b;
+    }
+}
+
 #[inline(always)]
 fn poly_eval(c: &[f64; 5], x: f64) -> (f64, f64) {
     let v = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * c[4])));
@@ -282,19 +300,26 @@ impl HandKinematics {
                             (Some(k), poly)
                         }
                     };
+                    let axis = m.jnt_axis()[jid];
+                    let anchor = m.jnt_pos()[jid];
+                    let principal = (0..3).find(|&k| (axis[k].abs() - 1.0).abs() < 1e-15 && (0..3).all(|i| i == k || axis[i] == 0.0)).map(|k| (k, axis[k].signum()));
                     chain.joints[chain.njoints] = ChainJoint {
-                        axis: m.jnt_axis()[jid],
-                        anchor: m.jnt_pos()[jid],
+                        axis,
+                        anchor,
                         source,
                         poly,
                         qpos0: qpos0_all[qadr],
                         qpos_adr: qadr,
+                        principal,
+                        anchored: anchor != [0.0; 3],
                     };
                     chain.njoints += 1;
                 }
+                let quat = m.body_quat()[body];
                 chain.bodies[i] = ChainBody {
                     pos: m.body_pos()[body],
-                    rot: quat_to_mat(m.body_quat()[body]),
+                    rot: quat_to_mat(quat),
+                    unrotated: quat == [1.0, 0.0, 0.0, 0.0],
                     joints: (start, chain.njoints),
                 };
             }
@@ -372,19 +397,26 @@ impl HandKinematics {
             let mut rates = [0.0; MAX_CHAIN_JOINTS];
             for body in &chain.bodies[..chain.nbodies] {
                 pos = add(pos, mat_vec(&rot, body.pos));
-                rot = mat_mul(&rot, &body.rot);
+                if !body.unrotated {
+                    rot = mat_mul(&rot, &body.rot);
+                }
                 for j in body.joints.0..body.joints.1 {
                     let joint = &chain.joints[j];
                     let (angle, rate) = match joint.source {
                         Some(s) => poly_eval(&joint.poly, q[s] - self.qpos0[s]),
                         None => (joint.poly[0], 0.0),
                     };
-                    let anchor = add(pos, mat_vec(&rot, joint.anchor));
+                    let anchor = if joint.anchored { add(pos, mat_vec(&rot, joint.anchor)) } else { pos };
                     axes[j] = mat_vec(&rot, joint.axis);
                     anchors[j] = anchor;
                     rates[j] = rate;
-                    rot = mat_mul(&rot, &axis_angle(joint.axis, angle));
-                    pos = sub(anchor, mat_vec(&rot, joint.anchor));
+                    match joint.principal {
+                        Some((k, sign)) => rotate_about_principal(&mut rot, k, sign * angle),
+                        None => rot = mat_mul(&rot, &axis_angle(joint.axis, angle)),
+                    }
+                    if joint.anchored {
+                        pos = sub(anchor, mat_vec(&rot, joint.anchor));
+                    }
                 }
             }
             let tip = add(pos, mat_vec(&rot, chain.site_pos));

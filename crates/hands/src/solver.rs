@@ -81,7 +81,8 @@ fn cholesky_solve(a: &mut GaussNewton, b: &mut Gradient, m: usize) -> bool {
 }
 
 /// Minimizes `obj` over the box [lower, upper], starting from `q` (clamped into the box
-/// first) and leaving the result in `q`.
+/// first) and leaving the result in `q`. `fk` is scratch space (it ends holding the
+/// last trial point, not necessarily the result).
 pub fn solve_bounded(
     obj: &Objective,
     kin: &HandKinematics,
@@ -94,11 +95,14 @@ pub fn solve_bounded(
     for k in 0..n {
         q[k] = q[k].clamp(lower[k], upper[k]);
     }
-    let mut grad: Gradient = [0.0; MAX_HAND_DOF];
-    let mut gn: GaussNewton = [[0.0; MAX_HAND_DOF]; MAX_HAND_DOF];
-    let mut grad_t: Gradient = [0.0; MAX_HAND_DOF];
-    let mut gn_t: GaussNewton = [[0.0; MAX_HAND_DOF]; MAX_HAND_DOF];
-    let mut cost = obj.evaluate(kin, q, fk, Some((&mut grad, &mut gn)));
+    // Two derivative buffers: the current point's and the trial's, swapped by index.
+    let mut grads: [Gradient; 2] = [[0.0; MAX_HAND_DOF]; 2];
+    let mut gns: [GaussNewton; 2] = [[[0.0; MAX_HAND_DOF]; MAX_HAND_DOF]; 2];
+    let mut cur = 0;
+    let mut cost = {
+        let (g, h) = (&mut grads[cur], &mut gns[cur]);
+        obj.evaluate(kin, q, fk, Some((g, h)))
+    };
     let mut stats = SolveStats { iterations: 0, accepted: 0, costs: [0.0; MAX_ITERATIONS + 1] };
     stats.costs[0] = cost;
     let mut lambda = settings.initial_damping;
@@ -109,6 +113,7 @@ pub fn solve_bounded(
     let mut trial = [0.0; MAX_HAND_DOF];
     while stats.iterations < max_it {
         stats.iterations += 1;
+        let (grad, gn) = (&grads[cur], &gns[cur]);
         let mut m = 0;
         let mut pg = 0.0;
         for k in 0..n {
@@ -144,13 +149,16 @@ pub fn solve_bounded(
         if moved < 1e-12 {
             break;
         }
-        let cost_t = obj.evaluate(kin, &trial[..n], fk, Some((&mut grad_t, &mut gn_t)));
+        let other = 1 - cur;
+        let cost_t = {
+            let (g, h) = (&mut grads[other], &mut gns[other]);
+            obj.evaluate(kin, &trial[..n], fk, Some((g, h)))
+        };
         if cost_t < cost {
             let gain = (cost - cost_t) / cost.max(1e-300);
             q[..n].copy_from_slice(&trial[..n]);
             cost = cost_t;
-            std::mem::swap(&mut grad, &mut grad_t);
-            std::mem::swap(&mut gn, &mut gn_t);
+            cur = other;
             stats.accepted += 1;
             stats.costs[stats.accepted] = cost;
             lambda = (lambda * 0.3).max(1e-9);
@@ -164,7 +172,5 @@ pub fn solve_bounded(
             }
         }
     }
-    // `fk` must describe the returned q.
-    obj.evaluate(kin, q, fk, None);
     stats
 }

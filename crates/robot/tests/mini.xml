@@ -35,6 +35,7 @@
       </body>
       <body name="larm" pos="0 0.16 0.22">
         <joint name="lshoulder" axis="0 1 0" range="-3 3" armature="0.01"/>
+        <joint name="lshoulder_roll" axis="1 0 0" range="-0.3 2.5" armature="0.01"/>
         <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.03" mass="1"/>
         <body name="lfore" pos="0 0 -0.22">
           <joint name="lelbow" axis="0 1 0" range="-2.5 0" armature="0.01"/>
@@ -44,6 +45,7 @@
       </body>
       <body name="rarm" pos="0 -0.16 0.22">
         <joint name="rshoulder" axis="0 1 0" range="-3 3" armature="0.01"/>
+        <joint name="rshoulder_roll" axis="1 0 0" range="-2.5 0.3" armature="0.01"/>
         <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.03" mass="1"/>
         <body name="rfore" pos="0 0 -0.22">
           <joint name="relbow" axis="0 1 0" range="-2.5 0" armature="0.01"/>
@@ -61,11 +63,13 @@
     <position joint="rknee" kp="50" kv="2" forcerange="-60 60"/>
     <position joint="rankle" kp="50" kv="2" forcerange="-30 30"/>
     <position joint="lshoulder" kp="20" kv="1" forcerange="-10 10"/>
+    <position joint="lshoulder_roll" kp="20" kv="1" forcerange="-10 10"/>
     <position joint="lelbow" kp="20" kv="1" forcerange="-10 10"/>
     <position joint="rshoulder" kp="20" kv="1" forcerange="-10 10"/>
+    <position joint="rshoulder_roll" kp="20" kv="1" forcerange="-10 10"/>
     <position joint="relbow" kp="20" kv="1" forcerange="-10 10"/>
   </actuator>
   <keyframe>
-    <key name="stand" qpos="0 0 0.62 1 0 0 0  0 0 0  0 0 0  0 -0.3  0 -0.3"/>
+    <key name="stand" qpos="0 0 0.62 1 0 0 0  0 0 0  0 0 0  0 0.1 -0.3  0 -0.1 -0.3"/>
   </keyframe>
 </mujoco>

@@ -56,10 +56,10 @@ fn second_robot_without_hands_loads_through_its_profile() {
     let dir = tempfile::tempdir().unwrap();
     let p = write_mini(dir.path(), &mini_profile(MINI_LEGS));
     let r = Robot::load(&p).unwrap();
-    assert_eq!(r.body_joints.len(), 10);
+    assert_eq!(r.body_joints.len(), 12);
     assert_eq!(r.hand_joints.len(), 0);
     assert!(r.hands.is_empty());
-    assert_eq!(r.effectors.len(), 2);
+    assert_eq!(r.effectors.len(), 3);
     let elbow = r.body_joints.iter().find(|j| j.name == "lelbow").unwrap();
     assert_eq!(elbow.default_pos, -0.3);
     assert_eq!(elbow.kp, 20.0);

@@ -24,11 +24,22 @@ pub struct Args {
     mapping: PathBuf,
 }
 
+/// CPU seconds this process has used (all threads), from /proc/self/stat; `None` off Linux.
+/// On a shared machine the wall clock counts other jobs' time too; CPU time does not.
+fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let frames = (a.seconds * a.fps).round().max(1.0) as usize;
     let mapping = RigMapping::load(&a.mapping)?;
     ctx.info(format!("generating a {} s, {} Hz clip of a {}-joint rig ({frames} frames)", a.seconds, a.fps, a.joints.max(53)));
     let text = soma_test_clip(a.joints, frames, a.fps, 0).to_bvh_string();
+    let cpu0 = process_cpu_s();
     let t0 = Instant::now();
     let bvh = Bvh::parse(text.as_bytes())?;
     let parse_s = t0.elapsed().as_secs_f64();
@@ -36,6 +47,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let clip = to_canonical(&bvh, &mapping, "generated.bvh")?;
     let convert_s = t1.elapsed().as_secs_f64();
     let total = parse_s + convert_s;
+    let cpu_s = cpu0.zip(process_cpu_s()).map(|(a, b)| b - a);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let v = json!({
         "frames": clip.frames.len(),
@@ -49,15 +61,17 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "parse_frames_per_s": frames as f64 / parse_s,
         "convert_frames_per_s": frames as f64 / convert_s,
         "frames_per_s": frames as f64 / total,
+        "cpu_s": cpu_s,
     });
     ctx.emit(&v, || {
         format!(
-            "bvh: {frames} frames x {} joints ({:.0} MB): parse {parse_s:.3} s ({:.0} frames/s), convert {convert_s:.3} s ({:.0} frames/s), total {total:.3} s = {:.0} frames/s on {threads} threads",
+            "bvh: {frames} frames x {} joints ({:.0} MB): parse {parse_s:.3} s ({:.0} frames/s), convert {convert_s:.3} s ({:.0} frames/s), total {total:.3} s = {:.0} frames/s on {threads} threads{}",
             bvh.joints.len(),
             text.len() as f64 / 1e6,
             frames as f64 / parse_s,
             frames as f64 / convert_s,
-            frames as f64 / total
+            frames as f64 / total,
+            cpu_s.map_or(String::new(), |c| format!("; parse+convert used {c:.2} CPU-s")),
         )
     });
     Ok(())

@@ -105,7 +105,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         bail!("{}: the profile has no [hands]; nothing to retarget", a.robot.display());
     }
     let cfg = load_config(&a.robot, a.config.as_deref())?;
-    let clip = a.source.load(&a.input).with_context(|| format!("loading {}", a.input.display()))?;
+    let clip = a.source.load(&a.input)?;
     if clip.frames.is_empty() {
         bail!("{}: the clip has no frames", a.input.display());
     }

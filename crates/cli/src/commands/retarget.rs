@@ -80,6 +80,14 @@ fn summary(m: &Manifest) -> serde_json::Value {
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
+    let calibration = match (&a.calib, a.compare.is_empty()) {
+        (Some(calib), true) => {
+            let text = std::fs::read_to_string(calib).with_context(|| format!("{}: cannot read", calib.display()))?;
+            Some(serde_json::from_str::<Calibration>(&text).with_context(|| format!("{}: not a calibration file", calib.display()))?)
+        }
+        (None, true) => bail!("--calib is required (or use --compare with --pairs)"),
+        _ => None,
+    };
     let files = motion_files(&a.input)?;
     let input_dir = if a.input.is_dir() { a.input.clone() } else { a.input.parent().map(Path::to_path_buf).unwrap_or_default() };
     if !a.compare.is_empty() {
@@ -109,9 +117,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         ctx.emit(&v, || format!("Post-IK position errors, frame-wise over {} clips:\n{md}", files.len()));
         return Ok(());
     }
-    let calib = a.calib.as_ref().context("--calib is required (or use --compare with --pairs)")?;
-    let text = std::fs::read_to_string(calib).with_context(|| format!("{}: cannot read", calib.display()))?;
-    let cal: Calibration = serde_json::from_str(&text).with_context(|| format!("{}: not a calibration file", calib.display()))?;
+    let cal = calibration.expect("loaded above when not comparing");
     let m = run_batch(ctx, &robot, &cal, &files, &input_dir, &a.source, &a.out, &a.export, "retarget")?;
     let v = summary(&m);
     ctx.emit(&v, || {

@@ -164,7 +164,9 @@ impl Gait {
         let u = (t - s.t_off) / (n.t_on - s.t_off);
         let e = ease(u);
         let p = s.pos + (n.pos - s.pos) * e;
-        FootState { ankle: Vector3::new(p.x, p.y, h + n.lift * bump(u)), yaw: s.yaw + (n.yaw - s.yaw) * e, planted: false }
+        // The lift peaks early in the swing (at 40%), as the foot clears the floor
+        // right after toe-off and then reaches forward.
+        FootState { ankle: Vector3::new(p.x, p.y, h + n.lift * bump(u.powf(0.75))), yaw: s.yaw + (n.yaw - s.yaw) * e, planted: false }
     }
 
     /// Lateral pelvis offset toward the stance foot (positive: left).

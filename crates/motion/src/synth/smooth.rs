@@ -17,10 +17,11 @@ pub fn bump(u: f64) -> f64 {
     64.0 * (u * (1.0 - u)).powi(3)
 }
 
-/// Smooth minimum (polynomial, C1): equals `min(a, b)` when they differ by more than `k`.
+/// Smooth minimum (log-sum-exp, C-infinity): within `k·ln 2` below `min(a, b)`, equal to
+/// it when they differ by many `k`.
 pub fn smin(a: f64, b: f64, k: f64) -> f64 {
-    let h = ((k - (a - b).abs()).max(0.0)) / k;
-    a.min(b) - h * h * k * 0.25
+    let m = a.min(b);
+    m - k * (1.0 + (-(a - b).abs() / k).exp()).ln()
 }
 
 /// A scalar track: keyframes `(time, value)` joined by quintic eases, constant outside.
@@ -96,7 +97,7 @@ mod tests {
 
     #[test]
     fn smin_is_min_far_apart_and_below_near() {
-        assert_eq!(smin(1.0, 2.0, 0.1), 1.0);
+        assert!((smin(1.0, 2.0, 0.01) - 1.0).abs() < 1e-12);
         assert!(smin(1.0, 1.0, 0.1) < 1.0);
         assert!(bump(0.5) == 1.0 && bump(0.0) == 0.0 && bump(1.2) == 0.0);
     }

@@ -272,3 +272,15 @@ fn debug_steps() {
         println!("min tip distance {:?} at t {:.3}", best, best.1 as f64 / 120.0);
     }
 }
+
+#[test]
+#[ignore]
+fn debug_knee() {
+    let clip = synthesize_clip(Regime::Locomotion, 12.0, 41).unwrap();
+    let worlds = clip.world_frames();
+    let [th, kn, an, _] = clip.skeleton.ids.leg[0];
+    for i in 628..644 {
+        let a = (worlds[i + 1].pos[kn] - 2.0 * worlds[i].pos[kn] + worlds[i - 1].pos[kn]).norm() * 14400.0;
+        println!("{i} acc {a:.1} hip {:.4?} knee {:.4?} ankle {:.4?} planted {:?} d {:.4}", worlds[i].pos[th], worlds[i].pos[kn], worlds[i].pos[an], clip.planted[i], (worlds[i].pos[an]-worlds[i].pos[th]).norm() / clip.subject.leg_length());
+    }
+}

@@ -1,0 +1,95 @@
+//! `bodyhand calibrate` and `bodyhand retarget` as a user runs them, on a small
+//! synthesized corpus.
+
+use std::path::Path;
+use std::process::Command;
+
+fn bodyhand() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
+    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
+    c
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn calibrate_reports_rank_and_condition_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("calib.json");
+    let v = json(&bodyhand().args(["calibrate", "--mode", "triaxial", "--json", "--out", out.to_str().unwrap()]).output().unwrap());
+    assert_eq!(v["rank"], 6);
+    assert!(v["condition_number"].as_f64().unwrap() > 1.0);
+    assert!(out.exists());
+    let v = json(&bodyhand().args(["calibrate", "--mode", "scalar", "--json"]).output().unwrap());
+    assert_eq!(v["mode"], "scalar");
+}
+
+#[test]
+fn calibrate_refuses_a_rank_deficient_pose_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut pairs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.join("assets/calibration/ao29_pairs.json")).unwrap()).unwrap();
+    let first = pairs["poses"][0].clone();
+    pairs["poses"] = serde_json::Value::Array(vec![first; 7]);
+    let p = dir.path().join("copies.json");
+    std::fs::write(&p, serde_json::to_string(&pairs).unwrap()).unwrap();
+    let out_file = dir.path().join("calib.json");
+    let out = bodyhand().args(["calibrate", "--pairs", p.to_str().unwrap(), "--out", out_file.to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("rank-deficient") && err.contains("copies.json") && err.contains("rank 3 of"), "{err}");
+    assert!(!out_file.exists(), "no partial output");
+}
+
+#[test]
+fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = dir.path().join("corpus");
+    bodyhand_motion::synth::synth_corpus(&corpus, 1, 42, 12.0, |_| {}).unwrap();
+    let out = dir.path().join("cmp");
+    let v = json(
+        &bodyhand()
+            .args(["retarget", "--compare", "scalar,triaxial", "--input", corpus.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"])
+            .output()
+            .unwrap(),
+    );
+    let (s, t) = (&v["scalar"], &v["triaxial"]);
+    assert_eq!(s["clips"], 5);
+    let f = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
+    assert!(f(t, "root_mm") < f(s, "root_mm"), "root: triaxial {} vs scalar {}", t["root_mm"], s["root_mm"]);
+    assert!(f(t, "wrist_mm") < f(s, "wrist_mm"), "wrist: triaxial {} vs scalar {}", t["wrist_mm"], s["wrist_mm"]);
+    assert!(out.join("table1.md").exists());
+
+    // a plain retarget with exports, then a re-run that resumes every clip
+    let calib = out.join("triaxial/calibration.json");
+    let rt = dir.path().join("rt");
+    let args = ["retarget", "--calib", calib.to_str().unwrap(), "--input", corpus.to_str().unwrap(), "--out", rt.to_str().unwrap(), "--export", "beyondmimic,soma-csv", "--json"];
+    let v = json(&bodyhand().args(args).output().unwrap());
+    assert_eq!(v["clips"], 5);
+    assert_eq!(v["resumed"], 0);
+    let motion = rt.join("manipulation-000.motion.npz");
+    let mut z = bodyhand_fileio::npz::NpzIn::open(&motion).unwrap();
+    let (shape, _) = z.f64("joint_pos").unwrap().unwrap();
+    assert_eq!(shape[1], 29);
+    for k in ["fps", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w"] {
+        assert!(z.f64(k).unwrap().is_some(), "{k}");
+    }
+    let csv = std::fs::read_to_string(rt.join("manipulation-000.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().starts_with("frame,time,root_x"));
+    let v = json(&bodyhand().args(args).output().unwrap());
+    assert_eq!(v["resumed"], 5);
+}
+
+#[test]
+fn retarget_with_a_broken_calibration_file_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let calib = dir.path().join("calib.json");
+    std::fs::write(&calib, "{ not json").unwrap();
+    let out = bodyhand().args(["retarget", "--calib", calib.to_str().unwrap(), "--input", "assets/calibration", "--out", dir.path().join("o").to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
