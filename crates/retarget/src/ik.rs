@@ -25,7 +25,7 @@ pub struct IkConfig {
 
 impl Default for IkConfig {
     fn default() -> Self {
-        IkConfig { max_iterations: 25, step_tolerance: 1e-5, initial_damping: 1e-3, posture_weight: 2e-4, smoothness_weight: 2e-3 }
+        IkConfig { max_iterations: 25, step_tolerance: 1e-5, initial_damping: 1e-3, posture_weight: 2e-4, smoothness_weight: 6e-3 }
     }
 }
 

@@ -8,3 +8,4 @@ pub mod retarget;
 pub mod robot;
 pub mod bench_bvh;
 pub mod motion;
+pub mod motion_synth;

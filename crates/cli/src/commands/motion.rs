@@ -48,11 +48,17 @@ enum Cmd {
         #[arg(long)]
         end: Option<f64>,
     },
+    /// Synthesize one clip (SOMA-rig BVH, 120 Hz) of a motion regime.
+    Synth(super::motion_synth::SynthArgs),
+    /// Synthesize a corpus: <per-regime> clips of each of the five regimes + manifest.json.
+    SynthCorpus(super::motion_synth::SynthCorpusArgs),
 }
 
 pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
     match args.cmd {
         Cmd::Inspect { file, source } => inspect(ctx, &file, &source),
+        Cmd::Synth(a) => super::motion_synth::run_synth(ctx, a),
+        Cmd::SynthCorpus(a) => super::motion_synth::run_synth_corpus(ctx, a),
         Cmd::Convert { input, out, source, fps, mirror, start, end } => {
             let (mut clip, _) = load_any(&input, &source)?;
             if start.is_some() || end.is_some() {

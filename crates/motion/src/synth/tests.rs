@@ -276,10 +276,12 @@ fn debug_steps() {
 #[test]
 #[ignore]
 fn debug_knee() {
-    let clip = synthesize_clip(Regime::Locomotion, 12.0, 41).unwrap();
+    let clip = synthesize_clip(Regime::Manipulation, 12.0, 42).unwrap();
+    for e in &clip.events { println!("{e:?}"); }
     let worlds = clip.world_frames();
-    let [th, kn, an, _] = clip.skeleton.ids.leg[0];
-    for i in 628..644 {
+    let [th, _, an, _] = clip.skeleton.ids.leg[0];
+    let kn = clip.skeleton.ids.neck[2];
+    for i in 1400..1420 {
         let a = (worlds[i + 1].pos[kn] - 2.0 * worlds[i].pos[kn] + worlds[i - 1].pos[kn]).norm() * 14400.0;
         println!("{i} acc {a:.1} hip {:.4?} knee {:.4?} ankle {:.4?} planted {:?} d {:.4}", worlds[i].pos[th], worlds[i].pos[kn], worlds[i].pos[an], clip.planted[i], (worlds[i].pos[an]-worlds[i].pos[th]).norm() / clip.subject.leg_length());
     }

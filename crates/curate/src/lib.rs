@@ -1,0 +1,25 @@
+//! Corpus curation (SPEC §7, paper §III-B).
+//!
+//! In: retargeted clips (`*.retarget.npz` from bodyhand-retarget), the robot, and
+//! thresholds ([`CurateConfig`], configs/curate.toml). Out: per clip and stage a
+//! [`Decision`] (kept / repaired / rejected, the reason and the figures), curated clips
+//! (repaired and height-aligned, the human frames kept so the human–robot
+//! correspondence survives) and the funnel of clips and hours after each stage.
+//!
+//! Stages, each its own module: [`geometric`] validation of post-IK target errors,
+//! [`repair`] of transient IK branch switches, foot-height [`align`]ment from
+//! double-support frames, and [`quality`] screening (foot sliding, joint speed, MuJoCo
+//! self-collision in kinematic replay, jerk) aggregated into one clip score.
+
+pub mod align;
+pub mod config;
+pub mod geometric;
+pub mod pipeline;
+pub mod quality;
+pub mod record;
+pub mod repair;
+pub mod replay;
+
+pub use config::CurateConfig;
+pub use pipeline::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, ClipResult, Curator, FunnelRow, STAGES};
+pub use record::{Decision, Verdict};

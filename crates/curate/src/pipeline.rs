@@ -1,0 +1,241 @@
+//! One clip through the per-clip stages, and a corpus through them in parallel.
+//!
+//! Stage order: geometric validation, transient repair, foot-height alignment, quality
+//! screening. Screening runs last so that a repairable branch flip is not counted as a
+//! joint-speed violation and contact detection sees the aligned floor.
+
+use crate::align;
+use crate::config::CurateConfig;
+use crate::geometric;
+use crate::quality;
+use crate::record::{Decision, Verdict};
+use crate::repair::{self, Chains};
+use crate::replay::Replay;
+use bodyhand_retarget::{resample_qpos, RetargetedClip};
+use bodyhand_robot::Robot;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub const STAGES: [&str; 4] = [geometric::STAGE, repair::STAGE, align::STAGE, quality::STAGE];
+
+/// Robot-side data shared by all workers.
+pub struct Curator<'a> {
+    pub robot: &'a Robot,
+    pub cfg: CurateConfig,
+    chains: Chains,
+    joint_adrs: Vec<usize>,
+}
+
+impl<'a> Curator<'a> {
+    pub fn new(robot: &'a Robot, cfg: CurateConfig) -> Result<Curator<'a>, String> {
+        Replay::new(robot, &cfg.robot)?;
+        let joint_adrs = robot.body_joints.iter().map(|j| j.qpos_adr).collect();
+        Ok(Curator { robot, chains: Chains::new(robot), cfg, joint_adrs })
+    }
+
+    pub fn replay(&self) -> Replay {
+        Replay::new(self.robot, &self.cfg.robot).expect("checked in Curator::new")
+    }
+
+    fn check(&self, clip: &RetargetedClip) -> Result<Vec<usize>, String> {
+        if clip.meta.robot != self.robot.name {
+            return Err(format!("clip '{}' is for robot '{}', not '{}'", clip.meta.name, clip.meta.robot, self.robot.name));
+        }
+        if clip.meta.nq != self.robot.nq() || clip.qpos.iter().any(|q| q.len() != self.robot.nq()) {
+            return Err(format!("clip '{}' has nq {}, robot '{}' has {}", clip.meta.name, clip.meta.nq, self.robot.name, self.robot.nq()));
+        }
+        if !(clip.meta.fps > 0.0) || clip.frames() < 4 {
+            return Err(format!("clip '{}' needs fps > 0 and at least 4 frames", clip.meta.name));
+        }
+        clip.meta
+            .effectors
+            .iter()
+            .map(|n| self.robot.effector(n).map(|e| e.site_id).ok_or(format!("clip '{}' names effector '{n}', unknown to robot '{}'", clip.meta.name, self.robot.name)))
+            .collect()
+    }
+
+    fn refresh_errors(&self, replay: &mut Replay, clip: &mut RetargetedClip, sites: &[usize], frames: &[usize]) {
+        let e = sites.len();
+        let (mut tp, mut tq) = (vec![[0.0; 3]; e], vec![[0.0; 4]; e]);
+        for &f in frames {
+            let t = &clip.targets[f];
+            for (k, et) in std::iter::once(&t.root).chain(&t.effectors).enumerate().take(e) {
+                tp[k] = et.pos;
+                tq[k] = et.quat;
+            }
+            replay.effector_errors(&clip.qpos[f], sites, &tp, &tq, &mut clip.pos_err[f], &mut clip.ori_err[f]);
+        }
+    }
+
+    /// Runs the per-clip stages; returns every stage's decision (up to the first
+    /// rejection) and the curated clip when it passed all of them.
+    pub fn curate(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Decision>, Option<RetargetedClip>), String> {
+        let sites = self.check(&clip)?;
+        let name = clip.meta.name.clone();
+        let fps = clip.meta.fps;
+        let mut out = Vec::with_capacity(STAGES.len());
+        let mut push = |mut d: Decision, out: &mut Vec<Decision>| {
+            d.clip = name.clone();
+            let rejected = d.rejected();
+            out.push(d);
+            rejected
+        };
+        if push(geometric::validate(&clip, &self.cfg.geometric), &mut out) {
+            return Ok((out, None));
+        }
+        let (d, changed) = repair::repair(&mut clip.qpos, fps, &self.chains, &self.cfg.repair);
+        if push(d, &mut out) {
+            return Ok((out, None));
+        }
+        if !changed.is_empty() {
+            self.refresh_errors(replay, &mut clip, &sites, &changed);
+        }
+        let mut trace = replay.foot_trace(&clip.qpos);
+        let (d, shift) = align::align(&trace, fps, &self.cfg.align);
+        if push(d, &mut out) {
+            return Ok((out, None));
+        }
+        if shift != 0.0 {
+            let z = self.robot.root_qpos_adr + 2;
+            for q in &mut clip.qpos {
+                q[z] += shift;
+            }
+            for t in &mut clip.targets {
+                for et in std::iter::once(&mut t.root).chain(t.effectors.iter_mut()) {
+                    et.pos[2] += shift;
+                }
+            }
+            for low in trace.low.iter_mut().flatten() {
+                *low += shift;
+            }
+            for c in trace.centre.iter_mut().flatten() {
+                c[2] += shift;
+            }
+        }
+        if shift != 0.0 || !changed.is_empty() {
+            clip.qpos_50hz = resample_qpos(&clip.qpos, fps, 50.0, self.robot.root_qpos_adr);
+        }
+        let diag = quality::diagnose(&clip.qpos, fps, &self.joint_adrs, &trace, replay, &self.cfg.quality);
+        if push(quality::screen(&diag, &self.cfg.quality), &mut out) {
+            return Ok((out, None));
+        }
+        Ok((out, Some(clip)))
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FunnelRow {
+    pub stage: String,
+    pub clips: usize,
+    pub hours: f64,
+}
+
+/// What a corpus run leaves: one entry per input clip, plus the funnel.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ClipResult {
+    pub clip: String,
+    pub file: String,
+    pub hours: f64,
+    pub decisions: Vec<Decision>,
+    /// The curated clip's path when it passed every per-clip stage.
+    pub output: Option<String>,
+    pub resumed: bool,
+}
+
+impl ClipResult {
+    pub fn passed(&self, stage: &str) -> bool {
+        self.decisions.iter().any(|d| d.stage == stage && !d.rejected())
+    }
+}
+
+pub fn funnel(results: &[ClipResult]) -> Vec<FunnelRow> {
+    let mut rows = vec![FunnelRow { stage: "input".into(), clips: results.len(), hours: results.iter().map(|r| r.hours).sum() }];
+    for s in STAGES {
+        let kept: Vec<&ClipResult> = results.iter().filter(|r| r.passed(s)).collect();
+        rows.push(FunnelRow { stage: s.to_string(), clips: kept.len(), hours: kept.iter().map(|r| r.hours).sum() });
+    }
+    rows
+}
+
+pub fn rejected_by_reason(results: &[ClipResult]) -> BTreeMap<String, usize> {
+    let mut m = BTreeMap::new();
+    for d in results.iter().flat_map(|r| &r.decisions).filter(|d| d.rejected()) {
+        *m.entry(format!("{}/{}", d.stage, d.reason)).or_insert(0) += 1;
+    }
+    m
+}
+
+pub fn repaired_count(results: &[ClipResult]) -> BTreeMap<String, usize> {
+    let mut m = BTreeMap::new();
+    for d in results.iter().flat_map(|r| &r.decisions).filter(|d| d.verdict == Verdict::Repaired) {
+        *m.entry(d.stage.clone()).or_insert(0) += 1;
+    }
+    m
+}
+
+/// The retargeted clips of a directory (`*.retarget.npz`), sorted by name.
+pub fn list_clips(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: cannot read input directory: {e}", dir.display()))?;
+    let mut v: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(".retarget.npz")))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(format!("{}: no *.retarget.npz clips", dir.display()));
+    }
+    Ok(v)
+}
+
+/// Curates every clip in `files` into `out` (curated clips in `out/clips/`, one
+/// decision file per clip in `out/records/`). A clip whose record already exists is
+/// not redone (resume), so an interrupted run picks up where it stopped.
+pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, String> {
+    let (clips_dir, rec_dir) = (out.join("clips"), out.join("records"));
+    for d in [&clips_dir, &rec_dir] {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: cannot create directory: {e}", d.display()))?;
+    }
+    let results: Result<Vec<ClipResult>, String> = files
+        .par_iter()
+        .map_init(
+            || cur.replay(),
+            |replay, path| {
+                let fname = path.file_name().and_then(|n| n.to_str()).unwrap_or("clip").to_string();
+                let stem = fname.trim_end_matches(".retarget.npz").to_string();
+                let rec_path = rec_dir.join(format!("{stem}.json"));
+                if let Some(prev) = std::fs::read(&rec_path).ok().and_then(|b| serde_json::from_slice::<ClipResult>(&b).ok()) {
+                    if prev.output.as_ref().is_none_or(|o| Path::new(o).is_file()) {
+                        tick();
+                        return Ok(ClipResult { resumed: true, ..prev });
+                    }
+                }
+                let clip = RetargetedClip::load(path)?;
+                let hours = clip.frames() as f64 / clip.meta.fps / 3600.0;
+                let (decisions, curated) = cur.curate(replay, clip).map_err(|e| format!("{}: {e}", path.display()))?;
+                let output = match curated {
+                    Some(c) => {
+                        let p = clips_dir.join(&fname);
+                        c.save(&p).map_err(|e| format!("{}: cannot write curated clip: {e}", p.display()))?;
+                        Some(p.display().to_string())
+                    }
+                    None => None,
+                };
+                let r = ClipResult { clip: decisions.first().map_or(stem.clone(), |d| d.clip.clone()), file: path.display().to_string(), hours, decisions, output, resumed: false };
+                bodyhand_fileio::write_json_atomic(&rec_path, &r).map_err(|e| format!("{}: {e}", rec_path.display()))?;
+                tick();
+                Ok(r)
+            },
+        )
+        .collect();
+    let results = results?;
+    let mut lines = Vec::new();
+    for d in results.iter().flat_map(|r| &r.decisions) {
+        lines.extend(serde_json::to_vec(d).map_err(|e| e.to_string())?);
+        lines.push(b'\n');
+    }
+    let p = out.join("decisions.jsonl");
+    bodyhand_fileio::write_atomic(&p, &lines).map_err(|e| format!("{}: {e}", p.display()))?;
+    Ok(results)
+}

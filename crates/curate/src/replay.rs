@@ -1,0 +1,144 @@
+//! Kinematic replay of a robot trajectory in MuJoCo: sole heights and positions from the
+//! foot collision geoms, self-contacts between robot geoms, and effector errors.
+
+use crate::config::RobotParts;
+use bodyhand_robot::mujoco_rs::mujoco_c::{mj_collision, mj_kinematics, mju_mat2Quat};
+use bodyhand_robot::mujoco_rs::prelude::*;
+use bodyhand_robot::mujoco_rs::wrappers::mj_model::{MjtGeomBase, MjtObjBase};
+use bodyhand_robot::Robot;
+use std::sync::Arc;
+
+/// One worker's MuJoCo state; rebuild one per thread.
+pub struct Replay {
+    model: Arc<MjModel>,
+    data: MjData<Arc<MjModel>>,
+    /// Per foot, its collision geoms.
+    foot_geoms: Vec<Vec<usize>>,
+}
+
+/// Per foot and frame: the lowest point of the foot's collision geometry (z) and the
+/// centre of its first geom (for speeds).
+#[derive(Debug, Clone)]
+pub struct FootTrace {
+    pub low: Vec<Vec<f64>>,
+    pub centre: Vec<Vec<[f64; 3]>>,
+}
+
+impl FootTrace {
+    /// Speed of foot `k` at frame `f` (central differences), `horizontal` ignores z.
+    pub fn speed(&self, k: usize, f: usize, fps: f64, horizontal: bool) -> f64 {
+        let c = &self.centre[k];
+        let n = c.len();
+        if n < 2 {
+            return 0.0;
+        }
+        let (a, b) = (f.saturating_sub(1), (f + 1).min(n - 1));
+        let dt = (b - a) as f64 / fps;
+        let d = [c[b][0] - c[a][0], c[b][1] - c[a][1], if horizontal { 0.0 } else { c[b][2] - c[a][2] }];
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / dt
+    }
+}
+
+/// Lowest world z of a geom from its pose and size.
+fn geom_low(kind: MjtGeomBase, pos: [f64; 3], r: [f64; 9], s: [f64; 3], rbound: f64) -> f64 {
+    let ext = match kind {
+        MjtGeomBase::mjGEOM_SPHERE => s[0],
+        MjtGeomBase::mjGEOM_CAPSULE => s[0] + s[1] * r[8].abs(),
+        MjtGeomBase::mjGEOM_CYLINDER => s[0] * (1.0 - r[8] * r[8]).max(0.0).sqrt() + s[1] * r[8].abs(),
+        MjtGeomBase::mjGEOM_BOX => s[0] * r[6].abs() + s[1] * r[7].abs() + s[2] * r[8].abs(),
+        MjtGeomBase::mjGEOM_ELLIPSOID => ((s[0] * r[6]).powi(2) + (s[1] * r[7]).powi(2) + (s[2] * r[8]).powi(2)).sqrt(),
+        _ => rbound,
+    };
+    pos[2] - ext
+}
+
+impl Replay {
+    pub fn new(robot: &Robot, parts: &RobotParts) -> Result<Replay, String> {
+        let model = robot.model.clone();
+        let mut foot_geoms = Vec::new();
+        for name in &parts.foot_bodies {
+            let b = model
+                .name_to_id(MjtObjBase::mjOBJ_BODY, name)
+                .ok_or_else(|| format!("foot body '{name}' does not exist in robot '{}'", robot.name))?;
+            let geoms: Vec<usize> = (0..model.ffi().ngeom as usize).filter(|&g| model.geom_bodyid()[g] as usize == b).collect();
+            if geoms.is_empty() {
+                return Err(format!("foot body '{name}' of robot '{}' has no collision geom", robot.name));
+            }
+            foot_geoms.push(geoms);
+        }
+        if foot_geoms.is_empty() {
+            return Err("the curation config names no foot bodies".into());
+        }
+        Ok(Replay { data: robot.make_data(), model, foot_geoms })
+    }
+
+    pub fn feet(&self) -> usize {
+        self.foot_geoms.len()
+    }
+
+    fn set(&mut self, q: &[f64]) {
+        self.data.qpos_mut().copy_from_slice(q);
+        // SAFETY: data was made from this model.
+        unsafe { mj_kinematics(self.model.ffi(), self.data.ffi_mut()) };
+    }
+
+    /// Sole heights and centres over a whole trajectory.
+    pub fn foot_trace(&mut self, qpos: &[Vec<f64>]) -> FootTrace {
+        let nf = self.feet();
+        let mut tr = FootTrace { low: vec![Vec::with_capacity(qpos.len()); nf], centre: vec![Vec::with_capacity(qpos.len()); nf] };
+        for q in qpos {
+            self.set(q);
+            for k in 0..nf {
+                let mut low = f64::INFINITY;
+                for &g in &self.foot_geoms[k] {
+                    let m = &self.model;
+                    low = low.min(geom_low(m.geom_type()[g], self.data.geom_xpos()[g], self.data.geom_xmat()[g], m.geom_size()[g], m.geom_rbound()[g]));
+                }
+                tr.low[k].push(low);
+                tr.centre[k].push(self.data.geom_xpos()[self.foot_geoms[k][0]]);
+            }
+        }
+        tr
+    }
+
+    /// Deepest penetration (m, ≥ 0) between two robot geoms at pose `q`; the floor
+    /// and other world geoms are left out, and MuJoCo's own filters (parent–child,
+    /// excluded pairs, contype/conaffinity) apply.
+    pub fn self_penetration(&mut self, q: &[f64]) -> f64 {
+        self.set(q);
+        // SAFETY: as in `set`; contacts are read within ncon.
+        unsafe { mj_collision(self.model.ffi(), self.data.ffi_mut()) };
+        let d = self.data.ffi();
+        let bodies = self.model.geom_bodyid();
+        let mut deepest = 0.0f64;
+        for i in 0..d.ncon as usize {
+            // SAFETY: contact has ncon valid entries after mj_collision.
+            let c = unsafe { &*d.contact.add(i) };
+            let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
+            if bodies[g1] == 0 || bodies[g2] == 0 {
+                continue;
+            }
+            deepest = deepest.max(-c.dist);
+        }
+        deepest
+    }
+
+    /// Position (m) and orientation (rad) errors of `sites` against one frame's targets
+    /// (`target_pos[k]`, `target_quat[k]` for site k), written into `pe` and `oe`.
+    pub fn effector_errors(&mut self, q: &[f64], sites: &[usize], target_pos: &[[f64; 3]], target_quat: &[[f64; 4]], pe: &mut [f64], oe: &mut [f64]) {
+        self.set(q);
+        for (k, &s) in sites.iter().enumerate() {
+            let p = self.data.site_xpos()[s];
+            let t = target_pos[k];
+            pe[k] = ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt();
+            let mut quat = [0.0; 4];
+            let mat = self.data.site_xmat()[s];
+            // SAFETY: both are fixed-size arrays of the sizes MuJoCo expects.
+            unsafe { mju_mat2Quat(&mut quat, &mat) };
+            let tq = target_quat[k];
+            let n = (tq.iter().map(|x| x * x).sum::<f64>()).sqrt().max(1e-12);
+            let dot = (quat[0] * tq[0] + quat[1] * tq[1] + quat[2] * tq[2] + quat[3] * tq[3]).abs() / n;
+            oe[k] = 2.0 * dot.min(1.0).acos();
+        }
+    }
+}
