@@ -34,6 +34,8 @@ enum Command {
     Bench(commands::bench::Args),
     /// Run the whole pipeline end to end on bundled data.
     Demo(commands::demo::Args),
+    /// Corpus curation: validation, transient repair, foot-height alignment, screening.
+    Curate(commands::curate::Args),
 }
 
 fn main() {
@@ -47,6 +49,7 @@ fn main() {
         Command::Motion(a) => commands::motion::run(&ctx, a),
         Command::Bench(a) => commands::bench::run(&ctx, a),
         Command::Demo(a) => commands::demo::run(&ctx, a),
+        Command::Curate(a) => commands::curate::run(&ctx, a),
     };
     if let Err(e) = result {
         let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();

@@ -76,7 +76,7 @@ impl<'a> Curator<'a> {
         let name = clip.meta.name.clone();
         let fps = clip.meta.fps;
         let mut out = Vec::with_capacity(STAGES.len());
-        let mut push = |mut d: Decision, out: &mut Vec<Decision>| {
+        let push = |mut d: Decision, out: &mut Vec<Decision>| {
             d.clip = name.clone();
             let rejected = d.rejected();
             out.push(d);

@@ -293,7 +293,7 @@ impl PinchSequence {
                 let mut poses = Vec::new();
                 for w in 0..k.len() {
                     let (pose, hold) = k[w];
-                    poses.extend(std::iter::repeat(pose).take(hold));
+                    poses.extend(std::iter::repeat_n(pose, hold));
                     if let Some((next, _)) = k.get(w + 1) {
                         for t in 1..=transition {
                             let x = t as f64 / (transition + 1) as f64;

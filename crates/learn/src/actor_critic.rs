@@ -150,5 +150,5 @@ pub fn tensor_f32<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &
 
 /// A tensor's values as f64, whatever its float dtype.
 pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f64> {
-    t.into_data().convert::<f64>().to_vec::<f64>().expect("float tensor converts to f64")
+    t.into_data().convert::<f64>().try_to_vec::<f64>().expect("float tensor converts to f64")
 }

@@ -14,19 +14,36 @@ pub struct IterationLog {
     pub env_steps: u64,
     /// Mean return and length of the last `return_window` finished episodes (NaN before
     /// the first episode ends).
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_return: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_episode_length: f64,
     pub episodes: u64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub kl: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub learning_rate: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub value_loss: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub surrogate_loss: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub entropy: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub action_std: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub grad_norm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub env_steps_per_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub collection_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub update_ms: f64,
+}
+
+/// JSON has no NaN: serde_json writes it as null, read back here as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Option::<f64>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
 }
 
 pub const CSV_HEADER: &str = "iteration,env_steps,mean_return,mean_episode_length,episodes,kl,learning_rate,value_loss,surrogate_loss,entropy,action_std,grad_norm,env_steps_per_s,collection_s,update_ms";

@@ -188,5 +188,5 @@ fn scalar(t: Tensor<1>) -> f64 {
 }
 
 fn f32_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().to_vec::<f32>().expect("float tensor")
+    t.into_data().convert::<f32>().try_to_vec::<f32>().expect("float tensor")
 }

@@ -504,5 +504,5 @@ fn finite(v: f64) -> serde_json::Value {
 }
 
 fn f32s<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().to_vec::<f32>().expect("float tensor")
+    t.into_data().convert::<f32>().try_to_vec::<f32>().expect("float tensor")
 }

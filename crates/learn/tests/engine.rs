@@ -239,7 +239,7 @@ fn exported_onnx_matches_the_rust_actor_under_tract() {
         .unwrap();
     let input: tract_onnx::prelude::Tensor = tract_ndarray::Array2::from_shape_vec((rows, od), obs).unwrap().into();
     let out = model.run(tvec!(input.into())).unwrap();
-    let onnx_actions: Vec<f32> = out[0].to_array_view::<f32>().unwrap().iter().copied().collect();
+    let onnx_actions: Vec<f32> = out[0].to_plain_array_view::<f32>().unwrap().iter().copied().collect();
     assert_eq!(onnx_actions.len(), rust.len());
     let worst = onnx_actions.iter().zip(&rust).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     let spread = rust.iter().map(|a| a.abs()).fold(0.0f32, f32::max);

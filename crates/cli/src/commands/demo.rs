@@ -28,7 +28,7 @@ pub struct Args {
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
-    let stages = 4;
+    let stages = 5;
     ctx.info(format!("[demo 1/{stages}] robot: {}", a.robot.display()));
     let robot = Robot::load(&a.robot)?;
     let info = super::robot::info_json(&robot);
@@ -90,7 +90,37 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         ));
     }
 
+    ctx.info(format!("[demo 5/{stages}] hands: DexPilot retargeting of the manipulation and close-bimanual clips"));
+    let hands_cfg = super::hands::load_config(&a.robot, None)?;
+    let mut hand_rows = Vec::new();
+    let (mut pinch_frames, mut pinch_ok, mut tip_err_sum, mut scored) = (0usize, 0.0f64, 0.0f64, 0usize);
+    for c in manifest.clips.iter().filter(|c| matches!(c.regime.name(), "manipulation" | "close-bimanual")) {
+        let clip = source.load(&corpus.join(&c.file))?;
+        let t = super::hands::retarget_clip(&robot, &hands_cfg, &clip, || {})?;
+        let m = &t.metrics;
+        pinch_frames += m.pinch_frames;
+        pinch_ok += m.pinch_success.unwrap_or(0.0) * m.pinch_frames as f64;
+        tip_err_sum += m.thumb_tip_err_cm * m.hand_frames as f64;
+        scored += m.hand_frames;
+        ctx.info(format!(
+            "  {:<22} thumb-tip error {:.2} cm, pinch success {} over {} pinch frames, {:.1} iterations/solve",
+            c.name,
+            m.thumb_tip_err_cm,
+            m.pinch_success.map(|p| format!("{:.1}%", p * 100.0)).unwrap_or_else(|| "n/a".into()),
+            m.pinch_frames,
+            t.mean_iterations
+        ));
+        hand_rows.push(json!({"clip": c.name, "metrics": m}));
+    }
+    let hands_summary = json!({
+        "clips": hand_rows,
+        "pinch_frames": pinch_frames,
+        "pinch_success": if pinch_frames > 0 { Some(pinch_ok / pinch_frames as f64) } else { None },
+        "thumb_tip_err_cm": tip_err_sum / scored.max(1) as f64,
+    });
+
     let summary = json!({
+        "hands": hands_summary,
         "robot": info,
         "hold_check": hold,
         "corpus": {"dir": corpus.display().to_string(), "clips": manifest.clips.len(), "hours": hours},

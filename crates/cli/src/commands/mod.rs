@@ -9,3 +9,4 @@ pub mod robot;
 pub mod bench_bvh;
 pub mod motion;
 pub mod motion_synth;
+pub mod curate;

@@ -42,9 +42,11 @@ impl Track {
         self.keys.push((t, v));
     }
 
-    /// Holds the last value until `t`, then eases to `v` by `t + dur`.
+    /// Holds the last value until `t` (or the last key, if later), then eases to `v`
+    /// over `dur`.
     pub fn ease_to(&mut self, t: f64, dur: f64, v: f64) {
         let last = self.last();
+        let t = self.keys.last().map_or(t, |&(lt, _)| t.max(lt));
         self.key(t, last);
         self.key(t + dur, v);
     }
