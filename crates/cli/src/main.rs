@@ -34,6 +34,8 @@ enum Command {
     Bench(commands::bench::Args),
     /// Run the whole pipeline end to end on bundled data.
     Demo(commands::demo::Args),
+    /// Train a policy with PPO on a registered task (e.g. cartpole).
+    Train(commands::train::Args),
     /// Corpus curation: validation, transient repair, foot-height alignment, screening.
     Curate(commands::curate::Args),
 }
@@ -49,6 +51,7 @@ fn main() {
         Command::Motion(a) => commands::motion::run(&ctx, a),
         Command::Bench(a) => commands::bench::run(&ctx, a),
         Command::Demo(a) => commands::demo::run(&ctx, a),
+        Command::Train(a) => commands::train::run(&ctx, a),
         Command::Curate(a) => commands::curate::run(&ctx, a),
     };
     if let Err(e) = result {

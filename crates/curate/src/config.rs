@@ -12,6 +12,7 @@ pub struct CurateConfig {
     pub align: AlignConfig,
     pub quality: QualityConfig,
     pub robot: RobotParts,
+    pub selection: crate::select::SelectConfig,
 }
 
 /// Which bodies of the robot are the feet (their collision geoms are the soles).

@@ -9,17 +9,21 @@
 //! Stages, each its own module: [`geometric`] validation of post-IK target errors,
 //! [`repair`] of transient IK branch switches, foot-height [`align`]ment from
 //! double-support frames, and [`quality`] screening (foot sliding, joint speed, MuJoCo
-//! self-collision in kinematic replay, jerk) aggregated into one clip score.
+//! self-collision in kinematic replay, jerk) aggregated into one clip score, then
+//! density-aware [`select`]ion over percentile-normalized [`descriptors`].
 
 pub mod align;
 pub mod config;
+pub mod descriptors;
 pub mod geometric;
 pub mod pipeline;
 pub mod quality;
 pub mod record;
 pub mod repair;
 pub mod replay;
+pub mod select;
 
 pub use config::CurateConfig;
-pub use pipeline::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, ClipResult, Curator, FunnelRow, STAGES};
+pub use pipeline::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, ClipResult, Curator, FunnelRow, SELECTION, STAGES};
+pub use select::Target;
 pub use record::{Decision, Verdict};

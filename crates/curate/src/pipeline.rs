@@ -5,6 +5,8 @@
 //! joint-speed violation and contact detection sees the aligned floor.
 
 use crate::align;
+use crate::descriptors::{self, Descriptor, GROUPS};
+use crate::select::{self, Candidate, Target};
 use crate::config::CurateConfig;
 use crate::geometric;
 use crate::quality;
@@ -71,7 +73,7 @@ impl<'a> Curator<'a> {
 
     /// Runs the per-clip stages; returns every stage's decision (up to the first
     /// rejection) and the curated clip when it passed all of them.
-    pub fn curate(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Decision>, Option<RetargetedClip>), String> {
+    pub fn curate(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Decision>, Option<(RetargetedClip, Vec<Descriptor>)>), String> {
         let sites = self.check(&clip)?;
         let name = clip.meta.name.clone();
         let fps = clip.meta.fps;
@@ -121,7 +123,8 @@ impl<'a> Curator<'a> {
         if push(quality::screen(&diag, &self.cfg.quality), &mut out) {
             return Ok((out, None));
         }
-        Ok((out, Some(clip)))
+        let desc = descriptors::describe(self.robot, replay, &clip.qpos, fps, &trace, self.cfg.quality.contact_height_m);
+        Ok((out, Some((clip, desc))))
     }
 }
 
@@ -142,6 +145,9 @@ pub struct ClipResult {
     /// The curated clip's path when it passed every per-clip stage.
     pub output: Option<String>,
     pub resumed: bool,
+    pub mirrored: bool,
+    /// Selection descriptors of a curated clip (empty when rejected earlier).
+    pub descriptors: Vec<Descriptor>,
 }
 
 impl ClipResult {
@@ -152,7 +158,7 @@ impl ClipResult {
 
 pub fn funnel(results: &[ClipResult]) -> Vec<FunnelRow> {
     let mut rows = vec![FunnelRow { stage: "input".into(), clips: results.len(), hours: results.iter().map(|r| r.hours).sum() }];
-    for s in STAGES {
+    for s in STAGES.iter().copied().chain(std::iter::once(SELECTION)) {
         let kept: Vec<&ClipResult> = results.iter().filter(|r| r.passed(s)).collect();
         rows.push(FunnelRow { stage: s.to_string(), clips: kept.len(), hours: kept.iter().map(|r| r.hours).sum() });
     }
@@ -213,29 +219,64 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
                 }
                 let clip = RetargetedClip::load(path)?;
                 let hours = clip.frames() as f64 / clip.meta.fps / 3600.0;
+                let mirrored = clip.meta.flags.mirrored || clip.meta.mirror_of.is_some();
                 let (decisions, curated) = cur.curate(replay, clip).map_err(|e| format!("{}: {e}", path.display()))?;
-                let output = match curated {
-                    Some(c) => {
+                let (output, descriptors) = match curated {
+                    Some((c, desc)) => {
                         let p = clips_dir.join(&fname);
                         c.save(&p).map_err(|e| format!("{}: cannot write curated clip: {e}", p.display()))?;
-                        Some(p.display().to_string())
+                        (Some(p.display().to_string()), desc)
                     }
-                    None => None,
+                    None => (None, Vec::new()),
                 };
-                let r = ClipResult { clip: decisions.first().map_or(stem.clone(), |d| d.clip.clone()), file: path.display().to_string(), hours, decisions, output, resumed: false };
+                let clip = decisions.first().map_or(stem.clone(), |d| d.clip.clone());
+                let r = ClipResult { clip, file: path.display().to_string(), hours, decisions, output, resumed: false, mirrored, descriptors };
                 bodyhand_fileio::write_json_atomic(&rec_path, &r).map_err(|e| format!("{}: {e}", rec_path.display()))?;
                 tick();
                 Ok(r)
             },
         )
         .collect();
-    let results = results?;
+    results
+}
+
+pub const SELECTION: &str = "selection";
+
+/// Density-aware selection over the clips that passed every per-clip stage; appends a
+/// selection decision to each and returns the coverage ratio and the number of
+/// non-constant descriptors.
+pub fn select_corpus(results: &mut [ClipResult], cfg: &select::SelectConfig, target: Option<Target>) -> (f64, usize) {
+    let idx: Vec<usize> = (0..results.len()).filter(|&i| results[i].output.is_some() && !results[i].descriptors.is_empty()).collect();
+    let Some(&first) = idx.first() else { return (1.0, 0) };
+    let groups: Vec<usize> = results[first].descriptors.iter().map(|d| GROUPS.iter().position(|g| *g == d.group).unwrap_or(0)).collect();
+    let cands: Vec<Candidate> = idx
+        .iter()
+        .map(|&i| {
+            let r = &results[i];
+            Candidate { hours: r.hours, mirrored: r.mirrored, dynamic: descriptors::dynamic_level(&r.descriptors), values: r.descriptors.iter().map(|d| d.value).collect() }
+        })
+        .collect();
+    let sel = select::select(&cands, &groups, cfg, target);
+    for (k, &i) in idx.iter().enumerate() {
+        let r = &mut results[i];
+        r.decisions.retain(|d| d.stage != SELECTION);
+        let mut d = match sel.removed[k] {
+            None => Decision::new(SELECTION, Verdict::Kept, "ok", &[("descriptors", groups.len() as f64)]),
+            Some((why, dist)) => Decision::new(SELECTION, Verdict::Rejected, why, &[("nearest_distance", dist), ("descriptors", groups.len() as f64)]),
+        };
+        d.clip = r.clip.clone();
+        r.decisions.push(d);
+    }
+    (sel.coverage_ratio, sel.non_constant_descriptors)
+}
+
+/// Writes every decision as JSON Lines into `out/decisions.jsonl`.
+pub fn write_decisions(results: &[ClipResult], out: &Path) -> Result<(), String> {
     let mut lines = Vec::new();
     for d in results.iter().flat_map(|r| &r.decisions) {
         lines.extend(serde_json::to_vec(d).map_err(|e| e.to_string())?);
         lines.push(b'\n');
     }
     let p = out.join("decisions.jsonl");
-    bodyhand_fileio::write_atomic(&p, &lines).map_err(|e| format!("{}: {e}", p.display()))?;
-    Ok(results)
+    bodyhand_fileio::write_atomic(&p, &lines).map_err(|e| format!("{}: {e}", p.display()))
 }

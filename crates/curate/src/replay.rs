@@ -141,4 +141,12 @@ impl Replay {
             oe[k] = 2.0 * dot.min(1.0).acos();
         }
     }
+
+    /// World positions of `sites` at pose `q`.
+    pub fn site_positions(&mut self, q: &[f64], sites: &[usize], out: &mut [[f64; 3]]) {
+        self.set(q);
+        for (o, &s) in out.iter_mut().zip(sites) {
+            *o = self.data.site_xpos()[s];
+        }
+    }
 }

@@ -13,7 +13,11 @@ const FPS: f64 = 120.0;
 
 fn run(cur: &Curator, clip: RetargetedClip) -> (Vec<Decision>, Option<RetargetedClip>) {
     let mut replay = cur.replay();
-    cur.curate(&mut replay, clip).expect("valid clip")
+    let (ds, out) = cur.curate(&mut replay, clip).expect("valid clip");
+    if let Some((_, desc)) = &out {
+        assert!(desc.len() >= 100, "{} descriptors", desc.len());
+    }
+    (ds, out.map(|(c, _)| c))
 }
 
 fn stage<'a>(ds: &'a [Decision], s: &str) -> &'a Decision {

@@ -20,6 +20,9 @@ enum Cmd {
     Retarget(super::bench_retarget::Args),
     /// DexPilot hand retargeting: time per hand per frame (p50/p99) and iterations, one core.
     Hands(super::bench_hands::Args),
+    /// PPO over several seeds: env steps/s, update ms per iteration, seeds reaching the
+    /// config's success return within its step budget.
+    Ppo(super::bench_ppo::Args),
     /// Raw mj_step throughput of a robot model on one core.
     Step {
         #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
@@ -34,6 +37,7 @@ pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
         Cmd::Bvh(a) => super::bench_bvh::run(ctx, a),
         Cmd::Retarget(a) => super::bench_retarget::run(ctx, a),
         Cmd::Hands(a) => super::bench_hands::run(ctx, a),
+        Cmd::Ppo(a) => super::bench_ppo::run(ctx, a),
         Cmd::Step { robot, steps } => {
             let r = Robot::load(&robot)?;
             let s = step_timing(&r, steps.max(1));

@@ -9,13 +9,28 @@ use anyhow::{bail, Result};
 use bodyhand_learn::curves::{self, Panel, RGBColor, Series};
 use bodyhand_learn::{Outcome, Runner};
 use serde_json::json;
-use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 const COLORS: [RGBColor; 6] =
     [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40), RGBColor(148, 103, 189), RGBColor(140, 86, 75)];
 
-pub fn run(ctx: &Ctx, task: &str, seeds: u64, config: Option<&Path>, out: &Path) -> Result<()> {
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "cartpole")]
+    task: String,
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Training config; default configs/<task>.toml.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Where each seed's run directory and the combined curves go.
+    #[arg(long, default_value = "runs/bench_ppo")]
+    out: PathBuf,
+}
+
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    let (task, seeds, config, out) = (a.task.as_str(), a.seeds, a.config.as_deref(), a.out.as_path());
     if seeds == 0 {
         bail!("--seeds must be at least 1");
     }

@@ -1,4 +1,5 @@
 pub mod bench;
+pub mod bench_ppo;
 pub mod bench_hands;
 pub mod bench_retarget;
 pub mod calibrate;
@@ -10,3 +11,4 @@ pub mod bench_bvh;
 pub mod motion;
 pub mod motion_synth;
 pub mod curate;
+pub mod train;

@@ -2,7 +2,7 @@
 //! [`Fk`] holds the buffers; evaluating a frame allocates nothing.
 
 use super::{Bvh, Channel};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// World frames of every joint for one frame.
 #[derive(Debug, Clone)]
@@ -51,31 +51,70 @@ pub(crate) fn end_site_world(bvh: &Bvh, fr: &JointFrames, j: usize) -> Option<Ve
     Some(fr.pos[j] + fr.rot[j] * Vector3::from(e))
 }
 
-fn axis_rot(axis: usize, deg: f64) -> UnitQuaternion<f64> {
-    let (s, c) = (0.5 * deg.to_radians()).sin_cos();
-    let q = match axis {
-        0 => nalgebra::Quaternion::new(c, s, 0.0, 0.0),
-        1 => nalgebra::Quaternion::new(c, 0.0, s, 0.0),
-        _ => nalgebra::Quaternion::new(c, 0.0, 0.0, s),
+/// Sine and cosine of an angle in degrees. The reduction to [-45°, 45°] is done in degrees,
+/// where multiples of 90 are exact, then Taylor series to x^17 / x^16 (truncation below
+/// 1e-17 at π/4): about one ulp from the libm values at a fraction of their cost, and the
+/// same on every platform.
+#[inline]
+pub(crate) fn sin_cos_deg(deg: f64) -> (f64, f64) {
+    let q = (deg / 90.0).round();
+    let x = (deg - q * 90.0).to_radians();
+    let x2 = x * x;
+    let s = x
+        * (1.0
+            + x2 * (-1.0 / 6.0
+                + x2 * (1.0 / 120.0
+                    + x2 * (-1.0 / 5040.0
+                        + x2 * (1.0 / 362_880.0
+                            + x2 * (-1.0 / 39_916_800.0
+                                + x2 * (1.0 / 6_227_020_800.0
+                                    + x2 * (-1.0 / 1_307_674_368_000.0 + x2 * (1.0 / 355_687_428_096_000.0)))))))));
+    let c = 1.0
+        + x2 * (-0.5
+            + x2 * (1.0 / 24.0
+                + x2 * (-1.0 / 720.0
+                    + x2 * (1.0 / 40_320.0
+                        + x2 * (-1.0 / 3_628_800.0
+                            + x2 * (1.0 / 479_001_600.0
+                                + x2 * (-1.0 / 87_178_291_200.0 + x2 * (1.0 / 20_922_789_888_000.0))))))));
+    match (q as i64).rem_euclid(4) {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// `q * (cos(deg/2) + sin(deg/2) e_axis)`: a rotation about one coordinate axis, composed
+/// on the right with the two zero components of the axis quaternion left out.
+#[inline]
+fn mul_axis_rot(q: &Quaternion<f64>, axis: usize, deg: f64) -> Quaternion<f64> {
+    let (s, c) = sin_cos_deg(0.5 * deg);
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    // q * e_axis for the unit vectors i, j, k.
+    let (ew, ex, ey, ez) = match axis {
+        0 => (-x, w, z, -y),
+        1 => (-y, -z, w, x),
+        _ => (-z, y, -x, w),
     };
-    UnitQuaternion::new_unchecked(q)
+    Quaternion::new(c * w + s * ew, c * x + s * ex, c * y + s * ey, c * z + s * ez)
 }
 
 /// The local transform of joint `j` given its channel values (`None`: rest).
 pub(crate) fn local(bvh: &Bvh, j: usize, values: Option<&[f64]>) -> (Vector3<f64>, UnitQuaternion<f64>) {
     let jt = &bvh.joints[j];
     let mut t = Vector3::from(jt.offset);
-    let mut r = UnitQuaternion::identity();
+    let mut r = Quaternion::identity();
     if let Some(v) = values {
         let v = &v[jt.first_channel..jt.first_channel + jt.channels.len()];
         for (c, &x) in jt.channels.iter().zip(v) {
             match c {
                 Channel::Xposition | Channel::Yposition | Channel::Zposition => t[c.axis()] = x,
-                _ => r *= axis_rot(c.axis(), x),
+                _ => r = mul_axis_rot(&r, c.axis(), x),
             }
         }
     }
-    (t, r)
+    (t, UnitQuaternion::new_unchecked(r))
 }
 
 pub(crate) fn eval(bvh: &Bvh, values: Option<&[f64]>, out: &mut JointFrames) {
@@ -96,6 +135,27 @@ pub(crate) fn eval_joints(bvh: &Bvh, values: Option<&[f64]>, out: &mut JointFram
                 out.pos[j] = pp + pr * t;
                 out.rot[j] = pr * r;
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sin_cos_deg;
+
+    #[test]
+    fn sin_cos_deg_matches_libm_over_many_turns() {
+        let mut worst = 0.0f64;
+        for k in -200_000..=200_000 {
+            let deg = k as f64 * 0.0137 + 0.001 * (k % 7) as f64;
+            let (s, c) = sin_cos_deg(deg);
+            let (ls, lc) = deg.to_radians().sin_cos();
+            worst = worst.max((s - ls).abs()).max((c - lc).abs());
+        }
+        assert!(worst < 1e-14, "worst error {worst:e}");
+        for (deg, s, c) in [(0.0, 0.0, 1.0), (90.0, 1.0, 0.0), (180.0, 0.0, -1.0), (-90.0, -1.0, 0.0), (270.0, -1.0, 0.0)] {
+            let (gs, gc) = sin_cos_deg(deg);
+            assert!((gs - s).abs() < 1e-16 && (gc - c).abs() < 1e-16, "{deg}: {gs} {gc}");
         }
     }
 }

@@ -424,7 +424,7 @@ fn open_joint(
 }
 
 fn memchr_newline(s: &[u8]) -> Option<usize> {
-    s.iter().position(|&b| b == b'\n')
+    memchr::memchr(b'\n', s)
 }
 
 fn is_blank(l: &[u8]) -> bool {
@@ -459,6 +459,75 @@ fn count_lines(chunk: &[u8]) -> (usize, usize) {
     (lines, nonblank)
 }
 
+const POW10_U64: [u64; 20] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+    10_000_000_000,
+    100_000_000_000,
+    1_000_000_000_000,
+    10_000_000_000_000,
+    100_000_000_000_000,
+    1_000_000_000_000_000,
+    10_000_000_000_000_000,
+    100_000_000_000_000_000,
+    1_000_000_000_000_000_000,
+    10_000_000_000_000_000_000,
+];
+
+const ASCII_ZEROS: u64 = 0x3030_3030_3030_3030;
+const HIGH_NIBBLES: u64 = 0xF0F0_F0F0_F0F0_F0F0;
+const SIXES: u64 = 0x0606_0606_0606_0606;
+
+/// The run of ASCII digits at `l[i..]`: its value (wrapping past 19 digits) and length.
+/// Eight bytes are classified and converted at once (SWAR) while eight remain in the line;
+/// a frame value has at most a few integer and ~6 fraction digits, so one step covers each.
+#[inline(always)]
+fn read_digits(l: &[u8], mut i: usize) -> (u64, usize) {
+    let start = i;
+    let mut acc: u64 = 0;
+    while let Some(bytes) = l.get(i..i + 8) {
+        let w = u64::from_le_bytes(bytes.try_into().expect("slice of 8 bytes"));
+        // A byte is a digit iff its high nibble is 3 before and after adding 6. A carry out
+        // of a byte >= 0xFA only disturbs the bytes after it, which come after a non-digit.
+        let not_digit = ((w & HIGH_NIBBLES) ^ ASCII_ZEROS) | ((w.wrapping_add(SIXES) & HIGH_NIBBLES) ^ ASCII_ZEROS);
+        let run = if not_digit == 0 { 8 } else { (not_digit.trailing_zeros() / 8) as usize };
+        if run > 0 {
+            // Digits to the top bytes, leading zero digits below: the value is unchanged.
+            let v = w.wrapping_sub(ASCII_ZEROS) << (8 * (8 - run));
+            acc = acc.wrapping_mul(POW10_U64[run]).wrapping_add(eight_digits(v));
+        }
+        i += run;
+        if run < 8 {
+            return (acc, i - start);
+        }
+    }
+    while let Some(&c) = l.get(i) {
+        if !c.is_ascii_digit() {
+            break;
+        }
+        acc = acc.wrapping_mul(10).wrapping_add((c - b'0') as u64);
+        i += 1;
+    }
+    (acc, i - start)
+}
+
+/// Eight digit values (0-9), the first in the lowest byte, to their decimal number.
+#[inline(always)]
+fn eight_digits(v: u64) -> u64 {
+    let v = v.wrapping_mul(10).wrapping_add(v >> 8);
+    let lo = (v & 0x0000_00FF_0000_00FF).wrapping_mul(100 + (1_000_000 << 32));
+    let hi = ((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(1 + (10_000 << 32));
+    lo.wrapping_add(hi) >> 32
+}
+
 const POW10: [f64; 23] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19,
     1e20, 1e21, 1e22,
@@ -490,24 +559,19 @@ fn parse_frame_line(l: &[u8], out: &mut [f64], line: usize) -> Result<(), BvhErr
         if neg || l[i] == b'+' {
             i += 1;
         }
-        let mut mant: u64 = 0;
-        let mut digits = 0u32;
-        let ds = i;
-        while i < n && l[i].is_ascii_digit() {
-            mant = mant.wrapping_mul(10).wrapping_add((l[i] - b'0') as u64);
-            i += 1;
-        }
-        digits += (i - ds) as u32;
+        let (int_part, int_digits) = read_digits(l, i);
+        i += int_digits;
+        let mut mant = int_part;
+        let mut digits = int_digits;
         let mut frac = 0usize;
         if i < n && l[i] == b'.' {
             i += 1;
-            let fs = i;
-            while i < n && l[i].is_ascii_digit() {
-                mant = mant.wrapping_mul(10).wrapping_add((l[i] - b'0') as u64);
-                i += 1;
-            }
-            frac = i - fs;
-            digits += frac as u32;
+            let (frac_part, frac_digits) = read_digits(l, i);
+            i += frac_digits;
+            frac = frac_digits;
+            digits += frac_digits;
+            // Past 19 digits the fast path is not taken, so the wrapped value is unused.
+            mant = mant.wrapping_mul(POW10_U64[frac.min(19)]).wrapping_add(frac_part);
         }
         let at_end = i >= n || l[i].is_ascii_whitespace();
         // 15 digits (leading zeros included) keep the mantissa exact in an f64.
@@ -542,4 +606,57 @@ fn parse_frame_line(l: &[u8], out: &mut [f64], line: usize) -> Result<(), BvhErr
 
 fn count_tokens(l: &[u8]) -> usize {
     l.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty()).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{parse_frame_line, read_digits};
+
+    #[test]
+    fn digit_runs_of_every_length_and_terminator() {
+        for len in 0..25usize {
+            for term in [b" ".as_slice(), b".5", b"\n", b"e3", b"\xff", b""] {
+                let digits: Vec<u8> = (0..len).map(|k| b"9081726354"[k % 10]).collect();
+                let mut text = digits.clone();
+                text.extend_from_slice(term);
+                text.extend_from_slice(b"12345678");
+                let (v, n) = read_digits(&text, 0);
+                let expect_n = len + if term.is_empty() { 8 } else { 0 };
+                assert_eq!(n, expect_n, "len {len} term {term:?}");
+                if expect_n <= 19 {
+                    let s = std::str::from_utf8(&text[..n]).unwrap();
+                    assert_eq!(v, if n == 0 { 0 } else { s.parse::<u64>().unwrap() }, "{s}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn frame_values_read_exactly_as_the_standard_parser() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..2000 {
+            let mut words = Vec::new();
+            for _ in 0..7 {
+                let r = next();
+                let int = (r % 100_000) >> (r % 17);
+                let frac_len = (r >> 20) % 12;
+                let frac: String = (0..frac_len).map(|k| char::from(b'0' + ((r >> (24 + 3 * k)) % 10) as u8)).collect();
+                let sign = if r & (1 << 60) != 0 { "-" } else { "" };
+                words.push(if frac_len == 0 { format!("{sign}{int}") } else { format!("{sign}{int}.{frac}") });
+            }
+            words.push("1.5e2".into());
+            let line = words.join(if next() % 2 == 0 { " " } else { "\t " });
+            let mut out = vec![0.0; words.len()];
+            parse_frame_line(line.as_bytes(), &mut out, 1).unwrap();
+            for (w, v) in words.iter().zip(&out) {
+                assert_eq!(v.to_bits(), w.parse::<f64>().unwrap().to_bits(), "{w} in {line:?}");
+            }
+        }
+    }
 }

@@ -1,0 +1,156 @@
+//! Stage: density-aware selection. Descriptors are percentile-normalized over the
+//! candidates; the distance is a group-weighted L1 (each group's mean absolute
+//! difference, weighted). Down to the target, clips are removed from the densest
+//! neighbourhood: mirrored copies first, then the less dynamic member of the closest
+//! pair (a near-duplicate when closer than `near_duplicate_distance`).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SelectConfig {
+    /// Weights of the descriptor groups, in `descriptors::GROUPS` order.
+    pub group_weights: [f64; 8],
+    /// Closest-pair distance below which the removal counts as a near-duplicate (at
+    /// least 1.5 percentile steps, 1.5/(n-1), for small corpora).
+    pub near_duplicate_distance: f64,
+}
+
+impl Default for SelectConfig {
+    fn default() -> Self {
+        SelectConfig { group_weights: [1.0; 8], near_duplicate_distance: 0.05 }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub hours: f64,
+    pub mirrored: bool,
+    /// Mean joint speed (rad/s); the less dynamic of two close clips goes.
+    pub dynamic: f64,
+    pub values: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub enum Target {
+    Clips(usize),
+    Hours(f64),
+}
+
+#[derive(Debug, Clone)]
+pub struct Selection {
+    /// Per candidate: None when kept, else why it was removed and its nearest-neighbour distance.
+    pub removed: Vec<Option<(&'static str, f64)>>,
+    /// Median over non-constant descriptors of retained/input 5–95 % percentile range.
+    pub coverage_ratio: f64,
+    pub non_constant_descriptors: usize,
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[(((p / 100.0) * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)]
+}
+
+/// Percentile rank (0..1, ties averaged) of every value within its descriptor column.
+pub fn percentile_normalize(cands: &[Candidate]) -> Vec<Vec<f64>> {
+    let n = cands.len();
+    let d = cands.first().map_or(0, |c| c.values.len());
+    let mut out = vec![vec![0.5; d]; n];
+    if n < 2 {
+        return out;
+    }
+    for k in 0..d {
+        let mut idx: Vec<usize> = (0..n).collect();
+        idx.sort_by(|&a, &b| cands[a].values[k].total_cmp(&cands[b].values[k]));
+        let mut i = 0;
+        while i < n {
+            let mut j = i;
+            while j + 1 < n && cands[idx[j + 1]].values[k] == cands[idx[i]].values[k] {
+                j += 1;
+            }
+            let rank = (i + j) as f64 / 2.0 / (n - 1) as f64;
+            for &c in &idx[i..=j] {
+                out[c][k] = rank;
+            }
+            i = j + 1;
+        }
+    }
+    out
+}
+
+struct Metric {
+    /// Per descriptor, its weight / (group size * total weight).
+    w: Vec<f64>,
+}
+
+impl Metric {
+    fn new(groups: &[usize], weights: &[f64; 8]) -> Metric {
+        let mut size = [0usize; 8];
+        for &g in groups {
+            size[g] += 1;
+        }
+        let total: f64 = (0..8).filter(|&g| size[g] > 0).map(|g| weights[g]).sum::<f64>().max(1e-12);
+        Metric { w: groups.iter().map(|&g| weights[g] / (size[g] as f64 * total)).collect() }
+    }
+    fn dist(&self, a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).zip(&self.w).map(|((x, y), w)| w * (x - y).abs()).sum()
+    }
+}
+
+/// `groups[k]` is descriptor k's group index. Returns which candidates go and why.
+pub fn select(cands: &[Candidate], groups: &[usize], cfg: &SelectConfig, target: Option<Target>) -> Selection {
+    let n = cands.len();
+    let p = percentile_normalize(cands);
+    let metric = Metric::new(groups, &cfg.group_weights);
+    let mut alive = vec![true; n];
+    let mut removed: Vec<Option<(&'static str, f64)>> = vec![None; n];
+    let nearest = |i: usize, alive: &[bool]| -> (usize, f64) {
+        (0..n).filter(|&j| j != i && alive[j]).map(|j| (j, metric.dist(&p[i], &p[j]))).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((i, f64::INFINITY))
+    };
+    let mut nn: Vec<(usize, f64)> = (0..n).map(|i| nearest(i, &alive)).collect();
+    let (mut count, mut hours) = (n, cands.iter().map(|c| c.hours).sum::<f64>());
+    let over = |count: usize, hours: f64| match target {
+        Some(Target::Clips(k)) => count > k,
+        Some(Target::Hours(h)) => hours > h + 1e-12,
+        None => false,
+    };
+    // Percentile ranks are quantized by 1/(n-1): a copy one rank away in every
+    // descriptor is as close as two clips can be in a small corpus.
+    let dup = cfg.near_duplicate_distance.max(1.5 / (n.max(2) - 1) as f64);
+    while count > 1 && over(count, hours) {
+        let densest = |filter: &dyn Fn(usize) -> bool| (0..n).filter(|&i| alive[i] && filter(i)).min_by(|&a, &b| nn[a].1.total_cmp(&nn[b].1));
+        let (victim, why) = match densest(&|i| cands[i].mirrored) {
+            Some(m) => (m, "mirror"),
+            None => {
+                let a = densest(&|_| true).expect("count > 1");
+                let b = nn[a].0;
+                let v = if cands[b].dynamic < cands[a].dynamic { b } else { a };
+                (v, if nn[a].1 < dup { "near_duplicate" } else { "density" })
+            }
+        };
+        alive[victim] = false;
+        removed[victim] = Some((why, nn[victim].1));
+        count -= 1;
+        hours -= cands[victim].hours;
+        for i in 0..n {
+            if alive[i] && nn[i].0 == victim {
+                nn[i] = nearest(i, &alive);
+            }
+        }
+    }
+    // coverage on the raw values
+    let d = cands.first().map_or(0, |c| c.values.len());
+    let mut ratios = Vec::new();
+    for k in 0..d {
+        let mut all: Vec<f64> = cands.iter().map(|c| c.values[k]).collect();
+        let range_in = pct(&mut all, 95.0) - pct(&mut all, 5.0);
+        if range_in <= 1e-12 {
+            continue;
+        }
+        let mut kept: Vec<f64> = (0..n).filter(|&i| alive[i]).map(|i| cands[i].values[k]).collect();
+        ratios.push((pct(&mut kept, 95.0) - pct(&mut kept, 5.0)) / range_in);
+    }
+    let non_constant = ratios.len();
+    let coverage_ratio = if ratios.is_empty() { 1.0 } else { pct(&mut ratios, 50.0) };
+    Selection { removed, coverage_ratio, non_constant_descriptors: non_constant }
+}
