@@ -12,7 +12,6 @@ const ZETA: f64 = 2.0;
 
 struct Joint {
     name: String,
-    axis: [f64; 3],
     range: [f64; 2],
     armature: f64,
     effort: f64,
@@ -60,7 +59,7 @@ impl Gen {
             "<joint name=\"{name}\" axis=\"{}\" range=\"{} {}\" armature=\"{}\" damping=\"{}\" frictionloss=\"{}\"/>",
             v3(axis), f(range[0]), f(range[1]), f(armature), f(damping), f(if effort > 5.0 { 0.1 } else { 0.002 })
         ));
-        self.joints.push(Joint { name: name.into(), axis, range, armature, effort, home, actuated });
+        self.joints.push(Joint { name: name.into(), range, armature, effort, home, actuated });
     }
     fn capsule(&mut self, from: [f64; 3], to: [f64; 3], r: f64, mass: f64, class: &str) {
         self.line(&format!(
@@ -304,7 +303,6 @@ pub fn generate() -> String {
         if j.actuated {
             let _ = write!(ctrl, "{} ", f(j.home));
         }
-        let _ = j.axis;
     }
     g.open("<keyframe>");
     g.line(&format!("<key name=\"home\" qpos=\"{qpos}\" ctrl=\"{}\"/>", ctrl.trim_end()));

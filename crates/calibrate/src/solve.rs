@@ -304,7 +304,6 @@ pub fn calibrate(robot: &Robot, pairs: &PairSet, mode: Mode, path: &Path) -> Res
             });
         }
     }
-    let _ = t_pose;
     Ok(Calibration {
         robot: robot.name.clone(),
         mode,

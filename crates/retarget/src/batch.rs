@@ -117,10 +117,6 @@ impl Manifest {
         }
         t
     }
-    pub fn load(path: &Path) -> Result<Manifest, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("{}: not a retarget manifest: {e}", path.display()))
-    }
 }
 
 fn out_name(input: &Path) -> String {

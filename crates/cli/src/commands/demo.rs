@@ -51,8 +51,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let hours: f64 = manifest.clips.iter().map(|c| c.duration).sum::<f64>() / 3600.0;
     ctx.info(format!("  {} clips, {:.1} min of 120 Hz SOMA-rig BVH", manifest.clips.len(), hours * 60.0));
 
-    ctx.info(format!("[demo 3/{stages}] calibrate: {} poses from {}", "7", a.pairs.display()));
     let pairs = PairSet::load(&a.pairs)?;
+    ctx.info(format!("[demo 3/{stages}] calibrate: {} poses from {}", pairs.poses.len(), a.pairs.display()));
     let mut cals = Vec::new();
     for mode in [Mode::Scalar, Mode::Triaxial] {
         let cal = calibrate(&robot, &pairs, mode, &a.pairs)?;
