@@ -13,6 +13,16 @@
 //! solved only when the design matrix has full column rank; the condition number is
 //! reported. The scalar single-pose baseline uses one height-ratio scale and offsets
 //! from the T-pose.
+//!
+//! Ground-contact effectors (ankles; `ground_contact` in the robot profile) use the
+//! world-anchored form of the same model: horizontally the target is the root's
+//! horizontal scale times the human joint's world position, so a planted human foot
+//! stays planted whatever the pelvis does; vertically the root height plus a fitted
+//! scale times the root-relative height. Their fit has 1 + 3 unknowns per member.
+//!
+//! Targets are computed for the calibration's subject: a clip of a subject of another
+//! height is first scaled to it ([`TargetGenerator::for_subject`]), as GMR-style
+//! retargeters do, so a tall performer does not ask for a robot taller than it is.
 
 mod pairs;
 mod render;
@@ -24,5 +34,5 @@ pub use pairs::{PairSet, PosePair, RobotPose, RobotPoseFk};
 pub use render::render_pairs;
 pub use rotation::{mat_to_quat, quat_to_mat, rotation_angle};
 pub use solve::{calibrate, CalibError, Calibration, EffectorCalibration, Mode, RootCalibration};
-pub use solve::{fit_scalar, fit_triaxial, EffectorSample, GroupFit};
+pub use solve::{fit_ground_contact, fit_scalar, fit_triaxial, EffectorSample, GroupFit};
 pub use targets::{CalibratedTargets, EffectorTarget, TargetGenerator};

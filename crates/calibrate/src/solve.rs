@@ -59,11 +59,21 @@ pub struct EffectorCalibration {
     pub name: String,
     pub human_joint: String,
     /// Diagonal of S_j, along the human root frame's x (forward), y (left), z (up).
+    /// For a ground-contact effector the axes are the world's horizontal and vertical
+    /// ones and the horizontal entries are the root's `horizontal_scale`.
     pub scale: [f64; 3],
     /// d_j in the effector frame (m).
     pub offset: [f64; 3],
     /// R^off_j (w,x,y,z): R̂_j = R^h_j · R^off_j.
     pub orientation_offset: [f64; 4],
+    /// A ground-contact effector (the profile's `ground_contact`): its target is
+    /// horizontal_scale × the human joint's world horizontal position, and the root
+    /// target's height plus the fitted vertical scale × the joint's height relative
+    /// to the human root, plus R̂_j d_j. A planted human foot gives a planted robot
+    /// foot whatever the pelvis does. Calibrations written before the field load as
+    /// false (the plain root-frame model).
+    #[serde(default)]
+    pub ground_contact: bool,
     /// Effectors fitted jointly with this one (shared scales).
     pub fitted_with: Vec<String>,
     pub rank: usize,
@@ -168,7 +178,86 @@ pub fn fit_triaxial(members: &[Vec<EffectorSample>]) -> Result<GroupFit, (usize,
     Ok(GroupFit { scale, offsets, orientation_offsets: r_offs, rank, unknowns, condition_number: cond, residuals })
 }
 
+/// Residual (m) above which a pose is down-weighted in the ground-contact fit.
+const HUBER_DELTA_M: f64 = 0.02;
+const HUBER_ITERATIONS: usize = 20;
+
+fn predict_ground_contact(s: &EffectorSample, scale: &Vector3<f64>, offset: &Vector3<f64>, r_off: &Matrix3<f64>) -> Vector3<f64> {
+    s.human_rel.component_mul(scale) + s.human_rot * r_off * offset
+}
+
+/// Fit of a ground-contact group: horizontal scale fixed to the root's
+/// `horizontal_scale` (world x, y), a shared vertical scale and one offset per member,
+/// from `members[m][k]` as in [`fit_triaxial`]. Refuses a rank-deficient design.
+pub fn fit_ground_contact(members: &[Vec<EffectorSample>], horizontal_scale: f64) -> Result<GroupFit, (usize, usize, f64)> {
+    let m_count = members.len();
+    let k_count = members[0].len();
+    let unknowns = 1 + 3 * m_count;
+    let r_offs: Vec<_> = members.iter().map(|s| orientation_offset(s)).collect();
+    let mut a = DMatrix::<f64>::zeros(3 * k_count * m_count, unknowns);
+    let mut b = DVector::<f64>::zeros(3 * k_count * m_count);
+    for (m, samples) in members.iter().enumerate() {
+        for (k, s) in samples.iter().enumerate() {
+            let row = 3 * (m * k_count + k);
+            let rhat = s.human_rot * r_offs[m];
+            for r in 0..3 {
+                for c in 0..3 {
+                    a[(row + r, 1 + 3 * m + c)] = rhat[(r, c)];
+                }
+                b[row + r] = s.robot_rel[r];
+            }
+            b[row] -= horizontal_scale * s.human_rel.x;
+            b[row + 1] -= horizontal_scale * s.human_rel.y;
+            a[(row + 2, 0)] = s.human_rel.z;
+        }
+    }
+    let svd = a.clone().svd(true, true);
+    let smax = svd.singular_values.max();
+    let smin = svd.singular_values.min();
+    let rank = svd.singular_values.iter().filter(|&&v| v > smax * 1e-7).count();
+    let cond = if smin > 0.0 { smax / smin } else { f64::INFINITY };
+    if rank < unknowns {
+        return Err((rank, unknowns, cond));
+    }
+    let mut x = svd.solve(&b, smax * 1e-12).expect("U and V were computed");
+    // The horizontal scale is fixed, so a pose whose robot posture differs from the
+    // human's (a squat with the robot's pelvis over its feet) cannot be absorbed by a
+    // scale and would shift the offsets of every other pose: reweight poses by their
+    // residual (Huber, iteratively reweighted) so the offsets come from the poses the
+    // model represents; the outlying pose keeps its honest residual in the report.
+    for _ in 0..HUBER_ITERATIONS {
+        let r = &b - &a * &x;
+        let mut wa = a.clone();
+        let mut wb = b.clone();
+        for block in 0..k_count * m_count {
+            let row = 3 * block;
+            let norm = (r[row].powi(2) + r[row + 1].powi(2) + r[row + 2].powi(2)).sqrt();
+            let w = if norm > HUBER_DELTA_M { (HUBER_DELTA_M / norm).sqrt() } else { 1.0 };
+            for rr in row..row + 3 {
+                wa.row_mut(rr).scale_mut(w);
+                wb[rr] *= w;
+            }
+        }
+        let wsvd = wa.svd(true, true);
+        let wmax = wsvd.singular_values.max();
+        if wsvd.singular_values.iter().filter(|&&v| v > wmax * 1e-7).count() < unknowns {
+            break;
+        }
+        x = wsvd.solve(&wb, wmax * 1e-12).expect("U and V were computed");
+    }
+    let scale = Vector3::new(horizontal_scale, horizontal_scale, x[0]);
+    let offsets: Vec<_> = (0..m_count).map(|m| Vector3::new(x[1 + 3 * m], x[2 + 3 * m], x[3 + 3 * m])).collect();
+    let residuals = members
+        .iter()
+        .enumerate()
+        .map(|(m, ss)| ss.iter().map(|s| (predict_ground_contact(s, &scale, &offsets[m], &r_offs[m]) - s.robot_rel).norm()).collect())
+        .collect();
+    Ok(GroupFit { scale, offsets, orientation_offsets: r_offs, rank, unknowns, condition_number: cond, residuals })
+}
+
 /// Scalar baseline: isotropic scale `s`, offsets and orientation offsets from pose `t`.
+/// (The ground-contact model with an isotropic scale equal to the root's is the same
+/// model, so ground-contact effectors share this fit.)
 pub fn fit_scalar(members: &[Vec<EffectorSample>], s: f64, t: usize) -> GroupFit {
     let scale = Vector3::repeat(s);
     let r_offs: Vec<_> = members.iter().map(|ss| ss[t].human_rot.transpose() * ss[t].robot_rot).collect();
@@ -276,13 +365,19 @@ pub fn calibrate(robot: &Robot, pairs: &PairSet, mode: Mode, path: &Path) -> Res
             })
             .collect::<Result<_, CalibError>>()?;
         let names: Vec<String> = g.iter().map(|&i| robot.effectors[i].name.clone()).collect();
+        let ground_contact = robot.effectors[g[0]].ground_contact;
+        if g.iter().any(|&i| robot.effectors[i].ground_contact != ground_contact) {
+            return Err(e(format!("bilateral effectors {} must agree on ground_contact in the robot profile", names.join(" and "))));
+        }
+        let rank_error = |(rank, n, cond): (usize, usize, f64)| {
+            e(format!(
+                "pose set is rank-deficient for effector(s) {}: design matrix has rank {rank} of {n} (condition number {cond:.3e}); add poses with distinct root-relative configurations",
+                names.join("+")
+            ))
+        };
         let fit = match mode {
-            Mode::Triaxial => fit_triaxial(&members).map_err(|(rank, n, cond)| {
-                e(format!(
-                    "pose set is rank-deficient for effector(s) {}: design matrix has rank {rank} of {n} (condition number {cond:.3e}); add poses with distinct root-relative configurations",
-                    names.join("+")
-                ))
-            })?,
+            Mode::Triaxial if ground_contact => fit_ground_contact(&members, height_ratio).map_err(rank_error)?,
+            Mode::Triaxial => fit_triaxial(&members).map_err(rank_error)?,
             Mode::Scalar => fit_scalar(&members, scalar_s, t_pose),
         };
         min_rank = min_rank.min(fit.rank);
@@ -295,6 +390,7 @@ pub fn calibrate(robot: &Robot, pairs: &PairSet, mode: Mode, path: &Path) -> Res
                 scale: fit.scale.into(),
                 offset: fit.offsets[m].into(),
                 orientation_offset: mat_to_quat(&fit.orientation_offsets[m]),
+                ground_contact,
                 fitted_with: names.iter().filter(|n| **n != robot.effectors[i].name).cloned().collect(),
                 rank: fit.rank,
                 unknowns: fit.unknowns,

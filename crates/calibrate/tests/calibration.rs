@@ -104,8 +104,11 @@ fn triaxial_calibration_of_robot_derived_pairs_has_small_residuals() {
     let text = std::fs::read_to_string(src.join("ao29.toml")).unwrap();
     let head = text.find("[[effector]]\nname = \"head\"").unwrap();
     let next = head + text[head + 1..].find("[[effector]]").unwrap() + 1;
+    // the robot-derived pairs stretch the ankles about the root like any effector, so
+    // they are calibrated with the root-frame model here (ground contact is tested apart)
     let text = format!("{}{}", &text[..head], &text[next..])
-        .replace("mjcf = \"ao29.xml\"", &format!("mjcf = \"{}\"", src.join("ao29.xml").display()));
+        .replace("mjcf = \"ao29.xml\"", &format!("mjcf = \"{}\"", src.join("ao29.xml").display()))
+        .replace("ground_contact = true\n", "");
     std::fs::write(dir.path().join("ao29_headless.toml"), text).unwrap();
     let robot = bodyhand_robot::Robot::load(dir.path().join("ao29_headless.toml")).unwrap();
     assert!(robot.effector("head").is_none());

@@ -20,6 +20,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Residual-benchmark suites: build one from the synthesizer, or wrap a corpus.
+    Suite(commands::suite::Args),
+    /// The residual benchmark on a suite (Tables III and IV).
+    Eval(commands::eval::Args),
     /// Inspect or check a robot (MJCF + profile).
     Robot(commands::robot::Args),
     /// Morphology calibration from paired human/robot poses.
@@ -38,12 +42,18 @@ enum Command {
     Train(commands::train::Args),
     /// Corpus curation: validation, transient repair, foot-height alignment, screening.
     Curate(commands::curate::Args),
+    /// Human-motion action gate over a clip: m^M, m^L statistics and a plot over time.
+    Gate(commands::gate::Args),
+    /// Live 50 Hz teleop from an XR stream (and `teleop replay`: stream a clip as XR packets).
+    Teleop(commands::teleop::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let ctx = report::Ctx { json: cli.json };
     let result = match cli.command {
+        Command::Suite(a) => commands::suite::run(&ctx, a),
+        Command::Eval(a) => commands::eval::run(&ctx, a),
         Command::Robot(a) => commands::robot::run(&ctx, a),
         Command::Calibrate(a) => commands::calibrate::run(&ctx, a),
         Command::Retarget(a) => commands::retarget::run(&ctx, a),
@@ -53,6 +63,8 @@ fn main() {
         Command::Demo(a) => commands::demo::run(&ctx, a),
         Command::Train(a) => commands::train::run(&ctx, a),
         Command::Curate(a) => commands::curate::run(&ctx, a),
+        Command::Gate(a) => commands::gate::run(&ctx, a),
+        Command::Teleop(a) => commands::teleop::run(&ctx, a),
     };
     if let Err(e) = result {
         let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();

@@ -75,11 +75,17 @@ pub struct RepairConfig {
     pub max_joints: usize,
     /// Clean frames added on each side of a window before interpolating.
     pub pad_frames: usize,
+    /// A change above the threshold is an event only when it is also more than this
+    /// many times the median change of that joint over the surrounding window: a spike
+    /// or step discontinuity, not sustained fast motion.
+    pub spike_ratio: f64,
+    /// Half-width (s) of the window the local median change is taken over.
+    pub spike_window_s: f64,
 }
 
 impl Default for RepairConfig {
     fn default() -> Self {
-        RepairConfig { step_deg: 3.0, reference_fps: 120.0, merge_gap_s: 0.1, max_window_s: 0.3, max_joints: 2, pad_frames: 1 }
+        RepairConfig { step_deg: 3.0, reference_fps: 120.0, merge_gap_s: 0.1, max_window_s: 0.3, max_joints: 2, pad_frames: 1, spike_ratio: 3.0, spike_window_s: 0.05 }
     }
 }
 
@@ -129,6 +135,10 @@ pub struct QualityConfig {
     pub collision_fraction: f64,
     /// Limit on the 99th percentile of body joint jerk (rad/s^3), from finite differences.
     pub jerk_rps3: f64,
+    /// Jerk is differentiated at about this rate (third differences over fps/rate frames):
+    /// at the full 120 Hz, sub-milliradian IK noise alone reads as thousands of rad/s^3
+    /// (noise grows with fps^3), while motion dynamics live well below 10 Hz.
+    pub jerk_rate_hz: f64,
     pub weight_slide: f64,
     pub weight_velocity: f64,
     pub weight_collision: f64,
@@ -145,6 +155,7 @@ impl Default for QualityConfig {
             collision_depth_m: 0.01,
             collision_fraction: 0.02,
             jerk_rps3: 3000.0,
+            jerk_rate_hz: 30.0,
             weight_slide: 1.0,
             weight_velocity: 1.0,
             weight_collision: 1.0,

@@ -1,7 +1,7 @@
 //! Motion descriptors of one curated clip for density-aware selection, in eight groups:
 //! locomotion, posture, gait, workspace, joint range, dynamics, periodicity, symmetry.
 //! Joint-level descriptors are one per body joint of the profile, so the count follows
-//! the robot (124 for ao29's 29 joints).
+//! the robot (122 for ao29's 29 body joints and two feet).
 
 use crate::replay::{FootTrace, Replay};
 use bodyhand_robot::Robot;

@@ -10,13 +10,15 @@
 //! [`repair`] of transient IK branch switches, foot-height [`align`]ment from
 //! double-support frames, and [`quality`] screening (foot sliding, joint speed, MuJoCo
 //! self-collision in kinematic replay, jerk) aggregated into one clip score, then
-//! density-aware [`select`]ion over percentile-normalized [`descriptors`].
+//! density-aware [`select`]ion over percentile-normalized [`descriptors`]; [`plots`]
+//! draws descriptor coverage before/after selection and the stages' clip figures.
 
 pub mod align;
 pub mod config;
 pub mod descriptors;
 pub mod geometric;
 pub mod pipeline;
+pub mod plots;
 pub mod quality;
 pub mod record;
 pub mod repair;
@@ -24,6 +26,6 @@ pub mod replay;
 pub mod select;
 
 pub use config::CurateConfig;
-pub use pipeline::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, ClipResult, Curator, FunnelRow, SELECTION, STAGES};
+pub use pipeline::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, worker_threads, write_decisions, ClipResult, Curator, FunnelRow, SELECTION, STAGES};
 pub use select::Target;
 pub use record::{Decision, Verdict};

@@ -71,6 +71,42 @@ impl<'a> Curator<'a> {
         }
     }
 
+    /// Moves the robot, its targets and the foot trace up by `shift` (m).
+    fn shift_height(&self, clip: &mut RetargetedClip, trace: &mut crate::replay::FootTrace, shift: f64) {
+        if shift == 0.0 {
+            return;
+        }
+        let z = self.robot.root_qpos_adr + 2;
+        for q in &mut clip.qpos {
+            q[z] += shift;
+        }
+        for t in &mut clip.targets {
+            for et in std::iter::once(&mut t.root).chain(t.effectors.iter_mut()) {
+                et.pos[2] += shift;
+            }
+        }
+        for low in trace.low.iter_mut().flatten() {
+            *low += shift;
+        }
+        for c in trace.centre.iter_mut().flatten() {
+            c[2] += shift;
+        }
+    }
+
+    /// The selection descriptors of one clip as given (no repair or screening), after
+    /// the foot-height alignment the curated clips get, so they compare with a curated
+    /// corpus; returns the alignment decision too (a rejected alignment leaves the
+    /// clip unshifted).
+    pub fn describe(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Descriptor>, Decision), String> {
+        self.check(&clip)?;
+        let fps = clip.meta.fps;
+        let mut trace = replay.foot_trace(&clip.qpos);
+        let (mut d, shift) = align::align(&trace, fps, &self.cfg.align);
+        d.clip = clip.meta.name.clone();
+        self.shift_height(&mut clip, &mut trace, shift);
+        Ok((descriptors::describe(self.robot, replay, &clip.qpos, fps, &trace, self.cfg.quality.contact_height_m), d))
+    }
+
     /// Runs the per-clip stages; returns every stage's decision (up to the first
     /// rejection) and the curated clip when it passed all of them.
     pub fn curate(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Decision>, Option<(RetargetedClip, Vec<Descriptor>)>), String> {
@@ -99,23 +135,7 @@ impl<'a> Curator<'a> {
         if push(d, &mut out) {
             return Ok((out, None));
         }
-        if shift != 0.0 {
-            let z = self.robot.root_qpos_adr + 2;
-            for q in &mut clip.qpos {
-                q[z] += shift;
-            }
-            for t in &mut clip.targets {
-                for et in std::iter::once(&mut t.root).chain(t.effectors.iter_mut()) {
-                    et.pos[2] += shift;
-                }
-            }
-            for low in trace.low.iter_mut().flatten() {
-                *low += shift;
-            }
-            for c in trace.centre.iter_mut().flatten() {
-                c[2] += shift;
-            }
-        }
+        self.shift_height(&mut clip, &mut trace, shift);
         if shift != 0.0 || !changed.is_empty() {
             clip.qpos_50hz = resample_qpos(&clip.qpos, fps, 50.0, self.robot.root_qpos_adr);
         }
@@ -140,6 +160,9 @@ pub struct FunnelRow {
 pub struct ClipResult {
     pub clip: String,
     pub file: String,
+    /// Input frames (0 in records written before this field existed).
+    #[serde(default)]
+    pub frames: usize,
     pub hours: f64,
     pub decisions: Vec<Decision>,
     /// The curated clip's path when it passed every per-clip stage.
@@ -218,7 +241,8 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
                     }
                 }
                 let clip = RetargetedClip::load(path)?;
-                let hours = clip.frames() as f64 / clip.meta.fps / 3600.0;
+                let frames = clip.frames();
+                let hours = frames as f64 / clip.meta.fps / 3600.0;
                 let mirrored = clip.meta.flags.mirrored || clip.meta.mirror_of.is_some();
                 let (decisions, curated) = cur.curate(replay, clip).map_err(|e| format!("{}: {e}", path.display()))?;
                 let (output, descriptors) = match curated {
@@ -230,7 +254,7 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
                     None => (None, Vec::new()),
                 };
                 let clip = decisions.first().map_or(stem.clone(), |d| d.clip.clone());
-                let r = ClipResult { clip, file: path.display().to_string(), hours, decisions, output, resumed: false, mirrored, descriptors };
+                let r = ClipResult { clip, file: path.display().to_string(), frames, hours, decisions, output, resumed: false, mirrored, descriptors };
                 bodyhand_fileio::write_json_atomic(&rec_path, &r).map_err(|e| format!("{}: {e}", rec_path.display()))?;
                 tick();
                 Ok(r)
@@ -241,6 +265,11 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
 }
 
 pub const SELECTION: &str = "selection";
+
+/// Worker threads [`curate_corpus`] runs on (the rayon pool's size).
+pub fn worker_threads() -> usize {
+    rayon::current_num_threads()
+}
 
 /// Density-aware selection over the clips that passed every per-clip stage; appends a
 /// selection decision to each and returns the coverage ratio and the number of

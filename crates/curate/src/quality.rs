@@ -44,12 +44,15 @@ pub fn diagnose(qpos: &[Vec<f64>], fps: f64, joint_adrs: &[usize], trace: &FootT
         speed.push(joint_adrs.iter().map(|&a| (qpos[f][a] - qpos[f - 1][a]).abs() * fps).fold(0.0, f64::max));
     }
     let mut jerk = Vec::with_capacity(t);
-    let f3 = fps * fps * fps;
-    for f in 3..t {
+    let stride = if cfg.jerk_rate_hz > 0.0 { ((fps / cfg.jerk_rate_hz).round() as usize).clamp(1, 64) } else { 1 };
+    let rate = fps / stride as f64;
+    let f3 = rate * rate * rate;
+    for f in 3 * stride..t {
+        let s = stride;
         jerk.push(
             joint_adrs
                 .iter()
-                .map(|&a| (qpos[f][a] - 3.0 * qpos[f - 1][a] + 3.0 * qpos[f - 2][a] - qpos[f - 3][a]).abs() * f3)
+                .map(|&a| (qpos[f][a] - 3.0 * qpos[f - s][a] + 3.0 * qpos[f - 2 * s][a] - qpos[f - 3 * s][a]).abs() * f3)
                 .fold(0.0, f64::max),
         );
     }

@@ -46,7 +46,8 @@ pub struct Selection {
     pub non_constant_descriptors: usize,
 }
 
-fn pct(v: &mut [f64], p: f64) -> f64 {
+/// The `p`-th percentile (nearest rank) of `v`, which it sorts; `v` must not be empty.
+pub fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[(((p / 100.0) * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)]
 }
@@ -138,19 +139,44 @@ pub fn select(cands: &[Candidate], groups: &[usize], cfg: &SelectConfig, target:
             }
         }
     }
-    // coverage on the raw values
-    let d = cands.first().map_or(0, |c| c.values.len());
-    let mut ratios = Vec::new();
-    for k in 0..d {
-        let mut all: Vec<f64> = cands.iter().map(|c| c.values[k]).collect();
-        let range_in = pct(&mut all, 95.0) - pct(&mut all, 5.0);
-        if range_in <= 1e-12 {
-            continue;
-        }
-        let mut kept: Vec<f64> = (0..n).filter(|&i| alive[i]).map(|i| cands[i].values[k]).collect();
-        ratios.push((pct(&mut kept, 95.0) - pct(&mut kept, 5.0)) / range_in);
-    }
+    let all: Vec<&[f64]> = cands.iter().map(|c| c.values.as_slice()).collect();
+    let kept: Vec<&[f64]> = (0..n).filter(|&i| alive[i]).map(|i| cands[i].values.as_slice()).collect();
+    let mut ratios: Vec<f64> = coverage(&all, &kept).iter().filter_map(|c| c.ratio()).collect();
     let non_constant = ratios.len();
     let coverage_ratio = if ratios.is_empty() { 1.0 } else { pct(&mut ratios, 50.0) };
     Selection { removed, coverage_ratio, non_constant_descriptors: non_constant }
+}
+
+/// One descriptor's 5–95 % percentile range over the input and over the retained clips.
+#[derive(Debug, Clone, Copy)]
+pub struct Coverage {
+    pub input: [f64; 2],
+    pub retained: [f64; 2],
+    pub input_min_max: [f64; 2],
+}
+
+impl Coverage {
+    /// Retained-to-input range ratio; None for a constant descriptor.
+    pub fn ratio(&self) -> Option<f64> {
+        let range_in = self.input[1] - self.input[0];
+        (range_in > 1e-12).then(|| (self.retained[1] - self.retained[0]) / range_in)
+    }
+}
+
+/// Per descriptor (column of the value rows), its coverage; `kept` may be empty.
+pub fn coverage(input: &[&[f64]], kept: &[&[f64]]) -> Vec<Coverage> {
+    let d = input.first().map_or(0, |v| v.len());
+    let range = |rows: &[&[f64]], k: usize| -> [f64; 2] {
+        if rows.is_empty() {
+            return [0.0, 0.0];
+        }
+        let mut v: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+        [pct(&mut v, 5.0), pct(&mut v, 95.0)]
+    };
+    (0..d)
+        .map(|k| {
+            let (lo, hi) = input.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| (lo.min(r[k]), hi.max(r[k])));
+            Coverage { input: range(input, k), retained: range(kept, k), input_min_max: [lo, hi] }
+        })
+        .collect()
 }

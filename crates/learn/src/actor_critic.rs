@@ -1,5 +1,5 @@
-//! The actor-critic network (burn module): an ELU MLP actor giving the mean of a
-//! Gaussian policy with a learnable, state-independent, bounded log standard deviation,
+//! The actor-critic network (burn module): an ELU MLP actor (optionally a shared trunk
+//! with several output heads, concatenated) giving the mean of a Gaussian policy with a learnable, state-independent, bounded log standard deviation,
 //! and an ELU MLP critic with its own input (the privileged observation).
 //! In: normalized actor / critic observations (`rows x dim` tensors). Out: action means,
 //! log-probabilities, entropy, values.
@@ -43,6 +43,13 @@ impl Mlp {
         Mlp { layers }
     }
 
+    pub fn parameter_count(&self) -> usize {
+        self.layers.iter().map(|l| {
+            let [i, o] = l.weight.val().dims();
+            i * o + o
+        }).sum()
+    }
+
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
@@ -70,7 +77,9 @@ impl Mlp {
 
 #[derive(Module, Debug)]
 pub struct ActorCritic {
+    /// The whole actor, or the shared trunk when `actor_heads` is not empty.
     pub actor: Mlp,
+    pub actor_heads: Vec<Mlp>,
     pub critic: Mlp,
     pub log_std: Param<Tensor<1>>,
     pub log_std_min: f64,
@@ -93,10 +102,19 @@ impl ActorCritic {
             d.push(out);
             d
         };
-        let actor = Mlp::new(&dims(obs_dim, &cfg.actor_hidden_dims, action_dim), cfg.zero_init_actor_output, rng, device, dtype);
+        let (actor, actor_heads) = if cfg.actor_heads.is_empty() {
+            (Mlp::new(&dims(obs_dim, &cfg.actor_hidden_dims, action_dim), cfg.zero_init_actor_output, rng, device, dtype), Vec::new())
+        } else {
+            let mut trunk = vec![obs_dim];
+            trunk.extend_from_slice(&cfg.actor_hidden_dims);
+            let width = *trunk.last().unwrap();
+            let trunk = Mlp::new(&trunk, false, rng, device, dtype);
+            let heads = cfg.actor_heads.iter().map(|h| Mlp::new(&dims(width, &h.hidden_dims, h.size), cfg.zero_init_actor_output, rng, device, dtype)).collect();
+            (trunk, heads)
+        };
         let critic = Mlp::new(&dims(critic_obs_dim, &cfg.critic_hidden_dims, 1), false, rng, device, dtype);
         let log_std = Param::from_tensor(tensor(vec![cfg.init_noise_std.ln(); action_dim], [action_dim], device, dtype));
-        ActorCritic { actor, critic, log_std, log_std_min: cfg.log_std_min, log_std_max: cfg.log_std_max }
+        ActorCritic { actor, actor_heads, critic, log_std, log_std_min: cfg.log_std_min, log_std_max: cfg.log_std_max }
     }
 
     pub fn action_dim(&self) -> usize {
@@ -105,7 +123,16 @@ impl ActorCritic {
 
     /// Deterministic action (the Gaussian mean), `rows x action_dim`.
     pub fn action_mean(&self, obs: Tensor<2>) -> Tensor<2> {
-        self.actor.forward(obs)
+        if self.actor_heads.is_empty() {
+            return self.actor.forward(obs);
+        }
+        let h = elu(self.actor.forward(obs), 1.0);
+        Tensor::cat(self.actor_heads.iter().map(|m| m.forward(h.clone())).collect(), 1)
+    }
+
+    /// Trainable parameters of the actor (trunk and heads; the log std excluded).
+    pub fn actor_parameter_count(&self) -> usize {
+        self.actor.parameter_count() + self.actor_heads.iter().map(Mlp::parameter_count).sum::<usize>()
     }
 
     /// State value, `rows x 1`.

@@ -39,6 +39,20 @@ pub struct PolicyConfig {
     /// Zero the actor's last layer so the initial mean action is exactly zero (the residual
     /// policy starts as direct composition this way).
     pub zero_init_actor_output: bool,
+    /// Output heads on a shared trunk. Empty: one MLP (obs -> actor_hidden_dims -> actions).
+    /// Otherwise actor_hidden_dims is the trunk (ELU after its last layer too) and each head
+    /// maps the trunk features through its own hidden layers to its slice of the action,
+    /// heads concatenated in order (their sizes must sum to the action dimension).
+    pub actor_heads: Vec<HeadConfig>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HeadConfig {
+    pub name: String,
+    pub size: usize,
+    #[serde(default)]
+    pub hidden_dims: Vec<usize>,
 }
 
 impl Default for PolicyConfig {
@@ -50,6 +64,7 @@ impl Default for PolicyConfig {
             log_std_min: -5.0,
             log_std_max: 2.0,
             zero_init_actor_output: false,
+            actor_heads: Vec::new(),
         }
     }
 }
@@ -234,8 +249,11 @@ impl TrainConfig {
                 p.log_std_max
             ));
         }
-        if p.actor_hidden_dims.contains(&0) || p.critic_hidden_dims.contains(&0) {
-            return Err("policy hidden layer sizes must be positive".into());
+        if p.actor_hidden_dims.contains(&0) || p.critic_hidden_dims.contains(&0) || p.actor_heads.iter().any(|h| h.size == 0 || h.hidden_dims.contains(&0)) {
+            return Err("policy hidden layer and head sizes must be positive".into());
+        }
+        if !p.actor_heads.is_empty() && p.actor_hidden_dims.is_empty() {
+            return Err("policy.actor_heads need a trunk: actor_hidden_dims must not be empty".into());
         }
         if r.success_return.is_nan() {
             return Err("runner.success_return is NaN".into());

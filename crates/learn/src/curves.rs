@@ -39,6 +39,10 @@ pub struct IterationLog {
     pub collection_s: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub update_ms: f64,
+    /// Environment-specific per-iteration figures (e.g. the plant's reward terms), written
+    /// as extra CSV columns after the fixed ones.
+    #[serde(default)]
+    pub env: std::collections::BTreeMap<String, f64>,
 }
 
 /// JSON has no NaN: serde_json writes it as null, read back here as NaN.
@@ -51,6 +55,11 @@ pub const CSV_HEADER: &str = "iteration,env_steps,mean_return,mean_episode_lengt
 pub fn write_csv(path: &Path, rows: &[IterationLog]) -> Result<()> {
     let mut s = String::with_capacity(64 + rows.len() * 160);
     s.push_str(CSV_HEADER);
+    let extra: Vec<String> = rows.last().map(|r| r.env.keys().cloned().collect()).unwrap_or_default();
+    for k in &extra {
+        s.push(',');
+        s.push_str(k);
+    }
     s.push('\n');
     let f = |v: f64| if v.is_finite() { format!("{v}") } else { String::new() };
     for r in rows {
@@ -72,6 +81,14 @@ pub fn write_csv(path: &Path, rows: &[IterationLog]) -> Result<()> {
             f(r.collection_s),
             f(r.update_ms)
         ));
+        if !extra.is_empty() {
+            s.pop();
+            for k in &extra {
+                s.push(',');
+                s.push_str(&r.env.get(k).copied().map(f).unwrap_or_default());
+            }
+            s.push('\n');
+        }
     }
     bodyhand_fileio::write_atomic(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
 }

@@ -86,5 +86,15 @@ pub trait Env: Send {
 
     /// Everything needed to continue bit-for-bit later (physics state, counters, RNG).
     fn save_state(&self) -> Vec<u8>;
+
+    /// Training progress in [0, 1] (iteration / max_iterations), before each rollout:
+    /// environments with a curriculum move it here.
+    fn set_progress(&mut self, _fraction: f64) {}
+
+    /// Figures to log for the rollout just collected (e.g. mean reward terms); called once
+    /// per iteration, after the rollout.
+    fn iteration_info(&mut self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
     fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
 }

@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod curves;
 pub mod env;
+pub mod inference;
 pub mod normalizer;
 pub mod onnx;
 pub mod ppo;

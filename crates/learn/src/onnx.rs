@@ -14,6 +14,7 @@ pub const OPSET: i64 = 17;
 const IR_VERSION: i64 = 8;
 const FLOAT: i32 = 1;
 const ATTR_FLOAT: i32 = 1;
+const ATTR_INT: i32 = 2;
 
 #[derive(Clone, PartialEq, Message)]
 pub struct ModelProto {
@@ -83,6 +84,8 @@ pub struct AttributeProto {
     pub name: String,
     #[prost(float, tag = "2")]
     pub f: f32,
+    #[prost(int64, tag = "3")]
+    pub i: i64,
     #[prost(int32, tag = "20")]
     pub r#type: i32,
 }
@@ -180,31 +183,59 @@ pub fn folded_layers(net: &ActorCritic, obs_norm: &Normalizer) -> Vec<(usize, us
     layers
 }
 
-/// Serialized ONNX model of the deterministic actor.
+/// Appends Gemm (+ Elu between layers, and after the last with `elu_last`) nodes for a
+/// layer chain reading `input`; returns the name of its output.
+fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &str, output: Option<&str>, elu_last: bool, nodes: &mut Vec<NodeProto>, inits: &mut Vec<TensorProto>) -> String {
+    let mut x = input.to_string();
+    let last = layers.len() - 1;
+    for (k, (din, dout, w, b)) in layers.iter().enumerate() {
+        let (wn, bn) = (format!("{prefix}.{k}.weight"), format!("{prefix}.{k}.bias"));
+        inits.push(initializer(&wn, &[*din, *dout], w));
+        inits.push(initializer(&bn, &[*dout], b));
+        let y = match output {
+            Some(o) if k == last && !elu_last => o.to_string(),
+            _ => format!("{prefix}.{k}.linear"),
+        };
+        nodes.push(NodeProto { input: vec![x.clone(), wn, bn], output: vec![y.clone()], name: format!("{prefix}_gemm_{k}"), op_type: "Gemm".into(), attribute: vec![] });
+        x = y;
+        if k != last || elu_last {
+            let z = format!("{prefix}.{k}.elu");
+            nodes.push(NodeProto {
+                input: vec![x.clone()],
+                output: vec![z.clone()],
+                name: format!("{prefix}_elu_{k}"),
+                op_type: "Elu".into(),
+                attribute: vec![AttributeProto { name: "alpha".into(), f: 1.0, i: 0, r#type: ATTR_FLOAT }],
+            });
+            x = z;
+        }
+    }
+    x
+}
+
+/// Serialized ONNX model of the deterministic actor (a single chain, or a trunk whose
+/// heads are concatenated into `actions`).
 pub fn export_actor(net: &ActorCritic, obs_norm: &Normalizer, spec: &EnvSpec, metadata_json: &str) -> Vec<u8> {
     let layers = folded_layers(net, obs_norm);
     let mut nodes = Vec::new();
     let mut inits = Vec::new();
-    let mut x = "obs".to_string();
-    let last = layers.len() - 1;
-    for (k, (din, dout, w, b)) in layers.iter().enumerate() {
-        let (wn, bn) = (format!("actor.{k}.weight"), format!("actor.{k}.bias"));
-        inits.push(initializer(&wn, &[*din, *dout], w));
-        inits.push(initializer(&bn, &[*dout], b));
-        let y = if k == last { "actions".to_string() } else { format!("actor.{k}.linear") };
-        nodes.push(NodeProto { input: vec![x.clone(), wn, bn], output: vec![y.clone()], name: format!("gemm_{k}"), op_type: "Gemm".into(), attribute: vec![] });
-        x = y;
-        if k != last {
-            let z = format!("actor.{k}.elu");
-            nodes.push(NodeProto {
-                input: vec![x.clone()],
-                output: vec![z.clone()],
-                name: format!("elu_{k}"),
-                op_type: "Elu".into(),
-                attribute: vec![AttributeProto { name: "alpha".into(), f: 1.0, r#type: ATTR_FLOAT }],
-            });
-            x = z;
-        }
+    if net.actor_heads.is_empty() {
+        chain("actor", &layers, "obs", Some("actions"), false, &mut nodes, &mut inits);
+    } else {
+        let trunk = chain("trunk", &layers, "obs", None, true, &mut nodes, &mut inits);
+        let outs: Vec<String> = net
+            .actor_heads
+            .iter()
+            .enumerate()
+            .map(|(h, head)| chain(&format!("head{h}"), &head.weights(), &trunk, None, false, &mut nodes, &mut inits))
+            .collect();
+        nodes.push(NodeProto {
+            input: outs,
+            output: vec!["actions".into()],
+            name: "concat_heads".into(),
+            op_type: "Concat".into(),
+            attribute: vec![AttributeProto { name: "axis".into(), f: 0.0, i: 1, r#type: ATTR_INT }],
+        });
     }
     let graph = GraphProto {
         node: nodes,

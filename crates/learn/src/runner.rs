@@ -128,10 +128,23 @@ impl NormState {
 }
 
 impl Runner {
+    /// A runner for a task of the built-in registry (`tasks::make_env`).
     pub fn new(cfg: TrainConfig) -> Result<Self> {
         cfg.validate().map_err(|m| anyhow::anyhow!("config: {m}"))?;
-        let mut env = tasks::make_env(&cfg.task)?;
+        let env = tasks::make_env(&cfg.task)?;
+        Self::with_env(cfg, env)
+    }
+
+    /// A runner over an environment built by the caller (tasks defined in other crates).
+    pub fn with_env(cfg: TrainConfig, mut env: Box<dyn Env>) -> Result<Self> {
+        cfg.validate().map_err(|m| anyhow::anyhow!("config: {m}"))?;
         let spec = env.spec().clone();
+        if !cfg.policy.actor_heads.is_empty() {
+            let total: usize = cfg.policy.actor_heads.iter().map(|h| h.size).sum();
+            if total != spec.action_dim {
+                bail!("config: policy.actor_heads sizes sum to {total}, the task's action has {} components", spec.action_dim);
+            }
+        }
         let seed = cfg.runner.seed;
         let mut init_rng = ChaCha8Rng::seed_from_u64(seed);
         init_rng.set_stream(1);
@@ -200,6 +213,7 @@ impl Runner {
         let sigma: Vec<f64> = net.std();
         let log_norm: f64 = sigma.iter().map(|s| s.ln()).sum::<f64>() + 0.5 * ad as f64 * LN_2PI;
         self.storage.clear();
+        self.env.set_progress(self.iteration as f64 / self.cfg.runner.max_iterations.max(1) as f64);
         for _ in 0..self.cfg.runner.num_steps_per_env {
             let mean = f32s(net.action_mean(tensor_f32(self.norm_obs.clone(), [n, od], &self.infer_device)));
             let values = f32s(net.value(tensor_f32(self.norm_critic_obs.clone(), [n, cd], &self.infer_device)));
@@ -250,6 +264,7 @@ impl Runner {
         let a = &self.cfg.algorithm;
         self.storage.compute_returns(&last_values, a.gamma, a.lam, a.normalize_advantage);
         let collection_s = t0.elapsed().as_secs_f64();
+        let env_info = self.env.iteration_info().into_iter().collect();
 
         let t1 = Instant::now();
         let stats: UpdateStats = self.ppo.update(&mut self.storage, &mut self.rng);
@@ -279,6 +294,7 @@ impl Runner {
             env_steps_per_s: steps as f64 / collection_s,
             collection_s,
             update_ms,
+            env: env_info,
         };
         self.log.push(row.clone());
         row
@@ -375,6 +391,11 @@ impl Runner {
     /// continues under it; it may change only the runner's schedule
     /// (max_iterations, save_interval, stop_when_solved).
     pub fn resume(dir: &Path, config: Option<TrainConfig>) -> Result<Self> {
+        Self::resume_with(dir, config, |cfg| tasks::make_env(&cfg.task))
+    }
+
+    /// [`Runner::resume`] for an environment built by the caller from the run's config.
+    pub fn resume_with(dir: &Path, config: Option<TrainConfig>, make_env: impl FnOnce(&TrainConfig) -> Result<Box<dyn Env>>) -> Result<Self> {
         let path = dir.join(CHECKPOINT_FILE);
         let s = checkpoint::Sections::read(&path)?;
         let p = s.path().to_string();
@@ -392,7 +413,8 @@ impl Runner {
                 new
             }
         };
-        let mut r = Runner::new(cfg)?;
+        let env = make_env(&cfg)?;
+        let mut r = Runner::with_env(cfg, env)?;
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec()))
             .map_err(|e| anyhow::anyhow!("{p}: network record: {e}"))?;
         r.ppo.net = r.ppo.net.clone().try_load_record(record).map_err(|e| anyhow::anyhow!("{p}: network record: {e}"))?;
@@ -476,7 +498,7 @@ impl Runner {
     pub fn flat_parameters(&self) -> Vec<f64> {
         let net = self.ppo.inference_net();
         let mut v = Vec::new();
-        for mlp in [&net.actor, &net.critic] {
+        for mlp in std::iter::once(&net.actor).chain(&net.actor_heads).chain([&net.critic]) {
             for (_, _, w, b) in mlp.weights() {
                 v.extend(w);
                 v.extend(b);

@@ -68,6 +68,7 @@ impl Weights {
         };
         ActorCritic {
             actor: mlp(&self.actor),
+            actor_heads: Vec::new(),
             critic: mlp(&self.critic),
             log_std: Param::from_tensor(tensor(self.log_std.clone(), [self.log_std.len()], device, DType::F64)),
             log_std_min: -5.0,

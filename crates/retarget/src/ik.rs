@@ -21,11 +21,21 @@ pub struct IkConfig {
     pub posture_weight: f64,
     /// Pull of every variable toward the previous frame's solution.
     pub smoothness_weight: f64,
+    /// Iteration cap of a cold start (a clip's first frame, solved without the
+    /// smoothness term, to convergence).
+    pub cold_start_iterations: usize,
 }
 
 impl Default for IkConfig {
     fn default() -> Self {
-        IkConfig { max_iterations: 25, step_tolerance: 1e-5, initial_damping: 1e-3, posture_weight: 2e-4, smoothness_weight: 6e-3 }
+        IkConfig {
+            max_iterations: 25,
+            step_tolerance: 1e-5,
+            initial_damping: 1e-3,
+            posture_weight: 2e-4,
+            smoothness_weight: 6e-3,
+            cold_start_iterations: 500,
+        }
     }
 }
 
@@ -55,6 +65,8 @@ pub struct BodyIk {
     model: Arc<MjModel>,
     data: MjData<Arc<MjModel>>,
     cfg: IkConfig,
+    /// The smoothness weight of the solve under way (0 for a cold start).
+    smoothness: f64,
     /// Effector 0 is the root; then the calibration's effectors in order.
     effectors: Vec<IkEffector>,
     joints: Vec<JointVar>,
@@ -69,6 +81,7 @@ pub struct BodyIk {
     g: Vec<f64>,
     dq_full: Vec<f64>,
     q_save: Vec<f64>,
+    cold_anchor: Vec<f64>,
     target_rot: Vec<[f64; 9]>,
     target_pos: Vec<[f64; 3]>,
 }
@@ -134,6 +147,7 @@ impl BodyIk {
         Ok(BodyIk {
             model: robot.model.clone(),
             data: MjData::new(robot.model.clone()),
+            smoothness: cfg.smoothness_weight,
             cfg,
             effectors,
             joints,
@@ -147,6 +161,7 @@ impl BodyIk {
             g: vec![0.0; n],
             dq_full: vec![0.0; nv],
             q_save: vec![0.0; robot.nq()],
+            cold_anchor: vec![0.0; robot.nq()],
             target_rot: vec![[0.0; 9]; ne],
             target_pos: vec![[0.0; 3]; ne],
         })
@@ -187,11 +202,11 @@ impl BodyIk {
         for j in &self.joints {
             let d0 = q[j.qpos] - j.default;
             let d1 = q[j.qpos] - prev[j.qpos];
-            c += self.cfg.posture_weight * d0 * d0 + self.cfg.smoothness_weight * d1 * d1;
+            c += self.cfg.posture_weight * d0 * d0 + self.smoothness * d1 * d1;
         }
         for a in 0..3 {
             let d1 = q[self.root_qpos + a] - prev[self.root_qpos + a];
-            c += self.cfg.smoothness_weight * d1 * d1;
+            c += self.smoothness * d1 * d1;
         }
         c
     }
@@ -201,6 +216,32 @@ impl BodyIk {
     /// start for the first frame). Writes per-effector position error (m) and
     /// orientation error (rad) into `pos_err` / `ori_err` (effector 0 = root).
     pub fn solve(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], prev: &[f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
+        self.solve_with(targets, qpos, prev, pos_err, ori_err, self.cfg.smoothness_weight, self.cfg.max_iterations)
+    }
+
+    /// Solves a frame with no previous solution (a clip's first frame) to convergence:
+    /// no smoothness term, up to `cold_start_iterations`. `qpos` is the initial guess
+    /// on entry and the solution on exit; errors as in [`Self::solve`].
+    pub fn solve_cold(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
+        // prev only feeds the smoothness term, which is off here
+        let mut anchor = std::mem::take(&mut self.cold_anchor);
+        anchor.copy_from_slice(qpos);
+        let stats = self.solve_with(targets, qpos, &anchor, pos_err, ori_err, 0.0, self.cfg.cold_start_iterations);
+        self.cold_anchor = anchor;
+        stats
+    }
+
+    fn solve_with(
+        &mut self,
+        targets: &CalibratedTargets,
+        qpos: &mut [f64],
+        prev: &[f64],
+        pos_err: &mut [f64],
+        ori_err: &mut [f64],
+        smoothness: f64,
+        max_iterations: usize,
+    ) -> IkStats {
+        self.smoothness = smoothness;
         self.target_pos[0] = targets.root.pos;
         self.target_rot[0] = quat_to_rowmajor(targets.root.quat);
         for (k, t) in targets.effectors.iter().enumerate() {
@@ -213,7 +254,7 @@ impl BodyIk {
         let mut lambda = self.cfg.initial_damping;
         let n = self.n;
         let mut iterations = 0;
-        for _ in 0..self.cfg.max_iterations {
+        for _ in 0..max_iterations {
             iterations += 1;
             self.build_normal_equations(prev);
             for i in 0..n {
@@ -334,12 +375,12 @@ impl BodyIk {
         let q = self.data.qpos();
         for jv in &self.joints {
             let i = jv.col;
-            self.h[i * n + i] += self.cfg.posture_weight + self.cfg.smoothness_weight;
-            self.g[i] += self.cfg.posture_weight * (q[jv.qpos] - jv.default) + self.cfg.smoothness_weight * (q[jv.qpos] - prev[jv.qpos]);
+            self.h[i * n + i] += self.cfg.posture_weight + self.smoothness;
+            self.g[i] += self.cfg.posture_weight * (q[jv.qpos] - jv.default) + self.smoothness * (q[jv.qpos] - prev[jv.qpos]);
         }
         for a in 0..3 {
-            self.h[a * n + a] += self.cfg.smoothness_weight;
-            self.g[a] += self.cfg.smoothness_weight * (q[self.root_qpos + a] - prev[self.root_qpos + a]);
+            self.h[a * n + a] += self.smoothness;
+            self.g[a] += self.smoothness * (q[self.root_qpos + a] - prev[self.root_qpos + a]);
         }
         for a in 0..n {
             for b in 0..a {

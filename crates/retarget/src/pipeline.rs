@@ -46,13 +46,16 @@ impl<'a> Retargeter<'a> {
         &self.effector_names
     }
 
-    /// Retargets a whole clip, frame by frame, each warm-started from the last.
+    /// Retargets a whole clip: the first frame solved to convergence from the default
+    /// pose placed on the root target, every later one warm-started from the last.
     pub fn retarget(&self, ik: &mut BodyIk, clip: &HumanClip) -> RetargetedClip {
         let robot = self.robot;
         let nq = robot.nq();
         let ne = ik.effector_count();
         let mut q = robot.default_qpos.clone();
-        let mut targets = self.generator.new_targets();
+        // the calibration applies to its own subject: scale this clip's performer to it
+        let generator = self.generator.for_subject(clip.subject_height);
+        let mut targets = generator.new_targets();
         let (mut pe, mut oe) = (vec![0.0; ne], vec![0.0; ne]);
         let mut out = RetargetedClip {
             meta: RetargetMeta {
@@ -80,7 +83,7 @@ impl<'a> Retargeter<'a> {
         let mut prev = q.clone();
         let mut iterations = 0usize;
         for (f, frame) in clip.frames.iter().enumerate() {
-            self.generator.targets_into(frame, &mut targets);
+            generator.targets_into(frame, &mut targets);
             if f == 0 {
                 // place the base on the root target, then converge from the default pose
                 let rot = uq(targets.root.quat) * self.site_in_root.1.inverse();
@@ -88,11 +91,7 @@ impl<'a> Retargeter<'a> {
                 let a = robot.root_qpos_adr;
                 q[a..a + 3].copy_from_slice(pos.as_slice());
                 q[a + 3..a + 7].copy_from_slice(&[rot.w, rot.i, rot.j, rot.k]);
-                prev.copy_from_slice(&q);
-                for _ in 0..4 {
-                    let anchor = q.clone();
-                    iterations += ik.solve(&targets, &mut q, &anchor, &mut pe, &mut oe).iterations;
-                }
+                iterations += ik.solve_cold(&targets, &mut q, &mut pe, &mut oe).iterations;
             } else {
                 iterations += ik.solve(&targets, &mut q, &prev, &mut pe, &mut oe).iterations;
             }

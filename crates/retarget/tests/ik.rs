@@ -27,6 +27,7 @@ fn identity_calibration(robot: &Robot) -> Calibration {
                 scale: [1.0; 3],
                 offset: [0.0; 3],
                 orientation_offset: [1.0, 0.0, 0.0, 0.0],
+                ground_contact: false,
                 fitted_with: vec![],
                 rank: 6,
                 unknowns: 6,

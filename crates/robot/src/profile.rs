@@ -82,6 +82,11 @@ pub struct EffectorSpec {
     pub position_weight: f64,
     #[serde(default)]
     pub orientation_weight: f64,
+    /// The effector carries ground contact (an ankle, a foot): its calibrated target is
+    /// anchored to the human joint's world horizontal position, scaled like the root,
+    /// so a planted human foot stays planted on the robot.
+    #[serde(default)]
+    pub ground_contact: bool,
 }
 
 fn one() -> f64 {

@@ -57,6 +57,8 @@ pub struct Effector {
     pub human_joint: String,
     pub position_weight: f64,
     pub orientation_weight: f64,
+    /// See [`crate::profile::EffectorSpec::ground_contact`].
+    pub ground_contact: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -255,6 +257,7 @@ impl Robot {
                 human_joint: e.human_joint.clone(),
                 position_weight: e.position_weight,
                 orientation_weight: e.orientation_weight,
+                ground_contact: e.ground_contact,
             });
         }
 

@@ -23,6 +23,13 @@ enum Cmd {
     /// PPO over several seeds: env steps/s, update ms per iteration, seeds reaching the
     /// config's success return within its step budget.
     Ppo(super::bench_ppo::Args),
+    /// Corpus curation (all stages and selection): clips/s and frames/s per core.
+    Curate(super::bench_curate::Args),
+    /// Vectorized plant control steps/s on all cores next to raw mj_step throughput (same run).
+    Sim(super::bench_sim::Args),
+    /// Live teleop loop: per-tick latency (receive -> command out, p50/p99/max) and
+    /// deadline misses, a synthesized clip replayed over localhost UDP.
+    Teleop(super::bench_teleop::Args),
     /// Raw mj_step throughput of a robot model on one core.
     Step {
         #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
@@ -38,6 +45,9 @@ pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
         Cmd::Retarget(a) => super::bench_retarget::run(ctx, a),
         Cmd::Hands(a) => super::bench_hands::run(ctx, a),
         Cmd::Ppo(a) => super::bench_ppo::run(ctx, a),
+        Cmd::Curate(a) => super::bench_curate::run(ctx, a),
+        Cmd::Sim(a) => super::bench_sim::run(ctx, a),
+        Cmd::Teleop(a) => super::bench_teleop::run(ctx, a),
         Cmd::Step { robot, steps } => {
             let r = Robot::load(&robot)?;
             let s = step_timing(&r, steps.max(1));

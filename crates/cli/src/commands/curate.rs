@@ -1,24 +1,43 @@
 //! `bodyhand curate`: retargeted clips -> geometric validation, transient IK repair,
 //! foot-height alignment, quality screening and density-aware selection (SPEC §7), in
 //! parallel and resumable, with a decision record per clip and stage, the funnel of
-//! clips and hours, and the descriptor coverage ratio.
+//! clips and hours, the descriptor coverage ratio and PNG plots (coverage before/after
+//! selection, per-stage clip figures). `bodyhand curate descriptors CLIP` lists one
+//! clip's selection descriptors.
 
 use crate::report::Ctx;
 use anyhow::{Context, Result};
-use bodyhand_curate::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, CurateConfig, Curator, Target};
+use bodyhand_curate::plots::write_plots;
+use bodyhand_curate::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, CurateConfig, Curator, FunnelRow, Target};
+use bodyhand_retarget::RetargetedClip;
 use bodyhand_robot::Robot;
 use serde_json::json;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct Args {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    #[command(flatten)]
+    corpus: CorpusArgs,
+}
+
+#[derive(clap::Subcommand)]
+enum Cmd {
+    /// One clip's selection descriptors (name, group, value), after foot-height alignment.
+    Descriptors(DescriptorArgs),
+}
+
+#[derive(clap::Args)]
+struct CorpusArgs {
     #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
     robot: PathBuf,
     /// Directory of `*.retarget.npz` clips (from `bodyhand retarget`).
-    #[arg(long)]
-    input: PathBuf,
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required = true)]
+    input: Option<PathBuf>,
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
     /// Thresholds (TOML; any subset of configs/curate.toml, the rest default).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -30,52 +49,114 @@ pub struct Args {
     target_hours: Option<f64>,
 }
 
+#[derive(clap::Args)]
+struct DescriptorArgs {
+    /// A retargeted clip (`*.retarget.npz`).
+    clip: PathBuf,
+    #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
+    robot: PathBuf,
+    /// Thresholds (TOML; any subset of configs/curate.toml, the rest default).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn load_config(path: Option<&Path>) -> Result<CurateConfig> {
+    match path {
+        Some(p) => CurateConfig::load(p).map_err(anyhow::Error::msg),
+        None => Ok(CurateConfig::default()),
+    }
+}
+
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    if let Some(Cmd::Descriptors(d)) = a.cmd {
+        return descriptors(ctx, d);
+    }
+    let a = a.corpus;
+    let (Some(input), Some(out)) = (a.input, a.out) else { anyhow::bail!("curate needs --input DIR and --out DIR") };
     let robot = Robot::load(&a.robot)?;
-    let cfg = match &a.config {
-        Some(p) => CurateConfig::load(p).map_err(anyhow::Error::msg)?,
-        None => CurateConfig::default(),
-    };
+    let cfg = load_config(a.config.as_deref())?;
     let target = match (a.target_clips, a.target_hours) {
         (Some(n), _) => Some(Target::Clips(n)),
         (_, Some(h)) if h.is_finite() && h >= 0.0 => Some(Target::Hours(h)),
         (_, Some(h)) => anyhow::bail!("--target-hours must be a non-negative number, got {h}"),
         _ => None,
     };
-    let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
-    let files = list_clips(&a.input).map_err(anyhow::Error::msg)?;
+    let summary = curate_dir(ctx, &robot, &a.robot, cfg, &input, &out, target)?;
+    ctx.emit(&summary, || human_summary(&summary));
+    Ok(())
+}
+
+/// Curates every clip of `input` into `out` (clips, records, decisions.jsonl,
+/// report.json, plots) and returns the run's summary.
+pub fn curate_dir(ctx: &Ctx, robot: &Robot, robot_path: &Path, cfg: CurateConfig, input: &Path, out: &Path, target: Option<Target>) -> Result<serde_json::Value> {
+    let curator = Curator::new(robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", robot_path.display()))?;
+    let files = list_clips(input).map_err(anyhow::Error::msg)?;
     let pb = ctx.progress(files.len() as u64, "curate");
-    let mut results = curate_corpus(&curator, &files, &a.out, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+    let mut results = curate_corpus(&curator, &files, out, || pb.inc(1)).map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let (coverage_ratio, non_constant) = select_corpus(&mut results, &curator.cfg.selection, target);
-    write_decisions(&results, &a.out).map_err(anyhow::Error::msg)?;
+    write_decisions(&results, out).map_err(anyhow::Error::msg)?;
+    let plots = write_plots(&results, &curator.cfg, out).map_err(anyhow::Error::msg)?;
     let selected: Vec<&str> = results.iter().filter(|r| r.passed(bodyhand_curate::SELECTION)).filter_map(|r| r.output.as_deref()).collect();
     let descriptor_count = results.iter().map(|r| r.descriptors.len()).max().unwrap_or(0);
-    let rows = funnel(&results);
-    let reasons = rejected_by_reason(&results);
-    let repaired = repaired_count(&results);
     let summary = json!({
-        "input": a.input.display().to_string(),
-        "out": a.out.display().to_string(),
-        "decisions": a.out.join("decisions.jsonl").display().to_string(),
-        "funnel": rows,
-        "rejected_by_reason": reasons,
-        "repaired_by_stage": repaired,
+        "input": input.display().to_string(),
+        "out": out.display().to_string(),
+        "decisions": out.join("decisions.jsonl").display().to_string(),
+        "funnel": funnel(&results),
+        "rejected_by_reason": rejected_by_reason(&results),
+        "repaired_by_stage": repaired_count(&results),
         "coverage_ratio": coverage_ratio,
         "descriptors": descriptor_count,
         "non_constant_descriptors": non_constant,
         "selected": selected,
+        "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "resumed": results.iter().filter(|r| r.resumed).count(),
     });
-    bodyhand_fileio::write_json_atomic(&a.out.join("report.json"), &summary).with_context(|| format!("writing {}", a.out.join("report.json").display()))?;
-    ctx.emit(&summary, || {
-        let mut s = String::from("curation funnel:\n");
-        for r in &rows {
-            s += &format!("  {:<10} {:>7} clips {:>9.3} h\n", r.stage, r.clips, r.hours);
-        }
-        s += &format!("  coverage ratio {coverage_ratio:.4} over {non_constant} non-constant descriptors\n");
-        for (k, v) in &reasons {
-            s += &format!("  rejected {k}: {v}\n");
+    bodyhand_fileio::write_json_atomic(&out.join("report.json"), &summary).with_context(|| format!("writing {}", out.join("report.json").display()))?;
+    Ok(summary)
+}
+
+/// The funnel, coverage and rejection reasons of a [`curate_dir`] summary, one per line.
+pub fn human_summary(summary: &serde_json::Value) -> String {
+    let rows: Vec<FunnelRow> = serde_json::from_value(summary["funnel"].clone()).unwrap_or_default();
+    let mut s = String::from("curation funnel:\n");
+    for r in &rows {
+        s += &format!("  {:<10} {:>7} clips {:>9.3} h\n", r.stage, r.clips, r.hours);
+    }
+    s += &format!(
+        "  coverage ratio {:.4} over {} non-constant descriptors\n",
+        summary["coverage_ratio"].as_f64().unwrap_or(f64::NAN),
+        summary["non_constant_descriptors"].as_u64().unwrap_or(0)
+    );
+    for (k, v) in summary["rejected_by_reason"].as_object().into_iter().flatten() {
+        s += &format!("  rejected {k}: {v}\n");
+    }
+    for p in summary["plots"].as_array().into_iter().flatten() {
+        s += &format!("  plot {}\n", p.as_str().unwrap_or(""));
+    }
+    s
+}
+
+fn descriptors(ctx: &Ctx, a: DescriptorArgs) -> Result<()> {
+    let robot = Robot::load(&a.robot)?;
+    let cfg = load_config(a.config.as_deref())?;
+    let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
+    let clip = RetargetedClip::load(&a.clip).map_err(anyhow::Error::msg)?;
+    let mut replay = curator.replay();
+    let (desc, align) = curator.describe(&mut replay, clip).map_err(|e| anyhow::anyhow!("{}: {e}", a.clip.display()))?;
+    let v = json!({
+        "clip": a.clip.display().to_string(),
+        "name": align.clip,
+        "robot": robot.name,
+        "align": align,
+        "count": desc.len(),
+        "descriptors": desc,
+    });
+    ctx.emit(&v, || {
+        let mut s = format!("{}: {} descriptors (align: {} {})\n", a.clip.display(), desc.len(), serde_json::to_value(align.verdict).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(), align.reason);
+        for d in &desc {
+            s += &format!("  {:<12} {:<40} {:>12.5}\n", d.group, d.name, d.value);
         }
         s
     });

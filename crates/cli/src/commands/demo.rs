@@ -28,7 +28,7 @@ pub struct Args {
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
-    let stages = 5;
+    let stages = 6;
     ctx.info(format!("[demo 1/{stages}] robot: {}", a.robot.display()));
     let robot = Robot::load(&a.robot)?;
     let info = super::robot::info_json(&robot);
@@ -119,7 +119,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "thumb_tip_err_cm": tip_err_sum / scored.max(1) as f64,
     });
 
+    let curation = curate_step(ctx, &robot, &a, stages)?;
+
     let summary = json!({
+        "curation": curation,
         "hands": hands_summary,
         "robot": info,
         "hold_check": hold,
@@ -130,4 +133,19 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     bodyhand_fileio::write_json_atomic(&a.out.join("summary.json"), &summary)?;
     ctx.emit(&summary, || format!("[demo] done; summary in {}", a.out.join("summary.json").display()));
     Ok(())
+}
+
+/// Curates the triaxial retargeting of the corpus into `out/curate` (from scratch, so
+/// a rerun never resumes stale records) and prints the funnel.
+fn curate_step(ctx: &Ctx, robot: &Robot, a: &Args, stages: usize) -> Result<serde_json::Value> {
+    let (input, out) = (a.out.join("retarget").join("triaxial"), a.out.join("curate"));
+    ctx.info(format!("[demo {stages}/{stages}] curate: the triaxial retargeting of the corpus into {}", out.display()));
+    if out.exists() {
+        std::fs::remove_dir_all(&out).with_context(|| format!("clearing {}", out.display()))?;
+    }
+    let summary = super::curate::curate_dir(ctx, robot, &a.robot, bodyhand_curate::CurateConfig::default(), &input, &out, None)?;
+    for line in super::curate::human_summary(&summary).lines() {
+        ctx.info(format!("  {line}"));
+    }
+    Ok(summary)
 }

@@ -64,6 +64,30 @@ pub fn install_stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// The environment of `cfg`'s task: the plant's residual task, or the learn registry's.
+/// For the residual task the constant gates of its training corpus are written to `out`.
+fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<Box<dyn bodyhand_learn::Env>> {
+    if cfg.task.name == bodyhand_plant::training::TASK {
+        ctx.info("residual: loading the training corpus (generators and gates run once per clip)".to_string());
+        let task = bodyhand_plant::training::make_residual_task(&cfg.task)?;
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        bodyhand_fileio::write_json_atomic(&out.join("constant_gates.json"), &task.constant_gates)?;
+        ctx.info(format!(
+            "residual: {} clips, {} frames, variant {}; constant gates m^M {:.4} m^L {:.4}, reward gates {:.4} / {:.4} / {:.4}",
+            task.references.len(),
+            task.constant_gates.frames,
+            task.task.variant.name(),
+            task.constant_gates.action_manip,
+            task.constant_gates.action_loco,
+            task.constant_gates.interhand_tips,
+            task.constant_gates.inter_wrist,
+            task.constant_gates.wrist_dir_far
+        ));
+        return Ok(Box::new(task.env));
+    }
+    bodyhand_learn::tasks::make_env(&cfg.task)
+}
+
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let mut runner = match &a.resume {
         Some(dir) => {
@@ -77,7 +101,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             if let Some(m) = a.max_iterations {
                 cfg.runner.max_iterations = m;
             }
-            let r = Runner::resume(dir, Some(cfg))?;
+            let r = Runner::resume_with(dir, Some(cfg), |c| make_env(ctx, c, &a.out))?;
             ctx.info(format!("resuming {} at iteration {} ({} env steps)", dir.display(), r.iteration, r.env_steps));
             r
         }
@@ -89,9 +113,12 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             if let Some(m) = a.max_iterations {
                 cfg.runner.max_iterations = m;
             }
-            Runner::new(cfg)?
+            let env = make_env(ctx, &cfg, &a.out)?;
+            Runner::with_env(cfg, env)?
         }
     };
+    let net = runner.ppo.inference_net();
+    ctx.info(format!("policy: {} actor parameters ({} heads)", net.actor_parameter_count(), net.actor_heads.len().max(1)));
     let stop = install_stop_flag()?;
     let pb = ctx.progress(runner.cfg.runner.max_iterations as u64, "train");
     let t0 = Instant::now();
@@ -101,6 +128,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let last = runner.log.last();
     let v = json!({
         "task": runner.spec.task,
+        "actor_parameters": runner.ppo.inference_net().actor_parameter_count(),
         "out": a.out,
         "outcome": outcome,
         "iterations": runner.iteration,

@@ -1,0 +1,95 @@
+//! `bodyhand bench teleop`: the live loop's per-tick latency (receive -> command out,
+//! p50/p99/max) and deadline misses, with a synthesized clip replayed over localhost
+//! UDP into the runtime, the online command pipeline producing commands and the UDP
+//! command stream as the output.
+
+use crate::commands::teleop::{command_joint_names, load_config, online_pipeline, report_human, run_loop};
+use crate::report::Ctx;
+use anyhow::{bail, Result};
+use bodyhand_motion::canonical::{ClipFlags, HumanClip};
+use bodyhand_motion::synth::{synthesize_clip, Regime, SYNTH_FPS};
+use bodyhand_robot::Robot;
+use bodyhand_teleop::{replay, CommandSender, ReplayControl, ReplayOptions};
+use serde_json::json;
+use std::net::UdpSocket;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
+    robot: PathBuf,
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    #[arg(long, default_value = "configs/teleop.toml")]
+    config: PathBuf,
+    /// Seconds of streamed motion (a synthesized gate-transition clip).
+    #[arg(long, default_value_t = 12.0)]
+    seconds: f64,
+    /// Packet loss probability and jitter (ms) of the replayed stream.
+    #[arg(long, default_value_t = 0.0)]
+    drop: f64,
+    #[arg(long, default_value_t = 0.0)]
+    jitter: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    if !(a.seconds.is_finite() && a.seconds >= Regime::GateTransition.min_seconds() && a.seconds <= 600.0) {
+        bail!("--seconds {}: must be in [{}, 600]", a.seconds, Regime::GateTransition.min_seconds());
+    }
+    let robot = Robot::load(&a.robot)?;
+    let mut cfg = load_config(&a.config)?;
+    // Stop right after the stream ends so that hold ticks do not dilute the figures.
+    cfg.loop_.stream_end_s = 0.1;
+    let mut source = online_pipeline(&robot, a.calib.as_deref(), a.policy.as_deref())?;
+    let synth = synthesize_clip(Regime::GateTransition, a.seconds, a.seed)?;
+    let clip = HumanClip {
+        name: format!("bench-gate-transition-{}", a.seed),
+        fps: SYNTH_FPS,
+        frames: synth.canonical_frames(),
+        subject_height: synth.subject.height,
+        source: "synthesizer".into(),
+        mapping: "synthesizer".into(),
+        regime: Some(Regime::GateTransition.name().into()),
+        flags: ClipFlags::default(),
+        mirror_of: None,
+    };
+    let opts = ReplayOptions { rate_hz: 60.0, drop: a.drop, jitter_s: a.jitter / 1000.0, seed: a.seed, speed: 1.0 };
+    opts.validate().map_err(anyhow::Error::msg)?;
+    // The command stream goes to a local socket nobody reads (the kernel discards it).
+    let sink_rx = UdpSocket::bind("127.0.0.1:0")?;
+    let mut sink = CommandSender::new(sink_rx.local_addr()?, &command_joint_names(&robot))?;
+    let control = Arc::new(ReplayControl::default());
+    let stop = AtomicBool::new(false);
+    let mut sender = None;
+    ctx.info(format!("[bench teleop] streaming {:.0} s of motion at 60 Hz into the 50 Hz loop", a.seconds));
+    let report = run_loop(&robot, cfg, "127.0.0.1:0".parse()?, source.as_mut(), &mut sink, &stop, Some(a.seconds + 5.0), |addr| {
+        let (clip, control, opts) = (clip.clone(), control.clone(), opts.clone());
+        sender = Some(std::thread::spawn(move || replay(&clip, addr, &opts, &control)));
+    })?;
+    control.stop.store(true, Ordering::Relaxed);
+    if let Some(s) = sender {
+        s.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))??;
+    }
+    let v = json!({
+        "robot": robot.name,
+        "seconds": a.seconds,
+        "ticks": report.ticks,
+        "p50_us": report.latency.p50_us,
+        "p99_us": report.latency.p99_us,
+        "max_us": report.latency.max_us,
+        "mean_us": report.latency.mean_us,
+        "deadline_misses": report.deadline_misses,
+        "packets_accepted": report.packets_accepted,
+        "packets_dropped": report.packets_dropped,
+        "limit_violations": report.limit_violations,
+        "rate_violations": report.rate_violations,
+    });
+    ctx.emit(&v, || report_human(&report));
+    Ok(())
+}

@@ -1,0 +1,102 @@
+//! `bodyhand teleop replay` as a user runs it: a clip streamed over localhost UDP as
+//! valid XR packets with seeded loss, JSON counts that match what arrived, and
+//! one-line errors for bad input.
+
+use bodyhand_motion::canonical::{ClipFlags, HumanClip};
+use bodyhand_motion::synth::{synthesize_clip, Regime, SYNTH_FPS};
+use bodyhand_teleop::protocol::decode;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+fn bodyhand() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
+    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
+    c
+}
+
+fn write_clip(dir: &Path) -> PathBuf {
+    let s = synthesize_clip(Regime::LowActivity, 2.0, 8).unwrap();
+    let clip = HumanClip {
+        name: "replay-test".into(),
+        fps: SYNTH_FPS,
+        frames: s.canonical_frames(),
+        subject_height: s.subject.height,
+        source: "synth".into(),
+        mapping: "synth".into(),
+        regime: Some("low-activity".into()),
+        flags: ClipFlags::default(),
+        mirror_of: None,
+    };
+    let p = dir.join("clip.hclip");
+    bodyhand_motion::clipfile::save_clip(&clip, &p).unwrap();
+    p
+}
+
+fn replay_into_socket(clip: &Path, seed: &str) -> (serde_json::Value, Vec<u32>) {
+    let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    rx.set_read_timeout(Some(Duration::from_millis(300))).unwrap();
+    let to = format!("udp://{}", rx.local_addr().unwrap());
+    let child = bodyhand()
+        .args(["teleop", "replay", clip.to_str().unwrap(), "--to", &to, "--drop", "0.2", "--jitter", "30", "--seed", seed, "--speed", "4", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut seqs = Vec::new();
+    let mut buf = vec![0u8; 65536];
+    while let Ok(n) = rx.recv(&mut buf) {
+        let p = decode(&buf[..n]).expect("replay sends valid packets");
+        assert!(p.body_valid() && p.hand_valid(0) && p.hand_valid(1));
+        seqs.push(p.seq);
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    (serde_json::from_slice(&out.stdout).unwrap(), seqs)
+}
+
+#[test]
+fn replay_streams_valid_packets_with_seeded_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = write_clip(dir.path());
+    let (v, seqs) = replay_into_socket(&clip, "3");
+    let samples = v["samples"].as_u64().unwrap();
+    assert_eq!(samples, 121, "2 s at 60 Hz");
+    let sent = v["packets_sent"].as_u64().unwrap();
+    let dropped = v["packets_dropped"].as_u64().unwrap();
+    assert_eq!(sent + dropped, samples);
+    assert!(dropped > 5 && dropped < 50, "about 20% dropped: {dropped}");
+    assert_eq!(seqs.len() as u64, sent, "every sent packet arrived on localhost");
+    // 30 ms jitter at 4x speed (packets 4 ms apart) reorders packets.
+    assert!(v["packets_reordered"].as_u64().unwrap() > 0);
+    assert!(seqs.windows(2).any(|w| w[1] < w[0]), "arrival order differs from sequence order");
+    // Same seed, same loss pattern.
+    let (v2, seqs2) = replay_into_socket(&clip, "3");
+    assert_eq!(v2["packets_dropped"], v["packets_dropped"]);
+    let (mut a, mut b) = (seqs.clone(), seqs2);
+    a.sort();
+    b.sort();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn bad_input_gives_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = write_clip(dir.path());
+    for (args, needle) in [
+        (vec!["teleop", "replay", "missing.hclip", "--to", "udp://127.0.0.1:9"], "missing.hclip"),
+        (vec!["teleop", "replay", clip.to_str().unwrap(), "--to", "tcp://127.0.0.1:9"], "--to"),
+        (vec!["teleop", "replay", clip.to_str().unwrap(), "--to", "udp://127.0.0.1:9", "--drop", "1.5"], "drop"),
+        (vec!["teleop", "--listen", "nonsense", "--send", "udp://127.0.0.1:9"], "--listen"),
+        (vec!["teleop", "--listen", "udp://127.0.0.1:0", "--send", "udp://127.0.0.1:9", "--config", "missing.toml"], "missing.toml"),
+    ] {
+        let out = bodyhand().args(&args).output().unwrap();
+        assert!(!out.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let lines: Vec<_> = err.lines().collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {err}");
+        assert!(lines[0].contains(needle), "{args:?}: {err}");
+        assert!(out.stdout.is_empty());
+    }
+}

@@ -1,0 +1,175 @@
+//! The residual benchmark protocol (SPEC §12): every suite motion × R matched replicas
+//! (the same domain-randomization and corruption seeds in every condition), replica
+//! means within a motion, then motion-equal aggregation per regime and overall.
+
+use crate::env::{GateOverrides, PlantEnv, PlantModel, RESIDUAL_DIM};
+use crate::metrics::{mean_aggregates, AggregateMetrics, EpisodeMetrics};
+use crate::observation::{actor_layout, dim};
+use crate::reference::PlantReference;
+use bodyhand_coordination::MergeLayout;
+use bodyhand_learn::inference::{ActorScratch, DeployedActor};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// One benchmark condition: the merge layout it applies, fixed gates if any, its policy.
+pub struct Condition<'a> {
+    pub name: String,
+    pub layout: MergeLayout,
+    pub overrides: GateOverrides,
+    /// The exported residual actor (deterministic raw heads u, 29 body + 32 hand).
+    pub policy: Option<&'a DeployedActor>,
+}
+
+impl<'a> Condition<'a> {
+    /// Direct composition: every residual scale 0, the same inference path.
+    pub fn residual_off(model: &PlantModel) -> Condition<'a> {
+        Condition { name: "residual-off".into(), layout: model.layout.zeroed(), overrides: GateOverrides::default(), policy: None }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct EvalOptions {
+    pub replicas: usize,
+    pub seed: u64,
+    pub randomize: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MotionResult {
+    pub name: String,
+    pub regime: String,
+    pub metrics: AggregateMetrics,
+    pub replicas: Vec<EpisodeMetrics>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ConditionReport {
+    pub name: String,
+    pub overall: AggregateMetrics,
+    pub per_regime: BTreeMap<String, AggregateMetrics>,
+    pub motions: Vec<MotionResult>,
+    pub episodes: usize,
+    pub control_steps: usize,
+    pub wall_s: f64,
+}
+
+/// The seed of replica `r` of motion `m`: shared by every condition.
+pub fn replica_seed(seed: u64, motion: usize, replica: usize) -> u64 {
+    let mut z = seed ^ ((motion as u64) << 32) ^ replica as u64;
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Runs one episode of `reference` from its first frame to its end (or a termination).
+pub fn run_episode(env: &mut PlantEnv, reference: Arc<PlantReference>, seed: u64, randomize: bool, policy: Option<(&DeployedActor, &mut ActorScratch)>, obs: &mut [f32], u: &mut [f32]) -> (EpisodeMetrics, usize) {
+    let mut policy = policy;
+    env.reset(reference, 0, seed, randomize);
+    let mut steps = 0;
+    loop {
+        let out = match &mut policy {
+            Some((p, scratch)) => {
+                env.write_actor_obs(obs);
+                p.forward(obs, scratch, u);
+                env.step(Some(u))
+            }
+            None => env.step(None),
+        };
+        steps += 1;
+        if out.terminated || env.remaining() == 0 {
+            break;
+        }
+    }
+    (env.episode_metrics(), steps)
+}
+
+/// Evaluates one condition on every reference × replica, on all cores.
+pub fn evaluate(base: &PlantModel, references: &[Arc<PlantReference>], cond: &Condition, opt: &EvalOptions, tick: impl Fn() + Sync) -> ConditionReport {
+    let mut m = base.clone();
+    m.layout = cond.layout.clone();
+    m.cfg.max_episode_steps = usize::MAX;
+    let model = Arc::new(m);
+    let jobs: Vec<(usize, usize)> = (0..references.len()).flat_map(|i| (0..opt.replicas).map(move |r| (i, r))).collect();
+    let start = std::time::Instant::now();
+    let obs_dim = dim(&actor_layout());
+    let results: Vec<(usize, EpisodeMetrics, usize)> = jobs
+        .par_iter()
+        .map_init(
+            || (PlantEnv::new(model.clone(), references[0].clone()), vec![0f32; obs_dim], vec![0f32; RESIDUAL_DIM], cond.policy.map(|p| p.scratch())),
+            |(env, obs, u, scratch), &(i, r)| {
+                env.overrides = cond.overrides;
+                let policy = cond.policy.zip(scratch.as_mut());
+                let (metrics, steps) = run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.randomize, policy, obs, u);
+                tick();
+                (i, metrics, steps)
+            },
+        )
+        .collect();
+    let wall_s = start.elapsed().as_secs_f64();
+    let mut per_motion: Vec<Vec<EpisodeMetrics>> = vec![Vec::new(); references.len()];
+    let mut steps = 0;
+    for (i, m, s) in results {
+        per_motion[i].push(m);
+        steps += s;
+    }
+    let motions: Vec<MotionResult> = references
+        .iter()
+        .zip(per_motion)
+        .map(|(r, reps)| {
+            let aggs: Vec<AggregateMetrics> = reps.iter().map(EpisodeMetrics::to_aggregate).collect();
+            MotionResult { name: r.name.clone(), regime: r.regime.clone().unwrap_or_else(|| "unlabelled".into()), metrics: mean_aggregates(&aggs), replicas: reps }
+        })
+        .collect();
+    let mut by_regime: BTreeMap<String, Vec<AggregateMetrics>> = BTreeMap::new();
+    for mo in &motions {
+        by_regime.entry(mo.regime.clone()).or_default().push(mo.metrics.clone());
+    }
+    let per_regime = by_regime.iter().map(|(k, v)| (k.clone(), mean_aggregates(v))).collect();
+    let overall = mean_aggregates(&motions.iter().map(|m| m.metrics.clone()).collect::<Vec<_>>());
+    ConditionReport { name: cond.name.clone(), overall, per_regime, motions, episodes: jobs.len(), control_steps: steps, wall_s }
+}
+
+fn sat(x: Option<f64>) -> String {
+    x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "N/A".into())
+}
+
+/// Table III (geometry and saturation) as Markdown: one row per condition, overall or
+/// for one regime.
+pub fn geometry_table(reports: &[ConditionReport], regime: Option<&str>) -> String {
+    let mut s = String::from("| Condition | Root XY (m) | Root ori. (deg) | Wrist dist. (cm) | Wrist rot. (deg) | Inter-hand tips (cm) | Thumb-tips (cm) | Raw sat. (%) | Success (%) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    for r in reports {
+        let m = match regime {
+            None => &r.overall,
+            Some(k) => match r.per_regime.get(k) {
+                Some(m) => m,
+                None => continue,
+            },
+        };
+        s += &format!(
+            "| {} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {:.1} |\n",
+            r.name,
+            m.root_xy_m,
+            m.root_ori_deg,
+            m.wrist_dist_cm,
+            m.wrist_rot_deg,
+            m.interhand_tips_cm,
+            m.thumb_tips_cm,
+            sat(m.raw_sat_pct),
+            100.0 * m.success_rate
+        );
+    }
+    s
+}
+
+/// Table IV (tracking preservation) as Markdown.
+pub fn tracking_table(reports: &[ConditionReport]) -> String {
+    let mut s = String::from("| Condition | Success (%) | Body pos. err. / height | Root ori. err. (rad) | Root XY (m) |\n|---|---:|---:|---:|---:|\n");
+    for r in reports {
+        let m = &r.overall;
+        s += &format!("| {} | {:.1} | {:.4} | {:.4} | {:.3} |\n", r.name, 100.0 * m.success_rate, m.body_pos_err_per_height, m.root_ori_rad, m.root_xy_m);
+    }
+    s
+}

@@ -1,0 +1,32 @@
+//! The teleop plant in MuJoCo (SPEC §9, §12; paper §IV, §V).
+//!
+//! In: the robot (profile + MJCF), retargeted and curated reference clips, the hand and
+//! gate configurations, and per step the residual heads (or none). Out: the frozen
+//! generators composed through the merge and simulated at 50 Hz (4 substeps), rewards,
+//! terminations, observations, the geometry metrics of Tables III/IV, vectorized
+//! environments for training, benchmark suites and their evaluation.
+//!
+//! Data flow inside: [`reference`] (generators run once per clip) → [`env`] (merge, PD
+//! targets, harness, physics, [`metrics`], [`reward`]) → [`observation`] →
+//! [`vec_env`] (N environments on all cores) → [`suite`] and [`eval`].
+
+pub mod config;
+pub mod env;
+pub mod eval;
+pub mod geometry;
+pub mod metrics;
+pub mod observation;
+pub mod reference;
+pub mod reward;
+pub mod setup;
+pub mod sim;
+pub mod suite;
+pub mod throughput;
+pub mod training;
+pub mod vec_env;
+
+pub use config::PlantConfig;
+pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome, BODY_DOF, HAND_DOF, RESIDUAL_DIM};
+pub use metrics::{AggregateMetrics, EpisodeMetrics};
+pub use reference::{PlantReference, PlantSites};
+pub use setup::{load_setup, PlantSetup};

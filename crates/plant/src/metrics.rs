@@ -1,0 +1,176 @@
+//! The evaluation metrics of SPEC §12 (paper Tables III and IV), each a plain function of
+//! the robot's task-space state and the reference, plus the per-episode accumulator.
+//!
+//! Conventions: the wrist reference is the calibrated wrist targets, already expressed in
+//! the robot's wrist-site convention (the calibration's fixed orientation offsets are the
+//! frame alignment between human and robot wrists); inter-wrist quantities are the right
+//! wrist in the left wrist's frame; fingertip distances compare the robot's distances with
+//! the human's (within-hand ones scaled by the hand-size ratio β).
+
+use crate::geometry::{dist, geodesic, inter_wrist, Mat3, RobotGeometry, V3};
+use crate::reference::FrameGeometry;
+use serde::{Deserialize, Serialize};
+
+/// Horizontal root position error (m).
+pub fn root_xy_error(robot: V3, reference: V3) -> f64 {
+    ((robot[0] - reference[0]).powi(2) + (robot[1] - reference[1]).powi(2)).sqrt()
+}
+
+/// Root orientation error (deg), geodesic on SO(3).
+pub fn root_orientation_error_deg(robot: &Mat3, reference: &Mat3) -> f64 {
+    geodesic(robot, reference).to_degrees()
+}
+
+/// Inter-wrist relative position error (m) and relative rotation error (deg).
+pub fn inter_wrist_errors(robot_pos: &[V3; 2], robot_rot: &[Mat3; 2], ref_pos: &[V3; 2], ref_rot: &[Mat3; 2]) -> (f64, f64) {
+    let (pr, rr) = inter_wrist(robot_pos, robot_rot);
+    let (pt, rt) = inter_wrist(ref_pos, ref_rot);
+    ((pr - pt).norm(), geodesic(&rr, &rt).to_degrees())
+}
+
+/// Mean over the five fingers of |robot − human| corresponding left/right fingertip distance (m).
+pub fn interhand_tip_error(robot_tips: &[[V3; 5]; 2], human_tips: &[[V3; 5]; 2]) -> f64 {
+    (0..5).map(|f| (dist(robot_tips[0][f], robot_tips[1][f]) - dist(human_tips[0][f], human_tips[1][f])).abs()).sum::<f64>() / 5.0
+}
+
+/// Mean over both hands and the four fingers of |robot − β·human| thumb-to-fingertip distance (m).
+pub fn thumb_tip_error(robot_tips: &[[V3; 5]; 2], human_thumb_dist: &[[f64; 4]; 2]) -> f64 {
+    let mut s = 0.0;
+    for h in 0..2 {
+        for f in 1..5 {
+            s += (dist(robot_tips[h][0], robot_tips[h][f]) - human_thumb_dist[h][f - 1]).abs();
+        }
+    }
+    s / 8.0
+}
+
+/// Raw residual saturation of one tick: entries with |tanh(u)| > 0.99 among the active channels.
+pub fn saturated_channels(u: &[f32], active: &[bool]) -> usize {
+    u.iter().zip(active).filter(|(x, a)| **a && (**x as f64).tanh().abs() > 0.99).count()
+}
+
+/// Table III columns for one episode (frame means), and the tracking columns of Table IV.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct EpisodeMetrics {
+    pub root_xy_m: f64,
+    pub root_ori_deg: f64,
+    pub wrist_dist_cm: f64,
+    pub wrist_rot_deg: f64,
+    pub interhand_tips_cm: f64,
+    pub thumb_tips_cm: f64,
+    /// None where no residual channel is active (Residual Off).
+    pub raw_sat_pct: Option<f64>,
+    /// The episode reached the end of its motion without a termination.
+    pub success: bool,
+    /// Mean distal-site position error of the body over the robot height.
+    pub body_pos_err_per_height: f64,
+    /// Mean root orientation error (rad).
+    pub root_ori_rad: f64,
+    pub frames: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct MetricAccumulator {
+    n: usize,
+    root_xy: f64,
+    root_ori: f64,
+    wrist_dist: f64,
+    wrist_rot: f64,
+    tips: f64,
+    thumb: f64,
+    body_pos: f64,
+    sat: usize,
+    sat_den: usize,
+}
+
+impl MetricAccumulator {
+    pub fn add(&mut self, robot: &RobotGeometry, reference: &FrameGeometry, human_thumb_dist: &[[f64; 4]; 2], height: f64) {
+        self.n += 1;
+        self.root_xy += root_xy_error(robot.root_pos, reference.root_pos);
+        self.root_ori += geodesic(&robot.root_rot, &reference.root_rot);
+        let (d, r) = inter_wrist_errors(&robot.wrist_pos, &robot.wrist_rot, &reference.wrist_pos, &reference.wrist_rot);
+        self.wrist_dist += d;
+        self.wrist_rot += r;
+        self.tips += interhand_tip_error(&robot.tips, &reference.human_tips);
+        self.thumb += thumb_tip_error(&robot.tips, human_thumb_dist);
+        self.body_pos += (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>() / 5.0 / height;
+    }
+
+    pub fn add_saturation(&mut self, saturated: usize, active: usize) {
+        self.sat += saturated;
+        self.sat_den += active;
+    }
+
+    pub fn finish(&self, success: bool) -> EpisodeMetrics {
+        let n = self.n.max(1) as f64;
+        EpisodeMetrics {
+            root_xy_m: self.root_xy / n,
+            root_ori_deg: (self.root_ori / n).to_degrees(),
+            wrist_dist_cm: 100.0 * self.wrist_dist / n,
+            wrist_rot_deg: self.wrist_rot / n,
+            interhand_tips_cm: 100.0 * self.tips / n,
+            thumb_tips_cm: 100.0 * self.thumb / n,
+            raw_sat_pct: (self.sat_den > 0).then(|| 100.0 * self.sat as f64 / self.sat_den as f64),
+            success,
+            body_pos_err_per_height: self.body_pos / n,
+            root_ori_rad: self.root_ori / n,
+            frames: self.n,
+        }
+    }
+}
+
+impl EpisodeMetrics {
+    pub fn to_aggregate(&self) -> AggregateMetrics {
+        AggregateMetrics {
+            root_xy_m: self.root_xy_m,
+            root_ori_deg: self.root_ori_deg,
+            wrist_dist_cm: self.wrist_dist_cm,
+            wrist_rot_deg: self.wrist_rot_deg,
+            interhand_tips_cm: self.interhand_tips_cm,
+            thumb_tips_cm: self.thumb_tips_cm,
+            raw_sat_pct: self.raw_sat_pct,
+            success_rate: if self.success { 1.0 } else { 0.0 },
+            body_pos_err_per_height: self.body_pos_err_per_height,
+            root_ori_rad: self.root_ori_rad,
+            episodes: 1,
+        }
+    }
+}
+
+/// Equal-weight mean of aggregates (replicas within a motion, then motions within a
+/// regime or overall: motion-equal aggregation). `episodes` sums.
+pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
+    let n = items.len().max(1) as f64;
+    let m = |f: fn(&AggregateMetrics) -> f64| items.iter().map(f).sum::<f64>() / n;
+    let sats: Vec<f64> = items.iter().filter_map(|e| e.raw_sat_pct).collect();
+    AggregateMetrics {
+        root_xy_m: m(|e| e.root_xy_m),
+        root_ori_deg: m(|e| e.root_ori_deg),
+        wrist_dist_cm: m(|e| e.wrist_dist_cm),
+        wrist_rot_deg: m(|e| e.wrist_rot_deg),
+        interhand_tips_cm: m(|e| e.interhand_tips_cm),
+        thumb_tips_cm: m(|e| e.thumb_tips_cm),
+        raw_sat_pct: (!sats.is_empty()).then(|| sats.iter().sum::<f64>() / sats.len() as f64),
+        success_rate: m(|e| e.success_rate),
+        body_pos_err_per_height: m(|e| e.body_pos_err_per_height),
+        root_ori_rad: m(|e| e.root_ori_rad),
+        episodes: items.iter().map(|e| e.episodes).sum(),
+    }
+}
+
+/// Motion-equal aggregate (the `eval --json` keys).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct AggregateMetrics {
+    pub root_xy_m: f64,
+    pub root_ori_deg: f64,
+    pub wrist_dist_cm: f64,
+    pub wrist_rot_deg: f64,
+    pub interhand_tips_cm: f64,
+    pub thumb_tips_cm: f64,
+    pub raw_sat_pct: Option<f64>,
+    pub success_rate: f64,
+    pub body_pos_err_per_height: f64,
+    pub root_ori_rad: f64,
+    pub episodes: usize,
+}
+

@@ -1,0 +1,213 @@
+//! A reference clip made ready for the plant: everything the frozen command generators
+//! and the action gate produce from the human reference, computed once per clip at the
+//! 50 Hz control rate.
+//!
+//! In: a retargeted (usually curated) clip, the robot, the hand and gate configurations.
+//! Out: per control frame the human frame, the retargeted robot posture q_ref, the
+//! reference tracker's normalized body action a^B, the DexPilot hand command q^H, the
+//! action-gate multipliers, the reward gates, and the task-space reference geometry
+//! (root, calibrated wrist targets, human fingertips, FK of the reference posture).
+//!
+//! The generators are frozen and depend on the human reference alone, so running them
+//! here once is exactly what running them inside every control step from the clip's
+//! first frame would produce; the live runtime (`pipeline`) runs the same code online.
+
+use crate::geometry::{quat_to_mat, Mat3, V3};
+use anyhow::{anyhow, Result};
+use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, RewardGates};
+use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
+use bodyhand_motion::canonical::{HandFrame, HumanFrame, FINGERTIPS};
+use bodyhand_motion::ops;
+use bodyhand_retarget::RetargetedClip;
+use bodyhand_robot::mujoco_rs::mujoco_c::mj_kinematics;
+use bodyhand_robot::Robot;
+
+/// The robot sites the plant reads every step, resolved once from the profile.
+#[derive(Debug, Clone)]
+pub struct PlantSites {
+    pub head: usize,
+    pub left_wrist: usize,
+    pub right_wrist: usize,
+    pub left_ankle: usize,
+    pub right_ankle: usize,
+    /// [hand][finger]: thumb, index, middle, ring, little; hand 0 = left.
+    pub tips: [[usize; 5]; 2],
+}
+
+impl PlantSites {
+    pub fn new(robot: &Robot) -> Result<PlantSites> {
+        let eff = |name: &str| {
+            robot.effectors.iter().find(|e| e.name == name).map(|e| e.site_id).ok_or_else(|| anyhow!("{}: the plant needs an effector named '{name}'", robot.profile_path.display()))
+        };
+        let hand = |side: &str| {
+            robot.hands.iter().find(|h| h.side == side).map(|h| h.tip_sites).ok_or_else(|| anyhow!("{}: the plant needs a {side} hand", robot.profile_path.display()))
+        };
+        Ok(PlantSites {
+            head: eff("head")?,
+            left_wrist: eff("left_wrist")?,
+            right_wrist: eff("right_wrist")?,
+            left_ankle: eff("left_ankle")?,
+            right_ankle: eff("right_ankle")?,
+            tips: [hand("left")?, hand("right")?],
+        })
+    }
+
+    /// The distal sites whose height errors terminate an episode.
+    pub fn distal(&self) -> [usize; 5] {
+        [self.head, self.left_wrist, self.right_wrist, self.left_ankle, self.right_ankle]
+    }
+}
+
+/// Task-space reference of one control frame.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameGeometry {
+    pub root_pos: V3,
+    pub root_rot: Mat3,
+    /// Calibrated wrist targets (robot-site conventions: the calibration's fixed
+    /// orientation offsets are the frame alignment between human and robot wrists).
+    pub wrist_pos: [V3; 2],
+    pub wrist_rot: [Mat3; 2],
+    /// Human fingertips (world), [hand][finger].
+    pub human_tips: [[V3; 5]; 2],
+    /// Distal sites of the reference posture (FK of q_ref with q^H): head, wrists, ankles.
+    pub ref_distal: [V3; 5],
+}
+
+pub struct PlantReference {
+    pub name: String,
+    pub regime: Option<String>,
+    pub seed_source: String,
+    pub human: Vec<HumanFrame>,
+    pub q_ref: Vec<Vec<f64>>,
+    pub qvel_ref: Vec<Vec<f64>>,
+    pub a_body: Vec<Vec<f64>>,
+    pub q_hand: Vec<Vec<f64>>,
+    pub gate: Vec<(f64, f64)>,
+    pub reward_gates: Vec<RewardGates>,
+    pub geometry: Vec<FrameGeometry>,
+    /// Human within-hand thumb-to-finger distances scaled to the robot hand (β), [hand][finger-1].
+    pub human_thumb_dist: Vec<[[f64; 4]; 2]>,
+}
+
+impl PlantReference {
+    pub fn frames(&self) -> usize {
+        self.q_ref.len()
+    }
+
+    pub fn build(robot: &Robot, sites: &PlantSites, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, clip: &RetargetedClip) -> Result<PlantReference> {
+        let human50 = ops::resample(&clip.human, 50.0).map_err(|e| anyhow!("{}: {e}", clip.meta.name))?;
+        let t = clip.qpos_50hz.len().min(human50.frames.len());
+        if t < 30 {
+            return Err(anyhow!("{}: only {t} control frames at 50 Hz; the plant needs at least 30", clip.meta.name));
+        }
+        let human: Vec<HumanFrame> = human50.frames[..t].to_vec();
+        let q_ref: Vec<Vec<f64>> = clip.qpos_50hz[..t].to_vec();
+        let qvel_ref = finite_difference_qvel(robot, &q_ref, 0.02);
+        let a_body = q_ref
+            .iter()
+            .map(|q| robot.body_joints.iter().map(|j| (q[j.qpos_adr] - j.default_pos) / j.action_scale).collect())
+            .collect();
+        let q_hand = hand_commands(robot, hands_cfg, &human)?;
+        let gate = gate_clip(gate_cfg, &human).iter().map(|g| (g.m_manip, g.m_loco)).collect();
+        let rg = human.iter().map(|f| reward_gates(&gate_cfg.reward_gates, f)).collect();
+
+        // Calibrated wrist targets, sampled at the control times.
+        // `meta.effectors` names the root row too; `CalibratedTargets::effectors` does not.
+        let skip = clip.meta.effectors.len() - clip.targets.first().map(|t| t.effectors.len()).unwrap_or(0);
+        let wi = |name: &str| {
+            clip.meta.effectors.iter().position(|e| e == name).and_then(|i| i.checked_sub(skip)).ok_or_else(|| anyhow!("{}: no '{name}' effector targets", clip.meta.name))
+        };
+        let (lw, rw) = (wi("left_wrist")?, wi("right_wrist")?);
+        let ra = robot.root_qpos_adr;
+        let beta = {
+            let bi = BimanualRetargeter::new(robot, hands_cfg)?;
+            bi.hands.iter().map(|h| h.beta()).sum::<f64>() / bi.hands.len().max(1) as f64
+        };
+        let mut data = robot.make_data();
+        let mut geometry = Vec::with_capacity(t);
+        let mut human_thumb_dist = Vec::with_capacity(t);
+        for k in 0..t {
+            let src = (k as f64 * clip.meta.fps / 50.0).round() as usize;
+            let tg = &clip.targets[src.min(clip.targets.len() - 1)];
+            let q = &q_ref[k];
+            let mut qfull = q.clone();
+            for (j, v) in robot.hand_joints.iter().zip(&q_hand[k]) {
+                qfull[j.qpos_adr] = *v;
+            }
+            data.qpos_mut().copy_from_slice(&qfull);
+            unsafe { mj_kinematics(robot.model.ffi(), data.ffi_mut()) };
+            let ref_distal = sites.distal().map(|s| data.site_xpos()[s]);
+            let tips = |h: &HandFrame| FINGERTIPS.map(|i| h.keypoints[i]);
+            let human_tips = [tips(&human[k].hands[0]), tips(&human[k].hands[1])];
+            let mut thumb = [[0.0; 4]; 2];
+            for h in 0..2 {
+                for f in 1..5 {
+                    thumb[h][f - 1] = beta * dist(human_tips[h][0], human_tips[h][f]);
+                }
+            }
+            human_thumb_dist.push(thumb);
+            let e = |i: usize| &tg.effectors[i];
+            geometry.push(FrameGeometry {
+                root_pos: [q[ra], q[ra + 1], q[ra + 2]],
+                root_rot: quat_to_mat([q[ra + 3], q[ra + 4], q[ra + 5], q[ra + 6]]),
+                wrist_pos: [e(lw).pos, e(rw).pos],
+                wrist_rot: [quat_to_mat(e(lw).quat), quat_to_mat(e(rw).quat)],
+                human_tips,
+                ref_distal,
+            });
+        }
+        Ok(PlantReference {
+            name: clip.meta.name.clone(),
+            regime: clip.meta.regime.clone(),
+            seed_source: clip.meta.source.clone(),
+            human,
+            q_ref,
+            qvel_ref,
+            a_body,
+            q_hand,
+            gate,
+            reward_gates: rg,
+            geometry,
+            human_thumb_dist,
+        })
+    }
+}
+
+fn dist(a: V3, b: V3) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// The DexPilot hand commands for a 50 Hz human sequence, run from its first frame
+/// (hand size calibrated to the subject as `bodyhand hands` does).
+pub fn hand_commands(robot: &Robot, cfg: &HandsConfig, human: &[HumanFrame]) -> Result<Vec<Vec<f64>>> {
+    let mut bi = BimanualRetargeter::new(robot, cfg)?;
+    let hands: Vec<[HandFrame; 2]> = human.iter().map(|f| f.hands).collect();
+    bi.calibrate_to_subject(&hands);
+    let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };
+    let mut reports = vec![idle; bi.hands.len()];
+    let mut out = vec![0.0; bi.ndof()];
+    Ok(hands
+        .iter()
+        .map(|pair| {
+            bi.step(pair, &mut out, &mut reports);
+            out.clone()
+        })
+        .collect())
+}
+
+/// Generalized velocities of a qpos trajectory by central differences (free joint:
+/// world linear velocity and body-frame angular velocity, as MuJoCo stores them).
+pub fn finite_difference_qvel(robot: &Robot, q: &[Vec<f64>], dt: f64) -> Vec<Vec<f64>> {
+    let nv = robot.nv();
+    let mut out = Vec::with_capacity(q.len());
+    let mut v = vec![0.0; nv];
+    for k in 0..q.len() {
+        let (a, b) = (k.saturating_sub(1), (k + 1).min(q.len() - 1));
+        let h = dt * (b - a).max(1) as f64;
+        unsafe {
+            bodyhand_robot::mujoco_rs::mujoco_c::mj_differentiatePos(robot.model.ffi(), v.as_mut_ptr(), h, q[a].as_ptr(), q[b].as_ptr());
+        }
+        out.push(v.clone());
+    }
+    out
+}

@@ -1,0 +1,155 @@
+//! The residual reward of SPEC §9 (paper Eq. 3):
+//! r_t = Δt [ Σ_k w_k G_k,t ρ_k(E_k,t) + Σ_j λ_j c_j,t ],  ρ_k(E) = exp(−E/σ_k²).
+//!
+//! Rotations use squared geodesic angles, directions cosine error, positions and
+//! distances mean squared errors; the gates G come from human-reference distances only
+//! (bodyhand-coordination), every other term has G = 1. Each term is kept separately in
+//! [`RewardTerms`] so training logs them per iteration.
+
+use crate::config::RewardConfig;
+use crate::geometry::{dist, geodesic, inter_wrist, v, RobotGeometry};
+use crate::reference::FrameGeometry;
+use bodyhand_coordination::RewardGates;
+use bodyhand_robot::JointInfo;
+use serde::Serialize;
+
+pub const CONTROL_DT: f64 = 0.02;
+
+/// Names of the logged terms, in [`RewardTerms::values`] order.
+pub const TERM_NAMES: [&str; 15] = [
+    "root_ori",
+    "root_xy",
+    "wrist_root_ori",
+    "wrist_dir",
+    "thumb_tips",
+    "interhand_tips",
+    "inter_wrist_pos",
+    "inter_wrist_rot",
+    "cost_joint_motion",
+    "cost_soft_limit",
+    "cost_self_collision",
+    "cost_residual",
+    "cost_lower_body",
+    "cost_temporal",
+    "total",
+];
+
+/// Weighted, gated contributions of every term to one step's reward (already × Δt).
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct RewardTerms(pub [f64; 15]);
+
+impl RewardTerms {
+    pub fn values(&self) -> &[f64; 15] {
+        &self.0
+    }
+}
+
+pub struct RewardContext<'a> {
+    pub cfg: &'a RewardConfig,
+    pub robot: &'a RobotGeometry,
+    pub reference: &'a FrameGeometry,
+    pub human_thumb_dist: &'a [[f64; 4]; 2],
+    pub gates: RewardGates,
+    pub qpos: &'a [f64],
+    pub qvel: &'a [f64],
+    pub body: &'a [JointInfo],
+    pub hand: &'a [JointInfo],
+    pub self_contacts: usize,
+    /// Raw residual heads.
+    pub u: &'a [f64],
+    pub active: &'a [bool],
+    pub leg_channels: &'a [bool],
+    /// Applied correction (merged − generator), this and the previous tick.
+    pub applied: &'a [f64],
+    pub prev_applied: &'a [f64],
+    /// Curriculum factor on the costs.
+    pub cost_scale: f64,
+}
+
+fn rho(e: f64, sigma: f64) -> f64 {
+    (-e / (sigma * sigma)).exp()
+}
+
+/// Unit direction from the root to a point, in the root frame.
+fn direction(root_rot: &crate::geometry::Mat3, root: [f64; 3], p: [f64; 3]) -> nalgebra::Vector3<f64> {
+    let d = root_rot.transpose() * (v(p) - v(root));
+    let n = d.norm();
+    if n > 1e-9 {
+        d / n
+    } else {
+        d
+    }
+}
+
+pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
+    let w = c.cfg;
+    let (r, g) = (c.robot, c.reference);
+    let mut t = [0.0; 15];
+
+    let e_root_ori = geodesic(&r.root_rot, &g.root_rot).powi(2);
+    t[0] = w.w_root_ori * rho(e_root_ori, w.sigma_root_ori_rad);
+    let dxy = (r.root_pos[0] - g.root_pos[0]).powi(2) + (r.root_pos[1] - g.root_pos[1]).powi(2);
+    t[1] = w.w_root_xy * rho(dxy, w.sigma_root_xy_m);
+
+    let mut e_wo = 0.0;
+    let mut e_dir = 0.0;
+    for h in 0..2 {
+        let rr = r.root_rot.transpose() * r.wrist_rot[h];
+        let rg = g.root_rot.transpose() * g.wrist_rot[h];
+        e_wo += 0.5 * geodesic(&rr, &rg).powi(2);
+        let dr = direction(&r.root_rot, r.root_pos, r.wrist_pos[h]);
+        let dg = direction(&g.root_rot, g.root_pos, g.wrist_pos[h]);
+        e_dir += 0.5 * (1.0 - dr.dot(&dg));
+    }
+    t[2] = w.w_wrist_root_ori * rho(e_wo, w.sigma_wrist_root_ori_rad);
+    t[3] = w.w_wrist_dir * c.gates.wrist_dir_far * rho(e_dir, w.sigma_wrist_dir);
+
+    let mut e_thumb = 0.0;
+    for h in 0..2 {
+        for f in 1..5 {
+            e_thumb += (dist(r.tips[h][0], r.tips[h][f]) - c.human_thumb_dist[h][f - 1]).powi(2) / 8.0;
+        }
+    }
+    t[4] = w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m);
+    let e_tips = (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.human_tips[0][f], g.human_tips[1][f])).powi(2)).sum::<f64>() / 5.0;
+    t[5] = w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m);
+    let (pr, rr) = inter_wrist(&r.wrist_pos, &r.wrist_rot);
+    let (pg, rg) = inter_wrist(&g.wrist_pos, &g.wrist_rot);
+    t[6] = w.w_inter_wrist_pos * c.gates.inter_wrist * rho((pr - pg).norm_squared(), w.sigma_inter_wrist_pos_m);
+    t[7] = w.w_inter_wrist_rot * c.gates.inter_wrist * rho(geodesic(&rr, &rg).powi(2), w.sigma_inter_wrist_rot_rad);
+
+    // Costs (c ≥ 0, λ ≤ 0).
+    let joints = || c.body.iter().chain(c.hand);
+    let n = (c.body.len() + c.hand.len()).max(1) as f64;
+    let motion = joints().map(|j| c.qvel[j.dof_adr].powi(2)).sum::<f64>() / n;
+    t[8] = w.l_joint_motion * motion;
+    let soft = joints()
+        .map(|j| {
+            let span = j.range[1] - j.range[0];
+            let m = w.soft_limit_margin * span;
+            let q = c.qpos[j.qpos_adr];
+            ((j.range[0] + m - q).max(0.0) + (q - (j.range[1] - m)).max(0.0)) / m.max(1e-9)
+        })
+        .sum::<f64>()
+        / n;
+    t[9] = w.l_soft_limit * soft;
+    t[10] = w.l_self_collision * c.self_contacts as f64;
+    let active = c.active.iter().filter(|a| **a).count().max(1) as f64;
+    let resid = c.u.iter().zip(c.active).filter(|(_, a)| **a).map(|(u, _)| u.tanh().powi(2)).sum::<f64>() / active;
+    t[11] = w.l_residual * resid;
+    let legs = c.leg_channels.iter().filter(|a| **a).count().max(1) as f64;
+    let lower = c.u.iter().zip(c.leg_channels).zip(c.active).filter(|((_, l), a)| **l && **a).map(|((u, _), _)| u.tanh().powi(2)).sum::<f64>() / legs;
+    t[12] = w.l_lower_body * lower;
+    let temporal = c.applied.iter().zip(c.prev_applied).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / active * 100.0;
+    t[13] = w.l_temporal * temporal;
+
+    for x in t.iter_mut().take(14).skip(8) {
+        *x *= c.cost_scale;
+    }
+    for x in t.iter_mut().take(14) {
+        *x *= CONTROL_DT;
+    }
+    let total: f64 = t[..14].iter().sum();
+    t[14] = total;
+    (total, RewardTerms(t))
+}

@@ -1,0 +1,210 @@
+//! One environment's private MuJoCo model and data.
+//!
+//! Domain randomization changes model parameters (friction, link masses, PD gains), so
+//! every environment owns a copy of the model made with `mj_copyModel`; the nominal
+//! values are kept to rescale from on every reset. Arrays are read and written through
+//! the raw C structs so the per-step path allocates nothing.
+
+use bodyhand_robot::mujoco_rs::mujoco_c::{
+    mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_kinematics, mj_makeData, mj_step,
+    mjtNum,
+};
+use bodyhand_robot::Robot;
+use rand::Rng;
+
+/// Domain-randomization ranges (multiplicative, uniform in [1−r, 1+r]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Randomization {
+    pub friction: f64,
+    pub link_mass: f64,
+    pub pd_gains: f64,
+}
+
+impl Randomization {
+    pub const OFF: Randomization = Randomization { friction: 0.0, link_mass: 0.0, pd_gains: 0.0 };
+}
+
+pub struct Sim {
+    m: *mut mjModel,
+    d: *mut mjData,
+    nominal_friction: Vec<f64>,
+    nominal_mass: Vec<f64>,
+    nominal_inertia: Vec<f64>,
+    nominal_gain: Vec<f64>,
+    nominal_bias: Vec<[f64; 2]>,
+}
+
+// The pointers are owned exclusively by this struct (created here, freed in Drop).
+unsafe impl Send for Sim {}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        unsafe {
+            mj_deleteData(self.d);
+            mj_deleteModel(self.m);
+        }
+    }
+}
+
+macro_rules! slice {
+    ($ptr:expr, $len:expr) => {
+        unsafe { std::slice::from_raw_parts($ptr, $len as usize) }
+    };
+}
+macro_rules! slice_mut {
+    ($ptr:expr, $len:expr) => {
+        unsafe { std::slice::from_raw_parts_mut($ptr, $len as usize) }
+    };
+}
+
+impl Sim {
+    pub fn new(robot: &Robot) -> Sim {
+        let m = unsafe { mj_copyModel(std::ptr::null_mut(), robot.model.ffi()) };
+        assert!(!m.is_null(), "mj_copyModel failed (out of memory)");
+        let d = unsafe { mj_makeData(m) };
+        assert!(!d.is_null(), "mj_makeData failed (out of memory)");
+        let mr = unsafe { &*m };
+        let nominal_friction = slice!(mr.geom_friction, 3 * mr.ngeom).to_vec();
+        let nominal_mass = slice!(mr.body_mass, mr.nbody).to_vec();
+        let nominal_inertia = slice!(mr.body_inertia, 3 * mr.nbody).to_vec();
+        let gain = slice!(mr.actuator_gainprm, 10 * mr.nu);
+        let bias = slice!(mr.actuator_biasprm, 10 * mr.nu);
+        let nominal_gain = (0..mr.nu as usize).map(|a| gain[10 * a]).collect();
+        let nominal_bias = (0..mr.nu as usize).map(|a| [bias[10 * a + 1], bias[10 * a + 2]]).collect();
+        Sim { m, d, nominal_friction, nominal_mass, nominal_inertia, nominal_gain, nominal_bias }
+    }
+
+    fn model(&self) -> &mjModel {
+        unsafe { &*self.m }
+    }
+    fn data(&self) -> &mjData {
+        unsafe { &*self.d }
+    }
+
+    /// Draws new model parameters around the nominal ones (or restores them with OFF).
+    pub fn randomize(&mut self, r: &Randomization, rng: &mut impl Rng) {
+        let mut draw = |range: f64| if range > 0.0 { 1.0 + rng.gen_range(-range..=range) } else { 1.0 };
+        let m = unsafe { &mut *self.m };
+        let fr = slice_mut!(m.geom_friction, 3 * m.ngeom);
+        let k = draw(r.friction);
+        for (g, n) in fr.chunks_mut(3).zip(self.nominal_friction.chunks(3)) {
+            g[0] = n[0] * k;
+            g[1] = n[1];
+            g[2] = n[2];
+        }
+        let mass = slice_mut!(m.body_mass, m.nbody);
+        let inertia = slice_mut!(m.body_inertia, 3 * m.nbody);
+        for b in 0..mass.len() {
+            let k = draw(r.link_mass);
+            mass[b] = self.nominal_mass[b] * k;
+            for i in 0..3 {
+                inertia[3 * b + i] = self.nominal_inertia[3 * b + i] * k;
+            }
+        }
+        let gain = slice_mut!(m.actuator_gainprm, 10 * m.nu);
+        let bias = slice_mut!(m.actuator_biasprm, 10 * m.nu);
+        for a in 0..self.nominal_gain.len() {
+            let kp = draw(r.pd_gains);
+            let kd = draw(r.pd_gains);
+            gain[10 * a] = self.nominal_gain[a] * kp;
+            bias[10 * a + 1] = self.nominal_bias[a][0] * kp;
+            bias[10 * a + 2] = self.nominal_bias[a][1] * kd;
+        }
+    }
+
+    pub fn nq(&self) -> usize {
+        self.model().nq as usize
+    }
+    pub fn nv(&self) -> usize {
+        self.model().nv as usize
+    }
+    pub fn nu(&self) -> usize {
+        self.model().nu as usize
+    }
+    pub fn timestep(&self) -> f64 {
+        self.model().opt.timestep
+    }
+
+    pub fn qpos(&self) -> &[f64] {
+        slice!(self.data().qpos, self.model().nq)
+    }
+    pub fn qvel(&self) -> &[f64] {
+        slice!(self.data().qvel, self.model().nv)
+    }
+    pub fn qpos_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.data().qpos, self.model().nq)
+    }
+    pub fn qvel_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.data().qvel, self.model().nv)
+    }
+    pub fn ctrl_mut(&mut self) -> &mut [f64] {
+        slice_mut!(self.data().ctrl, self.model().nu)
+    }
+    pub fn ctrl_range(&self, actuator: usize) -> [f64; 2] {
+        let r = slice!(self.model().actuator_ctrlrange, 2 * self.model().nu);
+        [r[2 * actuator], r[2 * actuator + 1]]
+    }
+    /// Sets the (implicitly integrated) damping of one DoF.
+    pub fn set_dof_damping(&mut self, dof: usize, value: f64) {
+        let m = unsafe { &mut *self.m };
+        slice_mut!(m.dof_damping, m.nv)[dof] = value;
+    }
+    pub fn xfrc_applied_mut(&mut self, body: usize) -> &mut [f64] {
+        let all = slice_mut!(self.data().xfrc_applied, 6 * self.model().nbody);
+        &mut all[6 * body..6 * body + 6]
+    }
+    pub fn site_pos(&self, site: usize) -> [f64; 3] {
+        let p = slice!(self.data().site_xpos, 3 * self.model().nsite);
+        [p[3 * site], p[3 * site + 1], p[3 * site + 2]]
+    }
+    /// Row-major 3×3 site orientation.
+    pub fn site_mat(&self, site: usize) -> [f64; 9] {
+        let p = slice!(self.data().site_xmat, 9 * self.model().nsite);
+        let mut out = [0.0; 9];
+        out.copy_from_slice(&p[9 * site..9 * site + 9]);
+        out
+    }
+    pub fn body_mass_total(&self) -> f64 {
+        slice!(self.model().body_mass, self.model().nbody).iter().sum()
+    }
+    pub fn time(&self) -> f64 {
+        self.data().time
+    }
+    pub fn set_time(&mut self, t: mjtNum) {
+        unsafe { (*self.d).time = t };
+    }
+    /// Contacts whose two geoms both belong to the robot (not the world body).
+    pub fn self_contacts(&self) -> usize {
+        let d = self.data();
+        let m = self.model();
+        let geom_body = slice!(m.geom_bodyid, m.ngeom);
+        let contacts = slice!(d.contact, d.ncon);
+        contacts.iter().filter(|c| c.dist < 0.0 && geom_body[c.geom[0] as usize] != 0 && geom_body[c.geom[1] as usize] != 0).count()
+    }
+
+    /// Clears velocities, actuator state and applied forces; positions are set by the caller.
+    pub fn clear_dynamics(&mut self) {
+        let m = self.model();
+        let (nv, nbody, nu) = (m.nv as usize, m.nbody as usize, m.nu as usize);
+        slice_mut!(self.data().qvel, nv).fill(0.0);
+        slice_mut!(self.data().qacc_warmstart, nv).fill(0.0);
+        slice_mut!(self.data().xfrc_applied, 6 * nbody).fill(0.0);
+        slice_mut!(self.data().qfrc_applied, nv).fill(0.0);
+        slice_mut!(self.data().ctrl, nu).fill(0.0);
+    }
+
+    pub fn forward(&mut self) {
+        unsafe { mj_forward(self.m, self.d) }
+    }
+    pub fn kinematics(&mut self) {
+        unsafe { mj_kinematics(self.m, self.d) }
+    }
+    pub fn step(&mut self) {
+        unsafe { mj_step(self.m, self.d) }
+    }
+    /// True when the state has blown up (MuJoCo warnings reset nothing by themselves here).
+    pub fn diverged(&self) -> bool {
+        self.qpos().iter().chain(self.qvel()).any(|x| !x.is_finite())
+    }
+}

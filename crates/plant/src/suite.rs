@@ -1,0 +1,93 @@
+//! Benchmark suites: held-out reference motions with regime labels (SPEC §12).
+//!
+//! A suite directory holds `suite.json` (this manifest) and the curated
+//! `*.retarget.npz` clips it lists. `bodyhand suite build` makes one from the
+//! synthesizer (seeds recorded, disjoint from training corpora); any directory of
+//! retarget/curate outputs whose clips carry regime labels can be wrapped as a suite too.
+
+use crate::env::PlantModel;
+use crate::reference::PlantReference;
+use anyhow::{anyhow, Context, Result};
+use bodyhand_coordination::GateConfig;
+use bodyhand_hands::HandsConfig;
+use bodyhand_retarget::RetargetedClip;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const REGIMES: [&str; 5] = ["low-activity", "locomotion", "manipulation", "close-bimanual", "gate-transition"];
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteMotion {
+    pub name: String,
+    pub regime: String,
+    /// Path of the curated clip, relative to the suite directory.
+    pub file: String,
+    /// Synthesizer seed of the source clip (None for recorded motion).
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteManifest {
+    pub name: String,
+    /// Corpus seed the motions were synthesized from (None for wrapped corpora).
+    pub corpus_seed: Option<u64>,
+    pub per_regime: usize,
+    pub motions: Vec<SuiteMotion>,
+}
+
+impl SuiteManifest {
+    pub fn load(dir: &Path) -> Result<SuiteManifest> {
+        let path = dir.join("suite.json");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read the suite manifest", path.display()))?;
+        let m: SuiteManifest = serde_json::from_str(&text).map_err(|e| anyhow!("{}: invalid suite manifest: {e}", path.display()))?;
+        if m.motions.is_empty() {
+            return Err(anyhow!("{}: the suite lists no motions", path.display()));
+        }
+        for mo in &m.motions {
+            if !dir.join(&mo.file).is_file() {
+                return Err(anyhow!("{}: motion '{}' points to missing file {}", path.display(), mo.name, mo.file));
+            }
+        }
+        Ok(m)
+    }
+
+    /// Wraps a directory of retargeted clips with regime labels as a suite (no seeds).
+    pub fn wrap(dir: &Path, name: &str) -> Result<SuiteManifest> {
+        let mut motions = Vec::new();
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("{}: cannot list", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.to_string_lossy().ends_with(".retarget.npz"))
+            .collect();
+        files.sort();
+        for p in files {
+            let clip = RetargetedClip::load(&p).map_err(anyhow::Error::msg)?;
+            let regime = clip.meta.regime.clone().ok_or_else(|| anyhow!("{}: clip has no regime label", p.display()))?;
+            motions.push(SuiteMotion { name: clip.meta.name.clone(), regime, file: p.file_name().unwrap().to_string_lossy().into_owned(), seed: None });
+        }
+        if motions.is_empty() {
+            return Err(anyhow!("{}: no *.retarget.npz clips", dir.display()));
+        }
+        Ok(SuiteManifest { name: name.to_string(), corpus_seed: None, per_regime: 0, motions })
+    }
+
+    pub fn seeds(&self) -> Vec<u64> {
+        self.motions.iter().filter_map(|m| m.seed).collect()
+    }
+}
+
+/// Builds the plant references of every suite motion, in parallel.
+pub fn load_references(model: &PlantModel, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, dir: &Path, suite: &SuiteManifest) -> Result<Vec<PlantReference>> {
+    suite
+        .motions
+        .par_iter()
+        .map(|m| {
+            let path = dir.join(&m.file);
+            let clip = RetargetedClip::load(&path).map_err(anyhow::Error::msg)?;
+            let mut r = PlantReference::build(&model.robot, &model.sites, hands_cfg, gate_cfg, &clip).with_context(|| format!("{}", path.display()))?;
+            r.regime = Some(m.regime.clone());
+            Ok(r)
+        })
+        .collect()
+}

@@ -1,0 +1,153 @@
+//! The residual training task (SPEC §11): the `[task]` table of configs/residual*.toml
+//! in, a vectorized plant over the training corpus out, with the ablation variant
+//! applied (SPEC §12) and the constant gates computed from the training corpus.
+
+use crate::env::GateOverrides;
+use crate::reference::PlantReference;
+use crate::setup::{load_setup, PlantSetup};
+use crate::suite::{load_references, SuiteManifest};
+use crate::vec_env::{Curriculum, PlantVecEnv};
+use anyhow::{anyhow, Context, Result};
+use bodyhand_coordination::{GateMultipliers, RewardGates};
+use bodyhand_learn::config::TaskConfig;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+pub const TASK: &str = "residual";
+
+/// The conditions of Table III that are trained (Residual Off is not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    Full,
+    ConstRewardGate,
+    ConstActionGate,
+    SingleHead,
+    UpperBodyOnly,
+}
+
+impl Variant {
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Full => "full",
+            Variant::ConstRewardGate => "const-reward-gate",
+            Variant::ConstActionGate => "const-action-gate",
+            Variant::SingleHead => "single-head",
+            Variant::UpperBodyOnly => "upper-body-only",
+        }
+    }
+}
+
+fn default_robot() -> PathBuf {
+    PathBuf::from("assets/robots/ao29/ao29.toml")
+}
+fn default_variant() -> Variant {
+    Variant::Full
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResidualTaskConfig {
+    /// Training corpus: a directory with suite.json (`bodyhand suite build`).
+    pub corpus: PathBuf,
+    #[serde(default = "default_robot")]
+    pub robot: PathBuf,
+    #[serde(default)]
+    pub plant_config: Option<PathBuf>,
+    #[serde(default)]
+    pub gate_config: Option<PathBuf>,
+    #[serde(default = "default_variant")]
+    pub variant: Variant,
+    #[serde(default)]
+    pub curriculum: Curriculum,
+}
+
+/// Gates fixed to their training-corpus means (the constant-gate ablations), written to
+/// the run directory as `constant_gates.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConstantGates {
+    /// Frame-weighted means of m^M and m^L.
+    pub action_manip: f64,
+    pub action_loco: f64,
+    /// Frame means of the three reward gates.
+    pub interhand_tips: f64,
+    pub inter_wrist: f64,
+    pub wrist_dir_far: f64,
+    pub frames: usize,
+}
+
+impl ConstantGates {
+    pub fn of(refs: &[Arc<PlantReference>]) -> ConstantGates {
+        let mut s = [0.0; 5];
+        let mut n = 0usize;
+        for r in refs {
+            for (g, rg) in r.gate.iter().zip(&r.reward_gates) {
+                s[0] += g.0;
+                s[1] += g.1;
+                s[2] += rg.interhand_tips;
+                s[3] += rg.inter_wrist;
+                s[4] += rg.wrist_dir_far;
+                n += 1;
+            }
+        }
+        let m = |i: usize| s[i] / n.max(1) as f64;
+        ConstantGates { action_manip: m(0), action_loco: m(1), interhand_tips: m(2), inter_wrist: m(3), wrist_dir_far: m(4), frames: n }
+    }
+
+    pub fn overrides(&self, variant: Variant) -> GateOverrides {
+        match variant {
+            Variant::ConstActionGate => GateOverrides { action: Some(GateMultipliers { manip: self.action_manip, loco: self.action_loco }), reward: None },
+            Variant::ConstRewardGate => {
+                GateOverrides { action: None, reward: Some(RewardGates { interhand_tips: self.interhand_tips, inter_wrist: self.inter_wrist, wrist_dir_far: self.wrist_dir_far }) }
+            }
+            _ => GateOverrides::default(),
+        }
+    }
+
+    pub fn load(run_dir: &Path) -> Result<ConstantGates> {
+        let p = run_dir.join("constant_gates.json");
+        let text = std::fs::read_to_string(&p).with_context(|| format!("{}: cannot read", p.display()))?;
+        serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))
+    }
+}
+
+/// Applies a variant to the plant model: Upper-Body Only zeroes the leg residual bounds
+/// and the lower-body penalty; the others leave the plant as it is.
+pub fn apply_variant(setup: &PlantSetup, variant: Variant) -> crate::env::PlantModel {
+    let mut m = (*setup.model).clone();
+    if variant == Variant::UpperBodyOnly {
+        for (b, g) in m.layout.body_bound.iter_mut().zip(&m.layout.body_gate) {
+            if *g == bodyhand_coordination::GateChannel::Locomotion {
+                *b = 0.0;
+            }
+        }
+        m.cfg.reward.l_lower_body = 0.0;
+    }
+    m
+}
+
+pub struct ResidualTask {
+    pub env: PlantVecEnv,
+    pub task: ResidualTaskConfig,
+    pub constant_gates: ConstantGates,
+    pub references: Vec<Arc<PlantReference>>,
+}
+
+pub fn parse_task(task: &TaskConfig) -> Result<ResidualTaskConfig> {
+    toml::Value::Table(task.params.clone()).try_into().map_err(|e| anyhow!("[task] table of the residual task: {e}"))
+}
+
+/// Builds the residual task's environments from its `[task]` table.
+pub fn make_residual_task(task: &TaskConfig) -> Result<ResidualTask> {
+    let cfg = parse_task(task)?;
+    let setup = load_setup(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref())?;
+    let suite = SuiteManifest::load(&cfg.corpus).with_context(|| "the residual task's training corpus")?;
+    let refs: Vec<Arc<PlantReference>> = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &cfg.corpus, &suite)?.into_iter().map(Arc::new).collect();
+    let constant_gates = ConstantGates::of(&refs);
+    let model = Arc::new(apply_variant(&setup, cfg.variant));
+    let mut env = PlantVecEnv::new(model, refs.clone(), task.num_envs, constant_gates.overrides(cfg.variant));
+    env.curriculum = cfg.curriculum;
+    env.schedule = cfg.curriculum.at(0.0);
+    Ok(ResidualTask { env, task: cfg, constant_gates, references: refs })
+}

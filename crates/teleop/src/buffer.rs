@@ -1,0 +1,286 @@
+//! The receive buffer: accepted frames in arrival order of sequence number, resampled by
+//! sender timestamp onto the 50 Hz control grid. Playback runs `lag_s` (~180 ms = 9
+//! control frames) behind the newest packet, so at every tick a 25-frame window (15
+//! past, current, 9 future) of canonical frames exists; window frames later than the
+//! newest packet hold the newest frame, earlier than the oldest kept hold the oldest.
+//!
+//! The playback clock advances one control period per tick and is steered gently toward
+//! `newest - lag_s`, so network jitter does not make the reference stutter; it resyncs
+//! (jumps) forward only when it is more than `resync_s` behind (start, or a long
+//! outage); it never runs backwards nor past the newest frame.
+//! Nothing here allocates after construction.
+
+use bodyhand_motion::canonical::HumanFrame;
+use nalgebra::{Quaternion, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+/// Control period (SPEC §2: 50 Hz).
+pub const CONTROL_DT: f64 = 0.02;
+/// Window layout (SPEC §9): 15 past frames, the current one, 9 future frames.
+pub const WINDOW_PAST: usize = 15;
+pub const WINDOW_FUTURE: usize = 9;
+pub const WINDOW_LEN: usize = WINDOW_PAST + 1 + WINDOW_FUTURE;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BufferConfig {
+    /// How far playback runs behind the newest packet (s); 9 control frames by default.
+    pub lag_s: f64,
+    /// Frames kept (must cover the window's past plus the lag at the input rate).
+    pub capacity: usize,
+    /// Fraction of the clock error corrected per tick.
+    pub clock_gain: f64,
+    /// Clock error (s) beyond which playback jumps to `newest - lag_s`.
+    pub resync_s: f64,
+}
+
+impl Default for BufferConfig {
+    fn default() -> Self {
+        BufferConfig { lag_s: WINDOW_FUTURE as f64 * CONTROL_DT, capacity: 256, clock_gain: 0.03, resync_s: 0.5 }
+    }
+}
+
+impl BufferConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.lag_s.is_finite() && self.lag_s >= 0.0 && self.lag_s <= 2.0) {
+            return Err(format!("buffer.lag_s = {} must be in [0, 2] s", self.lag_s));
+        }
+        if !(8..=1 << 16).contains(&self.capacity) {
+            return Err(format!("buffer.capacity = {} must be in [8, 65536]", self.capacity));
+        }
+        if !(self.clock_gain.is_finite() && self.clock_gain > 0.0 && self.clock_gain <= 1.0) {
+            return Err(format!("buffer.clock_gain = {} must be in (0, 1]", self.clock_gain));
+        }
+        if !(self.resync_s.is_finite() && self.resync_s > 0.0) {
+            return Err(format!("buffer.resync_s = {} must be positive", self.resync_s));
+        }
+        Ok(())
+    }
+}
+
+/// What became of a pushed frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PushOutcome {
+    Accepted,
+    /// Same sequence number as the newest accepted packet.
+    Duplicate,
+    /// Sequence number (or sender time) not newer than the newest accepted packet.
+    OutOfOrder,
+}
+
+/// Counters since construction.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct BufferCounters {
+    pub accepted: u64,
+    pub duplicates: u64,
+    pub out_of_order: u64,
+    /// Playback clock jumps (the first packet, and outages longer than `resync_s`).
+    pub resyncs: u64,
+    /// Window frames (over all ticks) later than the newest packet, filled by holding it.
+    pub held_future_frames: u64,
+}
+
+/// RFC 1982 serial-number order for u32 sequence numbers (wraps after 2^32 packets).
+pub fn seq_newer(a: u32, b: u32) -> bool {
+    a != b && a.wrapping_sub(b) < 1 << 31
+}
+
+pub struct ReceiveBuffer {
+    cfg: BufferConfig,
+    times: Vec<f64>,
+    frames: Vec<HumanFrame>,
+    /// Physical index of the oldest kept frame, and how many are kept.
+    start: usize,
+    len: usize,
+    newest_seq: Option<u32>,
+    playback: Option<f64>,
+    window: Vec<HumanFrame>,
+    counters: BufferCounters,
+}
+
+impl ReceiveBuffer {
+    /// `template` only initializes storage; it is never returned as data.
+    pub fn new(cfg: BufferConfig, template: &HumanFrame) -> Result<ReceiveBuffer, String> {
+        cfg.validate()?;
+        Ok(ReceiveBuffer {
+            times: vec![0.0; cfg.capacity],
+            frames: vec![template.clone(); cfg.capacity],
+            window: vec![template.clone(); WINDOW_LEN],
+            cfg,
+            start: 0,
+            len: 0,
+            newest_seq: None,
+            playback: None,
+            counters: BufferCounters::default(),
+        })
+    }
+
+    pub fn config(&self) -> &BufferConfig {
+        &self.cfg
+    }
+
+    pub fn counters(&self) -> BufferCounters {
+        self.counters
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    fn phys(&self, i: usize) -> usize {
+        (self.start + i) % self.cfg.capacity
+    }
+
+    /// Sender time of the newest accepted frame.
+    pub fn newest_time(&self) -> Option<f64> {
+        (self.len > 0).then(|| self.times[self.phys(self.len - 1)])
+    }
+
+    pub fn newest_seq(&self) -> Option<u32> {
+        self.newest_seq
+    }
+
+    /// Sender time of the window's current frame (after the first `advance`).
+    pub fn playback_time(&self) -> Option<f64> {
+        self.playback
+    }
+
+    /// Offers one frame. Accepts it only when its sequence number is newer than every
+    /// accepted one and its sender time is later.
+    pub fn push(&mut self, seq: u32, time: f64, frame: &HumanFrame) -> PushOutcome {
+        if let Some(newest) = self.newest_seq {
+            if seq == newest {
+                self.counters.duplicates += 1;
+                return PushOutcome::Duplicate;
+            }
+            if !seq_newer(seq, newest) {
+                self.counters.out_of_order += 1;
+                return PushOutcome::OutOfOrder;
+            }
+        }
+        if let Some(t) = self.newest_time() {
+            // NaN times are rejected too.
+            if time.partial_cmp(&t) != Some(std::cmp::Ordering::Greater) {
+                self.counters.out_of_order += 1;
+                return PushOutcome::OutOfOrder;
+            }
+        }
+        let slot = if self.len < self.cfg.capacity {
+            self.len += 1;
+            self.phys(self.len - 1)
+        } else {
+            let s = self.start;
+            self.start = (self.start + 1) % self.cfg.capacity;
+            s
+        };
+        self.times[slot] = time;
+        self.frames[slot].clone_from(frame);
+        self.newest_seq = Some(seq);
+        self.counters.accepted += 1;
+        PushOutcome::Accepted
+    }
+
+    /// Forgets the sequence number and every kept frame, so that a restarted sender
+    /// (sequence and clock from zero) is accepted. Called when the link is lost.
+    pub fn reset_stream(&mut self) {
+        self.newest_seq = None;
+        self.len = 0;
+        self.start = 0;
+        self.playback = None;
+    }
+
+    /// Advances playback by one control period and rebuilds the window. `None` until
+    /// a frame has been accepted.
+    pub fn advance(&mut self) -> Option<&[HumanFrame]> {
+        let newest = self.newest_time()?;
+        let target = newest - self.cfg.lag_s;
+        let t = match self.playback {
+            // Never backwards; never past the newest frame (a stalled stream holds it).
+            Some(t) if target - t <= self.cfg.resync_s => {
+                let predicted = t + CONTROL_DT;
+                (t + (CONTROL_DT + self.cfg.clock_gain * (target - predicted)).max(0.0)).min(newest.max(t))
+            }
+            _ => {
+                self.counters.resyncs += 1;
+                target
+            }
+        };
+        self.playback = Some(t);
+        for i in 0..WINDOW_LEN {
+            let ti = t + (i as f64 - WINDOW_PAST as f64) * CONTROL_DT;
+            if ti > newest {
+                self.counters.held_future_frames += 1;
+            }
+            self.sample_into(ti, i);
+        }
+        Some(&self.window)
+    }
+
+    /// The window of the last `advance`.
+    pub fn window(&self) -> &[HumanFrame] {
+        &self.window
+    }
+
+    /// Index (logical) of the last kept frame with time <= t, if any.
+    fn search(&self, t: f64) -> Option<usize> {
+        if self.len == 0 || self.times[self.phys(0)] > t {
+            return None;
+        }
+        let (mut lo, mut hi) = (0usize, self.len - 1);
+        while lo < hi {
+            let mid = (lo + hi).div_ceil(2);
+            if self.times[self.phys(mid)] <= t {
+                lo = mid;
+            } else {
+                hi = mid - 1;
+            }
+        }
+        Some(lo)
+    }
+
+    fn sample_into(&mut self, t: f64, w: usize) {
+        let (a, b, alpha) = match self.search(t) {
+            None => (0, 0, 0.0),
+            Some(i) if i + 1 >= self.len => (i, i, 0.0),
+            Some(i) => {
+                let (t0, t1) = (self.times[self.phys(i)], self.times[self.phys(i + 1)]);
+                (i, i + 1, ((t - t0) / (t1 - t0)).clamp(0.0, 1.0))
+            }
+        };
+        let (pa, pb) = (self.phys(a), self.phys(b));
+        let out = &mut self.window[w];
+        if pa == pb || alpha == 0.0 {
+            out.clone_from(&self.frames[pa]);
+            return;
+        }
+        let (fa, fb) = (&self.frames[pa], &self.frames[pb]);
+        for j in 0..22 {
+            out.body_pos[j] = lerp3(fa.body_pos[j], fb.body_pos[j], alpha);
+            out.body_quat[j] = slerp(fa.body_quat[j], fb.body_quat[j], alpha);
+        }
+        for h in 0..2 {
+            for k in 0..21 {
+                out.hands[h].keypoints[k] = lerp3(fa.hands[h].keypoints[k], fb.hands[h].keypoints[k], alpha);
+            }
+            out.hands[h].wrist_quat = slerp(fa.hands[h].wrist_quat, fb.hands[h].wrist_quat, alpha);
+        }
+    }
+}
+
+fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+}
+
+fn slerp(a: [f64; 4], b: [f64; 4], t: f64) -> [f64; 4] {
+    let qa = UnitQuaternion::new_normalize(Quaternion::new(a[0], a[1], a[2], a[3]));
+    let mut qb = UnitQuaternion::new_normalize(Quaternion::new(b[0], b[1], b[2], b[3]));
+    if qa.coords.dot(&qb.coords) < 0.0 {
+        qb = UnitQuaternion::new_unchecked(-qb.into_inner());
+    }
+    let q = qa.try_slerp(&qb, t, 1e-12).unwrap_or(qa);
+    [q.w, q.i, q.j, q.k]
+}

@@ -1,0 +1,32 @@
+//! Live teleop runtime (SPEC §10). In: an XR body+hand stream over UDP (SMPL-24 body
+//! joints and OpenXR 26-joint hands per packet, [`protocol`], docs/teleop-protocol.md),
+//! a robot profile and a command source (the body tracker + hand retargeter + gated
+//! residual pipeline). Out: 50 Hz safe joint position targets to a MuJoCo plant or a UDP
+//! command stream ([`command_stream`]), with per-tick latency and fault counters.
+//!
+//! Pieces: packet codec ([`protocol`]), XR <-> canonical frames ([`convert`]), the
+//! ~180 ms receive buffer that supplies the 9-frame future ([`buffer`]), the link
+//! monitor that fades residual authority and triggers the safe hold ([`link`]), the
+//! safety filter ([`safety`]), the loop ([`runtime`]), and clip replay as a stand-in
+//! headset with seeded loss and jitter ([`replay`]).
+
+pub mod buffer;
+pub mod command_stream;
+pub mod config;
+pub mod convert;
+pub mod latency;
+pub mod link;
+pub mod protocol;
+pub mod replay;
+pub mod runtime;
+pub mod safety;
+
+pub use buffer::{BufferConfig, ReceiveBuffer, CONTROL_DT, WINDOW_FUTURE, WINDOW_LEN, WINDOW_PAST};
+pub use command_stream::{CommandOut, CommandSender};
+pub use config::TeleopConfig;
+pub use convert::{CanonicalToXr, XrToCanonical};
+pub use link::{LinkConfig, LinkMonitor, LinkState};
+pub use protocol::{decode, encode, DecodeError, XrPacket};
+pub use replay::{replay, ReplayControl, ReplayOptions, ReplayPlan, ReplayReport};
+pub use runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
+pub use safety::{SafetyConfig, SafetyFilter};

@@ -1,0 +1,258 @@
+//! The last stage before the robot: the merged command vector (joint position targets,
+//! rad; the profile's body joints then hand joints) is guarded against non-finite
+//! values (the last safe command is held), clamped to the joint limits, and limited in
+//! rate per tick per joint group. The move to the safe hold pose (each joint's default
+//! position) and the return from it are quintic blends that also obey the rate limit,
+//! so the output never jumps.
+
+use bodyhand_robot::Robot;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Rate limit (rad/s) of joints in groups not named in `group_rate_rad_per_s`.
+    pub default_rate_rad_per_s: f64,
+    /// Rate limit (rad/s) per profile group name; per tick it is this times 0.02 s.
+    pub group_rate_rad_per_s: BTreeMap<String, f64>,
+    /// Duration (s) of the blend from the last command to the safe hold pose.
+    pub hold_blend_s: f64,
+    /// Duration (s) of the blend from the hold pose back to live commands.
+    pub resume_blend_s: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        SafetyConfig { default_rate_rad_per_s: 6.0, group_rate_rad_per_s: BTreeMap::new(), hold_blend_s: 2.0, resume_blend_s: 1.0 }
+    }
+}
+
+impl SafetyConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        let rate = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("safety.{name} = {v} must be a positive rate (rad/s)")) }
+        };
+        rate("default_rate_rad_per_s", self.default_rate_rad_per_s)?;
+        for (g, v) in &self.group_rate_rad_per_s {
+            rate(&format!("group_rate_rad_per_s.{g}"), *v)?;
+        }
+        for (name, v) in [("hold_blend_s", self.hold_blend_s), ("resume_blend_s", self.resume_blend_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("safety.{name} = {v} must be a positive number of seconds"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Counters since construction. Limit and rate violations count joint values.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct SafetyCounters {
+    /// Commands with a non-finite value (the last safe command was used instead).
+    pub nan_commands: u64,
+    /// Joint values that arrived outside their limits and were clamped.
+    pub limit_violations: u64,
+    /// Joint values that would have moved faster than the rate limit and were limited.
+    pub rate_violations: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    Track,
+    /// Blending from `from` to the hold pose.
+    ToHold,
+    /// Blending from `from` (the hold) to live commands.
+    Resume,
+}
+
+/// Quintic ease 0 -> 1 with zero velocity and acceleration at both ends.
+fn ease(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+}
+
+#[derive(Debug, Clone)]
+pub struct SafetyFilter {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    max_step: Vec<f64>,
+    hold_pose: Vec<f64>,
+    /// The last output.
+    last: Vec<f64>,
+    /// The last finite, clamped incoming command.
+    last_safe_in: Vec<f64>,
+    from: Vec<f64>,
+    target: Vec<f64>,
+    mode: Mode,
+    blend_t: f64,
+    dt: f64,
+    hold_s: f64,
+    resume_s: f64,
+    counters: SafetyCounters,
+}
+
+impl SafetyFilter {
+    /// From explicit per-joint limits, per-tick steps (rad) and hold pose. The output
+    /// starts at the hold pose: the robot is assumed to stand there when the loop starts.
+    pub fn new(lo: Vec<f64>, hi: Vec<f64>, max_step: Vec<f64>, hold_pose: Vec<f64>, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, String> {
+        cfg.validate()?;
+        let n = lo.len();
+        if hi.len() != n || max_step.len() != n || hold_pose.len() != n {
+            return Err(format!("safety: {n} lower limits but {} upper, {} rates, {} hold positions", hi.len(), max_step.len(), hold_pose.len()));
+        }
+        for i in 0..n {
+            if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {
+                return Err(format!("safety: joint {i} has limits [{}, {}]", lo[i], hi[i]));
+            }
+            if !(max_step[i].is_finite() && max_step[i] > 0.0) {
+                return Err(format!("safety: joint {i} has rate limit {} rad/tick", max_step[i]));
+            }
+        }
+        let hold: Vec<f64> = (0..n).map(|i| if hold_pose[i].is_finite() { hold_pose[i].clamp(lo[i], hi[i]) } else { 0.5 * (lo[i] + hi[i]) }).collect();
+        Ok(SafetyFilter {
+            last: hold.clone(),
+            last_safe_in: hold.clone(),
+            from: hold.clone(),
+            target: hold.clone(),
+            hold_pose: hold,
+            lo,
+            hi,
+            max_step,
+            mode: Mode::ToHold,
+            blend_t: f64::INFINITY,
+            dt,
+            hold_s: cfg.hold_blend_s,
+            resume_s: cfg.resume_blend_s,
+            counters: SafetyCounters::default(),
+        })
+    }
+
+    /// From a robot: limits from each joint's `range`, rates from its group, hold
+    /// pose from `default_pos`; joints in profile order, body then hands.
+    pub fn from_robot(robot: &Robot, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, String> {
+        for g in cfg.group_rate_rad_per_s.keys() {
+            if robot.group(g).is_none() {
+                return Err(format!("safety.group_rate_rad_per_s names group '{g}', which robot {} does not have", robot.name));
+            }
+        }
+        let nb = robot.body_joints.len();
+        let joints: Vec<_> = robot.body_joints.iter().chain(&robot.hand_joints).collect();
+        let mut rate = vec![cfg.default_rate_rad_per_s; joints.len()];
+        for g in &robot.groups {
+            let offset = if g.kind == bodyhand_robot::GroupKind::Body { 0 } else { nb };
+            if let Some(r) = cfg.group_rate_rad_per_s.get(&g.name) {
+                for i in g.range.clone() {
+                    rate[offset + i] = *r;
+                }
+            }
+        }
+        SafetyFilter::new(
+            joints.iter().map(|j| j.range[0]).collect(),
+            joints.iter().map(|j| j.range[1]).collect(),
+            rate.iter().map(|r| r * dt).collect(),
+            joints.iter().map(|j| j.default_pos).collect(),
+            dt,
+            cfg,
+        )
+    }
+
+    pub fn len(&self) -> usize {
+        self.lo.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.lo.is_empty()
+    }
+
+    pub fn counters(&self) -> SafetyCounters {
+        self.counters
+    }
+
+    pub fn limits(&self) -> (&[f64], &[f64]) {
+        (&self.lo, &self.hi)
+    }
+
+    /// Per-tick rate limit of each joint (rad).
+    pub fn max_step(&self) -> &[f64] {
+        &self.max_step
+    }
+
+    pub fn hold_pose(&self) -> &[f64] {
+        &self.hold_pose
+    }
+
+    pub fn last(&self) -> &[f64] {
+        &self.last
+    }
+
+    /// True while holding (or moving to) the safe hold pose.
+    pub fn holding(&self) -> bool {
+        self.mode == Mode::ToHold
+    }
+
+    /// Tracks `cmd` (returning from the hold pose with a blend if holding). Writes the
+    /// safe command to `out`.
+    pub fn command(&mut self, cmd: &[f64], out: &mut [f64]) {
+        assert_eq!(cmd.len(), self.len(), "command length");
+        if cmd.iter().all(|v| v.is_finite()) {
+            for i in 0..cmd.len() {
+                let c = cmd[i].clamp(self.lo[i], self.hi[i]);
+                if c != cmd[i] {
+                    self.counters.limit_violations += 1;
+                }
+                self.last_safe_in[i] = c;
+            }
+        } else {
+            self.counters.nan_commands += 1;
+        }
+        if self.mode == Mode::ToHold {
+            self.mode = Mode::Resume;
+            self.blend_t = 0.0;
+            self.from.copy_from_slice(&self.last);
+        }
+        if self.mode == Mode::Resume {
+            self.blend_t += self.dt;
+            let s = ease(self.blend_t / self.resume_s);
+            for i in 0..self.len() {
+                self.target[i] = self.from[i] + s * (self.last_safe_in[i] - self.from[i]);
+            }
+            if self.blend_t >= self.resume_s {
+                self.mode = Mode::Track;
+            }
+        } else {
+            self.target.copy_from_slice(&self.last_safe_in);
+        }
+        self.emit(out, true);
+    }
+
+    /// Moves toward the safe hold pose (a quintic blend from where the output was when
+    /// the hold began). Writes the safe command to `out`.
+    pub fn hold(&mut self, out: &mut [f64]) {
+        if self.mode != Mode::ToHold {
+            self.mode = Mode::ToHold;
+            self.blend_t = 0.0;
+            self.from.copy_from_slice(&self.last);
+        }
+        self.blend_t += self.dt;
+        let s = ease(self.blend_t / self.hold_s);
+        for i in 0..self.len() {
+            self.target[i] = self.from[i] + s * (self.hold_pose[i] - self.from[i]);
+        }
+        self.emit(out, false);
+    }
+
+    /// Rate-limits the step toward `target`; `count` is false for the filter's own hold
+    /// blend, whose limiting is not a violation by the command source.
+    fn emit(&mut self, out: &mut [f64], count: bool) {
+        for i in 0..self.len() {
+            let step = self.target[i] - self.last[i];
+            let limited = step.clamp(-self.max_step[i], self.max_step[i]);
+            if count && limited != step {
+                self.counters.rate_violations += 1;
+            }
+            self.last[i] = (self.last[i] + limited).clamp(self.lo[i], self.hi[i]);
+        }
+        out.copy_from_slice(&self.last);
+    }
+}
