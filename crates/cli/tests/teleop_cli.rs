@@ -100,3 +100,88 @@ fn bad_input_gives_one_line_errors() {
         assert!(out.stdout.is_empty());
     }
 }
+
+#[test]
+fn live_teleop_sends_safe_commands_for_a_replayed_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = write_clip(dir.path());
+    let calib = dir.path().join("calib.json");
+    let out = bodyhand().args(["calibrate", "--out", calib.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cfg = dir.path().join("teleop.toml");
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
+    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+
+    let robot_rx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    robot_rx.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
+    let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap(); // a free port
+    let teleop = bodyhand()
+        .args(["teleop", "--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--listen", &format!("udp://{listen}")])
+        .args(["--send", &format!("udp://{}", robot_rx.local_addr().unwrap()), "--duration", "20", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The loop sends from its first tick (holding the default pose until the stream is live).
+    let mut buf = vec![0u8; 4096];
+    let n = robot_rx.recv(&mut buf).expect("command stream started");
+    let first = bodyhand_teleop::command_stream::decode(&buf[..n]).unwrap();
+    assert_eq!(first.targets.len(), 61);
+    assert_eq!(first.state, 2, "lost until the stream arrives");
+    let replay = bodyhand().args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{listen}"), "--drop", "0.1", "--jitter", "20", "--seed", "2"]).output().unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let mut cmds = vec![first];
+    while let Ok(n) = robot_rx.recv(&mut buf) {
+        cmds.push(bodyhand_teleop::command_stream::decode(&buf[..n]).unwrap());
+    }
+    let out = teleop.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["ticks", "deadline_misses", "packets_dropped", "limit_violations", "rate_violations"] {
+        assert!(v[key].is_u64(), "{key} missing: {v}");
+    }
+    assert!(v["packets_accepted"].as_u64().unwrap() > 80);
+    assert_eq!(v["final_state"], "lost", "the loop ended because the stream ended");
+    assert!(v["latency_us"]["p99"].as_f64().unwrap() > 0.0);
+    // What the robot side received: live commands, one hash, within the joint limits.
+    assert!(cmds.iter().any(|c| c.state == 0));
+    let hash = u64::from_str_radix(v["joint_names_hash"].as_str().unwrap(), 16).unwrap();
+    assert!(cmds.iter().all(|c| c.names_hash == hash && c.targets.iter().all(|t| t.is_finite())));
+    let robot = bodyhand_robot::Robot::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/ao29/ao29.toml")).unwrap();
+    let limits: Vec<[f64; 2]> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.range).collect();
+    for c in &cmds {
+        for (t, r) in c.targets.iter().zip(&limits) {
+            assert!(*t >= r[0] && *t <= r[1]);
+        }
+    }
+    assert!(cmds.windows(2).all(|w| w[1].seq == w[0].seq + 1 || w[1].seq > w[0].seq), "ticks in order on localhost");
+}
+
+#[test]
+fn live_teleop_steps_the_plant_with_sim() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = write_clip(dir.path());
+    let calib = dir.path().join("calib.json");
+    assert!(bodyhand().args(["calibrate", "--out", calib.to_str().unwrap()]).output().unwrap().status.success());
+    let cfg = dir.path().join("teleop.toml");
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
+    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+    let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+    let teleop = bodyhand()
+        .args(["teleop", "--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--listen", &format!("udp://{listen}"), "--sim", "--duration", "20", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let replay = bodyhand().args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{listen}")]).output().unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let out = teleop.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["output"], "sim");
+    assert_eq!(v["sim"]["control_steps"], v["ticks"]);
+    assert_eq!(v["sim"]["diverged"], false);
+    assert!(v["packets_accepted"].as_u64().unwrap() > 100);
+    assert!(v["sim"]["root_height_min_m"].as_f64().unwrap() > 0.4, "the harnessed robot stays up: {}", v["sim"]);
+}

@@ -7,7 +7,8 @@
 //! the per-episode metrics, and observations (written by `observation`).
 
 use crate::config::PlantConfig;
-use crate::geometry::{heading_inverse, quat_to_mat, v, Mat3, RobotGeometry};
+use crate::geometry::{heading_inverse, v, Mat3, RobotGeometry};
+use crate::harness::{Anchor, Harness};
 use crate::metrics::{saturated_channels, EpisodeMetrics, MetricAccumulator};
 use crate::reference::{PlantReference, PlantSites};
 use crate::reward::{RewardContext, RewardTerms};
@@ -288,15 +289,18 @@ impl PlantEnv {
             let r = self.sim.ctrl_range(j.actuator_id);
             self.sim.ctrl_mut()[j.actuator_id] = self.merged[BODY_DOF + i].clamp(r[0], r[1]);
         }
+        // MuJoCo's split step: the state is always left after `step1`, so the controls and
+        // harness wrench set here feed `step2`, and after the last substep the kinematics
+        // (site poses, contacts) already describe the new state without another pass.
         for _ in 0..model.cfg.substeps {
             self.apply_harness(t);
-            self.sim.step();
+            self.sim.step2();
+            self.sim.step1();
         }
         if self.sim.diverged() {
             self.terminated = true;
             return StepOutcome { reward: 0.0, terminated: true, truncated: false };
         }
-        self.sim.kinematics();
         self.robot_geometry = RobotGeometry::read(&self.sim, &model.sites, robot.root_qpos_adr);
         let g = &reference.geometry[t];
         self.metrics.add(&self.robot_geometry, g, &reference.human_thumb_dist[t], model.height);
@@ -333,57 +337,31 @@ impl PlantEnv {
         StepOutcome { reward, terminated: failed, truncated }
     }
 
-    /// Harness gains at strength 1: (translational stiffness, damping, rotational stiffness, damping).
-    fn harness_gains(&self) -> [f64; 4] {
-        let h = &self.model.cfg.harness;
-        let m = self.model.mass;
-        let inertia = m * self.model.height * self.model.height / 12.0;
-        let w = 2.0 * std::f64::consts::PI * h.frequency_hz;
-        let wr = 2.0 * std::f64::consts::PI * h.rotational_frequency_hz;
-        [m * w * w, 2.0 * h.damping_ratio * m * w, inertia * wr * wr, 2.0 * h.damping_ratio * inertia * wr]
+    fn harness(&self) -> Harness {
+        let mut h = Harness::new(&self.model.cfg.harness, self.model.mass, self.model.height);
+        h.strength = self.harness_strength;
+        h
     }
 
-    /// The harness's damping acts through the root DoFs' damping, which MuJoCo integrates
-    /// implicitly: an explicit damper on the light pelvis body is unstable at 5 ms.
     fn set_harness_damping(&mut self) {
-        let s = self.harness_strength;
-        let [_, c, _, cr] = self.harness_gains();
-        let d = self.model.robot.root_dof_adr;
-        for k in 0..3 {
-            self.sim.set_dof_damping(d + k, s * c);
-            self.sim.set_dof_damping(d + 3 + k, s * cr);
-        }
+        let h = self.harness();
+        h.set_damping(&mut self.sim, self.model.robot.root_dof_adr);
     }
 
-    /// The soft weld: a spring-damper wrench on the pelvis towards the reference root
-    /// (springs and velocity feed-forward here, damping implicit in the root DoFs).
+    /// The soft weld towards the reference root of frame `t`.
     fn apply_harness(&mut self, t: usize) {
-        let model = &self.model;
-        let s = self.harness_strength;
-        let root = model.robot.root_body;
-        if s == 0.0 {
-            self.sim.xfrc_applied_mut(root).fill(0.0);
-            return;
-        }
-        let [k, c, kr, cr] = self.harness_gains();
+        let h = self.harness();
+        let robot = &self.model.robot;
         let g = &self.reference.geometry[t];
         let vref = &self.reference.qvel_ref[t];
-        let a = model.robot.root_qpos_adr;
-        let d = model.robot.root_dof_adr;
-        let q = self.sim.qpos();
-        let p = Vector3::new(q[a], q[a + 1], q[a + 2]);
-        let rot: Mat3 = quat_to_mat([q[a + 3], q[a + 4], q[a + 5], q[a + 6]]);
-        let omega_ref = g.root_rot * Vector3::new(vref[d + 3], vref[d + 4], vref[d + 5]);
-        let force = s * (k * (v(g.root_pos) - p) + c * Vector3::new(vref[d], vref[d + 1], vref[d + 2]));
-        let err = nalgebra::Rotation3::from_matrix_unchecked(g.root_rot * rot.transpose()).scaled_axis();
-        let torque = s * (kr * err + cr * omega_ref);
-        let x = self.sim.xfrc_applied_mut(root);
-        x[0] = force.x;
-        x[1] = force.y;
-        x[2] = force.z;
-        x[3] = torque.x;
-        x[4] = torque.y;
-        x[5] = torque.z;
+        let d = robot.root_dof_adr;
+        let anchor = Anchor {
+            pos: g.root_pos,
+            rot: &g.root_rot,
+            vel: Vector3::new(vref[d], vref[d + 1], vref[d + 2]),
+            ang_vel: g.root_rot * Vector3::new(vref[d + 3], vref[d + 4], vref[d + 5]),
+        };
+        h.apply(&mut self.sim, robot.root_body, robot.root_qpos_adr, &anchor);
     }
 
     pub fn episode_metrics(&self) -> EpisodeMetrics {

@@ -14,8 +14,11 @@ pub mod config;
 pub mod env;
 pub mod eval;
 pub mod geometry;
+pub mod harness;
+pub mod live;
 pub mod metrics;
 pub mod observation;
+pub mod pipeline;
 pub mod reference;
 pub mod reward;
 pub mod setup;
@@ -30,3 +33,5 @@ pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome, BO
 pub use metrics::{AggregateMetrics, EpisodeMetrics};
 pub use reference::{PlantReference, PlantSites};
 pub use setup::{load_setup, PlantSetup};
+pub use pipeline::{CommandPipeline, MergedCommands};
+pub use live::LivePlant;

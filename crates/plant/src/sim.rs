@@ -6,7 +6,7 @@
 //! the raw C structs so the per-step path allocates nothing.
 
 use bodyhand_robot::mujoco_rs::mujoco_c::{
-    mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_kinematics, mj_makeData, mj_step,
+    mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_kinematics, mj_makeData, mj_step, mj_step1, mj_step2,
     mjtNum,
 };
 use bodyhand_robot::Robot;
@@ -23,6 +23,15 @@ pub struct Randomization {
 
 impl Randomization {
     pub const OFF: Randomization = Randomization { friction: 0.0, link_mass: 0.0, pd_gains: 0.0 };
+}
+
+#[derive(Debug, Clone)]
+pub struct SimState {
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub ctrl: Vec<f64>,
+    pub xfrc: Vec<f64>,
+    pub warmstart: Vec<f64>,
 }
 
 pub struct Sim {
@@ -194,6 +203,28 @@ impl Sim {
         slice_mut!(self.data().ctrl, nu).fill(0.0);
     }
 
+    /// The dynamic state an `mj_step` reads: positions, velocities, controls, applied
+    /// wrenches and the solver warm start.
+    pub fn snapshot(&self) -> SimState {
+        let (m, d) = (self.model(), self.data());
+        SimState {
+            qpos: self.qpos().to_vec(),
+            qvel: self.qvel().to_vec(),
+            ctrl: slice!(d.ctrl, m.nu).to_vec(),
+            xfrc: slice!(d.xfrc_applied, 6 * m.nbody).to_vec(),
+            warmstart: slice!(d.qacc_warmstart, m.nv).to_vec(),
+        }
+    }
+
+    pub fn restore(&mut self, s: &SimState) {
+        let (nq, nv, nu, nb) = (self.nq(), self.nv(), self.nu(), self.model().nbody as usize);
+        slice_mut!(self.data().qpos, nq).copy_from_slice(&s.qpos);
+        slice_mut!(self.data().qvel, nv).copy_from_slice(&s.qvel);
+        slice_mut!(self.data().ctrl, nu).copy_from_slice(&s.ctrl);
+        slice_mut!(self.data().xfrc_applied, 6 * nb).copy_from_slice(&s.xfrc);
+        slice_mut!(self.data().qacc_warmstart, nv).copy_from_slice(&s.warmstart);
+    }
+
     pub fn forward(&mut self) {
         unsafe { mj_forward(self.m, self.d) }
     }
@@ -202,6 +233,16 @@ impl Sim {
     }
     pub fn step(&mut self) {
         unsafe { mj_step(self.m, self.d) }
+    }
+    /// Position- and velocity-dependent computations of a step (kinematics, collisions,
+    /// constraints): after it, site poses describe the current state.
+    pub fn step1(&mut self) {
+        unsafe { mj_step1(self.m, self.d) }
+    }
+    /// The rest of a step: actuation from the controls set after `step1`, acceleration,
+    /// integration. `step2` then `step1` is one `mj_step` that leaves kinematics current.
+    pub fn step2(&mut self) {
+        unsafe { mj_step2(self.m, self.d) }
     }
     /// True when the state has blown up (MuJoCo warnings reset nothing by themselves here).
     pub fn diverged(&self) -> bool {

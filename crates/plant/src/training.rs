@@ -116,15 +116,24 @@ impl ConstantGates {
 /// and the lower-body penalty; the others leave the plant as it is.
 pub fn apply_variant(setup: &PlantSetup, variant: Variant) -> crate::env::PlantModel {
     let mut m = (*setup.model).clone();
+    m.layout = variant_layout(&m.layout, variant);
     if variant == Variant::UpperBodyOnly {
-        for (b, g) in m.layout.body_bound.iter_mut().zip(&m.layout.body_gate) {
+        m.cfg.reward.l_lower_body = 0.0;
+    }
+    m
+}
+
+/// The merge layout a variant trains and evaluates with (Upper-Body Only: leg bounds 0).
+pub fn variant_layout(layout: &bodyhand_coordination::MergeLayout, variant: Variant) -> bodyhand_coordination::MergeLayout {
+    let mut l = layout.clone();
+    if variant == Variant::UpperBodyOnly {
+        for (b, g) in l.body_bound.iter_mut().zip(&l.body_gate) {
             if *g == bodyhand_coordination::GateChannel::Locomotion {
                 *b = 0.0;
             }
         }
-        m.cfg.reward.l_lower_body = 0.0;
     }
-    m
+    l
 }
 
 pub struct ResidualTask {

@@ -122,6 +122,10 @@ impl PlantVecEnv {
         self.slots.iter().map(|s| &s.env)
     }
 
+    pub fn envs_mut(&mut self) -> Vec<&mut PlantEnv> {
+        self.slots.iter_mut().map(|s| &mut s.env).collect()
+    }
+
     pub fn episodes(&self) -> u64 {
         self.episodes
     }

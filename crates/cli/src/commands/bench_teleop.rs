@@ -3,11 +3,12 @@
 //! UDP into the runtime, the online command pipeline producing commands and the UDP
 //! command stream as the output.
 
-use crate::commands::teleop::{command_joint_names, load_config, online_pipeline, report_human, run_loop};
+use crate::commands::teleop::{command_joint_names, load_calibration, load_config, online_pipeline, report_human, run_loop};
 use crate::report::Ctx;
 use anyhow::{bail, Result};
 use bodyhand_motion::canonical::{ClipFlags, HumanClip};
 use bodyhand_motion::synth::{synthesize_clip, Regime, SYNTH_FPS};
+use bodyhand_calibrate::{calibrate, Mode, PairSet};
 use bodyhand_robot::Robot;
 use bodyhand_teleop::{replay, CommandSender, ReplayControl, ReplayOptions};
 use serde_json::json;
@@ -20,8 +21,11 @@ use std::sync::Arc;
 pub struct Args {
     #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
     robot: PathBuf,
+    /// Calibration JSON (default: calibrated now from --pairs, triaxial).
     #[arg(long)]
     calib: Option<PathBuf>,
+    #[arg(long, default_value = "assets/calibration/ao29_pairs.json")]
+    pairs: PathBuf,
     #[arg(long)]
     policy: Option<PathBuf>,
     #[arg(long, default_value = "configs/teleop.toml")]
@@ -42,11 +46,15 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if !(a.seconds.is_finite() && a.seconds >= Regime::GateTransition.min_seconds() && a.seconds <= 600.0) {
         bail!("--seconds {}: must be in [{}, 600]", a.seconds, Regime::GateTransition.min_seconds());
     }
-    let robot = Robot::load(&a.robot)?;
+    let robot = Arc::new(Robot::load(&a.robot)?);
     let mut cfg = load_config(&a.config)?;
     // Stop right after the stream ends so that hold ticks do not dilute the figures.
     cfg.loop_.stream_end_s = 0.1;
-    let mut source = online_pipeline(&robot, a.calib.as_deref(), a.policy.as_deref())?;
+    let calibration = match &a.calib {
+        Some(p) => load_calibration(p)?,
+        None => calibrate(&robot, &PairSet::load(&a.pairs)?, Mode::Triaxial, &a.pairs)?,
+    };
+    let mut source = online_pipeline(robot.clone(), &calibration, a.policy.as_deref())?;
     let synth = synthesize_clip(Regime::GateTransition, a.seconds, a.seed)?;
     let clip = HumanClip {
         name: format!("bench-gate-transition-{}", a.seed),
@@ -68,7 +76,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let stop = AtomicBool::new(false);
     let mut sender = None;
     ctx.info(format!("[bench teleop] streaming {:.0} s of motion at 60 Hz into the 50 Hz loop", a.seconds));
-    let report = run_loop(&robot, cfg, "127.0.0.1:0".parse()?, source.as_mut(), &mut sink, &stop, Some(a.seconds + 5.0), |addr| {
+    let report = run_loop(&robot, cfg, "127.0.0.1:0".parse()?, &mut source, &mut sink, &stop, Some(a.seconds + 5.0), |addr| {
         let (clip, control, opts) = (clip.clone(), control.clone(), opts.clone());
         sender = Some(std::thread::spawn(move || replay(&clip, addr, &opts, &control)));
     })?;

@@ -25,10 +25,14 @@ pub struct Args {
     seconds: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// PPO iterations of the demo's small residual (the full ablation is
+    /// `bodyhand train --config configs/residual*.toml`, then `bodyhand eval --conditions all`).
+    #[arg(long, default_value_t = 40)]
+    train_iterations: usize,
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
-    let stages = 6;
+    let stages = 8;
     ctx.info(format!("[demo 1/{stages}] robot: {}", a.robot.display()));
     let robot = Robot::load(&a.robot)?;
     let info = super::robot::info_json(&robot);
@@ -120,8 +124,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     });
 
     let curation = curate_step(ctx, &robot, &a, stages)?;
+    let residual = residual_steps(ctx, &a, stages)?;
 
     let summary = json!({
+        "residual": residual,
         "curation": curation,
         "hands": hands_summary,
         "robot": info,
@@ -139,7 +145,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
 /// a rerun never resumes stale records) and prints the funnel.
 fn curate_step(ctx: &Ctx, robot: &Robot, a: &Args, stages: usize) -> Result<serde_json::Value> {
     let (input, out) = (a.out.join("retarget").join("triaxial"), a.out.join("curate"));
-    ctx.info(format!("[demo {stages}/{stages}] curate: the triaxial retargeting of the corpus into {}", out.display()));
+    ctx.info(format!("[demo 6/{stages}] curate: the triaxial retargeting of the corpus into {}", out.display()));
     if out.exists() {
         std::fs::remove_dir_all(&out).with_context(|| format!("clearing {}", out.display()))?;
     }
@@ -148,4 +154,55 @@ fn curate_step(ctx: &Ctx, robot: &Robot, a: &Args, stages: usize) -> Result<serd
         ctx.info(format!("  {line}"));
     }
     Ok(summary)
+}
+
+/// Stages 7 and 8: a small held-out suite with the Residual Off table, then a small
+/// residual trained for a few minutes on a disjoint training corpus and compared.
+fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Value> {
+    use super::suite::{build_suite, SuiteSpec};
+    use bodyhand_plant::eval::{geometry_table, EvalOptions};
+    let suite_dir = a.out.join("suite");
+    let train_dir = a.out.join("train_corpus");
+    for d in [&suite_dir, &train_dir] {
+        if d.exists() {
+            std::fs::remove_dir_all(d).with_context(|| format!("clearing {}", d.display()))?;
+        }
+    }
+    ctx.info(format!("[demo 7/{stages}] residual benchmark: a held-out suite (5 regimes x 1, seed {}) and the Residual Off row", 9001 + a.seed));
+    let suite = build_suite(ctx, &a.robot, &a.pairs, &suite_dir, &SuiteSpec { per_regime: 1, seed: 9001 + a.seed, seconds: a.seconds.max(12.0), spare: 2.0, regimes: &[], mirror: false })?;
+    let setup = bodyhand_plant::load_setup(&a.robot, None, None)?;
+    let refs: Vec<_> = bodyhand_plant::suite::load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &suite_dir, &suite)?.into_iter().map(std::sync::Arc::new).collect();
+    let opt = EvalOptions { replicas: 2, seed: a.seed, randomize: true };
+    let runs = a.out.join("runs");
+    let off = super::eval::run_conditions(ctx, &setup.model, &refs, &["residual-off".to_string()], &runs, &opt)?;
+    for line in geometry_table(&off, None).lines() {
+        ctx.info(format!("  {line}"));
+    }
+
+    ctx.info(format!("[demo 8/{stages}] residual: training corpus (manipulation, close-bimanual, locomotion + mirrors, seed {}), {} PPO iterations", 1234 + a.seed, a.train_iterations));
+    let regimes: Vec<String> = ["manipulation", "close-bimanual", "locomotion"].iter().map(|s| s.to_string()).collect();
+    build_suite(ctx, &a.robot, &a.pairs, &train_dir, &SuiteSpec { per_regime: 2, seed: 1234 + a.seed, seconds: a.seconds.max(12.0), spare: 1.0, regimes: &regimes, mirror: true })?;
+    let mut cfg = bodyhand_learn::TrainConfig::load(std::path::Path::new("configs/residual.toml"))?;
+    cfg.task.params.insert("corpus".into(), toml::Value::String(train_dir.display().to_string()));
+    cfg.task.params.insert("robot".into(), toml::Value::String(a.robot.display().to_string()));
+    cfg.task.num_envs = 32;
+    cfg.runner.max_iterations = a.train_iterations;
+    cfg.runner.save_interval = a.train_iterations.max(1);
+    let task = bodyhand_plant::training::make_residual_task(&cfg.task)?;
+    let run_dir = runs.join("full");
+    std::fs::create_dir_all(&run_dir)?;
+    bodyhand_fileio::write_json_atomic(&run_dir.join("constant_gates.json"), &task.constant_gates)?;
+    let mut runner = bodyhand_learn::Runner::with_env(cfg, Box::new(task.env))?;
+    let t0 = std::time::Instant::now();
+    let pb = ctx.progress(a.train_iterations as u64, "train");
+    runner.train(&run_dir, &std::sync::atomic::AtomicBool::new(false), Some(&pb))?;
+    pb.finish_and_clear();
+    let train_s = t0.elapsed().as_secs_f64();
+    let both = super::eval::run_conditions(ctx, &setup.model, &refs, &["residual-off".to_string(), "full".to_string()], &runs, &opt)?;
+    ctx.info(format!("  trained {} iterations ({} env steps) in {:.0} s; held-out suite:", runner.iteration, runner.env_steps, train_s));
+    for line in geometry_table(&both, None).lines() {
+        ctx.info(format!("  {line}"));
+    }
+    let conditions: serde_json::Map<String, serde_json::Value> = both.iter().map(|r| (r.name.clone(), serde_json::to_value(&r.overall).unwrap_or_default())).collect();
+    Ok(json!({"suite": suite_dir.display().to_string(), "train_s": train_s, "iterations": runner.iteration, "env_steps": runner.env_steps, "conditions": conditions}))
 }

@@ -6,9 +6,17 @@
 use crate::inputs::MotionSource;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
-use bodyhand_teleop::command_stream::names_hash;
+use bodyhand_teleop::command_stream::{names_hash, CommandOut};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
 use bodyhand_teleop::{replay, CommandSender, ReplayControl, ReplayOptions, SafetyFilter, TeleopConfig, CONTROL_DT};
+use bodyhand_calibrate::Calibration;
+use bodyhand_coordination::GateConfig;
+use bodyhand_hands::HandsConfig;
+use bodyhand_motion::canonical::HumanFrame;
+use bodyhand_plant::setup::{DEFAULT_GATE_CONFIG, DEFAULT_PLANT_CONFIG};
+use bodyhand_plant::{merge_layout, CommandPipeline, LivePlant, PlantConfig};
+use std::cell::Cell;
+use std::rc::Rc;
 use bodyhand_robot::Robot;
 use serde_json::json;
 use std::net::{SocketAddr, ToSocketAddrs};
@@ -263,38 +271,136 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
         }
     }
     let cfg = load_config(&a.config)?;
-    let robot = Robot::load(&a.robot)?;
     let send = a.send.as_deref().map(|s| parse_udp("--send", s)).transpose()?;
     if !a.sim && send.is_none() {
         bail!("teleop needs an output: --sim (MuJoCo plant) or --send udp://HOST:PORT");
     }
-    let mut source = online_pipeline(&robot, a.calib.as_deref(), a.policy.as_deref())?;
+    let calib = a.calib.as_deref().context("--calib is required (a calibration JSON from `bodyhand calibrate`)")?;
+    let calibration = load_calibration(calib)?;
+    let robot = Arc::new(Robot::load(&a.robot)?);
+    let mut source = online_pipeline(robot.clone(), &calibration, a.policy.as_deref())?;
     let stop = stop_on_ctrl_c()?;
     let names = command_joint_names(&robot);
-    let (report, output) = match send {
+    let (report, output, sim) = match send {
         Some(to) => {
             let mut sink = CommandSender::new(to, &names).with_context(|| format!("opening the command stream to udp://{to}"))?;
-            let r = run_loop(&robot, cfg, listen, source.as_mut(), &mut sink, &stop, a.duration, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, sending to udp://{to}; Ctrl-C stops")))?;
-            (r, format!("udp://{to}"))
+            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, sending to udp://{to}; Ctrl-C stops")))?;
+            (r, format!("udp://{to}"), serde_json::Value::Null)
         }
         None => {
-            let mut sink = plant_sink(&robot)?;
-            let r = run_loop(&robot, cfg, listen, source.as_mut(), sink.as_mut(), &stop, a.duration, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, stepping the MuJoCo plant; Ctrl-C stops")))?;
-            (r, "sim".to_string())
+            let mut sink = PlantSink::new(robot.clone(), source.anchor.clone())?;
+            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, stepping the MuJoCo plant; Ctrl-C stops")))?;
+            let sim = json!({"control_steps": sink.steps, "diverged": sink.diverged, "root_height_final_m": sink.root_z(), "root_height_min_m": sink.min_root_z});
+            (r, "sim".to_string(), sim)
         }
     };
-    ctx.emit(&report_json(&robot, &report, &output), || report_human(&report));
+    let mut v = report_json(&robot, &report, &output);
+    v["sim"] = sim;
+    ctx.emit(&v, || report_human(&report));
     Ok(())
 }
 
-/// The online command pipeline (IK retarget -> reference tracker -> hands -> gate ->
-/// residual -> merge) of `bodyhand_plant`, as the loop's command source.
-pub fn online_pipeline(robot: &Robot, calib: Option<&Path>, policy: Option<&Path>) -> Result<Box<dyn CommandSource>> {
-    let _ = (calib, policy);
-    bail!("{}: this build's bodyhand_plant has no online command pipeline yet; `teleop` cannot produce commands", robot.profile_path.display())
+/// The online command pipeline of `bodyhand_plant` (calibrated targets -> body IK ->
+/// reference tracker a^B; DexPilot q^H; action gate; merge) as the loop's command
+/// source: body targets then hand targets, rad.
+pub struct PipelineSource {
+    pipeline: CommandPipeline,
+    nb: usize,
+    root_adr: usize,
+    /// The latest tick's retargeted root pose (position, quaternion): the `--sim`
+    /// plant's support-harness anchor.
+    pub anchor: Rc<Cell<Option<[f64; 7]>>>,
 }
 
-/// The single-environment MuJoCo plant as the loop's sink (`--sim`).
-pub fn plant_sink(robot: &Robot) -> Result<Box<dyn CommandSink>> {
-    bail!("{}: this build's bodyhand_plant has no single-environment plant for --sim yet", robot.profile_path.display())
+impl CommandSource for PipelineSource {
+    fn tick(&mut self, window: &[HumanFrame], authority: f64, out: &mut [f64]) {
+        let m = self.pipeline.tick(window, authority);
+        out[..self.nb].copy_from_slice(&m.body);
+        out[self.nb..].copy_from_slice(&m.hand);
+        let mut a = [0.0; 7];
+        a.copy_from_slice(&self.pipeline.reference_qpos()[self.root_adr..self.root_adr + 7]);
+        self.anchor.set(Some(a));
+    }
+}
+
+/// Builds the pipeline for `robot` with `calibration`; hands.toml next to the profile,
+/// configs/gate.toml when present (else the built-in gate defaults, which equal it).
+pub fn online_pipeline(robot: Arc<Robot>, calibration: &Calibration, policy: Option<&Path>) -> Result<PipelineSource> {
+    if let Some(p) = policy {
+        bail!("{}: the live pipeline runs with residual heads at zero; loading a residual policy into it is not supported yet", p.display());
+    }
+    let hands_cfg = HandsConfig::load(&HandsConfig::path_next_to(&robot.profile_path))?;
+    let gate_path = Path::new(DEFAULT_GATE_CONFIG);
+    let gate_cfg = if gate_path.is_file() { GateConfig::load(gate_path)? } else { GateConfig::default() };
+    let layout = merge_layout(&robot);
+    let nb = robot.body_joints.len();
+    let root_adr = robot.root_qpos_adr;
+    let pipeline = CommandPipeline::new(robot, calibration, &hands_cfg, &gate_cfg, layout)?;
+    Ok(PipelineSource { pipeline, nb, root_adr, anchor: Rc::new(Cell::new(None)) })
+}
+
+/// Reads a calibration JSON written by `bodyhand calibrate`.
+pub fn load_calibration(path: &Path) -> Result<Calibration> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str::<Calibration>(&text).with_context(|| format!("{}: not a calibration file", path.display()))
+}
+
+/// `--sim`: the live MuJoCo plant (`bodyhand_plant::LivePlant`: 4 physics substeps per
+/// tick, support harness anchored at the tick's retargeted root). The robot starts at
+/// its default pose; when the first live tick arrives it is placed, with that posture,
+/// at the operator's retargeted root, so the harness does not yank it across the room.
+pub struct PlantSink {
+    plant: LivePlant,
+    anchor: Rc<Cell<Option<[f64; 7]>>>,
+    placed: bool,
+    nb: usize,
+    root_adr: usize,
+    pub steps: u64,
+    pub diverged: bool,
+    pub min_root_z: f64,
+}
+
+impl PlantSink {
+    pub fn new(robot: Arc<Robot>, anchor: Rc<Cell<Option<[f64; 7]>>>) -> Result<PlantSink> {
+        let path = Path::new(DEFAULT_PLANT_CONFIG);
+        let cfg = if path.is_file() { PlantConfig::load(path).map_err(|e| anyhow::anyhow!(e))? } else { PlantConfig::default() };
+        let (nb, root_adr) = (robot.body_joints.len(), robot.root_qpos_adr);
+        let plant = LivePlant::new(robot, cfg.harness, cfg.substeps);
+        let min_root_z = plant.qpos()[root_adr + 2];
+        Ok(PlantSink { plant, anchor, placed: false, nb, root_adr, steps: 0, diverged: false, min_root_z })
+    }
+
+    pub fn root_z(&self) -> f64 {
+        self.plant.qpos()[self.root_adr + 2]
+    }
+}
+
+impl CommandSink for PlantSink {
+    fn send(&mut self, cmd: &CommandOut<'_>) {
+        if self.diverged {
+            return;
+        }
+        let a = self.root_adr;
+        let anchor = match self.anchor.get() {
+            Some(anchor) => {
+                if !self.placed {
+                    let mut q = self.plant.qpos().to_vec();
+                    q[a..a + 7].copy_from_slice(&anchor);
+                    self.plant.place(&q);
+                    self.placed = true;
+                }
+                anchor
+            }
+            // Before the stream is live the harness holds the robot where it stands.
+            None => {
+                let mut here = [0.0; 7];
+                here.copy_from_slice(&self.plant.qpos()[a..a + 7]);
+                here
+            }
+        };
+        self.plant.step(&cmd.targets[..self.nb], &cmd.targets[self.nb..], &anchor);
+        self.steps += 1;
+        self.diverged = self.plant.sim.diverged();
+        self.min_root_z = self.min_root_z.min(self.root_z());
+    }
 }

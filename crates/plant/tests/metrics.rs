@@ -1,0 +1,86 @@
+//! Each metric of SPEC §12 against a hand-computed case.
+
+use bodyhand_plant::geometry::{geodesic, Mat3};
+use bodyhand_plant::metrics::*;
+use nalgebra::{Rotation3, Vector3};
+
+fn rot(axis: Vector3<f64>, deg: f64) -> Mat3 {
+    *Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), deg.to_radians()).matrix()
+}
+
+#[test]
+fn root_errors() {
+    assert!((root_xy_error([1.0, 2.0, 0.9], [1.3, 2.4, 0.5]) - 0.5).abs() < 1e-12);
+    let e = root_orientation_error_deg(&rot(Vector3::z(), 10.0), &rot(Vector3::z(), -20.0));
+    assert!((e - 30.0).abs() < 1e-9);
+}
+
+#[test]
+fn inter_wrist_rotation_offset_of_30_degrees_reads_30() {
+    // Both wrists turned by a common rotation; the robot's right wrist has an extra 30°
+    // about its own X axis relative to the reference.
+    let common = rot(Vector3::new(0.3, -1.0, 0.2), 47.0);
+    let ref_rot = [common, common * rot(Vector3::y(), 15.0)];
+    let robot_rot = [common, common * rot(Vector3::y(), 15.0) * rot(Vector3::x(), 30.0)];
+    let p = [[0.1, 0.2, 1.0], [0.1, -0.2, 1.0]];
+    let (d, r) = inter_wrist_errors(&p, &robot_rot, &p, &ref_rot);
+    assert!(d < 1e-12);
+    assert!((r - 30.0).abs() < 1e-9, "{r}");
+}
+
+#[test]
+fn inter_wrist_position_is_measured_in_the_left_wrist_frame() {
+    // Moving the whole pair rigidly changes nothing; moving the right wrist 3 cm does.
+    let rl = rot(Vector3::z(), 90.0);
+    let rr = rl;
+    let (d0, _) = inter_wrist_errors(&[[1.0, 1.0, 1.0], [1.0, 1.3, 1.0]], &[rl, rr], &[[0.0, 0.0, 1.0], [0.0, 0.3, 1.0]], &[rl, rr]);
+    assert!(d0 < 1e-12);
+    let (d1, _) = inter_wrist_errors(&[[0.0, 0.0, 1.0], [0.0, 0.3, 1.03]], &[rl, rr], &[[0.0, 0.0, 1.0], [0.0, 0.3, 1.0]], &[rl, rr]);
+    assert!((d1 - 0.03).abs() < 1e-12);
+}
+
+#[test]
+fn fingertip_distance_errors() {
+    let mut robot = [[[0.0; 3]; 5]; 2];
+    let mut human = [[[0.0; 3]; 5]; 2];
+    for f in 0..5 {
+        robot[0][f] = [0.0, 0.05, 0.0];
+        robot[1][f] = [0.0, -0.05, 0.0]; // 10 cm apart
+        human[0][f] = [0.0, 0.01, 0.0];
+        human[1][f] = [0.0, -0.01, 0.0]; // 2 cm apart
+    }
+    assert!((interhand_tip_error(&robot, &human) - 0.08).abs() < 1e-12);
+    // Thumb-to-finger: the robot's thumb is 3 cm from every fingertip, the human's 1 cm.
+    let mut r = [[[0.0; 3]; 5]; 2];
+    for h in 0..2 {
+        for f in 1..5 {
+            r[h][f] = [0.03, 0.0, 0.0];
+        }
+    }
+    assert!((thumb_tip_error(&r, &[[0.01; 4]; 2]) - 0.02).abs() < 1e-12);
+}
+
+#[test]
+fn raw_saturation_counts_active_channels_only() {
+    let u = [5.0f32, -5.0, 0.1, 9.0];
+    assert_eq!(saturated_channels(&u, &[true, true, true, false]), 2);
+}
+
+#[test]
+fn geodesic_is_symmetric_and_bounded() {
+    let a = rot(Vector3::x(), 170.0);
+    let b = rot(Vector3::x(), -170.0);
+    assert!((geodesic(&a, &b).to_degrees() - 20.0).abs() < 1e-9);
+}
+
+#[test]
+fn aggregation_is_motion_equal() {
+    let ep = |x: f64, s: bool| EpisodeMetrics { root_xy_m: x, success: s, ..Default::default() };
+    let motion_a = mean_aggregates(&[ep(1.0, true).to_aggregate(), ep(3.0, false).to_aggregate()]);
+    let motion_b = mean_aggregates(&[ep(10.0, true).to_aggregate()]);
+    let all = mean_aggregates(&[motion_a.clone(), motion_b]);
+    assert!((motion_a.root_xy_m - 2.0).abs() < 1e-12);
+    assert!((all.root_xy_m - 6.0).abs() < 1e-12);
+    assert!((all.success_rate - 0.75).abs() < 1e-12);
+    assert_eq!(all.episodes, 3);
+}

@@ -1,0 +1,107 @@
+//! The plant's command path and episode behaviour (SPEC §9, §12).
+
+mod common;
+
+use bodyhand_motion::synth::Regime;
+use bodyhand_plant::eval::{evaluate, replica_seed, Condition, EvalOptions};
+use bodyhand_plant::{PlantEnv, BODY_DOF, HAND_DOF, RESIDUAL_DIM};
+use rand::{Rng, SeedableRng};
+use std::sync::Arc;
+
+#[test]
+fn zero_bounds_reproduce_direct_composition_bit_for_bit() {
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::CloseBimanual, 6.0, 3);
+    let mut model = (*setup.model).clone();
+    model.layout = model.layout.zeroed();
+    let mut env = PlantEnv::new(Arc::new(model), r.clone());
+    env.reset(r.clone(), 0, 11, true);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..40 {
+        // Large, random (even saturating) heads go through the merge and are ignored.
+        let u: Vec<f32> = (0..RESIDUAL_DIM).map(|_| rng.gen_range(-20.0..20.0)).collect();
+        let o = env.step(Some(&u));
+        let t = env.t;
+        for i in 0..BODY_DOF {
+            assert_eq!(env.merged[i].to_bits(), r.a_body[t][i].to_bits(), "body channel {i} at frame {t}");
+        }
+        for i in 0..HAND_DOF {
+            assert_eq!(env.merged[BODY_DOF + i].to_bits(), r.q_hand[t][i].to_bits(), "hand channel {i} at frame {t}");
+        }
+        assert!(!o.terminated);
+    }
+}
+
+#[test]
+fn zero_heads_with_live_bounds_are_direct_composition_too() {
+    // The untrained residual (zero-initialized projections) outputs u = 0.
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::Manipulation, 6.0, 4);
+    let mut env = PlantEnv::new(setup.model.clone(), r.clone());
+    env.reset(r.clone(), 0, 2, false);
+    let u = vec![0.0f32; RESIDUAL_DIM];
+    for _ in 0..20 {
+        env.step(Some(&u));
+        let t = env.t;
+        for i in 0..BODY_DOF {
+            assert_eq!(env.merged[i], r.a_body[t][i]);
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_episode_and_replicas_differ() {
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::LowActivity, 6.0, 5);
+    let run = |seed: u64| {
+        let mut env = PlantEnv::new(setup.model.clone(), r.clone());
+        env.reset(r.clone(), 0, seed, true);
+        for _ in 0..50 {
+            env.step(None);
+        }
+        env.sim.qpos().to_vec()
+    };
+    assert_eq!(run(7), run(7));
+    assert_ne!(run(7), run(8));
+    assert_ne!(replica_seed(1, 0, 0), replica_seed(1, 0, 1));
+    assert_ne!(replica_seed(1, 0, 1), replica_seed(1, 1, 0));
+}
+
+#[test]
+fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
+    let setup = common::setup();
+    let refs = vec![common::reference(&setup, Regime::Locomotion, 8.0, 6), common::reference(&setup, Regime::CloseBimanual, 8.0, 7)];
+    let opt = EvalOptions { replicas: 2, seed: 3, randomize: true };
+    let off = Condition::residual_off(&setup.model);
+    let on = evaluate(&setup.model, &refs, &off, &opt, || {});
+    eprintln!("harness 1: success {:.2}, root xy {:.3} m, wrist dist {:.2} cm, inter-hand tips {:.2} cm", on.overall.success_rate, on.overall.root_xy_m, on.overall.wrist_dist_cm, on.overall.interhand_tips_cm);
+    assert_eq!(on.overall.success_rate, 1.0);
+    assert!(on.overall.raw_sat_pct.is_none(), "Residual Off has no saturation");
+    // Direct composition is not perfect where the paper says it fails.
+    assert!(on.per_regime["close-bimanual"].interhand_tips_cm > 0.5);
+    assert!(on.per_regime["close-bimanual"].wrist_dist_cm > 0.3);
+    let mut weak = (*setup.model).clone();
+    weak.cfg.harness.strength = 0.0;
+    let free = evaluate(&weak, &refs[..1], &Condition::residual_off(&weak), &opt, || {});
+    eprintln!("harness 0 (locomotion): success {:.2}", free.overall.success_rate);
+    assert!(free.overall.success_rate < 1.0, "the reference tracker alone cannot walk");
+}
+
+#[test]
+fn observations_are_finite_and_sized_by_their_layouts() {
+    use bodyhand_plant::observation::{actor_layout, critic_layout, dim};
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::GateTransition, 12.0, 8);
+    let mut env = PlantEnv::new(setup.model.clone(), r.clone());
+    env.reset(r.clone(), 100, 9, true);
+    let (mut a, mut c) = (vec![f32::NAN; dim(&actor_layout())], vec![f32::NAN; dim(&critic_layout())]);
+    for _ in 0..5 {
+        env.step(None);
+        env.write_actor_obs(&mut a);
+        env.write_critic_obs(&mut c);
+        assert!(a.iter().chain(&c).all(|x| x.is_finite()));
+    }
+    // The critic starts with the clean actor inputs.
+    let names: Vec<_> = critic_layout().iter().map(|s| s.name.clone()).collect();
+    assert!(names.contains(&"hand_geometry".to_string()));
+}

@@ -1,0 +1,103 @@
+//! The residual policy's structure and ablation variants (SPEC §11, §12).
+
+mod common;
+
+use bodyhand_learn::actor_critic::ActorCritic;
+use bodyhand_learn::inference::DeployedActor;
+use bodyhand_learn::{Runner, TrainConfig};
+use bodyhand_motion::synth::Regime;
+use bodyhand_plant::observation::{actor_layout, critic_layout, dim};
+use bodyhand_plant::training::{parse_task, ConstantGates, Variant};
+use bodyhand_plant::vec_env::PlantVecEnv;
+use bodyhand_plant::{GateOverrides, PlantEnv, BODY_DOF, HAND_DOF, RESIDUAL_DIM};
+use burn::tensor::{DType, Device};
+use rand::SeedableRng;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+fn config(name: &str) -> TrainConfig {
+    TrainConfig::load(&common::root().join("configs").join(name)).unwrap()
+}
+
+fn actor_params(cfg: &TrainConfig) -> usize {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    ActorCritic::new(dim(&actor_layout()), dim(&critic_layout()), RESIDUAL_DIM, &cfg.policy, &mut rng, &Device::flex(), DType::F32).actor_parameter_count()
+}
+
+#[test]
+fn ablation_configs_differ_from_full_only_in_their_variant() {
+    let full = config("residual.toml");
+    let two = actor_params(&full);
+    for (file, variant) in [
+        ("residual_const_reward_gate.toml", Variant::ConstRewardGate),
+        ("residual_const_action_gate.toml", Variant::ConstActionGate),
+        ("residual_single_head.toml", Variant::SingleHead),
+        ("residual_upper_body_only.toml", Variant::UpperBodyOnly),
+    ] {
+        let c = config(file);
+        assert_eq!(parse_task(&c.task).unwrap().variant, variant, "{file}");
+        assert_eq!(c.algorithm, full.algorithm, "{file}: same optimization");
+        assert_eq!(c.runner, full.runner, "{file}: same budget and seeds");
+        assert_eq!(c.task.num_envs, full.task.num_envs);
+        if variant == Variant::SingleHead {
+            let one = actor_params(&c);
+            let rel = (one as f64 - two as f64).abs() / two as f64;
+            eprintln!("actor parameters: two heads {two}, single head {one} ({:.3}%)", 100.0 * rel);
+            assert!(rel < 0.005);
+            assert_eq!(c.policy.actor_heads.len(), 1);
+        } else {
+            assert_eq!(c.policy, full.policy, "{file}");
+        }
+    }
+    assert_eq!(full.policy.actor_heads.iter().map(|h| h.size).collect::<Vec<_>>(), vec![BODY_DOF, HAND_DOF]);
+}
+
+#[test]
+fn untrained_policy_is_exactly_direct_composition_and_constant_gates_are_corpus_means() {
+    let setup = common::setup();
+    let refs = vec![common::reference(&setup, Regime::CloseBimanual, 6.0, 21), common::reference(&setup, Regime::Locomotion, 6.0, 22)];
+    // Constant gates: frame means over the corpus.
+    let g = ConstantGates::of(&refs);
+    let n: usize = refs.iter().map(|r| r.frames()).sum();
+    let mean_m: f64 = refs.iter().flat_map(|r| r.gate.iter().map(|x| x.0)).sum::<f64>() / n as f64;
+    let mean_tips: f64 = refs.iter().flat_map(|r| r.reward_gates.iter().map(|x| x.interhand_tips)).sum::<f64>() / n as f64;
+    assert_eq!(g.frames, n);
+    assert!((g.action_manip - mean_m).abs() < 1e-12 && (g.interhand_tips - mean_tips).abs() < 1e-12);
+    let ov = g.overrides(Variant::ConstActionGate);
+    let mut env = PlantEnv::new(setup.model.clone(), refs[0].clone());
+    env.overrides = ov;
+    assert_eq!(env.gate(5).manip, g.action_manip);
+    assert_eq!(env.gate(77).loco, g.action_loco);
+    assert_eq!(g.overrides(Variant::Full), GateOverrides::default());
+
+    // An untrained two-head policy, exported and deployed, outputs exactly zero heads, so
+    // the merged commands are the generators' commands under live bounds.
+    let mut cfg = config("residual.toml");
+    cfg.task.num_envs = 4;
+    cfg.runner.num_steps_per_env = 4;
+    cfg.runner.max_iterations = 0;
+    let venv = PlantVecEnv::new(setup.model.clone(), refs.clone(), 4, GateOverrides::default());
+    let mut runner = Runner::with_env(cfg, Box::new(venv)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    runner.train(dir.path(), &AtomicBool::new(false), None).unwrap();
+    let actor = DeployedActor::load(&dir.path().join("policy.onnx")).unwrap();
+    let mut scratch = actor.scratch();
+    let mut obs = vec![0f32; actor.obs_dim];
+    let mut u = vec![1f32; RESIDUAL_DIM];
+    env.overrides = GateOverrides::default();
+    env.reset(refs[0].clone(), 0, 4, true);
+    for _ in 0..30 {
+        env.write_actor_obs(&mut obs);
+        actor.forward(&obs, &mut scratch, &mut u);
+        assert!(u.iter().all(|x| *x == 0.0), "zero-initialized heads give u = 0");
+        env.step(Some(&u));
+        let t = env.t;
+        for i in 0..BODY_DOF {
+            assert_eq!(env.merged[i], refs[0].a_body[t][i]);
+        }
+        for i in 0..HAND_DOF {
+            assert_eq!(env.merged[BODY_DOF + i], refs[0].q_hand[t][i]);
+        }
+    }
+    let _ = Arc::strong_count(&refs[0]);
+}
