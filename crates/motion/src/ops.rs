@@ -37,6 +37,13 @@ pub fn sample(clip: &HumanClip, t: f64) -> HumanFrame {
     }
     let (f0, f1) = (&clip.frames[i], &clip.frames[i + 1]);
     let mut out = f0.clone();
+    interpolate_into(f0, f1, a, &mut out);
+    out
+}
+
+/// Blends two frames into `out` without allocating: linear for positions, slerp for
+/// orientations (`a` = 0 gives `f0`, 1 gives `f1`).
+pub fn interpolate_into(f0: &HumanFrame, f1: &HumanFrame, a: f64, out: &mut HumanFrame) {
     for k in 0..22 {
         out.body_pos[k] = lerp3(f0.body_pos[k], f1.body_pos[k], a);
         out.body_quat[k] = slerp(f0.body_quat[k], f1.body_quat[k], a);
@@ -47,7 +54,6 @@ pub fn sample(clip: &HumanClip, t: f64) -> HumanFrame {
         }
         out.hands[h].wrist_quat = slerp(f0.hands[h].wrist_quat, f1.hands[h].wrist_quat, a);
     }
-    out
 }
 
 /// Resamples to `fps`, keeping the start time and covering the clip's duration.

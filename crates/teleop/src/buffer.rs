@@ -11,7 +11,6 @@
 //! Nothing here allocates after construction.
 
 use bodyhand_motion::canonical::HumanFrame;
-use nalgebra::{Quaternion, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 /// Control period (SPEC §2: 50 Hz).
@@ -257,30 +256,7 @@ impl ReceiveBuffer {
             out.clone_from(&self.frames[pa]);
             return;
         }
-        let (fa, fb) = (&self.frames[pa], &self.frames[pb]);
-        for j in 0..22 {
-            out.body_pos[j] = lerp3(fa.body_pos[j], fb.body_pos[j], alpha);
-            out.body_quat[j] = slerp(fa.body_quat[j], fb.body_quat[j], alpha);
-        }
-        for h in 0..2 {
-            for k in 0..21 {
-                out.hands[h].keypoints[k] = lerp3(fa.hands[h].keypoints[k], fb.hands[h].keypoints[k], alpha);
-            }
-            out.hands[h].wrist_quat = slerp(fa.hands[h].wrist_quat, fb.hands[h].wrist_quat, alpha);
-        }
+        bodyhand_motion::ops::interpolate_into(&self.frames[pa], &self.frames[pb], alpha, out);
     }
 }
 
-fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
-}
-
-fn slerp(a: [f64; 4], b: [f64; 4], t: f64) -> [f64; 4] {
-    let qa = UnitQuaternion::new_normalize(Quaternion::new(a[0], a[1], a[2], a[3]));
-    let mut qb = UnitQuaternion::new_normalize(Quaternion::new(b[0], b[1], b[2], b[3]));
-    if qa.coords.dot(&qb.coords) < 0.0 {
-        qb = UnitQuaternion::new_unchecked(-qb.into_inner());
-    }
-    let q = qa.try_slerp(&qb, t, 1e-12).unwrap_or(qa);
-    [q.w, q.i, q.j, q.k]
-}
