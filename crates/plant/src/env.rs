@@ -379,8 +379,4 @@ impl PlantEnv {
     pub fn heading_frame(&self) -> Mat3 {
         heading_inverse(&self.robot_geometry.root_rot)
     }
-
-    pub fn rng(&mut self) -> &mut ChaCha8Rng {
-        &mut self.rng
-    }
 }

@@ -6,7 +6,7 @@
 //! the raw C structs so the per-step path allocates nothing.
 
 use bodyhand_robot::mujoco_rs::mujoco_c::{
-    mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_kinematics, mj_makeData, mj_step, mj_step1, mj_step2,
+    mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_makeData, mj_step, mj_step1, mj_step2,
     mjtNum,
 };
 use bodyhand_robot::Robot;
@@ -227,9 +227,6 @@ impl Sim {
 
     pub fn forward(&mut self) {
         unsafe { mj_forward(self.m, self.d) }
-    }
-    pub fn kinematics(&mut self) {
-        unsafe { mj_kinematics(self.m, self.d) }
     }
     pub fn step(&mut self) {
         unsafe { mj_step(self.m, self.d) }
