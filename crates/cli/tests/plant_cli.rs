@@ -38,6 +38,18 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     assert!(off["raw_sat_pct"].is_null(), "Residual Off has no saturation");
     assert!(off["success_rate"].as_f64().unwrap() >= 0.95, "{off:#}");
 
+    // A rerun recording of one episode: written whole, or not at all.
+    let rrd = dir.path().join("episode.rrd");
+    let r = json(&bodyhand().args(["eval", "--suite", s, "--replicas", "1", "--record", rrd.to_str().unwrap(), "--json"]).output().unwrap());
+    let frames = r["recording"]["frames"].as_u64().unwrap();
+    assert!(frames > 100, "{r:#}");
+    let bytes = std::fs::read(&rrd).unwrap();
+    assert_eq!(&bytes[..4], b"RRF2", "a rerun .rrd file");
+    assert!(bytes.len() as u64 > 200 * frames, "{} bytes for {frames} frames", bytes.len());
+    let out = bodyhand().args(["eval", "--suite", s, "--record", "/nonexistent-dir/e.rrd"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent-dir"));
+
     let b = json(&bodyhand().args(["bench", "sim", "--suite", s, "--seconds", "1", "--envs", "4", "--json"]).output().unwrap());
     for k in ["plant_steps_per_s", "raw_steps_per_s", "ratio"] {
         assert!(b[k].as_f64().is_some_and(|x| x > 0.0), "{k}: {b:#}");

@@ -167,8 +167,10 @@ fn live_teleop_steps_the_plant_with_sim() {
     let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
     std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
     let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+    let rrd = dir.path().join("run.rrd");
     let teleop = bodyhand()
         .args(["teleop", "--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--listen", &format!("udp://{listen}"), "--sim", "--duration", "20", "--json"])
+        .args(["--record", rrd.to_str().unwrap()])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -184,4 +186,62 @@ fn live_teleop_steps_the_plant_with_sim() {
     assert_eq!(v["sim"]["diverged"], false);
     assert!(v["packets_accepted"].as_u64().unwrap() > 100);
     assert!(v["sim"]["root_height_min_m"].as_f64().unwrap() > 0.4, "the harnessed robot stays up: {}", v["sim"]);
+    // One recorded frame per tick.
+    assert_eq!(v["recording"]["frames"], v["ticks"]);
+    assert_eq!(&std::fs::read(&rrd).unwrap()[..4], b"RRF2");
+}
+
+/// The issue-10 acceptance run: a held-out suite motion replayed over localhost UDP into
+/// `teleop --sim` is scored with the eval metrics, and they agree with `bodyhand eval` of
+/// the same motion (Residual Off, no domain randomization) within 10%.
+#[test]
+fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = dir.path().join("suite");
+    let out = bodyhand()
+        .args(["suite", "build", "--out", suite.to_str().unwrap(), "--per-regime", "1", "--regimes", "close-bimanual", "--spare", "3", "--seed", "9001", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(suite.join("suite.json")).unwrap()).unwrap();
+    let name = manifest["motions"][0]["name"].as_str().unwrap().to_string();
+    let bvh = suite.join("corpus").join(format!("{name}.bvh"));
+
+    let out = bodyhand().args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--no-randomize", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let offline = eval["conditions"]["residual-off"].clone();
+
+    let out = bodyhand().args(["motion", "inspect", bvh.to_str().unwrap(), "--json"]).output().unwrap();
+    let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let height = info["subject_height_m"].as_f64().unwrap().to_string();
+
+    let cfg = dir.path().join("teleop.toml");
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
+    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+    let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+    let calib = suite.join("calibration.json");
+    let teleop = bodyhand()
+        .args(["teleop", "--calib", calib.to_str().unwrap(), "--subject-height", &height, "--config", cfg.to_str().unwrap()])
+        .args(["--listen", &format!("udp://{listen}"), "--sim", "--duration", "40", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let replay = bodyhand().args(["teleop", "replay", bvh.to_str().unwrap(), "--to", &format!("udp://{listen}")]).output().unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let out = teleop.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let live = &v["sim"]["metrics"];
+    eprintln!("offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}", v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]);
+    assert_eq!(live["success_rate"], offline["success_rate"]);
+    assert!(v["sim"]["measured_ticks"].as_u64().unwrap() > 500, "12 s at 50 Hz, less the buffer: {}", v["sim"]);
+    // Relative 10%; the root errors of a standing motion are a millimetre and a few
+    // tenths of a degree, so they may also agree to within 2 mm / 0.25 deg.
+    for (key, floor) in [("wrist_dist_cm", 0.0), ("wrist_rot_deg", 0.0), ("interhand_tips_cm", 0.0), ("thumb_tips_cm", 0.0), ("root_xy_m", 0.002), ("root_ori_deg", 0.25)] {
+        let (a, b) = (live[key].as_f64().unwrap(), offline[key].as_f64().unwrap());
+        assert!((a - b).abs() <= (0.10 * b.abs()).max(floor), "{key}: live {a} vs offline {b}");
+    }
 }

@@ -2,6 +2,8 @@
 //! observation corruption, domain randomization and the reward of SPEC §9. Every field
 //! has the documented default of configs/plant.toml; a file may give any subset.
 
+use crate::geometry::RobotGeometry;
+use crate::reference::FrameGeometry;
 use crate::sim::Randomization;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -61,6 +63,17 @@ pub struct TerminationConfig {
     pub root_error_per_height: f64,
     /// Height error of head, wrists or ankles against the reference posture, over height.
     pub distal_height_error_per_height: f64,
+}
+
+impl TerminationConfig {
+    /// Whether the robot has failed to track the frame: its root strayed, or a distal site
+    /// (head, wrists, ankles) is off the reference posture's height, by more than the
+    /// thresholds times the robot's standing `height`.
+    pub fn failed(&self, robot: &RobotGeometry, reference: &FrameGeometry, height: f64) -> bool {
+        let root_err = (0..3).map(|i| (robot.root_pos[i] - reference.root_pos[i]).powi(2)).sum::<f64>().sqrt();
+        let distal_err = (0..5).map(|i| (robot.distal[i][2] - reference.ref_distal[i][2]).abs()).fold(0.0, f64::max);
+        root_err > self.root_error_per_height * height || distal_err > self.distal_height_error_per_height * height
+    }
 }
 
 impl Default for TerminationConfig {

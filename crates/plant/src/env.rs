@@ -7,7 +7,7 @@
 //! the per-episode metrics, and observations (written by `observation`).
 
 use crate::config::PlantConfig;
-use crate::geometry::{heading_inverse, v, Mat3, RobotGeometry};
+use crate::geometry::{heading_inverse, Mat3, RobotGeometry};
 use crate::harness::{Anchor, Harness};
 use crate::metrics::{saturated_channels, EpisodeMetrics, MetricAccumulator};
 use crate::reference::{PlantReference, PlantSites};
@@ -326,10 +326,7 @@ impl PlantEnv {
         let (reward, terms) = crate::reward::reward(&ctx);
         self.terms = terms;
 
-        let term = &model.cfg.termination;
-        let root_err = (v(self.robot_geometry.root_pos) - v(g.root_pos)).norm();
-        let distal_err = (0..5).map(|i| (self.robot_geometry.distal[i][2] - g.ref_distal[i][2]).abs()).fold(0.0, f64::max);
-        let failed = root_err > term.root_error_per_height * model.height || distal_err > term.distal_height_error_per_height * model.height;
+        let failed = model.cfg.termination.failed(&self.robot_geometry, g, model.height);
         if failed {
             self.terminated = true;
         }

@@ -64,10 +64,22 @@ pub fn replica_seed(seed: u64, motion: usize, replica: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Runs one episode of `reference` from its first frame to its end (or a termination).
-pub fn run_episode(env: &mut PlantEnv, reference: Arc<PlantReference>, seed: u64, randomize: bool, policy: Option<(&DeployedActor, &mut ActorScratch)>, obs: &mut [f32], u: &mut [f32]) -> (EpisodeMetrics, usize) {
+/// Runs one episode of `reference` from its first frame to its end (or a termination);
+/// `observe` sees the environment after the reset and after every step (recordings).
+#[allow(clippy::too_many_arguments)]
+pub fn run_episode(
+    env: &mut PlantEnv,
+    reference: Arc<PlantReference>,
+    seed: u64,
+    randomize: bool,
+    policy: Option<(&DeployedActor, &mut ActorScratch)>,
+    obs: &mut [f32],
+    u: &mut [f32],
+    mut observe: impl FnMut(&PlantEnv),
+) -> (EpisodeMetrics, usize) {
     let mut policy = policy;
     env.reset(reference, 0, seed, randomize);
+    observe(env);
     let mut steps = 0;
     loop {
         let out = match &mut policy {
@@ -79,6 +91,7 @@ pub fn run_episode(env: &mut PlantEnv, reference: Arc<PlantReference>, seed: u64
             None => env.step(None),
         };
         steps += 1;
+        observe(env);
         if out.terminated || env.remaining() == 0 {
             break;
         }
@@ -102,7 +115,7 @@ pub fn evaluate(base: &PlantModel, references: &[Arc<PlantReference>], cond: &Co
             |(env, obs, u, scratch), &(i, r)| {
                 env.overrides = cond.overrides;
                 let policy = cond.policy.zip(scratch.as_mut());
-                let (metrics, steps) = run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.randomize, policy, obs, u);
+                let (metrics, steps) = run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.randomize, policy, obs, u, |_| {});
                 tick();
                 (i, metrics, steps)
             },

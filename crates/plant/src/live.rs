@@ -1,14 +1,20 @@
 //! The plant driven live (`bodyhand teleop --sim`): joint position targets in from the
 //! runtime each 50 Hz tick, 4 physics substeps with the support harness anchored at the
-//! tick's retargeted root, the robot's state out.
+//! tick's retargeted root, the robot's state out; measured each tick against the tick's
+//! reference with the eval metrics (`crate::metrics`) and terminations, so a live run and
+//! an offline `bodyhand eval` of the same clip read the same numbers.
 
-use crate::config::HarnessConfig;
+use crate::config::{HarnessConfig, TerminationConfig};
+use crate::geometry::RobotGeometry;
+use crate::metrics::{EpisodeMetrics, MetricAccumulator};
+use crate::reference::{FrameGeometry, PlantSites};
 use crate::geometry::quat_to_mat;
 use crate::harness::{Anchor, Harness};
 use crate::reward::CONTROL_DT;
 use crate::sim::Sim;
 use bodyhand_robot::Robot;
 use nalgebra::Vector3;
+use anyhow::Result;
 use std::sync::Arc;
 
 pub struct LivePlant {
@@ -18,21 +24,47 @@ pub struct LivePlant {
     substeps: usize,
     anchor: [f64; 7],
     prev_anchor: Option<[f64; 7]>,
+    sites: PlantSites,
+    termination: TerminationConfig,
+    height: f64,
+    metrics: MetricAccumulator,
+    failed: bool,
 }
 
 impl LivePlant {
-    pub fn new(robot: Arc<Robot>, harness: HarnessConfig, substeps: usize) -> LivePlant {
+    pub fn new(robot: Arc<Robot>, harness: HarnessConfig, termination: TerminationConfig, substeps: usize) -> Result<LivePlant> {
         let mut sim = Sim::new(&robot);
         sim.qpos_mut().copy_from_slice(&robot.default_qpos);
-        let harness = Harness::new(&harness, sim.body_mass_total(), bodyhand_robot::standing_height(&robot));
+        let height = bodyhand_robot::standing_height(&robot);
+        let harness = Harness::new(&harness, sim.body_mass_total(), height);
+        let sites = PlantSites::new(&robot)?;
         let a = robot.root_qpos_adr;
         let mut anchor = [0.0; 7];
         anchor.copy_from_slice(&robot.default_qpos[a..a + 7]);
-        let mut p = LivePlant { robot, sim, harness, substeps, anchor, prev_anchor: None };
+        let mut p = LivePlant { robot, sim, harness, substeps, anchor, prev_anchor: None, sites, termination, height, metrics: MetricAccumulator::default(), failed: false };
         p.harness.set_damping(&mut p.sim, p.robot.root_dof_adr);
         p.hold_current();
         p.sim.forward();
-        p
+        Ok(p)
+    }
+
+    /// Scores the state after the last [`step`](Self::step) against that tick's reference
+    /// (`human_thumb_dist`: β-scaled human thumb-to-finger distances).
+    pub fn measure(&mut self, reference: &FrameGeometry, human_thumb_dist: &[[f64; 4]; 2]) {
+        let g = self.geometry();
+        self.metrics.add(&g, reference, human_thumb_dist, self.height);
+        self.failed |= self.termination.failed(&g, reference, self.height);
+    }
+
+    /// The robot's task-space state now.
+    pub fn geometry(&self) -> RobotGeometry {
+        RobotGeometry::read(&self.sim, &self.sites, self.robot.root_qpos_adr)
+    }
+
+    /// The eval metrics over every measured tick; success means no termination
+    /// condition was ever met.
+    pub fn metrics(&self) -> EpisodeMetrics {
+        self.metrics.finish(!self.failed)
     }
 
     /// Places the robot at a full posture (e.g. the first retargeted frame), at rest.

@@ -49,6 +49,44 @@ pub fn saturated_channels(u: &[f32], active: &[bool]) -> usize {
     u.iter().zip(active).filter(|(x, a)| **a && (**x as f64).tanh().abs() > 0.99).count()
 }
 
+/// The per-frame values behind the Table III columns (m, deg), as the accumulator
+/// averages them; recordings plot them frame by frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameErrors {
+    pub root_xy_m: f64,
+    pub root_ori_rad: f64,
+    pub wrist_dist_m: f64,
+    pub wrist_rot_deg: f64,
+    pub interhand_tips_m: f64,
+    pub thumb_tips_m: f64,
+}
+
+impl FrameErrors {
+    pub fn of(robot: &RobotGeometry, reference: &FrameGeometry, human_thumb_dist: &[[f64; 4]; 2]) -> FrameErrors {
+        let (wrist_dist_m, wrist_rot_deg) = inter_wrist_errors(&robot.wrist_pos, &robot.wrist_rot, &reference.wrist_pos, &reference.wrist_rot);
+        FrameErrors {
+            root_xy_m: root_xy_error(robot.root_pos, reference.root_pos),
+            root_ori_rad: geodesic(&robot.root_rot, &reference.root_rot),
+            wrist_dist_m,
+            wrist_rot_deg,
+            interhand_tips_m: interhand_tip_error(&robot.tips, &reference.human_tips),
+            thumb_tips_m: thumb_tip_error(&robot.tips, human_thumb_dist),
+        }
+    }
+
+    /// (name, value) in the `eval --json` units (m, deg, cm).
+    pub fn named(&self) -> [(&'static str, f64); 6] {
+        [
+            ("root_xy_m", self.root_xy_m),
+            ("root_ori_deg", self.root_ori_rad.to_degrees()),
+            ("wrist_dist_cm", 100.0 * self.wrist_dist_m),
+            ("wrist_rot_deg", self.wrist_rot_deg),
+            ("interhand_tips_cm", 100.0 * self.interhand_tips_m),
+            ("thumb_tips_cm", 100.0 * self.thumb_tips_m),
+        ]
+    }
+}
+
 /// Table III columns for one episode (frame means), and the tracking columns of Table IV.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct EpisodeMetrics {
@@ -86,13 +124,13 @@ pub struct MetricAccumulator {
 impl MetricAccumulator {
     pub fn add(&mut self, robot: &RobotGeometry, reference: &FrameGeometry, human_thumb_dist: &[[f64; 4]; 2], height: f64) {
         self.n += 1;
-        self.root_xy += root_xy_error(robot.root_pos, reference.root_pos);
-        self.root_ori += geodesic(&robot.root_rot, &reference.root_rot);
-        let (d, r) = inter_wrist_errors(&robot.wrist_pos, &robot.wrist_rot, &reference.wrist_pos, &reference.wrist_rot);
-        self.wrist_dist += d;
-        self.wrist_rot += r;
-        self.tips += interhand_tip_error(&robot.tips, &reference.human_tips);
-        self.thumb += thumb_tip_error(&robot.tips, human_thumb_dist);
+        let e = FrameErrors::of(robot, reference, human_thumb_dist);
+        self.root_xy += e.root_xy_m;
+        self.root_ori += e.root_ori_rad;
+        self.wrist_dist += e.wrist_dist_m;
+        self.wrist_rot += e.wrist_rot_deg;
+        self.tips += e.interhand_tips_m;
+        self.thumb += e.thumb_tips_m;
         self.body_pos += (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>() / 5.0 / height;
     }
 

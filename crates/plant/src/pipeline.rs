@@ -7,6 +7,7 @@
 //!
 //! Allocation-free per tick: every buffer is sized in `new`.
 
+use crate::reference::{FrameGeometry, PlantSites, ReferenceKinematics};
 use anyhow::{anyhow, Result};
 use bodyhand_calibrate::{CalibratedTargets, Calibration, TargetGenerator};
 use bodyhand_coordination::{merge_commands, ActionGate, GateConfig, GateMultipliers, MergeLayout, PAST, WINDOW};
@@ -51,12 +52,16 @@ pub struct CommandPipeline {
     out: MergedCommands,
     started: bool,
     site_in_root: (Vector3<f64>, UnitQuaternion<f64>),
+    reference: ReferenceKinematics,
+    wrist_targets: [usize; 2],
+    beta: f64,
 }
 
 impl CommandPipeline {
     pub fn new(robot: Arc<Robot>, calibration: &Calibration, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, layout: MergeLayout) -> Result<CommandPipeline> {
         let generator = calibration.target_generator().map_err(|e| anyhow!(e))?;
-        let ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(|e| anyhow!(e))?;
+        let mut ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(|e| anyhow!(e))?;
+        ik.set_frame_rate(1.0 / crate::reward::CONTROL_DT);
         let hands = BimanualRetargeter::new(&robot, hands_cfg)?;
         let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };
         let root = robot.effector("root").ok_or_else(|| anyhow!("{}: no 'root' effector", robot.profile_path.display()))?;
@@ -65,6 +70,12 @@ impl CommandPipeline {
             UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(s[0], s[1], s[2], s[3]))
         });
         let (nb, nh) = (robot.body_joints.len(), robot.hand_joints.len());
+        let wrist = |name: &str| {
+            calibration.effectors.iter().position(|e| e.name == name).ok_or_else(|| anyhow!("the calibration has no '{name}' effector"))
+        };
+        let wrist_targets = [wrist("left_wrist")?, wrist("right_wrist")?];
+        let beta = hands.hands.iter().map(|h| h.beta()).sum::<f64>() / hands.hands.len().max(1) as f64;
+        let reference = ReferenceKinematics::new(&robot, &PlantSites::new(&robot)?)?;
         let targets = generator.new_targets();
         let ne = ik.effector_count();
         let q = robot.default_qpos.clone();
@@ -82,6 +93,9 @@ impl CommandPipeline {
             out: MergedCommands { body: vec![0.0; nb], hand: vec![0.0; nh], body_action: vec![0.0; nb], gate: GateMultipliers { manip: 0.5, loco: 0.5 }, ik_iterations: 0 },
             started: false,
             site_in_root,
+            reference,
+            wrist_targets,
+            beta,
             robot,
             generator,
             ik,
@@ -89,6 +103,12 @@ impl CommandPipeline {
             layout,
             targets,
         })
+    }
+
+    /// Scales the operator's positions for a subject `height` m tall (the calibration's
+    /// own subject needs none): the same per-clip scaling the offline retargeting applies.
+    pub fn set_subject_height(&mut self, height: f64) {
+        self.generator = self.generator.for_subject(height);
     }
 
     /// Starts over (a new operator session): the next tick solves its IK from cold.
@@ -140,5 +160,15 @@ impl CommandPipeline {
 
     pub fn robot(&self) -> &Robot {
         &self.robot
+    }
+
+    /// The task-space reference of the last tick, built as the offline plant builds it
+    /// (retargeted root, calibrated wrist targets, human fingertips, FK of the reference
+    /// posture) so live runs are measured with the eval metrics. `frame` is the tick's
+    /// current human frame. One FK pass: called by the `--sim` plant, not on the command path.
+    pub fn reference_geometry(&mut self, frame: &HumanFrame) -> (FrameGeometry, [[f64; 4]; 2]) {
+        let [l, r] = self.wrist_targets;
+        let wrists = [&self.targets.effectors[l], &self.targets.effectors[r]];
+        self.reference.frame(&self.q, &self.q_hand, wrists, frame, self.beta)
     }
 }

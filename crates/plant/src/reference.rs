@@ -20,7 +20,10 @@ use bodyhand_motion::canonical::{HandFrame, HumanFrame, FINGERTIPS};
 use bodyhand_motion::ops;
 use bodyhand_retarget::RetargetedClip;
 use bodyhand_robot::mujoco_rs::mujoco_c::mj_kinematics;
+use bodyhand_robot::mujoco_rs::prelude::{MjData, MjModel};
 use bodyhand_robot::Robot;
+use bodyhand_calibrate::EffectorTarget;
+use std::sync::Arc;
 
 /// The robot sites the plant reads every step, resolved once from the profile.
 #[derive(Debug, Clone)]
@@ -118,43 +121,20 @@ impl PlantReference {
             clip.meta.effectors.iter().position(|e| e == name).and_then(|i| i.checked_sub(skip)).ok_or_else(|| anyhow!("{}: no '{name}' effector targets", clip.meta.name))
         };
         let (lw, rw) = (wi("left_wrist")?, wi("right_wrist")?);
-        let ra = robot.root_qpos_adr;
         let beta = {
             let bi = BimanualRetargeter::new(robot, hands_cfg)?;
             bi.hands.iter().map(|h| h.beta()).sum::<f64>() / bi.hands.len().max(1) as f64
         };
-        let mut data = robot.make_data();
+        let mut fk = ReferenceKinematics::new(robot, sites)?;
         let mut geometry = Vec::with_capacity(t);
         let mut human_thumb_dist = Vec::with_capacity(t);
         for k in 0..t {
             let src = (k as f64 * clip.meta.fps / 50.0).round() as usize;
             let tg = &clip.targets[src.min(clip.targets.len() - 1)];
-            let q = &q_ref[k];
-            let mut qfull = q.clone();
-            for (j, v) in robot.hand_joints.iter().zip(&q_hand[k]) {
-                qfull[j.qpos_adr] = *v;
-            }
-            data.qpos_mut().copy_from_slice(&qfull);
-            unsafe { mj_kinematics(robot.model.ffi(), data.ffi_mut()) };
-            let ref_distal = sites.distal().map(|s| data.site_xpos()[s]);
-            let tips = |h: &HandFrame| FINGERTIPS.map(|i| h.keypoints[i]);
-            let human_tips = [tips(&human[k].hands[0]), tips(&human[k].hands[1])];
-            let mut thumb = [[0.0; 4]; 2];
-            for h in 0..2 {
-                for f in 1..5 {
-                    thumb[h][f - 1] = beta * dist(human_tips[h][0], human_tips[h][f]);
-                }
-            }
+            let wrists = [&tg.effectors[lw], &tg.effectors[rw]];
+            let (g, thumb) = fk.frame(&q_ref[k], &q_hand[k], wrists, &human[k], beta);
+            geometry.push(g);
             human_thumb_dist.push(thumb);
-            let e = |i: usize| &tg.effectors[i];
-            geometry.push(FrameGeometry {
-                root_pos: [q[ra], q[ra + 1], q[ra + 2]],
-                root_rot: quat_to_mat([q[ra + 3], q[ra + 4], q[ra + 5], q[ra + 6]]),
-                wrist_pos: [e(lw).pos, e(rw).pos],
-                wrist_rot: [quat_to_mat(e(lw).quat), quat_to_mat(e(rw).quat)],
-                human_tips,
-                ref_distal,
-            });
         }
         Ok(PlantReference {
             name: clip.meta.name.clone(),
@@ -170,6 +150,60 @@ impl PlantReference {
             geometry,
             human_thumb_dist,
         })
+    }
+}
+
+/// Builds the task-space reference of one control frame: the eval metrics' and the
+/// reward's reference. Shared by the offline reference (every frame of a clip) and the
+/// live pipeline (each tick), so both measure against the same thing.
+pub struct ReferenceKinematics {
+    sites: PlantSites,
+    data: MjData<Arc<MjModel>>,
+    hand_adr: Vec<usize>,
+    root_adr: usize,
+    qfull: Vec<f64>,
+}
+
+impl ReferenceKinematics {
+    pub fn new(robot: &Robot, sites: &PlantSites) -> Result<ReferenceKinematics> {
+        Ok(ReferenceKinematics {
+            sites: sites.clone(),
+            data: robot.make_data(),
+            hand_adr: robot.hand_joints.iter().map(|j| j.qpos_adr).collect(),
+            root_adr: robot.root_qpos_adr,
+            qfull: robot.default_qpos.clone(),
+        })
+    }
+
+    /// The reference of a frame from the retargeted posture `q_ref`, the hand command
+    /// `q_hand`, the calibrated wrist targets (left, right), the human frame and the
+    /// hand-size ratio β; also the β-scaled human thumb-to-finger distances.
+    pub fn frame(&mut self, q_ref: &[f64], q_hand: &[f64], wrists: [&EffectorTarget; 2], human: &HumanFrame, beta: f64) -> (FrameGeometry, [[f64; 4]; 2]) {
+        self.qfull.copy_from_slice(q_ref);
+        for (&a, v) in self.hand_adr.iter().zip(q_hand) {
+            self.qfull[a] = *v;
+        }
+        self.data.qpos_mut().copy_from_slice(&self.qfull);
+        unsafe { mj_kinematics(self.data.model().ffi(), self.data.ffi_mut()) };
+        let ref_distal = self.sites.distal().map(|s| self.data.site_xpos()[s]);
+        let tips = |h: &HandFrame| FINGERTIPS.map(|i| h.keypoints[i]);
+        let human_tips = [tips(&human.hands[0]), tips(&human.hands[1])];
+        let mut thumb = [[0.0; 4]; 2];
+        for h in 0..2 {
+            for f in 1..5 {
+                thumb[h][f - 1] = beta * dist(human_tips[h][0], human_tips[h][f]);
+            }
+        }
+        let (q, ra) = (q_ref, self.root_adr);
+        let g = FrameGeometry {
+            root_pos: [q[ra], q[ra + 1], q[ra + 2]],
+            root_rot: quat_to_mat([q[ra + 3], q[ra + 4], q[ra + 5], q[ra + 6]]),
+            wrist_pos: [wrists[0].pos, wrists[1].pos],
+            wrist_rot: [quat_to_mat(wrists[0].quat), quat_to_mat(wrists[1].quat)],
+            human_tips,
+            ref_distal,
+        };
+        (g, thumb)
     }
 }
 

@@ -174,6 +174,18 @@ impl Sim {
         out.copy_from_slice(&p[9 * site..9 * site + 9]);
         out
     }
+    /// World positions of every body's origin (index = MuJoCo body id; 0 is the world).
+    pub fn body_positions(&self, out: &mut Vec<[f64; 3]>) {
+        let n = self.model().nbody as usize;
+        let p = slice!(self.data().xpos, 3 * n);
+        out.clear();
+        out.extend((0..n).map(|b| [p[3 * b], p[3 * b + 1], p[3 * b + 2]]));
+    }
+    /// Each body's parent body, None for the world and the bodies attached to it.
+    pub fn body_parents(&self) -> Vec<Option<usize>> {
+        let n = self.model().nbody as usize;
+        slice!(self.model().body_parentid, n).iter().enumerate().map(|(b, &p)| (b > 0 && p > 0).then_some(p as usize)).collect()
+    }
     pub fn body_mass_total(&self) -> f64 {
         slice!(self.model().body_mass, self.model().nbody).iter().sum()
     }

@@ -19,8 +19,14 @@ pub struct IkConfig {
     pub initial_damping: f64,
     /// Pull of the body joints toward the default pose.
     pub posture_weight: f64,
-    /// Pull of every variable toward the previous frame's solution.
+    /// Pull of every variable toward the previous frame's solution, at
+    /// `smoothness_reference_fps`. The solver scales it by frame rate / reference rate
+    /// ([`BodyIk::set_frame_rate`]): the steady lag behind a moving target is about
+    /// weight × per-frame motion, and per-frame motion shrinks as the rate grows, so a
+    /// weight proportional to the rate keeps the lag (in seconds and radians) the same
+    /// whether a clip is solved at 120 Hz offline or at 50 Hz live.
     pub smoothness_weight: f64,
+    pub smoothness_reference_fps: f64,
     /// Iteration cap of a cold start (a clip's first frame, solved without the
     /// smoothness term, to convergence).
     pub cold_start_iterations: usize,
@@ -34,6 +40,7 @@ impl Default for IkConfig {
             initial_damping: 1e-3,
             posture_weight: 2e-4,
             smoothness_weight: 6e-3,
+            smoothness_reference_fps: 120.0,
             cold_start_iterations: 500,
         }
     }
@@ -67,6 +74,8 @@ pub struct BodyIk {
     cfg: IkConfig,
     /// The smoothness weight of the solve under way (0 for a cold start).
     smoothness: f64,
+    /// The smoothness weight at the current frame rate.
+    frame_smoothness: f64,
     /// Effector 0 is the root; then the calibration's effectors in order.
     effectors: Vec<IkEffector>,
     joints: Vec<JointVar>,
@@ -148,6 +157,7 @@ impl BodyIk {
             model: robot.model.clone(),
             data: MjData::new(robot.model.clone()),
             smoothness: cfg.smoothness_weight,
+            frame_smoothness: cfg.smoothness_weight,
             cfg,
             effectors,
             joints,
@@ -215,8 +225,15 @@ impl BodyIk {
     /// `prev` is the previous frame's solution (the smoothness anchor; pass the warm
     /// start for the first frame). Writes per-effector position error (m) and
     /// orientation error (rad) into `pos_err` / `ori_err` (effector 0 = root).
+    /// Sets the rate the next frames arrive at (Hz): the smoothness weight becomes
+    /// `smoothness_weight × fps / smoothness_reference_fps`.
+    pub fn set_frame_rate(&mut self, fps: f64) {
+        let r = self.cfg.smoothness_reference_fps;
+        self.frame_smoothness = if fps.is_finite() && fps > 0.0 && r > 0.0 { self.cfg.smoothness_weight * fps / r } else { self.cfg.smoothness_weight };
+    }
+
     pub fn solve(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], prev: &[f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
-        self.solve_with(targets, qpos, prev, pos_err, ori_err, self.cfg.smoothness_weight, self.cfg.max_iterations)
+        self.solve_with(targets, qpos, prev, pos_err, ori_err, self.frame_smoothness, self.cfg.max_iterations)
     }
 
     /// Solves a frame with no previous solution (a clip's first frame) to convergence:

@@ -82,6 +82,7 @@ impl<'a> Retargeter<'a> {
         };
         let mut prev = q.clone();
         let mut iterations = 0usize;
+        ik.set_frame_rate(clip.fps);
         for (f, frame) in clip.frames.iter().enumerate() {
             generator.targets_into(frame, &mut targets);
             if f == 0 {

@@ -8,7 +8,7 @@ use std::net::{SocketAddr, UdpSocket};
 
 pub const MAGIC: [u8; 4] = *b"BHCM";
 pub const VERSION: u16 = 1;
-/// magic 4, version 2, state 1, reserved 1, seq 4, time 8, authority 4, names hash 8,
+/// magic 4, version 2, state 1, flags 1, seq 4, time 8, authority 4, names hash 8,
 /// count 2.
 pub const HEADER_BYTES: usize = 34;
 
@@ -36,9 +36,15 @@ pub struct CommandOut<'a> {
     pub time: f64,
     /// Link state code: 0 live, 1 stale, 2 lost (moving to / at the hold pose).
     pub state: u8,
+    /// The safety filter passes the source's commands through (rate and joint limits
+    /// only): not blending to or from the hold pose. Flags bit 0 on the wire.
+    pub tracking: bool,
     pub authority: f32,
     pub targets: &'a [f64],
 }
+
+/// Flags bit 0: see [`CommandOut::tracking`].
+pub const FLAG_TRACKING: u8 = 1;
 
 pub fn encoded_len(n: usize) -> usize {
     HEADER_BYTES + 8 * n
@@ -50,7 +56,7 @@ pub fn encode_into(cmd: &CommandOut<'_>, names_hash: u64, out: &mut Vec<u8>) {
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.push(cmd.state);
-    out.push(0);
+    out.push(if cmd.tracking { FLAG_TRACKING } else { 0 });
     out.extend_from_slice(&cmd.seq.to_le_bytes());
     out.extend_from_slice(&cmd.time.to_le_bytes());
     out.extend_from_slice(&cmd.authority.to_le_bytes());
@@ -67,6 +73,7 @@ pub struct CommandPacket {
     pub seq: u32,
     pub time: f64,
     pub state: u8,
+    pub tracking: bool,
     pub authority: f32,
     pub names_hash: u64,
     pub targets: Vec<f64>,
@@ -106,6 +113,7 @@ pub fn decode(b: &[u8]) -> Result<CommandPacket, CommandDecodeError> {
     }
     Ok(CommandPacket {
         state: b[6],
+        tracking: b[7] & FLAG_TRACKING != 0,
         seq: u32_at(8),
         time: f64::from_bits(u64_at(12)),
         authority: f32::from_bits(u32_at(20)),

@@ -231,6 +231,13 @@ impl Runtime {
         frames
     }
 
+    /// The first live command goes out as is, with no blend from the hold pose: for a
+    /// simulated robot that is placed at the operator's first pose (see
+    /// [`SafetyFilter::join_first_command`]).
+    pub fn join_first_command(&mut self) {
+        self.safety.join_first_command();
+    }
+
     /// Runs one control tick now.
     pub fn tick(&mut self, source: &mut dyn CommandSource, sink: &mut dyn CommandSink) -> TickReport {
         self.tick_at(Instant::now(), source, sink)
@@ -274,7 +281,7 @@ impl Runtime {
                 false
             }
         };
-        let out = CommandOut { seq: self.seq_out, time: now, state: state.code(), authority: authority as f32, targets: &self.safe };
+        let out = CommandOut { seq: self.seq_out, time: now, state: state.code(), tracking: self.safety.tracking(), authority: authority as f32, targets: &self.safe };
         sink.send(&out);
         self.seq_out = self.seq_out.wrapping_add(1);
         self.ticks += 1;

@@ -90,6 +90,9 @@ pub struct SafetyFilter {
     hold_s: f64,
     resume_s: f64,
     counters: SafetyCounters,
+    /// Jump to the first command instead of blending to it (a simulated robot placed
+    /// at the operator's first pose); cleared once used.
+    join_first: bool,
 }
 
 impl SafetyFilter {
@@ -125,6 +128,7 @@ impl SafetyFilter {
             hold_s: cfg.hold_blend_s,
             resume_s: cfg.resume_blend_s,
             counters: SafetyCounters::default(),
+            join_first: false,
         })
     }
 
@@ -186,6 +190,19 @@ impl SafetyFilter {
         &self.last
     }
 
+    /// Makes the first command the output at once, without the blend from the hold
+    /// pose or the rate limit: for a simulated plant that places the robot at the
+    /// operator's first pose (`teleop --sim`), never for a physical robot.
+    pub fn join_first_command(&mut self) {
+        self.join_first = true;
+    }
+
+    /// True while the output follows the incoming commands (rate and joint limits only),
+    /// not blending to or from the hold pose.
+    pub fn tracking(&self) -> bool {
+        self.mode == Mode::Track
+    }
+
     /// True while holding (or moving to) the safe hold pose.
     pub fn holding(&self) -> bool {
         self.mode == Mode::ToHold
@@ -205,6 +222,14 @@ impl SafetyFilter {
             }
         } else {
             self.counters.nan_commands += 1;
+        }
+        if self.join_first {
+            self.join_first = false;
+            self.mode = Mode::Track;
+            self.last.copy_from_slice(&self.last_safe_in);
+            self.target.copy_from_slice(&self.last_safe_in);
+            out.copy_from_slice(&self.last);
+            return;
         }
         if self.mode == Mode::ToHold {
             self.mode = Mode::Resume;

@@ -21,13 +21,13 @@ fn commands_round_trip_over_udp() {
     let names: Vec<String> = (0..61).map(|i| format!("joint_{i}")).collect();
     let mut tx = CommandSender::new(rx.local_addr().unwrap(), &names).unwrap();
     let targets: Vec<f64> = (0..61).map(|i| (i as f64 * 0.37).sin()).collect();
-    let cmd = CommandOut { seq: 42, time: 1.25, state: 1, authority: 0.5, targets: &targets };
+    let cmd = CommandOut { seq: 42, time: 1.25, state: 1, tracking: true, authority: 0.5, targets: &targets };
     assert!(tx.send(&cmd));
     let mut buf = [0u8; 2048];
     let n = rx.recv(&mut buf).unwrap();
     assert_eq!(n, encoded_len(61));
     let p = decode(&buf[..n]).unwrap();
-    assert_eq!(p, CommandPacket { seq: 42, time: 1.25, state: 1, authority: 0.5, names_hash: names_hash(&names), targets });
+    assert_eq!(p, CommandPacket { seq: 42, time: 1.25, state: 1, tracking: true, authority: 0.5, names_hash: names_hash(&names), targets });
     assert!(matches!(decode(&buf[..n - 1]), Err(CommandDecodeError::Length { .. })));
     assert!(matches!(decode(&buf[..10]), Err(CommandDecodeError::Length { .. })));
     let mut bad = buf[..n].to_vec();

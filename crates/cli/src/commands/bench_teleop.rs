@@ -76,7 +76,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let stop = AtomicBool::new(false);
     let mut sender = None;
     ctx.info(format!("[bench teleop] streaming {:.0} s of motion at 60 Hz into the 50 Hz loop", a.seconds));
-    let report = run_loop(&robot, cfg, "127.0.0.1:0".parse()?, &mut source, &mut sink, &stop, Some(a.seconds + 5.0), |addr| {
+    let report = run_loop(&robot, cfg, "127.0.0.1:0".parse()?, &mut source, &mut sink, &stop, Some(a.seconds + 5.0), false, |addr| {
         let (clip, control, opts) = (clip.clone(), control.clone(), opts.clone());
         sender = Some(std::thread::spawn(move || replay(&clip, addr, &opts, &control)));
     })?;

@@ -37,12 +37,20 @@ use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-/// Evaluates each named condition on `refs`; learned ones load `<runs>/<name>/`.
-pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc<bodyhand_plant::PlantReference>], names: &[String], runs: &std::path::Path, opt: &EvalOptions) -> Result<Vec<ConditionReport>> {
-    let mut actors = Vec::new();
+/// A trained condition's policy and the constant gates written next to it.
+pub struct LearnedCondition {
+    pub actor: DeployedActor,
+    pub gates: ConstantGates,
+    pub variant: Variant,
+}
+
+/// Loads the trained run of each named condition from `<runs>/<name>/` (None for
+/// residual-off, which needs no training).
+pub fn load_conditions(names: &[String], runs: &std::path::Path) -> Result<Vec<Option<LearnedCondition>>> {
+    let mut learned = Vec::new();
     for name in names {
         if name == "residual-off" {
-            actors.push(None);
+            learned.push(None);
             continue;
         }
         let variant = variant_of(name)?;
@@ -53,17 +61,28 @@ pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc
             bail!("{}: policy has {} inputs / {} outputs, the plant's residual needs {obs_dim} / {}", dir.display(), actor.obs_dim, actor.action_dim, bodyhand_plant::RESIDUAL_DIM);
         }
         let gates = ConstantGates::load(&dir)?;
-        actors.push(Some((actor, gates, variant)));
+        learned.push(Some(LearnedCondition { actor, gates, variant }));
     }
+    Ok(learned)
+}
+
+/// The benchmark condition `name` on `model` (its layout, gate overrides and policy).
+pub fn condition<'a>(model: &bodyhand_plant::PlantModel, name: &str, learned: &'a Option<LearnedCondition>) -> Condition<'a> {
+    match learned {
+        None => Condition::residual_off(model),
+        Some(l) => {
+            let layout = bodyhand_plant::training::variant_layout(&model.layout, l.variant);
+            Condition { name: name.to_string(), layout, overrides: l.gates.overrides(l.variant), policy: Some(&l.actor) }
+        }
+    }
+}
+
+/// Evaluates each named condition on `refs`; learned ones load `<runs>/<name>/`.
+pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc<bodyhand_plant::PlantReference>], names: &[String], runs: &std::path::Path, opt: &EvalOptions) -> Result<Vec<ConditionReport>> {
+    let learned = load_conditions(names, runs)?;
     let mut reports = Vec::new();
-    for (name, learned) in names.iter().zip(&actors) {
-        let cond = match learned {
-            None => Condition::residual_off(model),
-            Some((actor, gates, variant)) => {
-                let layout = bodyhand_plant::training::variant_layout(&model.layout, *variant);
-                Condition { name: name.clone(), layout, overrides: gates.overrides(*variant), policy: Some(actor) }
-            }
-        };
+    for (name, l) in names.iter().zip(&learned) {
+        let cond = condition(model, name, l);
         let pb = ctx.progress((refs.len() * opt.replicas) as u64, name);
         let r = evaluate(model, refs, &cond, opt, || pb.inc(1));
         pb.finish_and_clear();
@@ -71,6 +90,64 @@ pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc
         reports.push(r);
     }
     Ok(reports)
+}
+
+/// Records replica 0 of motion `motion` under every condition into one rerun file: the
+/// human reference once, each condition's robot and per-frame errors side by side.
+fn record_episode(path: &std::path::Path, model: &bodyhand_plant::PlantModel, reference: &Arc<bodyhand_plant::PlantReference>, motion: usize, names: &[String], runs: &std::path::Path, opt: &EvalOptions) -> Result<u64> {
+    use bodyhand_plant::env::PlantEnv;
+    use bodyhand_plant::eval::{replica_seed, run_episode};
+    use bodyhand_plant::metrics::FrameErrors;
+    let learned = load_conditions(names, runs)?;
+    let mut rec = bodyhand_record::EpisodeRecording::create(path, "bodyhand_eval")?;
+    let mut failure: Option<anyhow::Error> = None;
+    let mut bodies = Vec::new();
+    for (k, (name, l)) in names.iter().zip(&learned).enumerate() {
+        let cond = condition(model, name, l);
+        let mut m = model.clone();
+        m.layout = cond.layout.clone();
+        m.cfg.max_episode_steps = usize::MAX;
+        let mut env = PlantEnv::new(Arc::new(m), reference.clone());
+        env.overrides = cond.overrides;
+        if k == 0 {
+            rec.robot_tree(&env.sim.body_parents());
+        }
+        let obs_dim = bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout());
+        let (mut obs, mut u) = (vec![0f32; obs_dim], vec![0f32; bodyhand_plant::RESIDUAL_DIM]);
+        let mut scratch = cond.policy.map(|p| p.scratch());
+        let policy = cond.policy.zip(scratch.as_mut());
+        run_episode(&mut env, reference.clone(), replica_seed(opt.seed, motion, 0), opt.randomize, policy, &mut obs, &mut u, |env| {
+            let t = env.t;
+            rec.set_frame(t as i64, t as f64 * bodyhand_plant::reward::CONTROL_DT);
+            let r = &env.reference;
+            env.sim.body_positions(&mut bodies);
+            let tips: Vec<[f64; 3]> = env.robot_geometry.tips.iter().flatten().copied().collect();
+            let errors = FrameErrors::of(&env.robot_geometry, &r.geometry[t], &r.human_thumb_dist[t]);
+            let mut log = || -> Result<()> {
+                if k == 0 {
+                    rec.log_human(&r.human[t])?;
+                    let g = env.gate(t);
+                    rec.log_signal("gate_manip", g.manip)?;
+                    rec.log_signal("gate_loco", g.loco)?;
+                }
+                rec.log_robot(name, &bodies)?;
+                rec.log_robot_points(name, "fingertips", &tips)?;
+                for (key, v) in errors.named() {
+                    rec.log_error(name, key, v)?;
+                }
+                Ok(())
+            };
+            if let Err(e) = log() {
+                failure.get_or_insert(e);
+            }
+        });
+    }
+    if let Some(e) = failure {
+        return Err(e.context(format!("{}: writing the recording", path.display())));
+    }
+    let frames = rec.frames();
+    rec.finish()?;
+    Ok(frames)
 }
 
 #[derive(clap::Args)]
@@ -109,6 +186,13 @@ pub struct Args {
     /// Write report.md and report.json here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write a rerun recording (.rrd) of one episode (replica 0) of `--record-motion`
+    /// under every evaluated condition: human reference, robots, per-frame errors.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// The suite motion to record (default: the first).
+    #[arg(long, requires = "record")]
+    record_motion: Option<String>,
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
@@ -129,7 +213,25 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let refs: Vec<_> = refs.into_iter().map(Arc::new).collect();
     let opt = EvalOptions { replicas: a.replicas, seed: a.seed, randomize: !a.no_randomize };
     let names: Vec<String> = if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
+    if let Some(path) = &a.record {
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        if !dir.is_dir() {
+            bail!("--record {}: the folder {} does not exist", path.display(), dir.display());
+        }
+    }
+    let record_index = match &a.record_motion {
+        Some(n) => Some(refs.iter().position(|r| &r.name == n).with_context(|| format!("--record-motion {n}: no such motion in {}", a.suite.display()))?),
+        None => a.record.as_ref().map(|_| 0),
+    };
     let reports = run_conditions(ctx, &model, &refs, &names, &a.runs, &opt)?;
+    let recording = match (&a.record, record_index) {
+        (Some(path), Some(i)) => {
+            let frames = record_episode(path, &model, &refs[i], i, &names, &a.runs, &opt)?;
+            ctx.info(format!("eval: recorded {} ({} conditions, {frames} frames) to {}", refs[i].name, names.len(), path.display()));
+            json!({"path": path.display().to_string(), "motion": refs[i].name, "frames": frames})
+        }
+        _ => serde_json::Value::Null,
+    };
     let mut md = format!("## Overall ({} motions x {} replicas)\n\n{}", refs.len(), a.replicas, geometry_table(&reports, None));
     let regimes: std::collections::BTreeSet<String> = reports.iter().flat_map(|r| r.per_regime.keys().cloned()).collect();
     for k in &regimes {
@@ -154,6 +256,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "harness_strength": model.cfg.harness.strength,
         "randomize": !a.no_randomize,
         "conditions": conditions,
+        "recording": recording,
     });
     if let Some(out) = &a.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;

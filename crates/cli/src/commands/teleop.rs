@@ -14,8 +14,11 @@ use bodyhand_coordination::GateConfig;
 use bodyhand_hands::HandsConfig;
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_plant::setup::{DEFAULT_GATE_CONFIG, DEFAULT_PLANT_CONFIG};
-use bodyhand_plant::{merge_layout, CommandPipeline, LivePlant, PlantConfig};
-use std::cell::Cell;
+use bodyhand_plant::metrics::FrameErrors;
+use bodyhand_plant::reference::FrameGeometry;
+use bodyhand_plant::{merge_layout, CommandPipeline, EpisodeMetrics, LivePlant, PlantConfig};
+use bodyhand_coordination::PAST;
+use std::cell::{Cell, RefCell};
 use std::rc::Rc;
 use bodyhand_robot::Robot;
 use serde_json::json;
@@ -46,6 +49,10 @@ pub struct LiveArgs {
     /// Morphology calibration (from `bodyhand calibrate`).
     #[arg(long)]
     pub calib: Option<PathBuf>,
+    /// The operator's height (m): human positions are scaled by calibration subject
+    /// height / this before the calibration applies (default: the calibration's subject).
+    #[arg(long)]
+    pub subject_height: Option<f64>,
     /// Residual policy checkpoint (none: nominal commands only).
     #[arg(long)]
     pub policy: Option<PathBuf>,
@@ -64,6 +71,10 @@ pub struct LiveArgs {
     /// Stop after this many seconds (default: Ctrl-C, or the stream ending).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Write a rerun recording (.rrd): per tick the operator's frame, the link signals
+    /// and, with --sim, the robot and its per-tick errors.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -195,9 +206,15 @@ pub fn run_loop(
     sink: &mut dyn CommandSink,
     stop: &AtomicBool,
     duration: Option<f64>,
+    simulated: bool,
     on_bound: impl FnOnce(SocketAddr),
 ) -> Result<RuntimeReport> {
-    let safety = SafetyFilter::from_robot(robot, CONTROL_DT, &cfg.safety).map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
+    let mut safety = SafetyFilter::from_robot(robot, CONTROL_DT, &cfg.safety).map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
+    if simulated {
+        // The simulated robot is placed at the operator's first pose; a physical one
+        // always blends there from where it stands.
+        safety.join_first_command();
+    }
     let template = bodyhand_motion::canonical::HumanFrame {
         body_pos: [[0.0; 3]; 22],
         body_quat: [[1.0, 0.0, 0.0, 0.0]; 22],
@@ -279,23 +296,51 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     let calibration = load_calibration(calib)?;
     let robot = Arc::new(Robot::load(&a.robot)?);
     let mut source = online_pipeline(robot.clone(), &calibration, a.policy.as_deref())?;
+    if let Some(h) = a.subject_height {
+        if !(h.is_finite() && (0.5..=2.5).contains(&h)) {
+            bail!("--subject-height {h}: expected the operator's height in metres (0.5-2.5)");
+        }
+        source.pipeline.set_subject_height(h);
+    }
     let stop = stop_on_ctrl_c()?;
     let names = command_joint_names(&robot);
-    let (report, output, sim) = match send {
+    let recorder = match &a.record {
+        Some(path) => {
+            let human = Rc::new(RefCell::new(None));
+            source.human = Some(human.clone());
+            Some(TickRecorder::create(path, human)?)
+        }
+        None => None,
+    };
+    let (report, output, sim, recorder) = match send {
         Some(to) => {
-            let mut sink = CommandSender::new(to, &names).with_context(|| format!("opening the command stream to udp://{to}"))?;
-            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, sending to udp://{to}; Ctrl-C stops")))?;
-            (r, format!("udp://{to}"), serde_json::Value::Null)
+            let sender = CommandSender::new(to, &names).with_context(|| format!("opening the command stream to udp://{to}"))?;
+            let mut sink = RecordingSender { inner: sender, recorder };
+            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, false, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, sending to udp://{to}; Ctrl-C stops")))?;
+            (r, format!("udp://{to}"), serde_json::Value::Null, sink.recorder)
         }
         None => {
-            let mut sink = PlantSink::new(robot.clone(), source.anchor.clone())?;
-            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, stepping the MuJoCo plant; Ctrl-C stops")))?;
-            let sim = json!({"control_steps": sink.steps, "diverged": sink.diverged, "root_height_final_m": sink.root_z(), "root_height_min_m": sink.min_root_z});
-            (r, "sim".to_string(), sim)
+            let reference = Rc::new(Cell::new(None));
+            source.reference = Some(reference.clone());
+            let mut sink = PlantSink::new(robot.clone(), source.anchor.clone(), reference)?;
+            sink.recorder = recorder;
+            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, true, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, stepping the MuJoCo plant; Ctrl-C stops")))?;
+            let m = sink.metrics();
+            let sim = json!({"control_steps": sink.steps, "diverged": sink.diverged, "root_height_final_m": sink.root_z(), "root_height_min_m": sink.min_root_z,
+                "metrics": m.to_aggregate(), "measured_ticks": m.frames});
+            (r, "sim".to_string(), sim, sink.recorder.take())
         }
+    };
+    let recording = match recorder {
+        Some(r) => {
+            let (path, frames) = r.finish()?;
+            json!({"path": path.display().to_string(), "frames": frames})
+        }
+        None => serde_json::Value::Null,
     };
     let mut v = report_json(&robot, &report, &output);
     v["sim"] = sim;
+    v["recording"] = recording;
     ctx.emit(&v, || report_human(&report));
     Ok(())
 }
@@ -304,13 +349,21 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
 /// reference tracker a^B; DexPilot q^H; action gate; merge) as the loop's command
 /// source: body targets then hand targets, rad.
 pub struct PipelineSource {
-    pipeline: CommandPipeline,
+    pub pipeline: CommandPipeline,
     nb: usize,
     root_adr: usize,
     /// The latest tick's retargeted root pose (position, quaternion): the `--sim`
     /// plant's support-harness anchor.
     pub anchor: Rc<Cell<Option<[f64; 7]>>>,
+    /// With `--sim`, the latest tick's task-space reference for the eval metrics
+    /// (None: not wanted, the command path skips its FK pass).
+    pub reference: Option<Rc<Cell<Option<TickReference>>>>,
+    /// With `--record`, the latest tick's human frame.
+    pub human: Option<Rc<RefCell<Option<HumanFrame>>>>,
 }
+
+/// A tick's reference geometry and β-scaled human thumb-to-finger distances.
+pub type TickReference = (FrameGeometry, [[f64; 4]; 2]);
 
 impl CommandSource for PipelineSource {
     fn tick(&mut self, window: &[HumanFrame], authority: f64, out: &mut [f64]) {
@@ -320,6 +373,15 @@ impl CommandSource for PipelineSource {
         let mut a = [0.0; 7];
         a.copy_from_slice(&self.pipeline.reference_qpos()[self.root_adr..self.root_adr + 7]);
         self.anchor.set(Some(a));
+        if let Some(cell) = &self.reference {
+            cell.set(Some(self.pipeline.reference_geometry(&window[PAST])));
+        }
+        if let Some(cell) = &self.human {
+            match &mut *cell.borrow_mut() {
+                Some(f) => f.clone_from(&window[PAST]),
+                slot => *slot = Some(window[PAST].clone()),
+            }
+        }
     }
 }
 
@@ -336,7 +398,7 @@ pub fn online_pipeline(robot: Arc<Robot>, calibration: &Calibration, policy: Opt
     let nb = robot.body_joints.len();
     let root_adr = robot.root_qpos_adr;
     let pipeline = CommandPipeline::new(robot, calibration, &hands_cfg, &gate_cfg, layout)?;
-    Ok(PipelineSource { pipeline, nb, root_adr, anchor: Rc::new(Cell::new(None)) })
+    Ok(PipelineSource { pipeline, nb, root_adr, anchor: Rc::new(Cell::new(None)), reference: None, human: None })
 }
 
 /// Reads a calibration JSON written by `bodyhand calibrate`.
@@ -347,12 +409,18 @@ pub fn load_calibration(path: &Path) -> Result<Calibration> {
 
 /// `--sim`: the live MuJoCo plant (`bodyhand_plant::LivePlant`: 4 physics substeps per
 /// tick, support harness anchored at the tick's retargeted root). The robot starts at
-/// its default pose; when the first live tick arrives it is placed, with that posture,
-/// at the operator's retargeted root, so the harness does not yank it across the room.
+/// its default pose; when the first live tick arrives it is placed at that tick's
+/// retargeted root and commanded joints (as the offline plant resets to a reference
+/// frame), so the harness does not yank it across the room.
 pub struct PlantSink {
     plant: LivePlant,
     anchor: Rc<Cell<Option<[f64; 7]>>>,
+    reference: Rc<Cell<Option<TickReference>>>,
     placed: bool,
+    /// `--record`: the robot and its per-tick errors go into the recording too.
+    pub recorder: Option<TickRecorder>,
+    bodies: Vec<[f64; 3]>,
+    parents: Vec<Option<usize>>,
     nb: usize,
     root_adr: usize,
     pub steps: u64,
@@ -361,13 +429,19 @@ pub struct PlantSink {
 }
 
 impl PlantSink {
-    pub fn new(robot: Arc<Robot>, anchor: Rc<Cell<Option<[f64; 7]>>>) -> Result<PlantSink> {
+    pub fn new(robot: Arc<Robot>, anchor: Rc<Cell<Option<[f64; 7]>>>, reference: Rc<Cell<Option<TickReference>>>) -> Result<PlantSink> {
         let path = Path::new(DEFAULT_PLANT_CONFIG);
         let cfg = if path.is_file() { PlantConfig::load(path).map_err(|e| anyhow::anyhow!(e))? } else { PlantConfig::default() };
         let (nb, root_adr) = (robot.body_joints.len(), robot.root_qpos_adr);
-        let plant = LivePlant::new(robot, cfg.harness, cfg.substeps);
+        let plant = LivePlant::new(robot, cfg.harness, cfg.termination, cfg.substeps)?;
         let min_root_z = plant.qpos()[root_adr + 2];
-        Ok(PlantSink { plant, anchor, placed: false, nb, root_adr, steps: 0, diverged: false, min_root_z })
+        let parents = plant.sim.body_parents();
+        Ok(PlantSink { plant, anchor, reference, placed: false, recorder: None, bodies: Vec::new(), parents, nb, root_adr, steps: 0, diverged: false, min_root_z })
+    }
+
+    /// The eval metrics of the run so far (SPEC §12 columns, frame means).
+    pub fn metrics(&self) -> EpisodeMetrics {
+        self.plant.metrics()
     }
 
     pub fn root_z(&self) -> f64 {
@@ -384,8 +458,14 @@ impl CommandSink for PlantSink {
         let anchor = match self.anchor.get() {
             Some(anchor) => {
                 if !self.placed {
+                    // The first live tick's posture, as the offline plant resets to a
+                    // reference frame: the retargeted root, the commanded joints.
                     let mut q = self.plant.qpos().to_vec();
                     q[a..a + 7].copy_from_slice(&anchor);
+                    let robot = self.plant.robot();
+                    for (j, t) in robot.body_joints.iter().chain(&robot.hand_joints).zip(cmd.targets.iter()) {
+                        q[j.qpos_adr] = *t;
+                    }
                     self.plant.place(&q);
                     self.placed = true;
                 }
@@ -399,8 +479,96 @@ impl CommandSink for PlantSink {
             }
         };
         self.plant.step(&cmd.targets[..self.nb], &cmd.targets[self.nb..], &anchor);
+        // Scored: ticks whose commands are the command path's own (no safety blend to or
+        // from the hold pose, which the offline plant does not have) for a fresh frame.
+        let reference = self.reference.take();
+        if let (true, true, Some((g, thumb))) = (self.placed, cmd.tracking, reference) {
+            self.plant.measure(&g, &thumb);
+        }
+        if let Some(rec) = &mut self.recorder {
+            self.plant.sim.body_positions(&mut self.bodies);
+            let robot = self.plant.geometry();
+            let errors = reference.map(|(g, thumb)| FrameErrors::of(&robot, &g, &thumb));
+            rec.tick(cmd, Some((&self.parents, &self.bodies, &robot.tips, errors)));
+        }
         self.steps += 1;
         self.diverged = self.plant.sim.diverged();
         self.min_root_z = self.min_root_z.min(self.root_z());
+    }
+}
+
+/// `teleop --record`: one rerun frame per control tick (timeline `frame` = the command
+/// sequence number, `time` = receiver time): the operator's current frame, the link
+/// state, residual authority and safety tracking flag, and with `--sim` the robot's
+/// bodies, fingertips and per-tick errors against the tick's reference.
+pub struct TickRecorder {
+    rec: bodyhand_record::EpisodeRecording,
+    human: Rc<RefCell<Option<HumanFrame>>>,
+    tree_set: bool,
+    failure: Option<anyhow::Error>,
+}
+
+impl TickRecorder {
+    pub fn create(path: &Path, human: Rc<RefCell<Option<HumanFrame>>>) -> Result<TickRecorder> {
+        Ok(TickRecorder { rec: bodyhand_record::EpisodeRecording::create(path, "bodyhand_teleop")?, human, tree_set: false, failure: None })
+    }
+
+    /// `robot`: (body parents, body positions, fingertips [hand][finger], errors).
+    #[allow(clippy::type_complexity)]
+    pub fn tick(&mut self, cmd: &CommandOut<'_>, robot: Option<(&[Option<usize>], &[[f64; 3]], &[[[f64; 3]; 5]; 2], Option<FrameErrors>)>) {
+        if self.failure.is_some() {
+            return;
+        }
+        self.rec.set_frame(cmd.seq as i64, cmd.time);
+        let r = (|| -> Result<()> {
+            if let Some(h) = self.human.borrow_mut().take() {
+                self.rec.log_human(&h)?;
+            }
+            self.rec.log_signal("link_state", cmd.state as f64)?;
+            self.rec.log_signal("authority", cmd.authority as f64)?;
+            self.rec.log_signal("safety_tracking", if cmd.tracking { 1.0 } else { 0.0 })?;
+            if let Some((parents, bodies, tips, errors)) = robot {
+                if !self.tree_set {
+                    self.rec.robot_tree(parents);
+                    self.tree_set = true;
+                }
+                self.rec.log_robot("robot", bodies)?;
+                let tips: Vec<[f64; 3]> = tips.iter().flatten().copied().collect();
+                self.rec.log_robot_points("robot", "fingertips", &tips)?;
+                if let Some(e) = errors {
+                    for (k, v) in e.named() {
+                        self.rec.log_error("robot", k, v)?;
+                    }
+                }
+            }
+            Ok(())
+        })();
+        if let Err(e) = r {
+            self.failure = Some(e);
+        }
+    }
+
+    /// Saves the recording; the first logging error, if any, fails the run instead.
+    pub fn finish(self) -> Result<(PathBuf, u64)> {
+        if let Some(e) = self.failure {
+            return Err(e.context("writing the teleop recording"));
+        }
+        let frames = self.rec.frames();
+        Ok((self.rec.finish()?, frames))
+    }
+}
+
+/// `--send` with `--record`: the command stream, recorded.
+pub struct RecordingSender {
+    inner: CommandSender,
+    recorder: Option<TickRecorder>,
+}
+
+impl CommandSink for RecordingSender {
+    fn send(&mut self, cmd: &CommandOut<'_>) {
+        self.inner.send(cmd);
+        if let Some(r) = &mut self.recorder {
+            r.tick(cmd, None);
+        }
     }
 }

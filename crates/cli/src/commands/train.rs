@@ -118,7 +118,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         }
     };
     let net = runner.ppo.inference_net();
-    ctx.info(format!("policy: {} actor parameters ({} heads)", net.actor_parameter_count(), net.actor_heads.len().max(1)));
+    let heads = net.actor_heads.len().max(1);
+    ctx.info(format!("policy: {} actor parameters ({heads} head{})", net.actor_parameter_count(), if heads == 1 { "" } else { "s" }));
     let stop = install_stop_flag()?;
     let pb = ctx.progress(runner.cfg.runner.max_iterations as u64, "train");
     let t0 = Instant::now();

@@ -1,0 +1,192 @@
+//! Rerun recordings (`.rrd`, open with `rerun FILE`) of plant episodes and live teleop
+//! runs.
+//!
+//! In: per control frame, the human reference (canonical skeleton and both hands), the
+//! robot's body positions with their kinematic tree, and named scalars (the per-frame
+//! geometry errors, gates, latency). Out: one `.rrd` file, written under a temporary
+//! name and renamed on [`EpisodeRecording::finish`], so a failed run leaves no partial
+//! recording behind.
+//!
+//! Entity layout: `world/human/body` (joints + bones), `world/human/hands/{left,right}`,
+//! per robot (one per condition, e.g. `residual-off` and `full`, so they play side by
+//! side like the paper's synchronized comparison) `world/ROBOT/bodies` (body origins +
+//! parent links) and `world/ROBOT/sites/NAME` (named point sets, e.g. fingertips),
+//! `errors/ROBOT/NAME` and `signals/NAME` (scalars). Timelines: `frame` (control tick)
+//! and `time` (seconds). World Z-up, metres.
+
+use anyhow::{anyhow, Context, Result};
+use bodyhand_motion::canonical::{HumanFrame, BODY_PARENTS};
+use std::path::{Path, PathBuf};
+
+/// The hand bones of the 21-keypoint hand: each finger chains from the wrist.
+const HAND_BONES: [(usize, usize); 20] = [
+    (0, 1), (1, 2), (2, 3), (3, 4),
+    (0, 5), (5, 6), (6, 7), (7, 8),
+    (0, 9), (9, 10), (10, 11), (11, 12),
+    (0, 13), (13, 14), (14, 15), (15, 16),
+    (0, 17), (17, 18), (18, 19), (19, 20),
+];
+
+const HUMAN_RGB: [u8; 3] = [80, 160, 255];
+const ROBOT_RGB: [u8; 3] = [255, 140, 40];
+
+fn color(rgb: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(rgb[0], rgb[1], rgb[2])
+}
+
+/// A recording being written. Every `log_*` call applies to the frame set by the last
+/// [`set_frame`](Self::set_frame).
+pub struct EpisodeRecording {
+    rec: rerun::RecordingStream,
+    tmp: PathBuf,
+    path: PathBuf,
+    /// Robot body links (child, parent) of the last `robot_tree`.
+    links: Vec<(usize, usize)>,
+    frames: u64,
+}
+
+impl EpisodeRecording {
+    /// Starts a recording that will be saved at `path` (its folder must exist).
+    pub fn create(path: &Path, application: &'static str) -> Result<EpisodeRecording> {
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(anyhow!("{}: the folder {} does not exist", path.display(), dir.display()));
+        }
+        let name = path.file_name().ok_or_else(|| anyhow!("{}: not a file path", path.display()))?;
+        let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+        let rec = rerun::RecordingStreamBuilder::new(application)
+            .save(&tmp)
+            .with_context(|| format!("{}: cannot start a rerun recording", path.display()))?;
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        Ok(EpisodeRecording { rec, tmp, path: path.to_path_buf(), links: Vec::new(), frames: 0 })
+    }
+
+    /// The robot's kinematic tree: `parents[b]` is body `b`'s parent (None for the
+    /// world body and for bodies attached to it). Call once before `log_robot`.
+    pub fn robot_tree(&mut self, parents: &[Option<usize>]) {
+        self.links = parents.iter().enumerate().filter_map(|(b, p)| p.map(|p| (b, p))).collect();
+    }
+
+    /// Moves to control frame `frame` at `time_s` seconds.
+    pub fn set_frame(&mut self, frame: i64, time_s: f64) {
+        self.rec.set_time_sequence("frame", frame);
+        self.rec.set_duration_secs("time", time_s.max(0.0));
+        self.frames += 1;
+    }
+
+    /// The human reference of this frame: skeleton and both hands.
+    pub fn log_human(&mut self, human: &HumanFrame) -> Result<()> {
+        let joints: Vec<[f32; 3]> = human.body_pos.iter().map(|p| f32x3(*p)).collect();
+        let bones: Vec<[[f32; 3]; 2]> = BODY_PARENTS.iter().enumerate().filter_map(|(j, p)| p.map(|p| [joints[j], joints[p]])).collect();
+        self.rec.log("world/human/body/joints", &rerun::Points3D::new(joints.iter().copied()).with_radii([0.02]).with_colors([color(HUMAN_RGB)]))?;
+        self.rec.log("world/human/body/bones", &rerun::LineStrips3D::new(bones).with_colors([color(HUMAN_RGB)]))?;
+        for (side, hand) in ["left", "right"].iter().zip(&human.hands) {
+            let kp: Vec<[f32; 3]> = hand.keypoints.iter().map(|p| f32x3(*p)).collect();
+            let bones: Vec<[[f32; 3]; 2]> = HAND_BONES.iter().map(|&(a, b)| [kp[a], kp[b]]).collect();
+            self.rec.log(format!("world/human/hands/{side}/keypoints"), &rerun::Points3D::new(kp.iter().copied()).with_radii([0.005]).with_colors([color(HUMAN_RGB)]))?;
+            self.rec.log(format!("world/human/hands/{side}/bones"), &rerun::LineStrips3D::new(bones).with_colors([color(HUMAN_RGB)]))?;
+        }
+        Ok(())
+    }
+
+    /// Robot `robot`'s body origins (world, one per body of the tree given to `robot_tree`).
+    pub fn log_robot(&mut self, robot: &str, body_pos: &[[f64; 3]]) -> Result<()> {
+        let pts: Vec<[f32; 3]> = body_pos.iter().map(|p| f32x3(*p)).collect();
+        let links: Vec<[[f32; 3]; 2]> = self.links.iter().filter(|(b, p)| *b < pts.len() && *p < pts.len()).map(|&(b, p)| [pts[b], pts[p]]).collect();
+        self.rec.log(format!("world/{robot}/bodies/origins"), &rerun::Points3D::new(pts.iter().copied()).with_radii([0.015]).with_colors([color(ROBOT_RGB)]))?;
+        self.rec.log(format!("world/{robot}/bodies/links"), &rerun::LineStrips3D::new(links).with_colors([color(ROBOT_RGB)]))?;
+        Ok(())
+    }
+
+    /// A named set of robot `robot`'s points (e.g. `fingertips`), drawn as small spheres.
+    pub fn log_robot_points(&mut self, robot: &str, name: &str, points: &[[f64; 3]]) -> Result<()> {
+        let pts: Vec<[f32; 3]> = points.iter().map(|p| f32x3(*p)).collect();
+        self.rec.log(format!("world/{robot}/sites/{name}"), &rerun::Points3D::new(pts).with_radii([0.008]).with_colors([color(ROBOT_RGB)]))?;
+        Ok(())
+    }
+
+    /// A per-frame error of robot `robot` (plotted under `errors/ROBOT/`).
+    pub fn log_error(&mut self, robot: &str, name: &str, value: f64) -> Result<()> {
+        self.log_scalar(&format!("errors/{robot}/{name}"), value)
+    }
+
+    /// Any other per-frame signal (gates, authority, latency), under `signals/`.
+    pub fn log_signal(&mut self, name: &str, value: f64) -> Result<()> {
+        self.log_scalar(&format!("signals/{name}"), value)
+    }
+
+    fn log_scalar(&mut self, path: &str, value: f64) -> Result<()> {
+        if value.is_finite() {
+            self.rec.log(path, &rerun::Scalars::single(value))?;
+        }
+        Ok(())
+    }
+
+    /// Frames set so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Flushes the recording and moves it to its final path.
+    pub fn finish(mut self) -> Result<PathBuf> {
+        self.rec.flush_blocking().with_context(|| format!("{}: flushing the recording", self.path.display()))?;
+        // Closing the stream closes its file sink before the rename.
+        self.rec = rerun::RecordingStream::disabled();
+        std::fs::rename(&self.tmp, &self.path).with_context(|| format!("{}: cannot move the recording into place", self.path.display()))?;
+        Ok(self.path.clone())
+    }
+}
+
+impl Drop for EpisodeRecording {
+    fn drop(&mut self) {
+        // After `finish` the temporary is gone; on an error path it is removed.
+        let _ = std::fs::remove_file(&self.tmp);
+    }
+}
+
+fn f32x3(p: [f64; 3]) -> [f32; 3] {
+    [p[0] as f32, p[1] as f32, p[2] as f32]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bodyhand_motion::canonical::HandFrame;
+
+    fn frame(x: f64) -> HumanFrame {
+        let mut body_pos = [[0.0; 3]; 22];
+        for (j, p) in body_pos.iter_mut().enumerate() {
+            *p = [x, 0.01 * j as f64, 0.05 * j as f64];
+        }
+        let hand = HandFrame { keypoints: [[x, 0.2, 1.0]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] };
+        HumanFrame { body_pos, body_quat: [[1.0, 0.0, 0.0, 0.0]; 22], hands: [hand; 2] }
+    }
+
+    #[test]
+    fn writes_a_readable_rrd_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("episode.rrd");
+        let mut r = EpisodeRecording::create(&path, "bodyhand_test").unwrap();
+        r.robot_tree(&[None, Some(0), Some(1)]);
+        for k in 0..10 {
+            r.set_frame(k, k as f64 * 0.02);
+            r.log_human(&frame(k as f64 * 0.01)).unwrap();
+            r.log_robot("residual-off", &[[0.0; 3], [0.0, 0.0, 0.5], [0.0, 0.1, 0.9]]).unwrap();
+            r.log_error("residual-off", "wrist_dist_cm", 1.0 + k as f64).unwrap();
+            r.log_signal("gate_manip", 0.5).unwrap();
+        }
+        assert_eq!(r.frames(), 10);
+        let out = r.finish().unwrap();
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(bytes.len() > 1000, "{} bytes", bytes.len());
+        assert_eq!(&bytes[..4], b"RRF2", "rerun file magic");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names.len(), 1, "only the recording: {names:?}");
+    }
+
+    #[test]
+    fn a_missing_folder_is_one_clear_error() {
+        let err = EpisodeRecording::create(Path::new("/nonexistent-dir/x.rrd"), "t").err().unwrap().to_string();
+        assert!(err.contains("/nonexistent-dir"), "{err}");
+    }
+}
