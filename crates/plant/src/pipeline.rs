@@ -60,8 +60,11 @@ pub struct CommandPipeline {
 impl CommandPipeline {
     pub fn new(robot: Arc<Robot>, calibration: &Calibration, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, layout: MergeLayout) -> Result<CommandPipeline> {
         let generator = calibration.target_generator().map_err(|e| anyhow!(e))?;
-        let mut ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(|e| anyhow!(e))?;
-        ik.set_frame_rate(1.0 / crate::reward::CONTROL_DT);
+        // The solver keeps its per-frame smoothness weight (not `set_frame_rate(50)`): the
+        // rate-scaled, lighter weight made the warm-started solve take more iterations
+        // (bench teleop p99 1.32 ms against 0.57 ms) for no measurable tracking gain
+        // (end-to-end test: wrist rotation 3.07 vs 3.09 deg).
+        let ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(|e| anyhow!(e))?;
         let hands = BimanualRetargeter::new(&robot, hands_cfg)?;
         let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };
         let root = robot.effector("root").ok_or_else(|| anyhow!("{}: no 'root' effector", robot.profile_path.display()))?;
