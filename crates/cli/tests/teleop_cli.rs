@@ -16,6 +16,14 @@ fn bodyhand() -> Command {
     c
 }
 
+/// configs/teleop.toml with the loop ending 0.5 s after the stream does (tests end quickly).
+fn short_stream_end_config(dir: &Path) -> PathBuf {
+    let cfg = dir.join("teleop.toml");
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
+    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+    cfg
+}
+
 fn write_clip(dir: &Path) -> PathBuf {
     let s = synthesize_clip(Regime::LowActivity, 2.0, 8).unwrap();
     let clip = HumanClip {
@@ -108,9 +116,7 @@ fn live_teleop_sends_safe_commands_for_a_replayed_stream() {
     let calib = dir.path().join("calib.json");
     let out = bodyhand().args(["calibrate", "--out", calib.to_str().unwrap()]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let cfg = dir.path().join("teleop.toml");
-    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
-    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+    let cfg = short_stream_end_config(dir.path());
 
     let robot_rx = UdpSocket::bind("127.0.0.1:0").unwrap();
     robot_rx.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
@@ -163,9 +169,7 @@ fn live_teleop_steps_the_plant_with_sim() {
     let clip = write_clip(dir.path());
     let calib = dir.path().join("calib.json");
     assert!(bodyhand().args(["calibrate", "--out", calib.to_str().unwrap()]).output().unwrap().status.success());
-    let cfg = dir.path().join("teleop.toml");
-    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
-    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+    let cfg = short_stream_end_config(dir.path());
     let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
     let rrd = dir.path().join("run.rrd");
     let teleop = bodyhand()
@@ -216,9 +220,7 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let height = info["subject_height_m"].as_f64().unwrap().to_string();
 
-    let cfg = dir.path().join("teleop.toml");
-    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/teleop.toml")).unwrap();
-    std::fs::write(&cfg, base.replace("stream_end_s = 3.0", "stream_end_s = 0.5")).unwrap();
+    let cfg = short_stream_end_config(dir.path());
     let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
     let calib = suite.join("calibration.json");
     let teleop = bodyhand()

@@ -70,7 +70,7 @@ impl TerminationConfig {
     /// (head, wrists, ankles) is off the reference posture's height, by more than the
     /// thresholds times the robot's standing `height`.
     pub fn failed(&self, robot: &RobotGeometry, reference: &FrameGeometry, height: f64) -> bool {
-        let root_err = (0..3).map(|i| (robot.root_pos[i] - reference.root_pos[i]).powi(2)).sum::<f64>().sqrt();
+        let root_err = crate::geometry::dist(robot.root_pos, reference.root_pos);
         let distal_err = (0..5).map(|i| (robot.distal[i][2] - reference.ref_distal[i][2]).abs()).fold(0.0, f64::max);
         root_err > self.root_error_per_height * height || distal_err > self.distal_height_error_per_height * height
     }

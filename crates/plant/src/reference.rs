@@ -12,7 +12,7 @@
 //! here once is exactly what running them inside every control step from the clip's
 //! first frame would produce; the live runtime (`pipeline`) runs the same code online.
 
-use crate::geometry::{quat_to_mat, Mat3, V3};
+use crate::geometry::{dist, quat_to_mat, Mat3, V3};
 use anyhow::{anyhow, Result};
 use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
@@ -205,10 +205,6 @@ impl ReferenceKinematics {
         };
         (g, thumb)
     }
-}
-
-fn dist(a: V3, b: V3) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// The DexPilot hand commands for a 50 Hz human sequence, run from its first frame
