@@ -4,8 +4,11 @@
 //! Conventions: the wrist reference is the calibrated wrist targets, already expressed in
 //! the robot's wrist-site convention (the calibration's fixed orientation offsets are the
 //! frame alignment between human and robot wrists); inter-wrist quantities are the right
-//! wrist in the left wrist's frame; fingertip distances compare the robot's distances with
-//! the human's (within-hand ones scaled by the hand-size ratio β).
+//! wrist in the left wrist's frame; within-hand thumb-to-fingertip distances compare the
+//! robot's with the human's scaled by the hand-size ratio β; inter-hand fingertip distances
+//! compare the robot's with those of the fingertip targets (the human's β-scaled
+//! wrist-to-fingertip offsets at the calibrated wrists), so both inter-hand columns are
+//! measured in the same calibrated space.
 
 use crate::geometry::{dist, geodesic, inter_wrist, Mat3, RobotGeometry, V3};
 use crate::reference::FrameGeometry;
@@ -28,9 +31,9 @@ pub fn inter_wrist_errors(robot_pos: &[V3; 2], robot_rot: &[Mat3; 2], ref_pos: &
     ((pr - pt).norm(), geodesic(&rr, &rt).to_degrees())
 }
 
-/// Mean over the five fingers of |robot − human| corresponding left/right fingertip distance (m).
-pub fn interhand_tip_error(robot_tips: &[[V3; 5]; 2], human_tips: &[[V3; 5]; 2]) -> f64 {
-    (0..5).map(|f| (dist(robot_tips[0][f], robot_tips[1][f]) - dist(human_tips[0][f], human_tips[1][f])).abs()).sum::<f64>() / 5.0
+/// Mean over the five fingers of |robot − target| corresponding left/right fingertip distance (m).
+pub fn interhand_tip_error(robot_tips: &[[V3; 5]; 2], tip_targets: &[[V3; 5]; 2]) -> f64 {
+    (0..5).map(|f| (dist(robot_tips[0][f], robot_tips[1][f]) - dist(tip_targets[0][f], tip_targets[1][f])).abs()).sum::<f64>() / 5.0
 }
 
 /// Mean over both hands and the four fingers of |robot − β·human| thumb-to-fingertip distance (m).
@@ -69,7 +72,7 @@ impl FrameErrors {
             root_ori_rad: geodesic(&robot.root_rot, &reference.root_rot),
             wrist_dist_m,
             wrist_rot_deg,
-            interhand_tips_m: interhand_tip_error(&robot.tips, &reference.human_tips),
+            interhand_tips_m: interhand_tip_error(&robot.tips, &reference.tip_targets),
             thumb_tips_m: thumb_tip_error(&robot.tips, human_thumb_dist),
         }
     }

@@ -186,7 +186,7 @@ impl PlantEnv {
         w.push_rot6(&rotg);
         for f in 0..5 {
             w.push(dist(rg.tips[0][f], rg.tips[1][f]));
-            w.push(dist(g.human_tips[0][f], g.human_tips[1][f]));
+            w.push(dist(g.tip_targets[0][f], g.tip_targets[1][f]));
         }
         for h in 0..2 {
             for f in 1..5 {

@@ -166,7 +166,7 @@ impl CommandPipeline {
     }
 
     /// The task-space reference of the last tick, built as the offline plant builds it
-    /// (retargeted root, calibrated wrist targets, human fingertips, FK of the reference
+    /// (retargeted root, calibrated wrist targets, fingertip targets, FK of the reference
     /// posture) so live runs are measured with the eval metrics. `frame` is the tick's
     /// current human frame. One FK pass: called by the `--sim` plant, not on the command path.
     pub fn reference_geometry(&mut self, frame: &HumanFrame) -> (FrameGeometry, [[f64; 4]; 2]) {

@@ -6,7 +6,8 @@
 //! Out: per control frame the human frame, the retargeted robot posture q_ref, the
 //! reference tracker's normalized body action a^B, the DexPilot hand command q^H, the
 //! action-gate multipliers, the reward gates, and the task-space reference geometry
-//! (root, calibrated wrist targets, human fingertips, FK of the reference posture).
+//! (root, calibrated wrist targets, fingertip targets at the calibrated wrists, FK of the
+//! reference posture).
 //!
 //! The generators are frozen and depend on the human reference alone, so running them
 //! here once is exactly what running them inside every control step from the clip's
@@ -70,8 +71,12 @@ pub struct FrameGeometry {
     /// orientation offsets are the frame alignment between human and robot wrists).
     pub wrist_pos: [V3; 2],
     pub wrist_rot: [Mat3; 2],
-    /// Human fingertips (world), [hand][finger].
-    pub human_tips: [[V3; 5]; 2],
+    /// Fingertip targets (world), [hand][finger]: the human's wrist-to-fingertip
+    /// offsets scaled by the hand-size ratio β and placed at the calibrated wrist
+    /// targets. They put the inter-hand fingertip relation in the same calibrated space
+    /// as the inter-wrist one; against the raw human fingertips, tracking the calibrated
+    /// (compressed) wrists better would make the fingertip relation worse.
+    pub tip_targets: [[V3; 5]; 2],
     /// Distal sites of the reference posture (FK of q_ref with q^H): head, wrists, ankles.
     pub ref_distal: [V3; 5],
 }
@@ -194,13 +199,17 @@ impl ReferenceKinematics {
                 thumb[h][f - 1] = beta * dist(human_tips[h][0], human_tips[h][f]);
             }
         }
+        let tip_targets: [[V3; 5]; 2] = std::array::from_fn(|h| {
+            let wrist = human.hands[h].keypoints[0];
+            human_tips[h].map(|tip| std::array::from_fn(|a| wrists[h].pos[a] + beta * (tip[a] - wrist[a])))
+        });
         let (q, ra) = (q_ref, self.root_adr);
         let g = FrameGeometry {
             root_pos: [q[ra], q[ra + 1], q[ra + 2]],
             root_rot: quat_to_mat([q[ra + 3], q[ra + 4], q[ra + 5], q[ra + 6]]),
             wrist_pos: [wrists[0].pos, wrists[1].pos],
             wrist_rot: [quat_to_mat(wrists[0].quat), quat_to_mat(wrists[1].quat)],
-            human_tips,
+            tip_targets,
             ref_distal,
         };
         (g, thumb)

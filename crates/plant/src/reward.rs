@@ -111,7 +111,7 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
         }
     }
     t[4] = w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m);
-    let e_tips = (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.human_tips[0][f], g.human_tips[1][f])).powi(2)).sum::<f64>() / 5.0;
+    let e_tips = (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.tip_targets[0][f], g.tip_targets[1][f])).powi(2)).sum::<f64>() / 5.0;
     t[5] = w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m);
     let (pr, rr) = inter_wrist(&r.wrist_pos, &r.wrist_rot);
     let (pg, rg) = inter_wrist(&g.wrist_pos, &g.wrist_rot);

@@ -105,3 +105,29 @@ fn observations_are_finite_and_sized_by_their_layouts() {
     let names: Vec<_> = critic_layout().iter().map(|s| s.name.clone()).collect();
     assert!(names.contains(&"hand_geometry".to_string()));
 }
+
+#[test]
+fn fingertip_targets_carry_the_scaled_human_hand_on_the_calibrated_wrists() {
+    use bodyhand_motion::canonical::FINGERTIPS;
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::CloseBimanual, 6.0, 21);
+    let d = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    // β as the thumb-distance reference applies it.
+    let hk = r.human[0].hands[0].keypoints;
+    let beta = r.human_thumb_dist[0][0][0] / d(hk[FINGERTIPS[0]], hk[FINGERTIPS[1]]);
+    assert!(beta > 0.5 && beta < 2.0, "hand-size ratio {beta}");
+    for k in [0, r.frames() / 2, r.frames() - 1] {
+        let g = &r.geometry[k];
+        for h in 0..2 {
+            let kp = r.human[k].hands[h].keypoints;
+            for (f, &i) in FINGERTIPS.iter().enumerate() {
+                for a in 0..3 {
+                    let want = g.wrist_pos[h][a] + beta * (kp[i][a] - kp[0][a]);
+                    assert!((g.tip_targets[h][f][a] - want).abs() < 1e-9, "frame {k} hand {h} finger {f}");
+                }
+            }
+        }
+        // The targets differ from the raw human fingertips: they follow the calibrated wrists.
+        assert!(d(g.tip_targets[0][1], r.human[k].hands[0].keypoints[FINGERTIPS[1]]) > 1e-3);
+    }
+}
