@@ -119,12 +119,16 @@ pub struct Panel {
 pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
     let x = |r: &IterationLog| r.env_steps as f64;
     let pts = |f: &dyn Fn(&IterationLog) -> f64| rows.iter().map(|r| (x(r), f(r))).collect::<Vec<_>>();
-    vec![
+    let max_abs_return = rows.iter().map(|r| r.mean_return.abs()).filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let mut panels = vec![
         Panel {
             title: "mean episode return".into(),
             x_label: "env steps".into(),
             series: vec![Series::new("return", pts(&|r| r.mean_return), BLUE)],
-            hline: success_return.is_finite().then(|| (success_return, format!("success {success_return}"))),
+            // A success line far outside the returns (a sentinel that never stops the run)
+            // would flatten the curve it is meant to frame.
+            hline: (success_return.is_finite() && success_return.abs() <= 10.0 * max_abs_return.max(1.0))
+                .then(|| (success_return, format!("success {success_return}"))),
             log_y: false,
         },
         Panel {
@@ -156,8 +160,42 @@ pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
             hline: None,
             log_y: false,
         },
-    ]
+    ];
+    // Environment figures named `reward_*` (per-term mean reward per step): tracking terms
+    // in one panel, `reward_cost_*` in another, so small costs are not flattened by the terms.
+    let env_keys: Vec<String> = rows.last().map(|r| r.env.keys().cloned().collect()).unwrap_or_default();
+    for (title, keep) in [
+        ("reward terms (mean per step)", &(|k: &str| k.starts_with("reward_") && !k.starts_with("reward_cost_")) as &dyn Fn(&str) -> bool),
+        ("reward costs (mean per step)", &|k: &str| k.starts_with("reward_cost_")),
+    ] {
+        let series: Vec<Series> = env_keys
+            .iter()
+            .filter(|k| keep(k))
+            .enumerate()
+            .map(|(i, k)| {
+                let label = k.trim_start_matches("reward_").trim_start_matches("cost_");
+                Series::new(label, pts(&|r| r.env.get(k).copied().unwrap_or(f64::NAN)), PALETTE[i % PALETTE.len()])
+            })
+            .collect();
+        if !series.is_empty() {
+            panels.push(Panel { title: title.into(), x_label: "env steps".into(), series, hline: None, log_y: false });
+        }
+    }
+    panels
 }
+
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
 
 /// Draws panels in a grid (two per row) into a PNG. The picture is rendered to a temporary
 /// file beside `path` and renamed over it, so a reader never sees half a file.
@@ -245,4 +283,49 @@ where
 
 fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing curves: {e:?}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(i: usize, ret: f64) -> IterationLog {
+        let env = [("reward_total", 0.05), ("reward_thumb_tips", 0.017), ("reward_cost_residual", -1e-4), ("termination_rate", 0.1)]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
+        IterationLog {
+            iteration: i,
+            env_steps: 100 * i as u64,
+            mean_return: ret,
+            mean_episode_length: 300.0,
+            episodes: 10,
+            kl: 0.01,
+            learning_rate: 1e-4,
+            value_loss: 0.1,
+            surrogate_loss: -0.01,
+            entropy: -12.0,
+            action_std: 0.2,
+            grad_norm: 1.0,
+            env_steps_per_s: 1000.0,
+            collection_s: 1.0,
+            update_ms: 100.0,
+            env,
+        }
+    }
+
+    #[test]
+    fn reward_terms_get_their_own_panels_and_a_sentinel_success_line_is_left_out() {
+        let rows: Vec<_> = (1..=5).map(|i| row(i, 10.0 + i as f64)).collect();
+        let panels = run_panels(&rows, 1e9);
+        assert_eq!(panels.len(), 6);
+        assert!(panels[0].hline.is_none(), "1e9 would flatten a return of ~15");
+        let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
+        assert_eq!(labels(&panels[4]), ["thumb_tips", "total"]);
+        assert_eq!(labels(&panels[5]), ["residual"]);
+        assert!(run_panels(&rows, 20.0)[0].hline.is_some());
+        // Without environment figures only the four standard panels remain.
+        let bare: Vec<_> = rows.iter().cloned().map(|mut r| { r.env.clear(); r }).collect();
+        assert_eq!(run_panels(&bare, f64::INFINITY).len(), 4);
+    }
 }
