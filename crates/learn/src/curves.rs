@@ -174,7 +174,10 @@ pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
             .enumerate()
             .map(|(i, k)| {
                 let label = k.trim_start_matches("reward_").trim_start_matches("cost_");
-                Series::new(label, pts(&|r| r.env.get(k).copied().unwrap_or(f64::NAN)), PALETTE[i % PALETTE.len()])
+                {
+                    let (r, g, b) = Palette99::COLORS[i % Palette99::COLORS.len()];
+                    Series::new(label, pts(&|row| row.env.get(k).copied().unwrap_or(f64::NAN)), RGBColor(r, g, b))
+                }
             })
             .collect();
         if !series.is_empty() {
@@ -184,18 +187,6 @@ pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
     panels
 }
 
-const PALETTE: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
 
 /// Draws panels in a grid (two per row) into a PNG. The picture is rendered to a temporary
 /// file beside `path` and renamed over it, so a reader never sees half a file.
