@@ -240,6 +240,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if a.tracking {
         md += &format!("\n## Tracking preservation\n\n{}", tracking_table(&reports));
     }
+    let training = training_table(&names, &a.runs);
+    if !training.is_empty() {
+        md += &format!("\n## Training\n\n{training}");
+    }
     let mut conditions = serde_json::Map::new();
     for r in &reports {
         let mut c = serde_json::to_value(&r.overall)?;
@@ -266,4 +270,53 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
     ctx.emit(&summary, || md.clone());
     Ok(())
+}
+
+/// One row per learned condition from its run's `log.csv`: iterations, env steps, the last
+/// mean return, the summed collection + update time, and the curves it was drawn into.
+/// Conditions without a readable log are left out (the policy alone is enough to evaluate).
+fn training_table(names: &[String], runs: &std::path::Path) -> String {
+    let mut rows = String::new();
+    for name in names.iter().filter(|n| n.as_str() != "residual-off") {
+        let dir = runs.join(name);
+        let Ok(text) = std::fs::read_to_string(dir.join("log.csv")) else { continue };
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+        let col = |k: &str| header.iter().position(|h| *h == k);
+        let (Some(it), Some(steps), Some(ret), Some(coll), Some(upd)) = (col("iteration"), col("env_steps"), col("mean_return"), col("collection_s"), col("update_ms")) else { continue };
+        let (mut last, mut seconds) = (None, 0.0);
+        for line in lines {
+            let f: Vec<&str> = line.split(',').collect();
+            let num = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
+            seconds += num(coll).unwrap_or(0.0) + num(upd).unwrap_or(0.0) / 1000.0;
+            last = Some((num(it), num(steps), num(ret)));
+        }
+        if let Some((Some(i), Some(n), r)) = last {
+            let r = r.map(|r| format!("{r:.2}")).unwrap_or_else(|| "N/A".into());
+            rows += &format!("| {name} | {i:.0} | {n:.0} | {r} | {:.0} | {} |\n", seconds, dir.join("curves.png").display());
+        }
+    }
+    if rows.is_empty() {
+        return rows;
+    }
+    format!("| Condition | Iterations | Env steps | Last mean return | Collection + update (s) | Curves |\n|---|---:|---:|---:|---:|---|\n{rows}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::training_table;
+
+    #[test]
+    fn training_table_reads_each_learned_run_log() {
+        let runs = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(runs.path().join("full")).unwrap();
+        let log = "iteration,env_steps,mean_return,collection_s,update_ms,reward_total\n1,100,0.5,2.0,500.0,0.04\n2,200,1.5,2.5,1000.0,0.05\n";
+        std::fs::write(runs.path().join("full/log.csv"), log).unwrap();
+        let names = ["residual-off", "full", "single-head"].map(String::from);
+        let t = training_table(&names, runs.path());
+        let rows: Vec<&str> = t.lines().skip(2).collect();
+        assert_eq!(rows.len(), 1, "only the run with a log: {t}");
+        assert!(rows[0].starts_with("| full | 2 | 200 | 1.50 | 6 |"), "{}", rows[0]);
+        assert!(training_table(&names[..1], runs.path()).is_empty());
+    }
 }
