@@ -64,6 +64,26 @@ fn replay_into_socket(clip: &Path, seed: &str) -> (serde_json::Value, Vec<u32>) 
     (serde_json::from_slice(&out.stdout).unwrap(), seqs)
 }
 
+/// Starts `teleop --sim --json` with `args` on a free localhost port, replays `clip` into
+/// it in real time, and returns its JSON summary once the stream has ended.
+fn replay_into_sim(clip: &Path, args: &[&str]) -> serde_json::Value {
+    let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap(); // a free port
+    let teleop = bodyhand()
+        .arg("teleop")
+        .args(args)
+        .args(["--listen", &format!("udp://{listen}"), "--sim", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let replay = bodyhand().args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{listen}")]).output().unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let out = teleop.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn replay_streams_valid_packets_with_seeded_loss() {
     let dir = tempfile::tempdir().unwrap();
@@ -170,21 +190,9 @@ fn live_teleop_steps_the_plant_with_sim() {
     let calib = dir.path().join("calib.json");
     assert!(bodyhand().args(["calibrate", "--out", calib.to_str().unwrap()]).output().unwrap().status.success());
     let cfg = short_stream_end_config(dir.path());
-    let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
     let rrd = dir.path().join("run.rrd");
-    let teleop = bodyhand()
-        .args(["teleop", "--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--listen", &format!("udp://{listen}"), "--sim", "--duration", "20", "--json"])
-        .args(["--record", rrd.to_str().unwrap()])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(800));
-    let replay = bodyhand().args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{listen}")]).output().unwrap();
-    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
-    let out = teleop.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let args = ["--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--duration", "20", "--record", rrd.to_str().unwrap()];
+    let v = replay_into_sim(&clip, &args);
     assert_eq!(v["output"], "sim");
     assert_eq!(v["sim"]["control_steps"], v["ticks"]);
     assert_eq!(v["sim"]["diverged"], false);
@@ -221,21 +229,8 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let height = info["subject_height_m"].as_f64().unwrap().to_string();
 
     let cfg = short_stream_end_config(dir.path());
-    let listen = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
     let calib = suite.join("calibration.json");
-    let teleop = bodyhand()
-        .args(["teleop", "--calib", calib.to_str().unwrap(), "--subject-height", &height, "--config", cfg.to_str().unwrap()])
-        .args(["--listen", &format!("udp://{listen}"), "--sim", "--duration", "40", "--json"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(800));
-    let replay = bodyhand().args(["teleop", "replay", bvh.to_str().unwrap(), "--to", &format!("udp://{listen}")]).output().unwrap();
-    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
-    let out = teleop.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = replay_into_sim(&bvh, &["--calib", calib.to_str().unwrap(), "--subject-height", &height, "--config", cfg.to_str().unwrap(), "--duration", "40"]);
     let live = &v["sim"]["metrics"];
     eprintln!("offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}", v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]);
     assert_eq!(live["success_rate"], offline["success_rate"]);
