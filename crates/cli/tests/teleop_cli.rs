@@ -203,9 +203,11 @@ fn live_teleop_steps_the_plant_with_sim() {
     assert_eq!(&std::fs::read(&rrd).unwrap()[..4], b"RRF2");
 }
 
-/// The issue-10 acceptance run: a held-out suite motion replayed over localhost UDP into
-/// `teleop --sim` is scored with the eval metrics, and they agree with `bodyhand eval` of
-/// the same motion (Residual Off, no domain randomization) within 10%.
+/// A held-out suite motion replayed over localhost UDP into `teleop --sim` is scored with
+/// the eval metrics, and they agree with `bodyhand eval` of the same motion within 10%:
+/// for Residual Off, for a residual policy whose output heads are not zero (so any
+/// difference between the offline and the live observation or merge shows), and with a
+/// learned tracker loaded from an ONNX file another tool wrote.
 #[test]
 fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let dir = tempfile::tempdir().unwrap();
@@ -219,10 +221,36 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let name = manifest["motions"][0]["name"].as_str().unwrap().to_string();
     let bvh = suite.join("corpus").join(format!("{name}.bvh"));
 
-    let out = bodyhand().args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--no-randomize", "--json"]).output().unwrap();
+    // An untrained residual run with randomly initialized output projections.
+    let runs = dir.path().join("runs");
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/residual.toml")).unwrap();
+    let cfg_text = base
+        .replace("corpus = \"runs/train_corpus\"", &format!("corpus = \"{}\"", suite.display()))
+        .replace("num_envs = 128", "num_envs = 4")
+        .replace("max_iterations = 1000", "max_iterations = 0")
+        .replace("zero_init_actor_output = true", "zero_init_actor_output = false");
+    assert!(cfg_text.contains("max_iterations = 0") && cfg_text.contains("zero_init_actor_output = false"));
+    let train_cfg = dir.path().join("full.toml");
+    std::fs::write(&train_cfg, cfg_text).unwrap();
+    let out = bodyhand().args(["train", "--config", train_cfg.to_str().unwrap(), "--out", runs.join("full").to_str().unwrap(), "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let offline = eval["conditions"]["residual-off"].clone();
+    assert!(runs.join("full/plant.toml").is_file() && runs.join("full/gate.toml").is_file(), "the run keeps its configurations");
+
+    let tracker = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/tests/data/tracker_ao29.onnx");
+    let eval = |extra: &[&str]| -> serde_json::Value {
+        let out = bodyhand().args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--no-randomize", "--runs", runs.to_str().unwrap(), "--json"]).args(extra).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let offline = eval(&["--conditions", "residual-off,full"]);
+    assert_eq!(offline["tracker"]["name"], "reference");
+    assert_eq!(offline["harness_strength"], 1.0);
+    let off = offline["conditions"]["residual-off"].clone();
+    let full = offline["conditions"]["full"].clone();
+    let moved = |k: &str| (full[k].as_f64().unwrap() - off[k].as_f64().unwrap()).abs() / off[k].as_f64().unwrap();
+    assert!(moved("wrist_dist_cm") > 0.02 || moved("wrist_rot_deg") > 0.02, "the random heads change the motion: off {off}, full {full}");
+    let with_tracker = eval(&["--conditions", "residual-off", "--tracker", tracker.to_str().unwrap()]);
+    assert_eq!(with_tracker["tracker"]["name"], "tracker_ao29");
 
     let out = bodyhand().args(["motion", "inspect", bvh.to_str().unwrap(), "--json"]).output().unwrap();
     let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -230,15 +258,34 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
 
     let cfg = short_stream_end_config(dir.path());
     let calib = suite.join("calibration.json");
-    let v = replay_into_sim(&bvh, &["--calib", calib.to_str().unwrap(), "--subject-height", &height, "--config", cfg.to_str().unwrap(), "--duration", "40"]);
-    let live = &v["sim"]["metrics"];
-    eprintln!("offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}", v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]);
-    assert_eq!(live["success_rate"], offline["success_rate"]);
-    assert!(v["sim"]["measured_ticks"].as_u64().unwrap() > 500, "12 s at 50 Hz, less the buffer: {}", v["sim"]);
-    // Relative 10%; the root errors of a standing motion are a millimetre and a few
-    // tenths of a degree, so they may also agree to within 2 mm / 0.25 deg.
-    for (key, floor) in [("wrist_dist_cm", 0.0), ("wrist_rot_deg", 0.0), ("interhand_tips_cm", 0.0), ("thumb_tips_cm", 0.0), ("root_xy_m", 0.002), ("root_ori_deg", 0.25)] {
-        let (a, b) = (live[key].as_f64().unwrap(), offline[key].as_f64().unwrap());
-        assert!((a - b).abs() <= (0.10 * b.abs()).max(floor), "{key}: live {a} vs offline {b}");
+    let common = ["--calib", calib.to_str().unwrap(), "--subject-height", &height, "--config", cfg.to_str().unwrap(), "--duration", "40"];
+    let full_dir = runs.join("full");
+    let cases: [(&str, &serde_json::Value, Vec<&str>); 3] = [
+        ("residual-off", &off, vec![]),
+        ("full", &full, vec!["--policy", full_dir.to_str().unwrap()]),
+        ("residual-off, learned tracker", &with_tracker["conditions"]["residual-off"], vec!["--tracker", tracker.to_str().unwrap()]),
+    ];
+    for (label, offline, extra) in cases {
+        let args: Vec<&str> = common.iter().copied().chain(extra).collect();
+        let v = replay_into_sim(&bvh, &args);
+        let live = &v["sim"]["metrics"];
+        eprintln!("{label}: offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}", v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]);
+        assert_eq!(live["success_rate"], offline["success_rate"], "{label}");
+        assert!(v["sim"]["measured_ticks"].as_u64().unwrap() > 500, "12 s at 50 Hz, less the buffer: {}", v["sim"]);
+        assert_eq!(v["harness_strength"], 1.0);
+        // Relative 10%; the root errors of a standing motion are a millimetre and a few
+        // tenths of a degree, so they may also agree to within 2 mm / 0.25 deg.
+        for (key, floor) in [("wrist_dist_cm", 0.0), ("wrist_rot_deg", 0.0), ("interhand_tips_cm", 0.0), ("thumb_tips_cm", 0.0), ("root_xy_m", 0.002), ("root_ori_deg", 0.25)] {
+            let (a, b) = (live[key].as_f64().unwrap(), offline[key].as_f64().unwrap());
+            assert!((a - b).abs() <= (0.10 * b.abs()).max(floor), "{label}: {key}: live {a} vs offline {b}");
+        }
     }
+
+    // A tracker made for another robot is refused with one line naming a joint it lacks.
+    let other = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/tests/data/tracker_other_robot.onnx");
+    let out = bodyhand().args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--tracker", other.to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("left_hip_pitch_joint"), "{err}");
 }

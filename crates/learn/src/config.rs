@@ -174,11 +174,41 @@ pub enum ConfigError {
     Invalid { path: String, msg: String },
 }
 
+/// Reads a config file as a TOML table with its `base` chain resolved: a file may name
+/// another (`base = "residual.toml"`, relative to itself) and give only what differs —
+/// tables merge key by key, every other value (arrays of tables included) replaces.
+fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
+    let mut table: toml::Table = toml::from_str(&text).map_err(|source| ConfigError::Parse { path: p.clone(), source })?;
+    let Some(base) = table.remove("base") else { return Ok(table) };
+    let base = base.as_str().ok_or_else(|| ConfigError::Invalid { path: p.clone(), msg: "base must be the path of another config file".into() })?;
+    if depth >= 8 {
+        return Err(ConfigError::Invalid { path: p, msg: "base files nest more than 8 deep (a cycle?)".into() });
+    }
+    let mut merged = load_table(&path.parent().unwrap_or(Path::new(".")).join(base), depth + 1)?;
+    overlay(&mut merged, table);
+    Ok(merged)
+}
+
+fn overlay(base: &mut toml::Table, top: toml::Table) {
+    for (k, v) in top {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(t)) => overlay(b, t),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
-        Self::parse(&text, &p)
+        let table = load_table(path, 0)?;
+        let cfg: TrainConfig = toml::Value::Table(table).try_into().map_err(|source| ConfigError::Parse { path: p.clone(), source })?;
+        cfg.validate().map_err(|msg| ConfigError::Invalid { path: p, msg })?;
+        Ok(cfg)
     }
 
     /// Parses and validates; `origin` names the source in errors.

@@ -1,30 +1,26 @@
-//! One plant environment: ao29 with its hands in MuJoCo, driven at 50 Hz by the frozen
-//! generators of a [`PlantReference`] through the merge of SPEC §9, with the support
-//! harness, terminations, domain randomization, metrics and the reward.
+//! One plant environment: the robot in MuJoCo, driven at 50 Hz by the [`Controller`]
+//! (action gate, body tracker, hand command, merge) on a [`PlantReference`], with the
+//! support harness, terminations, domain randomization, metrics and the reward.
 //!
-//! In: a reference, a start frame, a seed, and per step the raw residual heads u (61, or
-//! none for Residual Off). Out: physics state, the step's reward and terms, termination,
-//! the per-episode metrics, and observations (written by `observation`).
+//! In: a reference, a start frame, a seed, and per step the raw residual heads u (body
+//! then hand, or none for Residual Off). Out: physics state, the step's reward and terms,
+//! termination, the per-episode metrics, and observations (written by `observation`).
 
 use crate::config::PlantConfig;
+use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, ReferenceTracker, RobotState};
 use crate::geometry::{heading_inverse, Mat3, RobotGeometry};
-use crate::harness::{Anchor, Harness};
+use crate::harness::Harness;
 use crate::metrics::{saturated_channels, EpisodeMetrics, MetricAccumulator};
 use crate::reference::{PlantReference, PlantSites};
 use crate::reward::{RewardContext, RewardTerms};
 use crate::sim::Sim;
-use anyhow::{anyhow, Result};
-use bodyhand_coordination::{merge_commands, GateChannel, GateMultipliers, MergeLayout, RewardGates};
+use anyhow::Result;
+use bodyhand_coordination::{GateChannel, GateMultipliers, MergeLayout, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandKinematics, HandsConfig};
 use bodyhand_robot::Robot;
-use nalgebra::Vector3;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
-
-pub const BODY_DOF: usize = 29;
-pub const HAND_DOF: usize = 32;
-pub const RESIDUAL_DIM: usize = BODY_DOF + HAND_DOF;
 
 /// Per-channel residual bounds (s^R) and gates from the profile's groups.
 pub fn merge_layout(robot: &Robot) -> MergeLayout {
@@ -51,8 +47,8 @@ pub fn merge_layout(robot: &Robot) -> MergeLayout {
 }
 
 /// Everything static the environments share: the robot, its resolved sites and hands,
-/// the merge layout (which a condition may change), and the configuration.
-#[derive(Clone)]
+/// the merge layout (which a condition may change), the body tracker every environment
+/// copies, and the configuration.
 pub struct PlantModel {
     pub robot: Arc<Robot>,
     pub sites: PlantSites,
@@ -61,32 +57,64 @@ pub struct PlantModel {
     pub cfg: PlantConfig,
     pub height: f64,
     pub mass: f64,
-    /// Which legs channels exist (lower-body correction cost).
+    /// Which channels follow the locomotion gate (lower-body correction cost).
     pub leg_channels: Vec<bool>,
+    pub tracker: Box<dyn BodyTracker>,
+}
+
+impl Clone for PlantModel {
+    fn clone(&self) -> PlantModel {
+        PlantModel {
+            robot: self.robot.clone(),
+            sites: self.sites.clone(),
+            hand_kinematics: self.hand_kinematics.clone(),
+            layout: self.layout.clone(),
+            cfg: self.cfg.clone(),
+            height: self.height,
+            mass: self.mass,
+            leg_channels: self.leg_channels.clone(),
+            tracker: self.tracker.boxed_clone(),
+        }
+    }
 }
 
 impl PlantModel {
+    /// The plant with the reference tracker; [`PlantModel::with_tracker`] swaps it.
     pub fn new(robot: Arc<Robot>, hands_cfg: &HandsConfig, cfg: PlantConfig) -> Result<PlantModel> {
-        if robot.body_joints.len() != BODY_DOF || robot.hand_joints.len() != HAND_DOF {
-            return Err(anyhow!(
-                "{}: the plant needs {BODY_DOF} body and {HAND_DOF} hand command joints, the profile has {} and {}",
-                robot.profile_path.display(),
-                robot.body_joints.len(),
-                robot.hand_joints.len()
-            ));
-        }
         let sites = PlantSites::new(&robot)?;
         let hand_kinematics = BimanualRetargeter::new(&robot, hands_cfg)?.hands.iter().map(|h| h.kinematics().clone()).collect();
         let layout = merge_layout(&robot);
         let height = bodyhand_robot::standing_height(&robot);
-        let leg_channels = layout.body_gate.iter().map(|g| *g == GateChannel::Locomotion).chain(std::iter::repeat(false).take(HAND_DOF)).collect();
+        let leg_channels = layout.body_gate.iter().map(|g| *g == GateChannel::Locomotion).chain(std::iter::repeat(false).take(robot.hand_joints.len())).collect();
         let mass = Sim::new(&robot).body_mass_total();
-        Ok(PlantModel { robot, sites, hand_kinematics, layout, cfg, height, mass, leg_channels })
+        let tracker = Box::new(ReferenceTracker::new(&robot));
+        Ok(PlantModel { robot, sites, hand_kinematics, layout, cfg, height, mass, leg_channels, tracker })
+    }
+
+    pub fn with_tracker(mut self, tracker: Box<dyn BodyTracker>) -> PlantModel {
+        self.tracker = tracker;
+        self
+    }
+
+    pub fn body_dof(&self) -> usize {
+        self.robot.body_joints.len()
+    }
+    pub fn hand_dof(&self) -> usize {
+        self.robot.hand_joints.len()
+    }
+    /// Residual channels: body then hand command joints.
+    pub fn residual_dim(&self) -> usize {
+        self.body_dof() + self.hand_dof()
     }
 
     /// Channels whose applied scale is nonzero (the raw-saturation denominator).
     pub fn active_channels(&self) -> Vec<bool> {
         self.layout.body_bound.iter().chain(&self.layout.hand_bound).map(|b| *b != 0.0).collect()
+    }
+
+    /// The controller of one environment (or one live loop) on this plant.
+    pub fn controller(&self) -> Controller {
+        Controller::new(self.robot.clone(), self.layout.clone(), self.tracker.boxed_clone())
     }
 }
 
@@ -113,16 +141,13 @@ pub struct PlantEnv {
     /// Current reference frame (the one the robot was last commanded towards).
     pub t: usize,
     pub steps: usize,
-    pub overrides: GateOverrides,
+    overrides: GateOverrides,
     harness_strength: f64,
     rng: ChaCha8Rng,
-    /// Merged commands of this and the previous tick: 29 normalized body, 32 hand (rad).
-    pub merged: [f64; RESIDUAL_DIM],
-    pub prev_merged: [f64; RESIDUAL_DIM],
-    /// Applied residual (merged − generator) of this and the previous tick.
-    applied: [f64; RESIDUAL_DIM],
-    prev_applied: [f64; RESIDUAL_DIM],
-    u: [f64; RESIDUAL_DIM],
+    /// The control tick; between steps it holds the nominal commands of frame t + 1.
+    pub controller: Controller,
+    /// The robot's state after the last step (what the controller observes).
+    pub state: RobotState,
     pub robot_geometry: RobotGeometry,
     pub terms: RewardTerms,
     metrics: MetricAccumulator,
@@ -132,6 +157,8 @@ pub struct PlantEnv {
     pub cost_scale: f64,
     /// Seeded observation noise draws of this tick (regenerated each step).
     pub(crate) noise_rng: ChaCha8Rng,
+    /// The actor observation carries the configured corruption (off: clean, as live).
+    pub corrupt_observations: bool,
 }
 
 impl PlantEnv {
@@ -148,21 +175,29 @@ impl PlantEnv {
             overrides: GateOverrides::default(),
             harness_strength,
             rng: ChaCha8Rng::seed_from_u64(0),
-            merged: [0.0; RESIDUAL_DIM],
-            prev_merged: [0.0; RESIDUAL_DIM],
-            applied: [0.0; RESIDUAL_DIM],
-            prev_applied: [0.0; RESIDUAL_DIM],
-            u: [0.0; RESIDUAL_DIM],
+            controller: model.controller(),
+            state: RobotState::new(&model.robot),
             terms: RewardTerms::default(),
             metrics: MetricAccumulator::default(),
             active,
             terminated: false,
             cost_scale: 1.0,
             noise_rng: ChaCha8Rng::seed_from_u64(1),
+            corrupt_observations: true,
             model,
         };
         env.reset(env.reference.clone(), 0, 0, false);
         env
+    }
+
+    /// Fixed gates for this environment (the constant-gate conditions).
+    pub fn set_overrides(&mut self, overrides: GateOverrides) {
+        self.overrides = overrides;
+        self.controller.gate_override = overrides.action;
+    }
+
+    pub fn overrides(&self) -> GateOverrides {
+        self.overrides
     }
 
     /// Starts an episode at `frame` of `reference`: posture and velocities from the
@@ -189,18 +224,17 @@ impl PlantEnv {
         self.terminated = false;
         self.sim.clear_dynamics();
         self.sim.set_time(0.0);
-        {
-            let q = self.sim.qpos_mut();
-            q.copy_from_slice(&r.q_ref[t]);
-        }
         let mut q = r.q_ref[t].clone();
         if default_pose {
             for j in &self.model.robot.body_joints {
                 q[j.qpos_adr] = j.default_pos;
             }
         }
-        for (k, hk) in self.model.hand_kinematics.iter().enumerate() {
-            hk.write_qpos(&r.q_hand[t][16 * k..16 * k + 16], &mut q);
+        let mut off = 0;
+        for hk in &self.model.hand_kinematics {
+            let n = hk.ndof();
+            hk.write_qpos(&r.q_hand[t][off..off + n], &mut q);
+            off += n;
         }
         self.sim.qpos_mut().copy_from_slice(&q);
         if default_pose {
@@ -213,16 +247,10 @@ impl PlantEnv {
         }
         self.set_harness_damping();
         self.sim.forward();
-        for i in 0..BODY_DOF {
-            self.merged[i] = r.a_body[t][i];
-        }
-        for i in 0..HAND_DOF {
-            self.merged[BODY_DOF + i] = r.q_hand[t][i];
-        }
-        self.prev_merged = self.merged;
-        self.applied = [0.0; RESIDUAL_DIM];
-        self.prev_applied = [0.0; RESIDUAL_DIM];
-        self.u = [0.0; RESIDUAL_DIM];
+        self.state.copy_from_sim(&self.sim);
+        self.controller.gate_override = self.overrides.action;
+        self.controller.reset(&self.state, &ClipWindow::new(&r, t));
+        self.controller.prepare(&self.state, &ClipWindow::new(&r, t + 1));
         self.metrics = MetricAccumulator::default();
         self.robot_geometry = RobotGeometry::read(&self.sim, &self.model.sites, self.model.robot.root_qpos_adr);
     }
@@ -237,10 +265,6 @@ impl PlantEnv {
         self.harness_strength
     }
 
-    pub fn gate(&self, t: usize) -> GateMultipliers {
-        self.overrides.action.unwrap_or(GateMultipliers { manip: self.reference.gate[t].0, loco: self.reference.gate[t].1 })
-    }
-
     pub fn reward_gates(&self, t: usize) -> RewardGates {
         self.overrides.reward.unwrap_or(self.reference.reward_gates[t])
     }
@@ -250,8 +274,13 @@ impl PlantEnv {
         self.reference.frames() - 1 - self.t
     }
 
-    /// One 50 Hz control step. `residual`: the raw heads (29 body then 32 hand), or None
-    /// for zero heads (Residual Off still goes through the merge).
+    /// The window whose frame 0 the next step commands.
+    pub fn next_window(&self) -> ClipWindow<'_> {
+        ClipWindow::new(&self.reference, self.t + 1)
+    }
+
+    /// One 50 Hz control step. `residual`: the raw heads (body then hand), or None for
+    /// zero heads (Residual Off still goes through the merge).
     pub fn step(&mut self, residual: Option<&[f32]>) -> StepOutcome {
         let model = self.model.clone();
         let robot = &model.robot;
@@ -259,44 +288,15 @@ impl PlantEnv {
         self.steps += 1;
         let t = self.t;
         let reference = self.reference.clone();
-        match residual {
-            Some(u) => {
-                for (d, s) in self.u.iter_mut().zip(u) {
-                    *d = *s as f64;
-                }
-                self.metrics.add_saturation(saturated_channels(u, &self.active), self.active.iter().filter(|a| **a).count());
-            }
-            None => self.u = [0.0; RESIDUAL_DIM],
+        if let Some(u) = residual {
+            self.metrics.add_saturation(saturated_channels(u, &self.active), self.active.iter().filter(|a| **a).count());
         }
-        self.prev_merged = self.merged;
-        self.prev_applied = self.applied;
-        let gate = self.gate(t);
-        let (body, hand) = self.merged.split_at_mut(BODY_DOF);
-        let (ub, uh) = self.u.split_at(BODY_DOF);
-        merge_commands(&model.layout, gate, 1.0, &reference.a_body[t], &reference.q_hand[t], ub, uh, body, hand);
-        for i in 0..BODY_DOF {
-            self.applied[i] = self.merged[i] - reference.a_body[t][i];
-        }
-        for i in 0..HAND_DOF {
-            self.applied[BODY_DOF + i] = self.merged[BODY_DOF + i] - reference.q_hand[t][i];
-        }
-        for (i, j) in robot.body_joints.iter().enumerate() {
-            let target = j.default_pos + self.merged[i] * j.action_scale;
-            let r = self.sim.ctrl_range(j.actuator_id);
-            self.sim.ctrl_mut()[j.actuator_id] = target.clamp(r[0], r[1]);
-        }
-        for (i, j) in robot.hand_joints.iter().enumerate() {
-            let r = self.sim.ctrl_range(j.actuator_id);
-            self.sim.ctrl_mut()[j.actuator_id] = self.merged[BODY_DOF + i].clamp(r[0], r[1]);
-        }
-        // MuJoCo's split step: the state is always left after `step1`, so the controls and
-        // harness wrench set here feed `step2`, and after the last substep the kinematics
-        // (site poses, contacts) already describe the new state without another pass.
-        for _ in 0..model.cfg.substeps {
-            self.apply_harness(t);
-            self.sim.step2();
-            self.sim.step1();
-        }
+        let nb = robot.body_joints.len();
+        let harness = self.harness();
+        let targets = self.controller.merge(residual, 1.0);
+        let window = ClipWindow::new(&reference, t);
+        let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
+        actuate(&mut self.sim, robot, &harness, &anchor, &targets[..nb], &targets[nb..], model.cfg.substeps);
         if self.sim.diverged() {
             self.terminated = true;
             return StepOutcome { reward: 0.0, terminated: true, truncated: false };
@@ -316,11 +316,11 @@ impl PlantEnv {
             body: &robot.body_joints,
             hand: &robot.hand_joints,
             self_contacts: self.sim.self_contacts(),
-            u: &self.u,
+            u: self.controller.residual_heads(),
             active: &self.active,
             leg_channels: &model.leg_channels,
-            applied: &self.applied,
-            prev_applied: &self.prev_applied,
+            applied: self.controller.applied(),
+            prev_applied: self.controller.prev_applied(),
             cost_scale: self.cost_scale,
         };
         let (reward, terms) = crate::reward::reward(&ctx);
@@ -331,6 +331,8 @@ impl PlantEnv {
             self.terminated = true;
         }
         let truncated = !failed && (self.remaining() == 0 || self.steps >= model.cfg.max_episode_steps);
+        self.state.copy_from_sim(&self.sim);
+        self.controller.prepare(&self.state, &ClipWindow::new(&reference, t + 1));
         StepOutcome { reward, terminated: failed, truncated }
     }
 
@@ -345,32 +347,8 @@ impl PlantEnv {
         h.set_damping(&mut self.sim, self.model.robot.root_dof_adr);
     }
 
-    /// The soft weld towards the reference root of frame `t`.
-    fn apply_harness(&mut self, t: usize) {
-        let h = self.harness();
-        let robot = &self.model.robot;
-        let g = &self.reference.geometry[t];
-        let vref = &self.reference.qvel_ref[t];
-        let d = robot.root_dof_adr;
-        let anchor = Anchor {
-            pos: g.root_pos,
-            rot: &g.root_rot,
-            vel: Vector3::new(vref[d], vref[d + 1], vref[d + 2]),
-            ang_vel: g.root_rot * Vector3::new(vref[d + 3], vref[d + 4], vref[d + 5]),
-        };
-        h.apply(&mut self.sim, robot.root_body, robot.root_qpos_adr, &anchor);
-    }
-
     pub fn episode_metrics(&self) -> EpisodeMetrics {
         self.metrics.finish(!self.terminated && self.remaining() == 0)
-    }
-
-    pub(crate) fn noise(&mut self, sigma: f64) -> f32 {
-        if sigma == 0.0 {
-            return 0.0;
-        }
-        let n: f64 = self.noise_rng.sample(rand_distr::StandardNormal);
-        (sigma * n) as f32
     }
 
     pub fn heading_frame(&self) -> Mat3 {

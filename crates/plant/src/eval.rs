@@ -2,9 +2,8 @@
 //! (the same domain-randomization and corruption seeds in every condition), replica
 //! means within a motion, then motion-equal aggregation per regime and overall.
 
-use crate::env::{GateOverrides, PlantEnv, PlantModel, RESIDUAL_DIM};
+use crate::env::{GateOverrides, PlantEnv, PlantModel};
 use crate::metrics::{mean_aggregates, AggregateMetrics, EpisodeMetrics};
-use crate::observation::{actor_layout, dim};
 use crate::reference::PlantReference;
 use bodyhand_coordination::MergeLayout;
 use bodyhand_learn::inference::{ActorScratch, DeployedActor};
@@ -18,7 +17,7 @@ pub struct Condition<'a> {
     pub name: String,
     pub layout: MergeLayout,
     pub overrides: GateOverrides,
-    /// The exported residual actor (deterministic raw heads u, 29 body + 32 hand).
+    /// The exported residual actor (deterministic raw heads u: body then hand channels).
     pub policy: Option<&'a DeployedActor>,
 }
 
@@ -33,6 +32,8 @@ impl<'a> Condition<'a> {
 pub struct EvalOptions {
     pub replicas: usize,
     pub seed: u64,
+    /// Domain randomization and observation corruption (off: the nominal plant, clean
+    /// observations, as the live loop sees them).
     pub randomize: bool,
 }
 
@@ -107,13 +108,15 @@ pub fn evaluate(base: &PlantModel, references: &[Arc<PlantReference>], cond: &Co
     let model = Arc::new(m);
     let jobs: Vec<(usize, usize)> = (0..references.len()).flat_map(|i| (0..opt.replicas).map(move |r| (i, r))).collect();
     let start = std::time::Instant::now();
-    let obs_dim = dim(&actor_layout());
+    let obs_dim = crate::observation::dim(&crate::observation::actor_layout(model.body_dof(), model.hand_dof()));
+    let residual_dim = model.residual_dim();
     let results: Vec<(usize, EpisodeMetrics, usize)> = jobs
         .par_iter()
         .map_init(
-            || (PlantEnv::new(model.clone(), references[0].clone()), vec![0f32; obs_dim], vec![0f32; RESIDUAL_DIM], cond.policy.map(|p| p.scratch())),
+            || (PlantEnv::new(model.clone(), references[0].clone()), vec![0f32; obs_dim], vec![0f32; residual_dim], cond.policy.map(|p| p.scratch())),
             |(env, obs, u, scratch), &(i, r)| {
-                env.overrides = cond.overrides;
+                env.set_overrides(cond.overrides);
+                env.corrupt_observations = opt.randomize;
                 let policy = cond.policy.zip(scratch.as_mut());
                 let (metrics, steps) = run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.randomize, policy, obs, u, |_| {});
                 tick();

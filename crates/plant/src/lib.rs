@@ -6,19 +6,23 @@
 //! terminations, observations, the geometry metrics of Tables III/IV, vectorized
 //! environments for training, benchmark suites and their evaluation.
 //!
-//! Data flow inside: [`reference`] (generators run once per clip) → [`env`] (merge, PD
-//! targets, harness, physics, [`metrics`], [`reward`]) → [`observation`] →
-//! [`vec_env`] (N environments on all cores) → [`suite`] and [`eval`].
+//! Data flow inside: [`reference`] (hand retargeter and gates run once per clip) →
+//! [`control`] (the 50 Hz tick: gate, body tracker, hands, residual, merge) → [`env`]
+//! (actuation, harness, physics, [`metrics`], [`reward`]) → [`observation`] →
+//! [`vec_env`] (N environments on all cores) → [`suite`] and [`eval`]. Live:
+//! [`live_reference`] builds the reference window tick by tick for the same controller,
+//! and [`live`] is the plant it drives with `teleop --sim`.
 
 pub mod config;
+pub mod control;
 pub mod env;
 pub mod eval;
 pub mod geometry;
 pub mod harness;
 pub mod live;
+pub mod live_reference;
 pub mod metrics;
 pub mod observation;
-pub mod pipeline;
 pub mod reference;
 pub mod reward;
 pub mod setup;
@@ -29,9 +33,10 @@ pub mod training;
 pub mod vec_env;
 
 pub use config::PlantConfig;
-pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome, BODY_DOF, HAND_DOF, RESIDUAL_DIM};
+pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome};
 pub use metrics::{AggregateMetrics, EpisodeMetrics};
 pub use reference::{PlantReference, PlantSites};
 pub use setup::{load_setup, PlantSetup};
-pub use pipeline::{CommandPipeline, MergedCommands};
 pub use live::LivePlant;
+pub use live_reference::LiveReference;
+pub use control::{BodyTracker, ClipWindow, Controller, ReferenceTracker, ReferenceWindow, ResidualPolicy, RobotState};

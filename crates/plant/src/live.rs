@@ -1,20 +1,20 @@
 //! The plant driven live (`bodyhand teleop --sim`): joint position targets in from the
-//! runtime each 50 Hz tick, 4 physics substeps with the support harness anchored at the
-//! tick's retargeted root, the robot's state out; measured each tick against the tick's
-//! reference with the eval metrics (`crate::metrics`) and terminations, so a live run and
-//! an offline `bodyhand eval` of the same clip read the same numbers.
+//! runtime each 50 Hz tick, the same actuation step as the training environment
+//! (`control::actuate`: PD targets, harness, substeps), with the harness anchored at the
+//! tick's reference frame by the same rule ([`Anchor::of_frame`]); the robot's state
+//! out. Each tick is measured against its reference with the eval metrics and
+//! terminations, so a live run and an offline `bodyhand eval` read the same numbers.
 
-use crate::config::{HarnessConfig, TerminationConfig};
-use crate::geometry::RobotGeometry;
+use crate::config::PlantConfig;
+use crate::control::{actuate, Anchor, ReferenceFrame, RobotState};
+use crate::geometry::{quat_to_mat, RobotGeometry};
+use crate::harness::Harness;
 use crate::metrics::{EpisodeMetrics, MetricAccumulator};
-use crate::reference::{FrameGeometry, PlantSites};
-use crate::geometry::quat_to_mat;
-use crate::harness::{Anchor, Harness};
-use crate::reward::CONTROL_DT;
+use crate::reference::PlantSites;
 use crate::sim::Sim;
+use anyhow::Result;
 use bodyhand_robot::Robot;
 use nalgebra::Vector3;
-use anyhow::Result;
 use std::sync::Arc;
 
 pub struct LivePlant {
@@ -22,38 +22,39 @@ pub struct LivePlant {
     pub sim: Sim,
     harness: Harness,
     substeps: usize,
-    anchor: [f64; 7],
-    prev_anchor: Option<[f64; 7]>,
     sites: PlantSites,
-    termination: TerminationConfig,
+    cfg: PlantConfig,
     height: f64,
     metrics: MetricAccumulator,
     failed: bool,
+    state: RobotState,
 }
 
 impl LivePlant {
-    pub fn new(robot: Arc<Robot>, harness: HarnessConfig, termination: TerminationConfig, substeps: usize) -> Result<LivePlant> {
+    pub fn new(robot: Arc<Robot>, cfg: &PlantConfig) -> Result<LivePlant> {
         let mut sim = Sim::new(&robot);
         sim.qpos_mut().copy_from_slice(&robot.default_qpos);
         let height = bodyhand_robot::standing_height(&robot);
-        let harness = Harness::new(&harness, sim.body_mass_total(), height);
+        let harness = Harness::new(&cfg.harness, sim.body_mass_total(), height);
         let sites = PlantSites::new(&robot)?;
-        let a = robot.root_qpos_adr;
-        let mut anchor = [0.0; 7];
-        anchor.copy_from_slice(&robot.default_qpos[a..a + 7]);
-        let mut p = LivePlant { robot, sim, harness, substeps, anchor, prev_anchor: None, sites, termination, height, metrics: MetricAccumulator::default(), failed: false };
+        let state = RobotState::new(&robot);
+        let mut p = LivePlant { robot, sim, harness, substeps: cfg.substeps, sites, cfg: cfg.clone(), height, metrics: MetricAccumulator::default(), failed: false, state };
         p.harness.set_damping(&mut p.sim, p.robot.root_dof_adr);
         p.hold_current();
         p.sim.forward();
+        p.state.copy_from_sim(&p.sim);
         Ok(p)
     }
 
-    /// Scores the state after the last [`step`](Self::step) against that tick's reference
-    /// (`human_thumb_dist`: β-scaled human thumb-to-finger distances).
-    pub fn measure(&mut self, reference: &FrameGeometry, human_thumb_dist: &[[f64; 4]; 2]) {
+    pub fn harness_strength(&self) -> f64 {
+        self.harness.strength
+    }
+
+    /// Scores the state after the last [`step`](Self::step) against that tick's reference.
+    pub fn measure(&mut self, reference: &ReferenceFrame) {
         let g = self.geometry();
-        self.metrics.add(&g, reference, human_thumb_dist, self.height);
-        self.failed |= self.termination.failed(&g, reference, self.height);
+        self.metrics.add(&g, reference.geometry, reference.human_thumb_dist, self.height);
+        self.failed |= self.cfg.termination.failed(&g, reference.geometry, self.height);
     }
 
     /// The robot's task-space state now.
@@ -67,15 +68,13 @@ impl LivePlant {
         self.metrics.finish(!self.failed)
     }
 
-    /// Places the robot at a full posture (e.g. the first retargeted frame), at rest.
+    /// Places the robot at a full posture (e.g. the first reference frame), at rest.
     pub fn place(&mut self, qpos: &[f64]) {
         self.sim.clear_dynamics();
         self.sim.qpos_mut().copy_from_slice(qpos);
-        let a = self.robot.root_qpos_adr;
-        self.anchor.copy_from_slice(&qpos[a..a + 7]);
-        self.prev_anchor = None;
         self.hold_current();
         self.sim.forward();
+        self.state.copy_from_sim(&self.sim);
     }
 
     fn hold_current(&mut self) {
@@ -87,31 +86,26 @@ impl LivePlant {
     }
 
     /// One control tick: body and hand position targets (profile order), the harness
-    /// anchor (root position + quaternion of the tick's reference).
-    pub fn step(&mut self, body: &[f64], hand: &[f64], anchor: &[f64]) {
-        let robot = self.robot.clone();
-        for (j, t) in robot.body_joints.iter().zip(body).chain(robot.hand_joints.iter().zip(hand)) {
-            let r = self.sim.ctrl_range(j.actuator_id);
-            self.sim.ctrl_mut()[j.actuator_id] = t.clamp(r[0], r[1]);
-        }
-        self.prev_anchor = Some(self.anchor);
-        self.anchor.copy_from_slice(&anchor[..7]);
-        for _ in 0..self.substeps {
-            self.apply_harness();
-            self.sim.step2();
-            self.sim.step1();
-        }
+    /// pulling the root to `anchor`.
+    pub fn step(&mut self, body: &[f64], hand: &[f64], anchor: &Anchor) {
+        actuate(&mut self.sim, &self.robot, &self.harness, anchor, body, hand, self.substeps);
+        self.state.copy_from_sim(&self.sim);
     }
 
-    fn apply_harness(&mut self) {
-        let rot = quat_to_mat([self.anchor[3], self.anchor[4], self.anchor[5], self.anchor[6]]);
-        // Anchor velocity by finite difference over the tick (the dampers' feed-forward).
-        let vel = match self.prev_anchor {
-            Some(pa) => Vector3::new(self.anchor[0] - pa[0], self.anchor[1] - pa[1], self.anchor[2] - pa[2]) / CONTROL_DT,
-            None => Vector3::zeros(),
-        };
-        let anchor = Anchor { pos: [self.anchor[0], self.anchor[1], self.anchor[2]], rot: &rot, vel, ang_vel: Vector3::zeros() };
-        self.harness.apply(&mut self.sim, self.robot.root_body, self.robot.root_qpos_adr, &anchor);
+    /// One control tick with the harness holding the root where it stands (before the
+    /// operator's stream is live).
+    pub fn step_in_place(&mut self, body: &[f64], hand: &[f64]) {
+        let a = self.robot.root_qpos_adr;
+        let q = self.sim.qpos();
+        let pos = [q[a], q[a + 1], q[a + 2]];
+        let rot = quat_to_mat([q[a + 3], q[a + 4], q[a + 5], q[a + 6]]);
+        let anchor = Anchor { pos, rot: &rot, vel: Vector3::zeros(), ang_vel: Vector3::zeros() };
+        actuate(&mut self.sim, &self.robot, &self.harness, &anchor, body, hand, self.substeps);
+        self.state.copy_from_sim(&self.sim);
+    }
+
+    pub fn state(&self) -> &RobotState {
+        &self.state
     }
 
     pub fn qpos(&self) -> &[f64] {

@@ -3,19 +3,21 @@
 //! 50 Hz control rate.
 //!
 //! In: a retargeted (usually curated) clip, the robot, the hand and gate configurations.
-//! Out: per control frame the human frame, the retargeted robot posture q_ref, the
-//! reference tracker's normalized body action a^B, the DexPilot hand command q^H, the
+//! Out: per control frame the human frame, the retargeted robot posture q_ref and its
+//! velocity, the DexPilot hand command q^H, the
 //! action-gate multipliers, the reward gates, and the task-space reference geometry
 //! (root, calibrated wrist targets, fingertip targets at the calibrated wrists, FK of the
 //! reference posture).
 //!
 //! The generators are frozen and depend on the human reference alone, so running them
 //! here once is exactly what running them inside every control step from the clip's
-//! first frame would produce; the live runtime (`pipeline`) runs the same code online.
+//! first frame would produce; the live runtime builds the same frames online
+//! (`live_reference`). The body tracker reads the robot's state, so it runs in the
+//! controller (`control`), not here.
 
 use crate::geometry::{dist, quat_to_mat, Mat3, V3};
 use anyhow::{anyhow, Result};
-use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, RewardGates};
+use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, GateMultipliers, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
 use bodyhand_motion::canonical::{HandFrame, HumanFrame, FINGERTIPS};
 use bodyhand_motion::ops;
@@ -88,9 +90,8 @@ pub struct PlantReference {
     pub human: Vec<HumanFrame>,
     pub q_ref: Vec<Vec<f64>>,
     pub qvel_ref: Vec<Vec<f64>>,
-    pub a_body: Vec<Vec<f64>>,
     pub q_hand: Vec<Vec<f64>>,
-    pub gate: Vec<(f64, f64)>,
+    pub gate: Vec<GateMultipliers>,
     pub reward_gates: Vec<RewardGates>,
     pub geometry: Vec<FrameGeometry>,
     /// Human within-hand thumb-to-finger distances scaled to the robot hand (β), [hand][finger-1].
@@ -111,12 +112,8 @@ impl PlantReference {
         let human: Vec<HumanFrame> = human50.frames[..t].to_vec();
         let q_ref: Vec<Vec<f64>> = clip.qpos_50hz[..t].to_vec();
         let qvel_ref = finite_difference_qvel(robot, &q_ref, 0.02);
-        let a_body = q_ref
-            .iter()
-            .map(|q| robot.body_joints.iter().map(|j| (q[j.qpos_adr] - j.default_pos) / j.action_scale).collect())
-            .collect();
         let q_hand = hand_commands(robot, hands_cfg, &human)?;
-        let gate = gate_clip(gate_cfg, &human).iter().map(|g| (g.m_manip, g.m_loco)).collect();
+        let gate = gate_clip(gate_cfg, &human).iter().map(|g| GateMultipliers { manip: g.m_manip, loco: g.m_loco }).collect();
         let rg = human.iter().map(|f| reward_gates(&gate_cfg.reward_gates, f)).collect();
 
         // Calibrated wrist targets, sampled at the control times.
@@ -148,7 +145,6 @@ impl PlantReference {
             human,
             q_ref,
             qvel_ref,
-            a_body,
             q_hand,
             gate,
             reward_gates: rg,
@@ -237,16 +233,21 @@ pub fn hand_commands(robot: &Robot, cfg: &HandsConfig, human: &[HumanFrame]) -> 
 /// Generalized velocities of a qpos trajectory by central differences (free joint:
 /// world linear velocity and body-frame angular velocity, as MuJoCo stores them).
 pub fn finite_difference_qvel(robot: &Robot, q: &[Vec<f64>], dt: f64) -> Vec<Vec<f64>> {
-    let nv = robot.nv();
     let mut out = Vec::with_capacity(q.len());
-    let mut v = vec![0.0; nv];
     for k in 0..q.len() {
         let (a, b) = (k.saturating_sub(1), (k + 1).min(q.len() - 1));
-        let h = dt * (b - a).max(1) as f64;
-        unsafe {
-            bodyhand_robot::mujoco_rs::mujoco_c::mj_differentiatePos(robot.model.ffi(), v.as_mut_ptr(), h, q[a].as_ptr(), q[b].as_ptr());
-        }
-        out.push(v.clone());
+        let mut v = vec![0.0; robot.nv()];
+        differentiate(robot, &q[a], &q[b], dt * (b - a).max(1) as f64, &mut v);
+        out.push(v);
     }
     out
+}
+
+/// The generalized velocity that moves posture `a` to `b` in `h` seconds (MuJoCo's
+/// `mj_differentiatePos`: quaternion joints differentiate on the sphere).
+pub fn differentiate(robot: &Robot, a: &[f64], b: &[f64], h: f64, out: &mut [f64]) {
+    debug_assert!(a.len() == robot.default_qpos.len() && b.len() == a.len() && out.len() == robot.nv());
+    unsafe {
+        bodyhand_robot::mujoco_rs::mujoco_c::mj_differentiatePos(robot.model.ffi(), out.as_mut_ptr(), h, a.as_ptr(), b.as_ptr());
+    }
 }

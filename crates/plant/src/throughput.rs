@@ -9,7 +9,7 @@
 //! plant steps/s over raw steps/s divided by the substeps: 1.0 would mean everything
 //! but physics is free.
 
-use crate::env::{PlantModel, RESIDUAL_DIM};
+use crate::env::PlantModel;
 use crate::reference::PlantReference;
 use crate::sim::SimState;
 use crate::vec_env::PlantVecEnv;
@@ -72,11 +72,12 @@ fn raw_rounds(env: &mut PlantVecEnv, states: &[Vec<SimState>], substeps: usize, 
 pub fn measure(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num_envs: usize, seconds: f64, seed: u64) -> SimThroughput {
     let threads = rayon::current_num_threads();
     let substeps = model.cfg.substeps;
+    let residual_dim = model.residual_dim();
     let mut env = PlantVecEnv::new(model, references, num_envs, Default::default());
     let mut buf = StepBuffers::new(env.spec());
     env.reset(seed, false, &mut buf);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let actions: Vec<f32> = (0..num_envs * RESIDUAL_DIM).map(|_| rng.gen_range(-0.5..0.5)).collect();
+    let actions: Vec<f32> = (0..num_envs * residual_dim).map(|_| rng.gen_range(-0.5..0.5)).collect();
     // Warm-up and the physics states the raw measurement restarts from.
     let mut states: Vec<Vec<SimState>> = vec![Vec::new(); num_envs];
     for _ in 0..64 {

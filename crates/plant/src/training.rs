@@ -83,8 +83,8 @@ impl ConstantGates {
         let mut n = 0usize;
         for r in refs {
             for (g, rg) in r.gate.iter().zip(&r.reward_gates) {
-                s[0] += g.0;
-                s[1] += g.1;
+                s[0] += g.manip;
+                s[1] += g.loco;
                 s[2] += rg.interhand_tips;
                 s[3] += rg.inter_wrist;
                 s[4] += rg.wrist_dir_far;
@@ -138,6 +138,7 @@ pub fn variant_layout(layout: &bodyhand_coordination::MergeLayout, variant: Vari
 
 pub struct ResidualTask {
     pub env: PlantVecEnv,
+    pub setup: PlantSetup,
     pub task: ResidualTaskConfig,
     pub constant_gates: ConstantGates,
     pub references: Vec<Arc<PlantReference>>,
@@ -158,5 +159,54 @@ pub fn make_residual_task(task: &TaskConfig) -> Result<ResidualTask> {
     let mut env = PlantVecEnv::new(model, refs.clone(), task.num_envs, constant_gates.overrides(cfg.variant));
     env.curriculum = cfg.curriculum;
     env.schedule = cfg.curriculum.at(0.0);
-    Ok(ResidualTask { env, task: cfg, constant_gates, references: refs })
+    Ok(ResidualTask { env, setup, task: cfg, constant_gates, references: refs })
+}
+
+/// A trained residual run folder as `eval` and `teleop --policy` use it: the exported
+/// actor, the variant it was trained as, the constant gates of its corpus, and the
+/// resolved plant and gate configurations it trained with (`plant.toml`, `gate.toml`,
+/// written by `bodyhand train`).
+pub struct TrainedRun {
+    pub dir: PathBuf,
+    pub actor: Arc<bodyhand_learn::inference::DeployedActor>,
+    pub variant: Variant,
+    pub gates: ConstantGates,
+    pub plant_config: Option<PathBuf>,
+    pub gate_config: Option<PathBuf>,
+}
+
+/// File names of the resolved configurations inside a run folder.
+pub const RUN_PLANT_CONFIG: &str = "plant.toml";
+pub const RUN_GATE_CONFIG: &str = "gate.toml";
+
+impl TrainedRun {
+    pub fn load(dir: &Path) -> Result<TrainedRun> {
+        let actor = bodyhand_learn::inference::DeployedActor::load(&dir.join("policy.onnx"))?;
+        let cfg = bodyhand_learn::runner::checkpoint_config(dir).with_context(|| format!("{}: not a trained run folder", dir.display()))?;
+        if cfg.task.name != TASK {
+            return Err(anyhow!("{}: trained task '{}', not the residual", dir.display(), cfg.task.name));
+        }
+        let variant = parse_task(&cfg.task).with_context(|| format!("{}", dir.display()))?.variant;
+        let gates = ConstantGates::load(dir)?;
+        let file = |name: &str| Some(dir.join(name)).filter(|p| p.is_file());
+        Ok(TrainedRun { dir: dir.to_path_buf(), actor: Arc::new(actor), variant, gates, plant_config: file(RUN_PLANT_CONFIG), gate_config: file(RUN_GATE_CONFIG) })
+    }
+
+    /// The merge layout this run's variant applies on `layout`.
+    pub fn layout(&self, layout: &bodyhand_coordination::MergeLayout) -> bodyhand_coordination::MergeLayout {
+        variant_layout(layout, self.variant)
+    }
+
+    pub fn overrides(&self) -> GateOverrides {
+        self.gates.overrides(self.variant)
+    }
+}
+
+/// Writes the resolved plant and gate configurations a run trains with into its folder.
+pub fn write_run_configs(dir: &Path, setup: &PlantSetup) -> Result<()> {
+    let plant = toml::to_string(&setup.model.cfg).map_err(|e| anyhow!("serializing the plant configuration: {e}"))?;
+    let gate = toml::to_string(&setup.gate_cfg).map_err(|e| anyhow!("serializing the gate configuration: {e}"))?;
+    bodyhand_fileio::write_atomic(&dir.join(RUN_PLANT_CONFIG), plant.as_bytes())?;
+    bodyhand_fileio::write_atomic(&dir.join(RUN_GATE_CONFIG), gate.as_bytes())?;
+    Ok(())
 }

@@ -3,7 +3,7 @@
 //! resets; an episode ends at a termination, the end of its clip or the step limit (the
 //! last two are timeouts the runner bootstraps through).
 
-use crate::env::{GateOverrides, PlantEnv, PlantModel, RESIDUAL_DIM};
+use crate::env::{GateOverrides, PlantEnv, PlantModel};
 use crate::observation::{actor_layout, critic_layout, dim};
 use crate::reference::PlantReference;
 use bodyhand_learn::{Env, EnvSpec, StepBuffers};
@@ -79,8 +79,9 @@ pub struct PlantVecEnv {
 impl PlantVecEnv {
     pub fn new(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num_envs: usize, overrides: GateOverrides) -> PlantVecEnv {
         assert!(!references.is_empty(), "PlantVecEnv needs at least one reference");
-        let actor = actor_layout();
-        let critic = critic_layout();
+        let (nb, nh) = (model.body_dof(), model.hand_dof());
+        let actor = actor_layout(nb, nh);
+        let critic = critic_layout(nb, nh);
         let robot = &model.robot;
         let mut action_names: Vec<String> = robot.body_joints.iter().map(|j| format!("residual/{}", j.name)).collect();
         action_names.extend(robot.hand_joints.iter().map(|j| format!("residual/{}", j.name)));
@@ -89,13 +90,13 @@ impl PlantVecEnv {
             num_envs,
             obs_dim: dim(&actor),
             critic_obs_dim: dim(&critic),
-            action_dim: RESIDUAL_DIM,
+            action_dim: nb + nh,
             obs_layout: actor,
             critic_obs_layout: critic,
             action_names,
             // The residual heads are raw pre-tanh values; bounds and gates apply in the merge.
-            action_scale: vec![1.0; RESIDUAL_DIM],
-            default_action: vec![0.0; RESIDUAL_DIM],
+            action_scale: vec![1.0; nb + nh],
+            default_action: vec![0.0; nb + nh],
             dt: crate::reward::CONTROL_DT,
             max_episode_steps: model.cfg.max_episode_steps,
         };
@@ -139,7 +140,7 @@ fn reset_slot(slot: &mut Slot, refs: &[Arc<PlantReference>], cumulative: &[f64],
     let frame = if slot.rng.gen_bool(schedule.first_frame_prob.clamp(0.0, 1.0)) { 0 } else { slot.rng.gen_range(0..r.frames() - 2) };
     let default_pose = slot.rng.gen_bool(schedule.default_pose_prob.clamp(0.0, 1.0));
     let seed = slot.rng.gen();
-    slot.env.overrides = overrides;
+    slot.env.set_overrides(overrides);
     slot.env.cost_scale = schedule.cost_scale;
     slot.env.reset_with(r, frame, seed, schedule.randomization_scale, default_pose);
     if random_progress {

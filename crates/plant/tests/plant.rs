@@ -4,7 +4,7 @@ mod common;
 
 use bodyhand_motion::synth::Regime;
 use bodyhand_plant::eval::{evaluate, replica_seed, Condition, EvalOptions};
-use bodyhand_plant::{PlantEnv, BODY_DOF, HAND_DOF, RESIDUAL_DIM};
+use bodyhand_plant::{PlantEnv, ReferenceTracker};
 use rand::{Rng, SeedableRng};
 use std::sync::Arc;
 
@@ -14,19 +14,24 @@ fn zero_bounds_reproduce_direct_composition_bit_for_bit() {
     let r = common::reference(&setup, Regime::CloseBimanual, 6.0, 3);
     let mut model = (*setup.model).clone();
     model.layout = model.layout.zeroed();
+    let (nb, nh) = (model.body_dof(), model.hand_dof());
+    let joints = model.robot.body_joints.clone();
     let mut env = PlantEnv::new(Arc::new(model), r.clone());
     env.reset(r.clone(), 0, 11, true);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut a_body = vec![0.0; nb];
     for _ in 0..40 {
         // Large, random (even saturating) heads go through the merge and are ignored.
-        let u: Vec<f32> = (0..RESIDUAL_DIM).map(|_| rng.gen_range(-20.0..20.0)).collect();
+        let u: Vec<f32> = (0..nb + nh).map(|_| rng.gen_range(-20.0..20.0)).collect();
         let o = env.step(Some(&u));
         let t = env.t;
-        for i in 0..BODY_DOF {
-            assert_eq!(env.merged[i].to_bits(), r.a_body[t][i].to_bits(), "body channel {i} at frame {t}");
+        ReferenceTracker::action(&joints, &r.q_ref[t], &mut a_body);
+        let merged = env.controller.merged();
+        for i in 0..nb {
+            assert_eq!(merged[i].to_bits(), a_body[i].to_bits(), "body channel {i} at frame {t}");
         }
-        for i in 0..HAND_DOF {
-            assert_eq!(env.merged[BODY_DOF + i].to_bits(), r.q_hand[t][i].to_bits(), "hand channel {i} at frame {t}");
+        for i in 0..nh {
+            assert_eq!(merged[nb + i].to_bits(), r.q_hand[t][i].to_bits(), "hand channel {i} at frame {t}");
         }
         assert!(!o.terminated);
     }
@@ -39,13 +44,13 @@ fn zero_heads_with_live_bounds_are_direct_composition_too() {
     let r = common::reference(&setup, Regime::Manipulation, 6.0, 4);
     let mut env = PlantEnv::new(setup.model.clone(), r.clone());
     env.reset(r.clone(), 0, 2, false);
-    let u = vec![0.0f32; RESIDUAL_DIM];
+    let u = vec![0.0f32; setup.model.residual_dim()];
+    let mut a_body = vec![0.0; setup.model.body_dof()];
     for _ in 0..20 {
         env.step(Some(&u));
         let t = env.t;
-        for i in 0..BODY_DOF {
-            assert_eq!(env.merged[i], r.a_body[t][i]);
-        }
+        ReferenceTracker::action(&setup.model.robot.body_joints, &r.q_ref[t], &mut a_body);
+        assert_eq!(&env.controller.merged()[..a_body.len()], &a_body[..]);
     }
 }
 
@@ -94,7 +99,8 @@ fn observations_are_finite_and_sized_by_their_layouts() {
     let r = common::reference(&setup, Regime::GateTransition, 12.0, 8);
     let mut env = PlantEnv::new(setup.model.clone(), r.clone());
     env.reset(r.clone(), 100, 9, true);
-    let (mut a, mut c) = (vec![f32::NAN; dim(&actor_layout())], vec![f32::NAN; dim(&critic_layout())]);
+    let (nb, nh) = (setup.model.body_dof(), setup.model.hand_dof());
+    let (mut a, mut c) = (vec![f32::NAN; dim(&actor_layout(nb, nh))], vec![f32::NAN; dim(&critic_layout(nb, nh))]);
     for _ in 0..5 {
         env.step(None);
         env.write_actor_obs(&mut a);
@@ -102,7 +108,7 @@ fn observations_are_finite_and_sized_by_their_layouts() {
         assert!(a.iter().chain(&c).all(|x| x.is_finite()));
     }
     // The critic starts with the clean actor inputs.
-    let names: Vec<_> = critic_layout().iter().map(|s| s.name.clone()).collect();
+    let names: Vec<_> = critic_layout(nb, nh).iter().map(|s| s.name.clone()).collect();
     assert!(names.contains(&"hand_geometry".to_string()));
 }
 
@@ -129,5 +135,30 @@ fn fingertip_targets_carry_the_scaled_human_hand_on_the_calibrated_wrists() {
         }
         // The targets differ from the raw human fingertips: they follow the calibrated wrists.
         assert!(d(g.tip_targets[0][1], r.human[k].hands[0].keypoints[FINGERTIPS[1]]) > 1e-3);
+    }
+}
+
+/// The live reference builder, fed the windows the offline gate sees (clip ends
+/// repeated), carries the clip cache's human frames, action gate and hand commands bit
+/// for bit: the live loop's controller reads what evaluation's reads.
+#[test]
+fn live_reference_reproduces_the_clip_cache_bit_for_bit() {
+    use bodyhand_plant::{LiveReference, ReferenceWindow};
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::CloseBimanual, 6.0, 3);
+    let cal = common::calibration(&setup);
+    let mut live = LiveReference::new(setup.model.robot.clone(), &cal, &setup.hands_cfg, &setup.gate_cfg).unwrap();
+    let last = r.frames() as isize - 1;
+    let mut window = Vec::with_capacity(25);
+    for t in 0..r.frames() {
+        window.clear();
+        window.extend((0..25).map(|k| r.human[(t as isize + k as isize - 15).clamp(0, last) as usize].clone()));
+        live.update(&window);
+        let f = live.frame(0);
+        assert_eq!(f.human, &r.human[t], "frame {t}");
+        assert_eq!(f.gate, r.gate[t], "gate at frame {t}");
+        assert_eq!(f.q_hand, &r.q_hand[t][..], "hand command at frame {t}");
+        // The ring's future frames are the window's.
+        assert_eq!(live.frame(9).human, &window[24]);
     }
 }

@@ -9,7 +9,12 @@ use bodyhand_motion::synth::Regime;
 use bodyhand_plant::observation::{actor_layout, critic_layout, dim};
 use bodyhand_plant::training::{parse_task, ConstantGates, Variant};
 use bodyhand_plant::vec_env::PlantVecEnv;
-use bodyhand_plant::{GateOverrides, PlantEnv, BODY_DOF, HAND_DOF, RESIDUAL_DIM};
+use bodyhand_plant::{GateOverrides, PlantEnv, ReferenceTracker};
+
+/// ao29's command sizes: 29 body and 32 hand joints.
+const BODY_DOF: usize = 29;
+const HAND_DOF: usize = 32;
+const RESIDUAL_DIM: usize = BODY_DOF + HAND_DOF;
 use burn::tensor::{DType, Device};
 use rand::SeedableRng;
 use std::sync::atomic::AtomicBool;
@@ -21,7 +26,7 @@ fn config(name: &str) -> TrainConfig {
 
 fn actor_params(cfg: &TrainConfig) -> usize {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    ActorCritic::new(dim(&actor_layout()), dim(&critic_layout()), RESIDUAL_DIM, &cfg.policy, &mut rng, &Device::flex(), DType::F32).actor_parameter_count()
+    ActorCritic::new(dim(&actor_layout(BODY_DOF, HAND_DOF)), dim(&critic_layout(BODY_DOF, HAND_DOF)), RESIDUAL_DIM, &cfg.policy, &mut rng, &Device::flex(), DType::F32).actor_parameter_count()
 }
 
 #[test]
@@ -59,15 +64,16 @@ fn untrained_policy_is_exactly_direct_composition_and_constant_gates_are_corpus_
     // Constant gates: frame means over the corpus.
     let g = ConstantGates::of(&refs);
     let n: usize = refs.iter().map(|r| r.frames()).sum();
-    let mean_m: f64 = refs.iter().flat_map(|r| r.gate.iter().map(|x| x.0)).sum::<f64>() / n as f64;
+    let mean_m: f64 = refs.iter().flat_map(|r| r.gate.iter().map(|x| x.manip)).sum::<f64>() / n as f64;
     let mean_tips: f64 = refs.iter().flat_map(|r| r.reward_gates.iter().map(|x| x.interhand_tips)).sum::<f64>() / n as f64;
     assert_eq!(g.frames, n);
     assert!((g.action_manip - mean_m).abs() < 1e-12 && (g.interhand_tips - mean_tips).abs() < 1e-12);
     let ov = g.overrides(Variant::ConstActionGate);
     let mut env = PlantEnv::new(setup.model.clone(), refs[0].clone());
-    env.overrides = ov;
-    assert_eq!(env.gate(5).manip, g.action_manip);
-    assert_eq!(env.gate(77).loco, g.action_loco);
+    env.set_overrides(ov);
+    env.reset(refs[0].clone(), 5, 1, false);
+    assert_eq!(env.controller.gate().manip, g.action_manip);
+    assert_eq!(env.controller.gate().loco, g.action_loco);
     assert_eq!(g.overrides(Variant::Full), GateOverrides::default());
 
     // An untrained two-head policy, exported and deployed, outputs exactly zero heads, so
@@ -84,7 +90,7 @@ fn untrained_policy_is_exactly_direct_composition_and_constant_gates_are_corpus_
     let mut scratch = actor.scratch();
     let mut obs = vec![0f32; actor.obs_dim];
     let mut u = vec![1f32; RESIDUAL_DIM];
-    env.overrides = GateOverrides::default();
+    env.set_overrides(GateOverrides::default());
     env.reset(refs[0].clone(), 0, 4, true);
     for _ in 0..30 {
         env.write_actor_obs(&mut obs);
@@ -92,12 +98,10 @@ fn untrained_policy_is_exactly_direct_composition_and_constant_gates_are_corpus_
         assert!(u.iter().all(|x| *x == 0.0), "zero-initialized heads give u = 0");
         env.step(Some(&u));
         let t = env.t;
-        for i in 0..BODY_DOF {
-            assert_eq!(env.merged[i], refs[0].a_body[t][i]);
-        }
-        for i in 0..HAND_DOF {
-            assert_eq!(env.merged[BODY_DOF + i], refs[0].q_hand[t][i]);
-        }
+        let mut a_body = vec![0.0; BODY_DOF];
+        ReferenceTracker::action(&setup.model.robot.body_joints, &refs[0].q_ref[t], &mut a_body);
+        assert_eq!(&env.controller.merged()[..BODY_DOF], &a_body[..]);
+        assert_eq!(&env.controller.merged()[BODY_DOF..], &refs[0].q_hand[t][..]);
     }
     let _ = Arc::strong_count(&refs[0]);
 }

@@ -152,6 +152,15 @@ impl CommandSender {
         self.names_hash
     }
 
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// The sending socket (a robot's state packets come back to it).
+    pub fn socket(&self) -> &UdpSocket {
+        &self.socket
+    }
+
     /// Sends one tick's command; returns whether it left.
     pub fn send(&mut self, cmd: &CommandOut<'_>) -> bool {
         encode_into(cmd, self.names_hash, &mut self.buf);

@@ -1,8 +1,10 @@
 //! Live teleop runtime (SPEC §10). In: an XR body+hand stream over UDP (SMPL-24 body
 //! joints and OpenXR 26-joint hands per packet, [`protocol`], docs/teleop-protocol.md),
-//! a robot profile and a command source (the body tracker + hand retargeter + gated
-//! residual pipeline). Out: 50 Hz safe joint position targets to a MuJoCo plant or a UDP
-//! command stream ([`command_stream`]), with per-tick latency and fault counters.
+//! a robot profile and a command source (the plant crate's controller: body tracker +
+//! hand retargeter + gated residual, [`live_control`]). Out: 50 Hz safe joint position
+//! targets to a MuJoCo plant or a UDP command stream ([`command_stream`]; the robot's
+//! state comes back over the same link, [`state_stream`]), with per-tick latency and
+//! fault counters.
 //!
 //! Pieces: packet codec ([`protocol`]), XR <-> canonical frames ([`convert`]), the
 //! ~180 ms receive buffer that supplies the 9-frame future ([`buffer`]), the link
@@ -16,10 +18,12 @@ pub mod config;
 pub mod convert;
 pub mod latency;
 pub mod link;
+pub mod live_control;
 pub mod protocol;
 pub mod replay;
 pub mod runtime;
 pub mod safety;
+pub mod state_stream;
 
 pub use buffer::{BufferConfig, ReceiveBuffer, CONTROL_DT, WINDOW_FUTURE, WINDOW_LEN, WINDOW_PAST};
 pub use command_stream::{CommandOut, CommandSender};
@@ -30,3 +34,5 @@ pub use protocol::{decode, encode, DecodeError, XrPacket};
 pub use replay::{replay, ReplayControl, ReplayOptions, ReplayPlan, ReplayReport};
 pub use runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
 pub use safety::{SafetyConfig, SafetyFilter};
+pub use live_control::{ControlledSource, SimSink};
+pub use state_stream::RobotLink;

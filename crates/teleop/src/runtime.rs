@@ -19,6 +19,7 @@ use crate::link::{LinkCounters, LinkMonitor, LinkState};
 use crate::protocol::{decode_into, XrPacket};
 use crate::safety::SafetyFilter;
 use bodyhand_motion::canonical::HumanFrame;
+use bodyhand_plant::control::{ReferenceWindow, RobotState};
 use serde::Serialize;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -27,19 +28,40 @@ use std::time::{Duration, Instant};
 /// Produces the merged command vector (joint position targets, rad, the profile's body
 /// joints then hand joints) for the current frame of `window` (25 canonical frames at
 /// 50 Hz: 15 past, current, 9 future). `authority` in [0, 1] scales the residual's
-/// authority (0: nominal commands only).
+/// authority (0: nominal commands only); `state` is the robot's latest measured state,
+/// if the sink reports one.
 pub trait CommandSource {
-    fn tick(&mut self, window: &[HumanFrame], authority: f64, out: &mut [f64]);
+    fn tick(&mut self, window: &[HumanFrame], authority: f64, state: Option<&RobotState>, out: &mut [f64]);
+
+    /// The reference window of the last tick (the simulated plant anchors its harness
+    /// to it and scores against it).
+    fn reference(&self) -> Option<&dyn ReferenceWindow> {
+        None
+    }
 }
 
-/// Where each tick's safe command goes (a plant, or a robot through the network).
-/// Must not block.
+/// Where each tick's safe command goes (a plant, or a robot through the network), and
+/// where the robot's state comes back from. Must not block.
 pub trait CommandSink {
-    fn send(&mut self, cmd: &CommandOut<'_>);
+    /// `reference`: the source's reference window when the source ran this tick (None
+    /// on hold ticks).
+    fn send(&mut self, cmd: &CommandOut<'_>, reference: Option<&dyn ReferenceWindow>);
+
+    /// Reads what state arrived since the last call: Some(true) when a new state did,
+    /// None for a sink with no state channel (the source then runs without a state and
+    /// with no residual).
+    fn poll_state(&mut self) -> Option<bool> {
+        None
+    }
+
+    /// The robot's latest state (None: never received).
+    fn state(&self) -> Option<&RobotState> {
+        None
+    }
 }
 
 impl CommandSink for CommandSender {
-    fn send(&mut self, cmd: &CommandOut<'_>) {
+    fn send(&mut self, cmd: &CommandOut<'_>, _reference: Option<&dyn ReferenceWindow>) {
         CommandSender::send(self, cmd);
     }
 }
@@ -102,6 +124,8 @@ pub struct RuntimeReport {
     pub playback_resyncs: u64,
     pub latency: LatencySummary,
     pub link: LinkCounters,
+    /// The robot-state link: residual authority also fades when the state goes stale.
+    pub state_link: LinkCounters,
     pub final_state: LinkState,
 }
 
@@ -114,6 +138,8 @@ pub struct Runtime {
     conv: XrToCanonical,
     buffer: ReceiveBuffer,
     link: LinkMonitor,
+    /// Freshness of the robot's state (same thresholds as the input link).
+    state_link: LinkMonitor,
     safety: SafetyFilter,
     raw: Vec<f64>,
     safe: Vec<f64>,
@@ -139,6 +165,7 @@ impl Runtime {
         socket.set_nonblocking(true)?;
         let buffer = ReceiveBuffer::new(cfg.buffer.clone(), template).map_err(anyhow::Error::msg)?;
         let link = LinkMonitor::new(cfg.link.clone()).map_err(anyhow::Error::msg)?;
+        let state_link = LinkMonitor::new(cfg.link.clone()).map_err(anyhow::Error::msg)?;
         let n = safety.len();
         let hold = safety.hold_pose().to_vec();
         Ok(Runtime {
@@ -151,6 +178,7 @@ impl Runtime {
             conv: XrToCanonical::new(),
             buffer,
             link,
+            state_link,
             safety,
             raw: hold.clone(),
             safe: vec![0.0; n],
@@ -266,12 +294,19 @@ impl Runtime {
             }
             LinkState::Stale => {}
         }
-        let authority = self.link.authority();
+        // The residual reads the robot's state: without a fresh one it fades out too.
+        let authority = match sink.poll_state() {
+            Some(fresh) => {
+                self.state_link.update(now, fresh as usize);
+                self.link.authority().min(self.state_link.authority())
+            }
+            None => self.link.authority(),
+        };
         let window = if state == LinkState::Lost { None } else { self.buffer.advance() };
         let tracking = match window {
             Some(w) => {
                 debug_assert_eq!(w.len(), WINDOW_LEN);
-                source.tick(w, authority, &mut self.raw);
+                source.tick(w, authority, sink.state(), &mut self.raw);
                 self.safety.command(&self.raw, &mut self.safe);
                 true
             }
@@ -282,7 +317,7 @@ impl Runtime {
             }
         };
         let out = CommandOut { seq: self.seq_out, time: now, state: state.code(), tracking: self.safety.tracking(), authority: authority as f32, targets: &self.safe };
-        sink.send(&out);
+        sink.send(&out, if tracking { source.reference() } else { None });
         self.seq_out = self.seq_out.wrapping_add(1);
         self.ticks += 1;
         let latency_s = t0.elapsed().as_secs_f64();
@@ -351,6 +386,7 @@ impl Runtime {
             playback_resyncs: b.resyncs,
             latency: self.latency.summary(),
             link: self.link.counters(),
+            state_link: self.state_link.counters(),
             final_state: self.link.state(),
         }
     }

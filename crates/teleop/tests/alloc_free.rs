@@ -47,14 +47,14 @@ static GLOBAL: Counting = Counting;
 /// The runtime's input side is under test; the command asked for is the hold pose.
 struct HoldPose(Vec<f64>);
 impl CommandSource for HoldPose {
-    fn tick(&mut self, _: &[HumanFrame], _: f64, out: &mut [f64]) {
+    fn tick(&mut self, _: &[HumanFrame], _: f64, _state: Option<&bodyhand_plant::control::RobotState>, out: &mut [f64]) {
         out.copy_from_slice(&self.0);
     }
 }
 
 struct Both<'a>(&'a mut CommandSender);
 impl CommandSink for Both<'_> {
-    fn send(&mut self, cmd: &CommandOut<'_>) {
+    fn send(&mut self, cmd: &CommandOut<'_>, _reference: Option<&dyn bodyhand_plant::control::ReferenceWindow>) {
         self.0.send(cmd);
     }
 }

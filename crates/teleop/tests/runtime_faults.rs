@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 /// Asks for one fixed in-range pose; the test watches what the loop makes of it.
 struct FixedPose(Vec<f64>, Vec<f64>);
 impl CommandSource for FixedPose {
-    fn tick(&mut self, _: &[HumanFrame], authority: f64, out: &mut [f64]) {
+    fn tick(&mut self, _: &[HumanFrame], authority: f64, _state: Option<&bodyhand_plant::control::RobotState>, out: &mut [f64]) {
         self.1.push(authority);
         out.copy_from_slice(&self.0);
     }
@@ -27,7 +27,7 @@ impl CommandSource for FixedPose {
 #[derive(Default)]
 struct Record(Vec<(u8, Vec<f64>)>);
 impl CommandSink for Record {
-    fn send(&mut self, c: &CommandOut<'_>) {
+    fn send(&mut self, c: &CommandOut<'_>, _reference: Option<&dyn bodyhand_plant::control::ReferenceWindow>) {
         self.0.push((c.state, c.targets.to_vec()));
     }
 }

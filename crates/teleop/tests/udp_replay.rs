@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 /// This test checks the input side only: the command asked for is the hold pose.
 struct HoldPose(Vec<f64>);
 impl CommandSource for HoldPose {
-    fn tick(&mut self, window: &[HumanFrame], authority: f64, out: &mut [f64]) {
+    fn tick(&mut self, window: &[HumanFrame], authority: f64, _state: Option<&bodyhand_plant::control::RobotState>, out: &mut [f64]) {
         assert_eq!(window.len(), WINDOW_LEN);
         assert!((0.0..=1.0).contains(&authority));
         out.copy_from_slice(&self.0);
@@ -26,7 +26,7 @@ impl CommandSource for HoldPose {
 }
 struct Discard;
 impl CommandSink for Discard {
-    fn send(&mut self, _: &CommandOut<'_>) {}
+    fn send(&mut self, _: &CommandOut<'_>, _reference: Option<&dyn bodyhand_plant::control::ReferenceWindow>) {}
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -3,13 +3,16 @@
 //! UDP into the runtime, the online command pipeline producing commands and the UDP
 //! command stream as the output.
 
-use crate::commands::teleop::{command_joint_names, load_calibration, load_config, online_pipeline, report_human, run_loop};
+use crate::commands::teleop::{live_setup, load_calibration, load_config, report_human, run_loop};
 use crate::report::Ctx;
 use anyhow::{bail, Result};
 use bodyhand_motion::canonical::{ClipFlags, HumanClip};
 use bodyhand_motion::synth::{synthesize_clip, Regime, SYNTH_FPS};
 use bodyhand_calibrate::{calibrate, Mode, PairSet};
 use bodyhand_robot::Robot;
+use bodyhand_plant::control::{ReferenceWindow, RobotState};
+use bodyhand_teleop::command_stream::CommandOut;
+use bodyhand_teleop::runtime::CommandSink;
 use bodyhand_teleop::{replay, CommandSender, ReplayControl, ReplayOptions};
 use serde_json::json;
 use std::net::UdpSocket;
@@ -26,8 +29,12 @@ pub struct Args {
     calib: Option<PathBuf>,
     #[arg(long, default_value = "assets/calibration/ao29_pairs.json")]
     pairs: PathBuf,
+    /// A trained residual run folder: its policy runs every tick.
     #[arg(long)]
     policy: Option<PathBuf>,
+    /// Body tracker: `reference` or a learned tracker's ONNX file.
+    #[arg(long, default_value = "reference")]
+    tracker: String,
     #[arg(long, default_value = "configs/teleop.toml")]
     config: PathBuf,
     /// Seconds of streamed motion (a synthesized gate-transition clip).
@@ -46,7 +53,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if !(a.seconds.is_finite() && a.seconds >= Regime::GateTransition.min_seconds() && a.seconds <= 600.0) {
         bail!("--seconds {}: must be in [{}, 600]", a.seconds, Regime::GateTransition.min_seconds());
     }
-    let robot = Arc::new(Robot::load(&a.robot)?);
+    let setup = live_setup(&a.robot, a.policy.as_deref(), &a.tracker, None, None, None, None)?;
+    let robot: Arc<Robot> = setup.robot.clone();
     let mut cfg = load_config(&a.config)?;
     // Stop right after the stream ends so that hold ticks do not dilute the figures.
     cfg.loop_.stream_end_s = 0.1;
@@ -54,7 +62,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         Some(p) => load_calibration(p)?,
         None => calibrate(&robot, &PairSet::load(&a.pairs)?, Mode::Triaxial, &a.pairs)?,
     };
-    let mut source = online_pipeline(robot.clone(), &calibration, a.policy.as_deref())?;
+    let mut source = setup.source(&calibration)?;
     let synth = synthesize_clip(Regime::GateTransition, a.seconds, a.seed)?;
     let clip = HumanClip {
         name: format!("bench-gate-transition-{}", a.seed),
@@ -69,9 +77,12 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     };
     let opts = ReplayOptions { rate_hz: 60.0, drop: a.drop, jitter_s: a.jitter / 1000.0, seed: a.seed, speed: 1.0 };
     opts.validate().map_err(anyhow::Error::msg)?;
-    // The command stream goes to a local socket nobody reads (the kernel discards it).
+    // The command stream goes to a local socket nobody reads (the kernel discards it);
+    // the robot's state is the command itself, reached at once (no physics), so the
+    // residual runs with its full authority.
     let sink_rx = UdpSocket::bind("127.0.0.1:0")?;
-    let mut sink = CommandSender::new(sink_rx.local_addr()?, &command_joint_names(&robot))?;
+    let names: Vec<&str> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.name.as_str()).collect();
+    let mut sink = EchoState { sender: CommandSender::new(sink_rx.local_addr()?, &names)?, state: RobotState::new(&robot), robot: robot.clone(), residual_ticks: 0 };
     let control = Arc::new(ReplayControl::default());
     let stop = AtomicBool::new(false);
     let mut sender = None;
@@ -97,7 +108,40 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "packets_dropped": report.packets_dropped,
         "limit_violations": report.limit_violations,
         "rate_violations": report.rate_violations,
+        "residual_ticks": sink.residual_ticks,
+        "tracker": setup.model.tracker.info(),
+        "policy": a.policy.as_ref().map(|p| p.display().to_string()),
     });
     ctx.emit(&v, || report_human(&report));
     Ok(())
+}
+
+/// The bench's robot: the command goes out over UDP, and the state that comes back is
+/// the commanded posture at the reference root, at rest (no physics in the measured path).
+struct EchoState {
+    sender: CommandSender,
+    state: RobotState,
+    robot: Arc<Robot>,
+    /// Ticks whose command carried residual authority.
+    residual_ticks: u64,
+}
+
+impl CommandSink for EchoState {
+    fn send(&mut self, cmd: &CommandOut<'_>, reference: Option<&dyn ReferenceWindow>) {
+        self.sender.send(cmd);
+        self.residual_ticks += (cmd.authority > 0.0) as u64;
+        if let Some(w) = reference {
+            let a = self.robot.root_qpos_adr;
+            self.state.qpos[a..a + 7].copy_from_slice(&w.frame(0).q_ref[a..a + 7]);
+        }
+        for (j, t) in self.robot.body_joints.iter().chain(&self.robot.hand_joints).zip(cmd.targets) {
+            self.state.qpos[j.qpos_adr] = *t;
+        }
+    }
+    fn poll_state(&mut self) -> Option<bool> {
+        Some(true)
+    }
+    fn state(&self) -> Option<&RobotState> {
+        Some(&self.state)
+    }
 }

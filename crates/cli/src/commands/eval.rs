@@ -7,9 +7,8 @@ use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_plant::eval::{evaluate, geometry_table, tracking_table, Condition, ConditionReport, EvalOptions};
 use bodyhand_plant::suite::{load_references, SuiteManifest};
-use bodyhand_learn::inference::DeployedActor;
 use bodyhand_plant::load_setup;
-use bodyhand_plant::training::{ConstantGates, Variant};
+use bodyhand_plant::training::{TrainedRun, Variant};
 
 /// Table III's rows, in the paper's order.
 pub const CONDITIONS: [&str; 6] = ["residual-off", "full", "const-reward-gate", "const-action-gate", "single-head", "upper-body-only"];
@@ -37,16 +36,10 @@ use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-/// A trained condition's policy and the constant gates written next to it.
-pub struct LearnedCondition {
-    pub actor: DeployedActor,
-    pub gates: ConstantGates,
-    pub variant: Variant,
-}
-
 /// Loads the trained run of each named condition from `<runs>/<name>/` (None for
-/// residual-off, which needs no training).
-pub fn load_conditions(names: &[String], runs: &std::path::Path) -> Result<Vec<Option<LearnedCondition>>> {
+/// residual-off, which needs no training); a run trained as another variant than its
+/// folder's name is refused.
+pub fn load_conditions(names: &[String], runs: &std::path::Path, model: &bodyhand_plant::PlantModel) -> Result<Vec<Option<TrainedRun>>> {
     let mut learned = Vec::new();
     for name in names {
         if name == "residual-off" {
@@ -55,31 +48,30 @@ pub fn load_conditions(names: &[String], runs: &std::path::Path) -> Result<Vec<O
         }
         let variant = variant_of(name)?;
         let dir = runs.join(name);
-        let actor = DeployedActor::load(&dir.join("policy.onnx")).with_context(|| format!("condition {name}: train it with configs/residual{}.toml into {}", suffix(variant), dir.display()))?;
-        let obs_dim = bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout());
-        if actor.obs_dim != obs_dim || actor.action_dim != bodyhand_plant::RESIDUAL_DIM {
-            bail!("{}: policy has {} inputs / {} outputs, the plant's residual needs {obs_dim} / {}", dir.display(), actor.obs_dim, actor.action_dim, bodyhand_plant::RESIDUAL_DIM);
+        let run = TrainedRun::load(&dir).with_context(|| format!("condition {name}: train it with configs/residual{}.toml into {}", suffix(variant), dir.display()))?;
+        if run.variant != variant {
+            bail!("{}: trained as {}, not {name}", dir.display(), run.variant.name());
         }
-        let gates = ConstantGates::load(&dir)?;
-        learned.push(Some(LearnedCondition { actor, gates, variant }));
+        let (o, a) = (bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout(model.body_dof(), model.hand_dof())), model.residual_dim());
+        if run.actor.obs_dim != o || run.actor.action_dim != a {
+            bail!("{}: policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}", dir.display(), run.actor.obs_dim, run.actor.action_dim);
+        }
+        learned.push(Some(run));
     }
     Ok(learned)
 }
 
 /// The benchmark condition `name` on `model` (its layout, gate overrides and policy).
-pub fn condition<'a>(model: &bodyhand_plant::PlantModel, name: &str, learned: &'a Option<LearnedCondition>) -> Condition<'a> {
+pub fn condition<'a>(model: &bodyhand_plant::PlantModel, name: &str, learned: &'a Option<TrainedRun>) -> Condition<'a> {
     match learned {
         None => Condition::residual_off(model),
-        Some(l) => {
-            let layout = bodyhand_plant::training::variant_layout(&model.layout, l.variant);
-            Condition { name: name.to_string(), layout, overrides: l.gates.overrides(l.variant), policy: Some(&l.actor) }
-        }
+        Some(r) => Condition { name: name.to_string(), layout: r.layout(&model.layout), overrides: r.overrides(), policy: Some(r.actor.as_ref()) },
     }
 }
 
 /// Evaluates each named condition on `refs`; learned ones load `<runs>/<name>/`.
 pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc<bodyhand_plant::PlantReference>], names: &[String], runs: &std::path::Path, opt: &EvalOptions) -> Result<Vec<ConditionReport>> {
-    let learned = load_conditions(names, runs)?;
+    let learned = load_conditions(names, runs, model)?;
     let mut reports = Vec::new();
     for (name, l) in names.iter().zip(&learned) {
         let cond = condition(model, name, l);
@@ -98,7 +90,7 @@ fn record_episode(path: &std::path::Path, model: &bodyhand_plant::PlantModel, re
     use bodyhand_plant::env::PlantEnv;
     use bodyhand_plant::eval::{replica_seed, run_episode};
     use bodyhand_plant::metrics::FrameErrors;
-    let learned = load_conditions(names, runs)?;
+    let learned = load_conditions(names, runs, model)?;
     let mut rec = bodyhand_record::EpisodeRecording::create(path, "bodyhand_eval")?;
     let mut failure: Option<anyhow::Error> = None;
     let mut bodies = Vec::new();
@@ -108,12 +100,12 @@ fn record_episode(path: &std::path::Path, model: &bodyhand_plant::PlantModel, re
         m.layout = cond.layout.clone();
         m.cfg.max_episode_steps = usize::MAX;
         let mut env = PlantEnv::new(Arc::new(m), reference.clone());
-        env.overrides = cond.overrides;
+        env.set_overrides(cond.overrides);
+        env.corrupt_observations = opt.randomize;
         if k == 0 {
             rec.robot_tree(&env.sim.body_parents());
         }
-        let obs_dim = bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout());
-        let (mut obs, mut u) = (vec![0f32; obs_dim], vec![0f32; bodyhand_plant::RESIDUAL_DIM]);
+        let (mut obs, mut u) = (vec![0f32; env.actor_dim()], vec![0f32; model.residual_dim()]);
         let mut scratch = cond.policy.map(|p| p.scratch());
         let policy = cond.policy.zip(scratch.as_mut());
         run_episode(&mut env, reference.clone(), replica_seed(opt.seed, motion, 0), opt.randomize, policy, &mut obs, &mut u, |env| {
@@ -126,7 +118,7 @@ fn record_episode(path: &std::path::Path, model: &bodyhand_plant::PlantModel, re
             let mut log = || -> Result<()> {
                 if k == 0 {
                     rec.log_human(&r.human[t])?;
-                    let g = env.gate(t);
+                    let g = env.overrides().action.unwrap_or(r.gate[t]);
                     rec.log_signal("gate_manip", g.manip)?;
                     rec.log_signal("gate_loco", g.loco)?;
                 }
@@ -171,13 +163,21 @@ pub struct Args {
     /// Replica seeds derive from this (shared by every condition).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Plant configuration (default configs/plant.toml).
+    /// Plant configuration (default: the learned runs' own, else configs/plant.toml).
     #[arg(long)]
     plant_config: Option<PathBuf>,
+    /// Action-gate configuration (default: the learned runs' own, else configs/gate.toml).
+    #[arg(long)]
+    gate_config: Option<PathBuf>,
+    /// Body tracker: `reference` (PD targets at the retargeted posture) or a learned
+    /// tracker's ONNX file.
+    #[arg(long, default_value = "reference")]
+    tracker: String,
     /// Support-harness strength override (0 = off).
     #[arg(long)]
     harness: Option<f64>,
-    /// Evaluate without domain randomization.
+    /// Evaluate without domain randomization and observation corruption (the live loop's
+    /// conditions).
     #[arg(long)]
     no_randomize: bool,
     /// Also print the tracking-preservation table (Table IV).
@@ -200,8 +200,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         bail!("--replicas must be at least 1");
     }
     let suite = SuiteManifest::load(&a.suite)?;
-    let setup = load_setup(&a.robot, a.plant_config.as_deref(), None)?;
-    let mut model = (*setup.model).clone();
+    let names: Vec<String> = if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
+    let (run_plant, run_gate) = run_configs(&names, &a.runs)?;
+    let plant_config = a.plant_config.clone().or(run_plant);
+    let gate_config = a.gate_config.clone().or(run_gate);
+    let setup = load_setup(&a.robot, plant_config.as_deref(), gate_config.as_deref())?;
+    let tracker = bodyhand_plant::control::tracker::load(&a.tracker, &setup.model.robot)?;
+    let mut model = (*setup.model).clone().with_tracker(tracker);
     if let Some(h) = a.harness {
         if !(h >= 0.0 && h.is_finite()) {
             bail!("--harness must be a non-negative number, got {h}");
@@ -212,7 +217,6 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let refs = load_references(&model, &setup.hands_cfg, &setup.gate_cfg, &a.suite, &suite)?;
     let refs: Vec<_> = refs.into_iter().map(Arc::new).collect();
     let opt = EvalOptions { replicas: a.replicas, seed: a.seed, randomize: !a.no_randomize };
-    let names: Vec<String> = if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
     if let Some(path) = &a.record {
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
         if !dir.is_dir() {
@@ -258,6 +262,9 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "replicas": a.replicas,
         "seed": a.seed,
         "harness_strength": model.cfg.harness.strength,
+        "tracker": model.tracker.info(),
+        "plant_config": setup.plant_cfg_path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "built-in defaults".into()),
+        "gate_config": setup.gate_cfg_path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "built-in defaults".into()),
         "randomize": !a.no_randomize,
         "conditions": conditions,
         "recording": recording,
@@ -270,6 +277,25 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
     ctx.emit(&summary, || md.clone());
     Ok(())
+}
+
+/// The plant and gate configurations the learned conditions' runs trained with (they
+/// must agree, so every condition is evaluated on the plant it learned on).
+fn run_configs(names: &[String], runs: &std::path::Path) -> Result<(Option<PathBuf>, Option<PathBuf>)> {
+    let mut found: [Option<(PathBuf, Vec<u8>)>; 2] = [None, None];
+    for name in names.iter().filter(|n| n.as_str() != "residual-off") {
+        for (slot, file) in found.iter_mut().zip([bodyhand_plant::training::RUN_PLANT_CONFIG, bodyhand_plant::training::RUN_GATE_CONFIG]) {
+            let p = runs.join(name).join(file);
+            let Ok(bytes) = std::fs::read(&p) else { continue };
+            match slot {
+                None => *slot = Some((p, bytes)),
+                Some((first, b)) if *b != bytes => bail!("{} and {} differ: the learned conditions were trained on different configurations; pass --plant-config / --gate-config", first.display(), p.display()),
+                Some(_) => {}
+            }
+        }
+    }
+    let [plant, gate] = found;
+    Ok((plant.map(|p| p.0), gate.map(|g| g.0)))
 }
 
 /// One row per learned condition from its run's `log.csv`: iterations, env steps, the last

@@ -6,21 +6,17 @@
 use crate::inputs::MotionSource;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
-use bodyhand_teleop::command_stream::{names_hash, CommandOut};
-use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
-use bodyhand_teleop::{replay, CommandSender, ReplayControl, ReplayOptions, SafetyFilter, TeleopConfig, CONTROL_DT};
 use bodyhand_calibrate::Calibration;
 use bodyhand_coordination::GateConfig;
 use bodyhand_hands::HandsConfig;
-use bodyhand_motion::canonical::HumanFrame;
-use bodyhand_plant::setup::{DEFAULT_GATE_CONFIG, DEFAULT_PLANT_CONFIG};
+use bodyhand_plant::control::{ReferenceWindow, ResidualPolicy};
 use bodyhand_plant::metrics::FrameErrors;
-use bodyhand_plant::reference::FrameGeometry;
-use bodyhand_plant::{merge_layout, CommandPipeline, EpisodeMetrics, LivePlant, PlantConfig};
-use bodyhand_coordination::PAST;
-use std::cell::{Cell, RefCell};
-use std::rc::Rc;
+use bodyhand_plant::training::TrainedRun;
+use bodyhand_plant::{LivePlant, LiveReference, PlantConfig, PlantModel};
 use bodyhand_robot::Robot;
+use bodyhand_teleop::command_stream::{names_hash, CommandOut};
+use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
+use bodyhand_teleop::{replay, ControlledSource, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink, TeleopConfig, CONTROL_DT};
 use serde_json::json;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -53,9 +49,28 @@ pub struct LiveArgs {
     /// height / this before the calibration applies (default: the calibration's subject).
     #[arg(long)]
     pub subject_height: Option<f64>,
-    /// Residual policy checkpoint (none: nominal commands only).
+    /// A trained residual run folder (`bodyhand train --out`): its policy.onnx runs live,
+    /// with the run's own plant and gate configurations (none: nominal commands only).
     #[arg(long)]
     pub policy: Option<PathBuf>,
+    /// Body tracker: `reference` (PD targets at the retargeted posture) or a learned
+    /// tracker's ONNX file.
+    #[arg(long, default_value = "reference")]
+    pub tracker: String,
+    /// Plant configuration (harness, substeps, terminations); default: the policy run's,
+    /// else the built-in defaults (equal to configs/plant.toml).
+    #[arg(long)]
+    pub plant_config: Option<PathBuf>,
+    /// Action-gate configuration; default: the policy run's, else the built-in defaults
+    /// (equal to configs/gate.toml).
+    #[arg(long)]
+    pub gate_config: Option<PathBuf>,
+    /// Hand retargeting configuration (default: hands.toml next to the robot profile).
+    #[arg(long)]
+    pub hands_config: Option<PathBuf>,
+    /// Support-harness strength of the --sim plant (0 = off; default: the plant config's).
+    #[arg(long)]
+    pub harness: Option<f64>,
     /// Where the XR stream arrives: udp://HOST:PORT.
     #[arg(long, required = true)]
     pub listen: Option<String>,
@@ -198,6 +213,7 @@ pub fn load_config(path: &Path) -> Result<TeleopConfig> {
 
 /// Runs the loop with a command source and sink until Ctrl-C, `duration` or the
 /// stream's end, and reports. Shared by `teleop` and `bench teleop`.
+#[allow(clippy::too_many_arguments)]
 pub fn run_loop(
     robot: &Robot,
     cfg: TeleopConfig,
@@ -248,6 +264,7 @@ pub fn report_json(robot: &Robot, r: &RuntimeReport, output: &str) -> serde_json
         "hold_ticks": r.hold_ticks,
         "latency_us": { "p50": r.latency.p50_us, "p99": r.latency.p99_us, "max": r.latency.max_us, "mean": r.latency.mean_us },
         "link": r.link,
+        "state_link": r.state_link,
         "final_state": r.final_state.name(),
         "joint_names": names,
         "joint_names_hash": format!("{:016x}", names_hash(&names)),
@@ -280,6 +297,84 @@ pub fn report_human(r: &RuntimeReport) -> String {
     )
 }
 
+/// Where a configuration came from, for the `--json` summary.
+fn provenance(path: &Option<PathBuf>) -> serde_json::Value {
+    match path {
+        Some(p) => json!(p.display().to_string()),
+        None => json!("built-in defaults"),
+    }
+}
+
+/// Everything the live controller is built from: the robot, its plant model (tracker,
+/// merge layout of the policy's variant), the configurations and where each came from,
+/// and the policy.
+pub struct LiveSetup {
+    pub robot: Arc<Robot>,
+    pub model: PlantModel,
+    pub hands_cfg: HandsConfig,
+    pub gate_cfg: GateConfig,
+    pub run: Option<TrainedRun>,
+    pub plant_config: Option<PathBuf>,
+    pub gate_config: Option<PathBuf>,
+    pub hands_config: PathBuf,
+}
+
+/// Resolves the live setup: explicit flags first, then the policy run's own
+/// configurations, then the built-in defaults; a named file that does not exist is an
+/// error.
+#[allow(clippy::too_many_arguments)]
+pub fn live_setup(robot: &Path, policy: Option<&Path>, tracker: &str, plant_config: Option<&Path>, gate_config: Option<&Path>, hands_config: Option<&Path>, harness: Option<f64>) -> Result<LiveSetup> {
+    let robot = Arc::new(Robot::load(robot)?);
+    let run = policy.map(TrainedRun::load).transpose()?;
+    let plant_config = plant_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.plant_config.clone()));
+    let gate_config = gate_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.gate_config.clone()));
+    let mut plant_cfg = match &plant_config {
+        Some(p) => PlantConfig::load(p).map_err(anyhow::Error::msg)?,
+        None => PlantConfig::default(),
+    };
+    if let Some(h) = harness {
+        if !(h >= 0.0 && h.is_finite()) {
+            bail!("--harness must be a non-negative number, got {h}");
+        }
+        plant_cfg.harness.strength = h;
+    }
+    let gate_cfg = match &gate_config {
+        Some(p) => GateConfig::load(p)?,
+        None => GateConfig::default(),
+    };
+    let hands_config = hands_config.map(Path::to_path_buf).unwrap_or_else(|| HandsConfig::path_next_to(&robot.profile_path));
+    let hands_cfg = HandsConfig::load(&hands_config)?;
+    let mut model = PlantModel::new(robot.clone(), &hands_cfg, plant_cfg)?.with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
+    if let Some(r) = &run {
+        model.layout = r.layout(&model.layout);
+    }
+    Ok(LiveSetup { robot, model, hands_cfg, gate_cfg, run, plant_config, gate_config, hands_config })
+}
+
+impl LiveSetup {
+    /// The live command source for `calibration`: the reference builder, the controller
+    /// (with the run's constant gates where its variant fixes them) and the policy.
+    pub fn source(&self, calibration: &Calibration) -> Result<ControlledSource> {
+        let reference = LiveReference::new(self.robot.clone(), calibration, &self.hands_cfg, &self.gate_cfg)?;
+        let mut controller = self.model.controller();
+        controller.gate_override = self.run.as_ref().and_then(|r| r.overrides().action);
+        let policy = self.run.as_ref().map(|r| ResidualPolicy::new(r.actor.clone()));
+        ControlledSource::new(reference, controller, policy).map_err(|e| anyhow::anyhow!("{}: {e}", self.run.as_ref().map(|r| r.dir.display().to_string()).unwrap_or_default()))
+    }
+
+    /// The `--json` fields naming what ran.
+    pub fn describe(&self) -> serde_json::Value {
+        json!({
+            "tracker": self.model.tracker.info(),
+            "harness_strength": self.model.cfg.harness.strength,
+            "policy": self.run.as_ref().map(|r| json!({"dir": r.dir.display().to_string(), "variant": r.variant.name()})),
+            "plant_config": provenance(&self.plant_config),
+            "gate_config": provenance(&self.gate_config),
+            "hands_config": self.hands_config.display().to_string(),
+        })
+    }
+}
+
 fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     let listen = parse_udp("--listen", a.listen.as_deref().unwrap_or_default())?;
     if let Some(d) = a.duration {
@@ -294,41 +389,37 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     }
     let calib = a.calib.as_deref().context("--calib is required (a calibration JSON from `bodyhand calibrate`)")?;
     let calibration = load_calibration(calib)?;
-    let robot = Arc::new(Robot::load(&a.robot)?);
-    let mut source = online_pipeline(robot.clone(), &calibration, a.policy.as_deref())?;
+    let setup = live_setup(&a.robot, a.policy.as_deref(), &a.tracker, a.plant_config.as_deref(), a.gate_config.as_deref(), a.hands_config.as_deref(), a.harness)?;
+    if let Some(r) = &setup.run {
+        ctx.info(format!("[teleop] residual {} ({}), with its run's configurations: plant {}, gate {}", r.dir.display(), r.variant.name(), provenance(&setup.plant_config), provenance(&setup.gate_config)));
+    }
+    let robot = setup.robot.clone();
+    let mut source = setup.source(&calibration)?;
     if let Some(h) = a.subject_height {
         if !(h.is_finite() && (0.5..=2.5).contains(&h)) {
             bail!("--subject-height {h}: expected the operator's height in metres (0.5-2.5)");
         }
-        source.pipeline.set_subject_height(h);
+        source.reference.set_subject_height(h);
     }
     let stop = stop_on_ctrl_c()?;
-    let names = command_joint_names(&robot);
-    let recorder = match &a.record {
-        Some(path) => {
-            let human = Rc::new(RefCell::new(None));
-            source.human = Some(human.clone());
-            Some(TickRecorder::create(path, human)?)
-        }
-        None => None,
-    };
-    let (report, output, sim, recorder) = match send {
+    let recorder = a.record.as_deref().map(TickRecorder::create).transpose()?;
+    let (report, output, sim, recorder, state) = match send {
         Some(to) => {
-            let sender = CommandSender::new(to, &names).with_context(|| format!("opening the command stream to udp://{to}"))?;
-            let mut sink = RecordingSender { inner: sender, recorder };
+            let link = RobotLink::new(&robot, to).with_context(|| format!("opening the command stream to udp://{to}"))?;
+            let mut sink = Recorded { inner: link, recorder, sim: false };
             let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, false, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, sending to udp://{to}; Ctrl-C stops")))?;
-            (r, format!("udp://{to}"), serde_json::Value::Null, sink.recorder)
+            let state = json!(sink.inner.counters);
+            (r, format!("udp://{to}"), serde_json::Value::Null, sink.recorder, state)
         }
         None => {
-            let reference = Rc::new(Cell::new(None));
-            source.reference = Some(reference.clone());
-            let mut sink = PlantSink::new(robot.clone(), source.anchor.clone(), reference)?;
-            sink.recorder = recorder;
+            let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?;
+            let mut sink = Recorded { inner: SimSink::new(plant), recorder, sim: true };
             let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, true, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, stepping the MuJoCo plant; Ctrl-C stops")))?;
-            let m = sink.metrics();
-            let sim = json!({"control_steps": sink.steps, "diverged": sink.diverged, "root_height_final_m": sink.root_z(), "root_height_min_m": sink.min_root_z,
+            let s = &sink.inner;
+            let m = s.plant.metrics();
+            let sim = json!({"control_steps": s.steps, "diverged": s.diverged, "root_height_final_m": s.root_z(), "root_height_min_m": s.min_root_z,
                 "metrics": m.to_aggregate(), "measured_ticks": m.frames});
-            (r, "sim".to_string(), sim, sink.recorder.take())
+            (r, "sim".to_string(), sim, sink.recorder, serde_json::Value::Null)
         }
     };
     let recording = match recorder {
@@ -340,65 +431,13 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     };
     let mut v = report_json(&robot, &report, &output);
     v["sim"] = sim;
+    v["robot_state"] = state;
     v["recording"] = recording;
+    for (k, x) in setup.describe().as_object().into_iter().flatten() {
+        v[k] = x.clone();
+    }
     ctx.emit(&v, || report_human(&report));
     Ok(())
-}
-
-/// The online command pipeline of `bodyhand_plant` (calibrated targets -> body IK ->
-/// reference tracker a^B; DexPilot q^H; action gate; merge) as the loop's command
-/// source: body targets then hand targets, rad.
-pub struct PipelineSource {
-    pub pipeline: CommandPipeline,
-    nb: usize,
-    root_adr: usize,
-    /// The latest tick's retargeted root pose (position, quaternion): the `--sim`
-    /// plant's support-harness anchor.
-    pub anchor: Rc<Cell<Option<[f64; 7]>>>,
-    /// With `--sim`, the latest tick's task-space reference for the eval metrics
-    /// (None: not wanted, the command path skips its FK pass).
-    pub reference: Option<Rc<Cell<Option<TickReference>>>>,
-    /// With `--record`, the latest tick's human frame.
-    pub human: Option<Rc<RefCell<Option<HumanFrame>>>>,
-}
-
-/// A tick's reference geometry and β-scaled human thumb-to-finger distances.
-pub type TickReference = (FrameGeometry, [[f64; 4]; 2]);
-
-impl CommandSource for PipelineSource {
-    fn tick(&mut self, window: &[HumanFrame], authority: f64, out: &mut [f64]) {
-        let m = self.pipeline.tick(window, authority);
-        out[..self.nb].copy_from_slice(&m.body);
-        out[self.nb..].copy_from_slice(&m.hand);
-        let mut a = [0.0; 7];
-        a.copy_from_slice(&self.pipeline.reference_qpos()[self.root_adr..self.root_adr + 7]);
-        self.anchor.set(Some(a));
-        if let Some(cell) = &self.reference {
-            cell.set(Some(self.pipeline.reference_geometry(&window[PAST])));
-        }
-        if let Some(cell) = &self.human {
-            match &mut *cell.borrow_mut() {
-                Some(f) => f.clone_from(&window[PAST]),
-                slot => *slot = Some(window[PAST].clone()),
-            }
-        }
-    }
-}
-
-/// Builds the pipeline for `robot` with `calibration`; hands.toml next to the profile,
-/// configs/gate.toml when present (else the built-in gate defaults, which equal it).
-pub fn online_pipeline(robot: Arc<Robot>, calibration: &Calibration, policy: Option<&Path>) -> Result<PipelineSource> {
-    if let Some(p) = policy {
-        bail!("{}: the live pipeline runs with residual heads at zero; loading a residual policy into it is not supported yet", p.display());
-    }
-    let hands_cfg = HandsConfig::load(&HandsConfig::path_next_to(&robot.profile_path))?;
-    let gate_path = Path::new(DEFAULT_GATE_CONFIG);
-    let gate_cfg = if gate_path.is_file() { GateConfig::load(gate_path)? } else { GateConfig::default() };
-    let layout = merge_layout(&robot);
-    let nb = robot.body_joints.len();
-    let root_adr = robot.root_qpos_adr;
-    let pipeline = CommandPipeline::new(robot, calibration, &hands_cfg, &gate_cfg, layout)?;
-    Ok(PipelineSource { pipeline, nb, root_adr, anchor: Rc::new(Cell::new(None)), reference: None, human: None })
 }
 
 /// Reads a calibration JSON written by `bodyhand calibrate`.
@@ -407,93 +446,42 @@ pub fn load_calibration(path: &Path) -> Result<Calibration> {
     serde_json::from_str::<Calibration>(&text).with_context(|| format!("{}: not a calibration file", path.display()))
 }
 
-/// `--sim`: the live MuJoCo plant (`bodyhand_plant::LivePlant`: 4 physics substeps per
-/// tick, support harness anchored at the tick's retargeted root). The robot starts at
-/// its default pose; when the first live tick arrives it is placed at that tick's
-/// retargeted root and commanded joints (as the offline plant resets to a reference
-/// frame), so the harness does not yank it across the room.
-pub struct PlantSink {
-    plant: LivePlant,
-    anchor: Rc<Cell<Option<[f64; 7]>>>,
-    reference: Rc<Cell<Option<TickReference>>>,
-    placed: bool,
-    /// `--record`: the robot and its per-tick errors go into the recording too.
+/// A sink with an optional recording of every tick: the operator's current frame from
+/// the tick's reference, the command, and with `--sim` the robot and its errors.
+pub struct Recorded<S> {
+    pub inner: S,
     pub recorder: Option<TickRecorder>,
-    bodies: Vec<[f64; 3]>,
-    parents: Vec<Option<usize>>,
-    nb: usize,
-    root_adr: usize,
-    pub steps: u64,
-    pub diverged: bool,
-    pub min_root_z: f64,
+    sim: bool,
 }
 
-impl PlantSink {
-    pub fn new(robot: Arc<Robot>, anchor: Rc<Cell<Option<[f64; 7]>>>, reference: Rc<Cell<Option<TickReference>>>) -> Result<PlantSink> {
-        let path = Path::new(DEFAULT_PLANT_CONFIG);
-        let cfg = if path.is_file() { PlantConfig::load(path).map_err(|e| anyhow::anyhow!(e))? } else { PlantConfig::default() };
-        let (nb, root_adr) = (robot.body_joints.len(), robot.root_qpos_adr);
-        let plant = LivePlant::new(robot, cfg.harness, cfg.termination, cfg.substeps)?;
-        let min_root_z = plant.qpos()[root_adr + 2];
-        let parents = plant.sim.body_parents();
-        Ok(PlantSink { plant, anchor, reference, placed: false, recorder: None, bodies: Vec::new(), parents, nb, root_adr, steps: 0, diverged: false, min_root_z })
+/// What a recording reads of the robot (the simulated plant only).
+trait RobotView {
+    fn plant(&self) -> Option<&LivePlant>;
+}
+impl RobotView for SimSink {
+    fn plant(&self) -> Option<&LivePlant> {
+        Some(&self.plant)
     }
-
-    /// The eval metrics of the run so far (SPEC §12 columns, frame means).
-    pub fn metrics(&self) -> EpisodeMetrics {
-        self.plant.metrics()
-    }
-
-    pub fn root_z(&self) -> f64 {
-        self.plant.qpos()[self.root_adr + 2]
+}
+impl RobotView for RobotLink {
+    fn plant(&self) -> Option<&LivePlant> {
+        None
     }
 }
 
-impl CommandSink for PlantSink {
-    fn send(&mut self, cmd: &CommandOut<'_>) {
-        if self.diverged {
-            return;
+impl<S: CommandSink + RobotView> CommandSink for Recorded<S> {
+    fn send(&mut self, cmd: &CommandOut<'_>, reference: Option<&dyn ReferenceWindow>) {
+        self.inner.send(cmd, reference);
+        if let Some(r) = &mut self.recorder {
+            let plant = if self.sim { self.inner.plant() } else { None };
+            r.tick(cmd, reference, plant);
         }
-        let a = self.root_adr;
-        let anchor = match self.anchor.get() {
-            Some(anchor) => {
-                if !self.placed {
-                    // The first live tick's posture, as the offline plant resets to a
-                    // reference frame: the retargeted root, the commanded joints.
-                    let mut q = self.plant.qpos().to_vec();
-                    q[a..a + 7].copy_from_slice(&anchor);
-                    let robot = self.plant.robot();
-                    for (j, t) in robot.body_joints.iter().chain(&robot.hand_joints).zip(cmd.targets.iter()) {
-                        q[j.qpos_adr] = *t;
-                    }
-                    self.plant.place(&q);
-                    self.placed = true;
-                }
-                anchor
-            }
-            // Before the stream is live the harness holds the robot where it stands.
-            None => {
-                let mut here = [0.0; 7];
-                here.copy_from_slice(&self.plant.qpos()[a..a + 7]);
-                here
-            }
-        };
-        self.plant.step(&cmd.targets[..self.nb], &cmd.targets[self.nb..], &anchor);
-        // Scored: ticks whose commands are the command path's own (no safety blend to or
-        // from the hold pose, which the offline plant does not have) for a fresh frame.
-        let reference = self.reference.take();
-        if let (true, true, Some((g, thumb))) = (self.placed, cmd.tracking, reference) {
-            self.plant.measure(&g, &thumb);
-        }
-        if let Some(rec) = &mut self.recorder {
-            self.plant.sim.body_positions(&mut self.bodies);
-            let robot = self.plant.geometry();
-            let errors = reference.map(|(g, thumb)| FrameErrors::of(&robot, &g, &thumb));
-            rec.tick(cmd, Some((&self.parents, &self.bodies, &robot.tips, errors)));
-        }
-        self.steps += 1;
-        self.diverged = self.plant.sim.diverged();
-        self.min_root_z = self.min_root_z.min(self.root_z());
+    }
+    fn poll_state(&mut self) -> Option<bool> {
+        self.inner.poll_state()
+    }
+    fn state(&self) -> Option<&bodyhand_plant::control::RobotState> {
+        self.inner.state()
     }
 }
 
@@ -503,40 +491,42 @@ impl CommandSink for PlantSink {
 /// bodies, fingertips and per-tick errors against the tick's reference.
 pub struct TickRecorder {
     rec: bodyhand_record::EpisodeRecording,
-    human: Rc<RefCell<Option<HumanFrame>>>,
-    tree_set: bool,
+    parents: Option<Vec<Option<usize>>>,
+    bodies: Vec<[f64; 3]>,
     failure: Option<anyhow::Error>,
 }
 
 impl TickRecorder {
-    pub fn create(path: &Path, human: Rc<RefCell<Option<HumanFrame>>>) -> Result<TickRecorder> {
-        Ok(TickRecorder { rec: bodyhand_record::EpisodeRecording::create(path, "bodyhand_teleop")?, human, tree_set: false, failure: None })
+    pub fn create(path: &Path) -> Result<TickRecorder> {
+        Ok(TickRecorder { rec: bodyhand_record::EpisodeRecording::create(path, "bodyhand_teleop")?, parents: None, bodies: Vec::new(), failure: None })
     }
 
-    /// `robot`: (body parents, body positions, fingertips [hand][finger], errors).
-    #[allow(clippy::type_complexity)]
-    pub fn tick(&mut self, cmd: &CommandOut<'_>, robot: Option<(&[Option<usize>], &[[f64; 3]], &[[[f64; 3]; 5]; 2], Option<FrameErrors>)>) {
+    fn tick(&mut self, cmd: &CommandOut<'_>, reference: Option<&dyn ReferenceWindow>, plant: Option<&LivePlant>) {
         if self.failure.is_some() {
             return;
         }
         self.rec.set_frame(cmd.seq as i64, cmd.time);
         let r = (|| -> Result<()> {
-            if let Some(h) = self.human.borrow_mut().take() {
-                self.rec.log_human(&h)?;
+            if let Some(w) = reference {
+                self.rec.log_human(w.frame(0).human)?;
             }
             self.rec.log_signal("link_state", cmd.state as f64)?;
             self.rec.log_signal("authority", cmd.authority as f64)?;
             self.rec.log_signal("safety_tracking", if cmd.tracking { 1.0 } else { 0.0 })?;
-            if let Some((parents, bodies, tips, errors)) = robot {
-                if !self.tree_set {
-                    self.rec.robot_tree(parents);
-                    self.tree_set = true;
+            if let Some(p) = plant {
+                if self.parents.is_none() {
+                    let parents = p.sim.body_parents();
+                    self.rec.robot_tree(&parents);
+                    self.parents = Some(parents);
                 }
-                self.rec.log_robot("robot", bodies)?;
-                let tips: Vec<[f64; 3]> = tips.iter().flatten().copied().collect();
+                p.sim.body_positions(&mut self.bodies);
+                self.rec.log_robot("robot", &self.bodies)?;
+                let robot = p.geometry();
+                let tips: Vec<[f64; 3]> = robot.tips.iter().flatten().copied().collect();
                 self.rec.log_robot_points("robot", "fingertips", &tips)?;
-                if let Some(e) = errors {
-                    for (k, v) in e.named() {
+                if let Some(w) = reference {
+                    let f = w.frame(0);
+                    for (k, v) in FrameErrors::of(&robot, f.geometry, f.human_thumb_dist).named() {
                         self.rec.log_error("robot", k, v)?;
                     }
                 }
@@ -555,20 +545,5 @@ impl TickRecorder {
         }
         let frames = self.rec.frames();
         Ok((self.rec.finish()?, frames))
-    }
-}
-
-/// `--send` with `--record`: the command stream, recorded.
-pub struct RecordingSender {
-    inner: CommandSender,
-    recorder: Option<TickRecorder>,
-}
-
-impl CommandSink for RecordingSender {
-    fn send(&mut self, cmd: &CommandOut<'_>) {
-        self.inner.send(cmd);
-        if let Some(r) = &mut self.recorder {
-            r.tick(cmd, None);
-        }
     }
 }

@@ -72,6 +72,8 @@ fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<Box<dyn bodyhand
         let task = bodyhand_plant::training::make_residual_task(&cfg.task)?;
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         bodyhand_fileio::write_json_atomic(&out.join("constant_gates.json"), &task.constant_gates)?;
+        // The run keeps the configurations it trains with: eval and teleop --policy use them.
+        bodyhand_plant::training::write_run_configs(out, &task.setup)?;
         ctx.info(format!(
             "residual: {} clips, {} frames, variant {}; constant gates m^M {:.4} m^L {:.4}, reward gates {:.4} / {:.4} / {:.4}",
             task.references.len(),

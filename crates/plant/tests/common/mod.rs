@@ -19,12 +19,17 @@ pub fn setup() -> PlantSetup {
     load_setup(&r.join("assets/robots/ao29/ao29.toml"), Some(&r.join("configs/plant.toml")), Some(&r.join("configs/gate.toml"))).unwrap()
 }
 
+/// ao29's triaxial calibration from its bundled pairs.
+pub fn calibration(setup: &PlantSetup) -> bodyhand_calibrate::Calibration {
+    let pairs_path = root().join("assets/calibration/ao29_pairs.json");
+    let pairs = PairSet::load(&pairs_path).unwrap();
+    calibrate(&setup.model.robot, &pairs, Mode::Triaxial, &pairs_path).unwrap()
+}
+
 /// A plant reference of a synthesized clip (regime, seconds, seed).
 pub fn reference(setup: &PlantSetup, regime: Regime, seconds: f64, seed: u64) -> Arc<PlantReference> {
     let robot = &setup.model.robot;
-    let pairs_path = root().join("assets/calibration/ao29_pairs.json");
-    let pairs = PairSet::load(&pairs_path).unwrap();
-    let cal = calibrate(robot, &pairs, Mode::Triaxial, &pairs_path).unwrap();
+    let cal = calibration(setup);
     let synth = synthesize_clip(regime, seconds, seed).unwrap();
     let bvh = synth.to_bvh().unwrap();
     let mapping = bodyhand_motion::rig::RigMapping::load(&root().join("assets/rigs/soma.toml")).unwrap();

@@ -1,0 +1,224 @@
+//! The live reference builder (SPEC §10): what the offline plant's [`PlantReference`]
+//! holds for a whole clip, made tick by tick from the teleop buffer's 25-frame human
+//! window (15 past, current, 9 future) — so the live loop's [`Controller`] reads the
+//! same kind of [`ReferenceWindow`] as evaluation and training.
+//!
+//! Each tick the newest window frame (current + 9) is retargeted — calibrated targets,
+//! body IK warm-started from the previous newest solution — and pushed into a ring of
+//! ten frames (now .. now + 9), so every frame is solved once, nine ticks before it is
+//! commanded. Velocities are central differences over the ring, as the offline
+//! reference's (`finite_difference_qvel`). The hand command (DexPilot) and the action
+//! gate run on the current frame. When the window does not continue the ring (first
+//! tick, a buffer resync), the ring is solved afresh.
+//!
+//! Allocation-free per tick: every buffer is sized in `new`.
+//!
+//! [`PlantReference`]: crate::reference::PlantReference
+//! [`Controller`]: crate::control::Controller
+
+use crate::control::{ReferenceFrame, ReferenceWindow, HORIZON};
+use crate::reference::{FrameGeometry, PlantSites, ReferenceKinematics};
+use anyhow::{anyhow, Result};
+use bodyhand_calibrate::{CalibratedTargets, Calibration, TargetGenerator};
+use bodyhand_coordination::{ActionGate, GateConfig, GateMultipliers, PAST, WINDOW};
+use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
+use bodyhand_motion::canonical::HumanFrame;
+use bodyhand_retarget::{BodyIk, IkConfig};
+use bodyhand_robot::Robot;
+use nalgebra::{UnitQuaternion, Vector3};
+use std::sync::Arc;
+
+struct LiveFrame {
+    human: HumanFrame,
+    q_ref: Vec<f64>,
+    qvel_ref: Vec<f64>,
+    geometry: FrameGeometry,
+    thumb: [[f64; 4]; 2],
+}
+
+pub struct LiveReference {
+    robot: Arc<Robot>,
+    generator: TargetGenerator,
+    ik: BodyIk,
+    hands: BimanualRetargeter,
+    reports: Vec<StepReport>,
+    gate: ActionGate,
+    targets: CalibratedTargets,
+    ring: Vec<LiveFrame>,
+    /// The retargeted posture of the frame just before `ring[0]` (central differences).
+    before: Vec<f64>,
+    filled: bool,
+    q: Vec<f64>,
+    prev: Vec<f64>,
+    pos_err: Vec<f64>,
+    ori_err: Vec<f64>,
+    q_hand: Vec<f64>,
+    gate_now: GateMultipliers,
+    site_in_root: (Vector3<f64>, UnitQuaternion<f64>),
+    kinematics: ReferenceKinematics,
+    wrist_targets: [usize; 2],
+    beta: f64,
+    ik_iterations: usize,
+    /// The first window's hands, to size β to the operator (preallocated).
+    first_hands: Vec<[bodyhand_motion::canonical::HandFrame; 2]>,
+}
+
+impl LiveReference {
+    pub fn new(robot: Arc<Robot>, calibration: &Calibration, hands_cfg: &HandsConfig, gate_cfg: &GateConfig) -> Result<LiveReference> {
+        let generator = calibration.target_generator().map_err(|e| anyhow!(e))?;
+        // The solver keeps its per-frame smoothness weight (not `set_frame_rate(50)`): the
+        // rate-scaled, lighter weight made the warm-started solve take more iterations
+        // (bench teleop p99 1.32 ms against 0.57 ms) for no measurable tracking gain.
+        let ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(|e| anyhow!(e))?;
+        let hands = BimanualRetargeter::new(&robot, hands_cfg)?;
+        let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };
+        let root = robot.effector("root").ok_or_else(|| anyhow!("{}: no 'root' effector", robot.profile_path.display()))?;
+        let site_in_root = (Vector3::from(robot.model.site_pos()[root.site_id]), {
+            let s = robot.model.site_quat()[root.site_id];
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(s[0], s[1], s[2], s[3]))
+        });
+        let wrist = |name: &str| calibration.effectors.iter().position(|e| e.name == name).ok_or_else(|| anyhow!("the calibration has no '{name}' effector"));
+        let wrist_targets = [wrist("left_wrist")?, wrist("right_wrist")?];
+        let beta = hands.hands.iter().map(|h| h.beta()).sum::<f64>() / hands.hands.len().max(1) as f64;
+        let sites = PlantSites::new(&robot)?;
+        let mut kinematics = ReferenceKinematics::new(&robot, &sites)?;
+        let targets = generator.new_targets();
+        let ne = ik.effector_count();
+        let (nq, nv) = (robot.default_qpos.len(), robot.nv());
+        let template = zero_frame();
+        let q0 = robot.default_qpos.clone();
+        let rest_geometry = {
+            let t = generator.new_targets();
+            let hand0 = vec![0.0; robot.hand_joints.len()];
+            kinematics.frame(&q0, &hand0, [&t.effectors[wrist_targets[0]], &t.effectors[wrist_targets[1]]], &template, beta)
+        };
+        let ring = (0..HORIZON).map(|_| LiveFrame { human: template.clone(), q_ref: q0.clone(), qvel_ref: vec![0.0; nv], geometry: rest_geometry.0, thumb: rest_geometry.1 }).collect();
+        debug_assert_eq!(q0.len(), nq);
+        Ok(LiveReference {
+            reports: vec![idle; hands.hands.len()],
+            gate: ActionGate::new(gate_cfg),
+            ring,
+            before: q0.clone(),
+            filled: false,
+            prev: q0.clone(),
+            q: q0,
+            pos_err: vec![0.0; ne],
+            ori_err: vec![0.0; ne],
+            q_hand: vec![0.0; robot.hand_joints.len()],
+            gate_now: GateMultipliers { manip: 0.5, loco: 0.5 },
+            site_in_root,
+            kinematics,
+            wrist_targets,
+            beta,
+            ik_iterations: 0,
+            first_hands: Vec::with_capacity(WINDOW),
+            robot,
+            generator,
+            ik,
+            hands,
+            targets,
+        })
+    }
+
+    /// Scales the operator's positions for a subject `height` m tall (the calibration's
+    /// own subject needs none): the same per-clip scaling the offline retargeting applies.
+    pub fn set_subject_height(&mut self, height: f64) {
+        self.generator = self.generator.for_subject(height);
+    }
+
+    /// Starts over (a new operator session): the next tick solves from cold.
+    pub fn reset(&mut self) {
+        self.filled = false;
+        self.gate.reset();
+        self.hands.reset();
+    }
+
+    pub fn robot(&self) -> &Arc<Robot> {
+        &self.robot
+    }
+
+    /// Body-IK iterations of the last tick.
+    pub fn ik_iterations(&self) -> usize {
+        self.ik_iterations
+    }
+
+    /// Advances to the tick whose human window is `window` (25 frames at 50 Hz, index 15
+    /// the current one).
+    pub fn update(&mut self, window: &[HumanFrame]) {
+        debug_assert_eq!(window.len(), WINDOW);
+        let newest = PAST + HORIZON - 1;
+        let continues = self.filled && window[newest - 1] == self.ring[HORIZON - 1].human;
+        self.ik_iterations = 0;
+        if continues {
+            self.before.copy_from_slice(&self.ring[0].q_ref);
+            self.ring.rotate_left(1);
+            self.solve(HORIZON - 1, &window[newest], false);
+        } else {
+            if !self.filled {
+                // β from the operator's measured hands, as the offline reference sizes it
+                // from the clip's (median hand length; here over the first window).
+                self.first_hands.clear();
+                self.first_hands.extend(window.iter().map(|f| f.hands));
+                self.hands.calibrate_to_subject(&self.first_hands);
+                self.beta = self.hands.hands.iter().map(|h| h.beta()).sum::<f64>() / self.hands.hands.len().max(1) as f64;
+            }
+            for k in 0..HORIZON {
+                self.solve(k, &window[PAST + k], k == 0);
+            }
+            self.before.copy_from_slice(&self.ring[0].q_ref);
+            self.filled = true;
+        }
+        // `q` and `prev` are free between solves: they carry the neighbours.
+        for k in 0..HORIZON {
+            self.prev.copy_from_slice(if k == 0 { &self.before } else { &self.ring[k - 1].q_ref });
+            let steps = if k + 1 < HORIZON { 2.0 } else { 1.0 };
+            self.q.copy_from_slice(&self.ring[(k + 1).min(HORIZON - 1)].q_ref);
+            crate::reference::differentiate(&self.robot, &self.prev, &self.q, steps * crate::reward::CONTROL_DT, &mut self.ring[k].qvel_ref);
+        }
+        self.hands.step(&window[PAST].hands, &mut self.q_hand, &mut self.reports);
+        let g = self.gate.step(window);
+        self.gate_now = GateMultipliers { manip: g.m_manip, loco: g.m_loco };
+    }
+
+    /// Retargets `frame` into ring slot `k`: from cold (root placed at the calibrated root
+    /// target), or warm-started from the previous solution.
+    fn solve(&mut self, k: usize, frame: &HumanFrame, cold: bool) {
+        self.generator.targets_into(frame, &mut self.targets);
+        let stats = if cold {
+            let r = &self.targets.root;
+            let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.quat[0], r.quat[1], r.quat[2], r.quat[3])) * self.site_in_root.1.inverse();
+            let pos = Vector3::from(r.pos) - rot * self.site_in_root.0;
+            let a = self.robot.root_qpos_adr;
+            self.q.copy_from_slice(&self.robot.default_qpos);
+            self.q[a..a + 3].copy_from_slice(pos.as_slice());
+            self.q[a + 3..a + 7].copy_from_slice(&[rot.w, rot.i, rot.j, rot.k]);
+            self.ik.solve_cold(&self.targets, &mut self.q, &mut self.pos_err, &mut self.ori_err)
+        } else {
+            self.prev.copy_from_slice(&self.ring[k.saturating_sub(1)].q_ref);
+            self.q.copy_from_slice(&self.prev);
+            self.ik.solve(&self.targets, &mut self.q, &self.prev, &mut self.pos_err, &mut self.ori_err)
+        };
+        self.ik_iterations += stats.iterations;
+        let [l, r] = self.wrist_targets;
+        let wrists = [&self.targets.effectors[l], &self.targets.effectors[r]];
+        let (geometry, thumb) = self.kinematics.frame(&self.q, &self.q_hand, wrists, frame, self.beta);
+        let slot = &mut self.ring[k];
+        slot.human.clone_from(frame);
+        slot.q_ref.copy_from_slice(&self.q);
+        slot.geometry = geometry;
+        slot.thumb = thumb;
+    }
+}
+
+impl ReferenceWindow for LiveReference {
+    /// Future frames carry the current hand command and gate (only frame 0's are read).
+    fn frame(&self, k: usize) -> ReferenceFrame<'_> {
+        let f = &self.ring[k.min(HORIZON - 1)];
+        ReferenceFrame { human: &f.human, q_ref: &f.q_ref, qvel_ref: &f.qvel_ref, q_hand: &self.q_hand, gate: self.gate_now, geometry: &f.geometry, human_thumb_dist: &f.thumb }
+    }
+}
+
+fn zero_frame() -> HumanFrame {
+    use bodyhand_motion::canonical::HandFrame;
+    HumanFrame { body_pos: [[0.0; 3]; 22], body_quat: [[1.0, 0.0, 0.0, 0.0]; 22], hands: [HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2] }
+}
