@@ -3,7 +3,8 @@
 //! output `actions` (the Gaussian mean, `batch x action_dim`). The empirical
 //! normalization is folded into the first layer, so the graph is Gemm/Elu only.
 //! The protobuf messages are the subset of onnx.proto (field numbers as in the standard)
-//! that such a graph needs.
+//! that such a graph needs, plus the fields other exporters use for MLP graphs
+//! (`float_data`, Constant tensors, operator domains) so [`crate::inference`] can read them.
 
 use crate::actor_critic::ActorCritic;
 use crate::env::EnvSpec;
@@ -76,6 +77,9 @@ pub struct NodeProto {
     pub op_type: String,
     #[prost(message, repeated, tag = "5")]
     pub attribute: Vec<AttributeProto>,
+    /// Empty for the default (ai.onnx) operator set.
+    #[prost(string, tag = "7")]
+    pub domain: String,
 }
 
 #[derive(Clone, PartialEq, Message)]
@@ -86,6 +90,12 @@ pub struct AttributeProto {
     pub f: f32,
     #[prost(int64, tag = "3")]
     pub i: i64,
+    #[prost(message, optional, tag = "5")]
+    pub t: Option<TensorProto>,
+    #[prost(float, repeated, tag = "7")]
+    pub floats: Vec<f32>,
+    #[prost(int64, repeated, tag = "8")]
+    pub ints: Vec<i64>,
     #[prost(int32, tag = "20")]
     pub r#type: i32,
 }
@@ -96,10 +106,17 @@ pub struct TensorProto {
     pub dims: Vec<i64>,
     #[prost(int32, tag = "2")]
     pub data_type: i32,
+    #[prost(float, repeated, tag = "4")]
+    pub float_data: Vec<f32>,
     #[prost(string, tag = "8")]
     pub name: String,
     #[prost(bytes = "vec", tag = "9")]
     pub raw_data: Vec<u8>,
+    #[prost(double, repeated, tag = "10")]
+    pub double_data: Vec<f64>,
+    /// 1 = EXTERNAL (the values live in another file).
+    #[prost(int32, tag = "14")]
+    pub data_location: i32,
 }
 
 #[derive(Clone, PartialEq, Message)]
@@ -162,7 +179,7 @@ fn initializer(name: &str, dims: &[usize], values: &[f64]) -> TensorProto {
     for &v in values {
         raw.extend_from_slice(&(v as f32).to_le_bytes());
     }
-    TensorProto { dims: dims.iter().map(|&d| d as i64).collect(), data_type: FLOAT, name: name.into(), raw_data: raw }
+    TensorProto { dims: dims.iter().map(|&d| d as i64).collect(), data_type: FLOAT, name: name.into(), raw_data: raw, ..Default::default() }
 }
 
 /// The actor's layers with the observation normalization folded into the first one:
@@ -196,7 +213,7 @@ fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &st
             Some(o) if k == last && !elu_last => o.to_string(),
             _ => format!("{prefix}.{k}.linear"),
         };
-        nodes.push(NodeProto { input: vec![x.clone(), wn, bn], output: vec![y.clone()], name: format!("{prefix}_gemm_{k}"), op_type: "Gemm".into(), attribute: vec![] });
+        nodes.push(NodeProto { input: vec![x.clone(), wn, bn], output: vec![y.clone()], name: format!("{prefix}_gemm_{k}"), op_type: "Gemm".into(), ..Default::default() });
         x = y;
         if k != last || elu_last {
             let z = format!("{prefix}.{k}.elu");
@@ -205,7 +222,8 @@ fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &st
                 output: vec![z.clone()],
                 name: format!("{prefix}_elu_{k}"),
                 op_type: "Elu".into(),
-                attribute: vec![AttributeProto { name: "alpha".into(), f: 1.0, i: 0, r#type: ATTR_FLOAT }],
+                attribute: vec![AttributeProto { name: "alpha".into(), f: 1.0, r#type: ATTR_FLOAT, ..Default::default() }],
+                ..Default::default()
             });
             x = z;
         }
@@ -234,7 +252,8 @@ pub fn export_actor(net: &ActorCritic, obs_norm: &Normalizer, spec: &EnvSpec, me
             output: vec!["actions".into()],
             name: "concat_heads".into(),
             op_type: "Concat".into(),
-            attribute: vec![AttributeProto { name: "axis".into(), f: 0.0, i: 1, r#type: ATTR_INT }],
+            attribute: vec![AttributeProto { name: "axis".into(), i: 1, r#type: ATTR_INT, ..Default::default() }],
+            ..Default::default()
         });
     }
     let graph = GraphProto {
