@@ -118,10 +118,8 @@ fn floats(meta: &[(String, String)], key: &str, n: usize, file: &Path) -> Result
 
 impl LearnedTracker {
     pub fn load(path: &Path, robot: &Robot) -> Result<LearnedTracker, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        let actor = DeployedActor::from_bytes(&bytes).map_err(|e| format!("{}: {e:#}", path.display()))?;
-        let model = <bodyhand_learn::onnx::ModelProto as prost::Message>::decode(&bytes[..]).map_err(|e| format!("{}: not an ONNX model: {e}", path.display()))?;
-        let meta: Vec<(String, String)> = model.metadata_props.into_iter().map(|p| (p.key, p.value)).collect();
+        let actor = DeployedActor::load(path).map_err(|e| format!("{e:#}"))?;
+        let meta = actor.metadata_props().to_vec();
         Self::new(actor, &meta, path, robot)
     }
 
