@@ -91,7 +91,7 @@ fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
     // [0.2, 5], seen by the normalizer in several batches as in training.
     let mean: Vec<f32> = (0..OD).map(|_| rng.gen_range(-3.0..3.0)).collect();
     let std: Vec<f32> = (0..OD).map(|_| rng.gen_range(0.2..5.0)).collect();
-    let mut draw = |rows: usize, rng: &mut ChaCha8Rng| -> Vec<f32> {
+    let draw = |rows: usize, rng: &mut ChaCha8Rng| -> Vec<f32> {
         (0..rows * OD).map(|k| mean[k % OD] + std[k % OD] * <StandardNormal as Distribution<f32>>::sample(&StandardNormal, rng)).collect()
     };
     let mut norm = Normalizer::new(OD, true);
@@ -174,6 +174,7 @@ fn gemm_attributes_normalization_and_activations_match_hand_computation_and_trac
 
     let rows = 50;
     let obs = uniform(&mut rng, rows * d0, -4.0, 4.0);
+    let w2 = &w2;
     let hand: Vec<f32> = obs
         .chunks_exact(d0)
         .flat_map(|x| {
@@ -251,6 +252,7 @@ fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tra
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     assert_eq!(actor.output_name(), "policy_out");
     let deployed = deployed_run(&actor, &obs);
+    let w = &w;
     let hand: Vec<f32> = obs.chunks_exact(d0).flat_map(|x| (0..d1).map(move |j| ((0..d0).map(|i| x[i] * w[i * d1 + j]).sum::<f32>()).tanh())).collect();
     assert!(max_abs_diff(&hand, &deployed) <= 1e-5);
 }
