@@ -81,6 +81,7 @@ impl Clone for PlantModel {
 impl PlantModel {
     /// The plant with the reference tracker; [`PlantModel::with_tracker`] swaps it.
     pub fn new(robot: Arc<Robot>, hands_cfg: &HandsConfig, cfg: PlantConfig) -> Result<PlantModel> {
+        crate::setup::require_hands(&robot)?;
         let sites = PlantSites::new(&robot)?;
         let hand_kinematics = BimanualRetargeter::new(&robot, hands_cfg)?.hands.iter().map(|h| h.kinematics().clone()).collect();
         let layout = merge_layout(&robot);

@@ -29,6 +29,7 @@ fn pick(explicit: Option<&Path>, default: &str) -> Option<PathBuf> {
 
 pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Path>) -> Result<PlantSetup> {
     let robot = Arc::new(Robot::load(profile)?);
+    require_hands(&robot)?;
     let hands_cfg = HandsConfig::load(&HandsConfig::path_next_to(profile))?;
     let plant_cfg_path = pick(plant_cfg, DEFAULT_PLANT_CONFIG);
     let gate_cfg_path = pick(gate_cfg, DEFAULT_GATE_CONFIG);
@@ -42,4 +43,18 @@ pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Pa
     };
     let model = Arc::new(PlantModel::new(robot, &hands_cfg, cfg)?);
     Ok(PlantSetup { model, hands_cfg, gate_cfg: gate, plant_cfg_path, gate_cfg_path })
+}
+
+/// The plant, its metrics and reward compare the robot's hands with the human's: a
+/// robot without hands is refused here, in one line (calibration and retargeting do
+/// not need hands).
+pub fn require_hands(robot: &Robot) -> Result<()> {
+    if robot.hands.len() != 2 {
+        return Err(anyhow!(
+            "{}: the plant (eval, train, teleop) needs a robot with a left and a right hand; this profile declares {} (calibrate and retarget work without)",
+            robot.profile_path.display(),
+            robot.hands.len()
+        ));
+    }
+    Ok(())
 }

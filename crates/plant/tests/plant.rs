@@ -162,3 +162,12 @@ fn live_reference_reproduces_the_clip_cache_bit_for_bit() {
         assert_eq!(live.frame(9).human, &window[24]);
     }
 }
+
+/// Body and hand sizes come from the profile; a robot without hands is refused by the
+/// plant with one line that says why (the hand-less test robot `mini`).
+#[test]
+fn a_robot_without_hands_is_refused_in_one_line() {
+    let mini = common::root().join("crates/robot/tests/mini.toml");
+    let err = bodyhand_plant::load_setup(&mini, None, None).err().expect("mini has no hands").to_string();
+    assert!(err.contains("mini.toml") && err.contains("needs a robot with a left and a right hand") && !err.contains('\n'), "{err}");
+}

@@ -325,6 +325,7 @@ pub struct LiveSetup {
 #[allow(clippy::too_many_arguments)]
 pub fn live_setup(robot: &Path, policy: Option<&Path>, tracker: &str, plant_config: Option<&Path>, gate_config: Option<&Path>, hands_config: Option<&Path>, harness: Option<f64>) -> Result<LiveSetup> {
     let robot = Arc::new(Robot::load(robot)?);
+    bodyhand_plant::setup::require_hands(&robot)?;
     let run = policy.map(TrainedRun::load).transpose()?;
     let plant_config = plant_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.plant_config.clone()));
     let gate_config = gate_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.gate_config.clone()));
