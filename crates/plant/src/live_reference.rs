@@ -147,12 +147,16 @@ impl LiveReference {
     pub fn update(&mut self, window: &[HumanFrame]) {
         debug_assert_eq!(window.len(), WINDOW);
         let newest = PAST + HORIZON - 1;
-        let continues = self.filled && window[newest - 1] == self.ring[HORIZON - 1].human;
+        let continues = self.filled && continues_from(&window[newest - 1], &self.ring[HORIZON - 1].human);
         self.ik_iterations = 0;
         if continues {
             self.before.copy_from_slice(&self.ring[0].q_ref);
             self.ring.rotate_left(1);
             self.solve(HORIZON - 1, &window[newest], false);
+            // The human frames themselves are this window's samples.
+            for k in 0..HORIZON - 1 {
+                self.ring[k].human.clone_from(&window[PAST + k]);
+            }
         } else {
             if !self.filled {
                 // β from the operator's measured hands, as the offline reference sizes it
@@ -216,6 +220,16 @@ impl ReferenceWindow for LiveReference {
         let f = &self.ring[k.min(HORIZON - 1)];
         ReferenceFrame { human: &f.human, q_ref: &f.q_ref, qvel_ref: &f.qvel_ref, q_hand: &self.q_hand, gate: self.gate_now, geometry: &f.geometry, human_thumb_dist: &f.thumb }
     }
+}
+
+/// Largest body-joint displacement (m) between the window's second-newest frame and the
+/// ring's newest under which the window is taken to continue the ring. The buffer
+/// resamples its frames at a steered playback clock, so consecutive windows agree to
+/// well under a millimetre rather than bit for bit; a resync jumps much further.
+const CONTINUITY_M: f64 = 0.05;
+
+fn continues_from(a: &HumanFrame, b: &HumanFrame) -> bool {
+    a.body_pos.iter().zip(&b.body_pos).all(|(p, q)| (0..3).all(|k| (p[k] - q[k]).abs() < CONTINUITY_M))
 }
 
 fn zero_frame() -> HumanFrame {
