@@ -1,49 +1,116 @@
 //! Turning a user's motion file into a canonical clip: canonical clip files as they
-//! are, BVH through a rig mapping (given, or detected among `assets/rigs/*.toml`), and
+//! are, BVH through a rig mapping (given, or built from the joint names and the tree, or a
+//! shipped `assets/rigs/*.toml` whose joints the file has), and
 //! SMPL-family `.npz` parameter files through a user-supplied body model.
 
 use anyhow::{bail, Context, Result};
 use bodyhand_motion::bvh::Bvh;
 use bodyhand_motion::canonical::HumanClip;
-use bodyhand_motion::rig::{detect_rig, load_rig_dir, to_canonical, RigMapping};
+use bodyhand_motion::rig::{convert_with, detect_mapping, detect_rig, load_rig_dir, unit_scale, Conversion, ConvertOptions, RigMapping};
 use std::path::{Path, PathBuf};
 
-/// Where to find rig mappings and body models for motion inputs.
+/// Where to find rig mappings and body models for motion inputs, and overrides of what
+/// the BVH conversion would otherwise detect.
 #[derive(Debug, Clone, clap::Args)]
 pub struct MotionSource {
-    /// Rig mapping TOML for BVH input (default: detected from the joint names).
+    /// Rig mapping TOML for BVH input (default: built from the joint names and the
+    /// skeleton's tree; `bodyhand motion map-rig` writes the built one to correct).
     #[arg(long)]
     pub mapping: Option<PathBuf>,
-    /// Directory of rig mappings searched when --mapping is not given.
+    /// Directory of rig mappings tried when the joint names and tree give no mapping.
     #[arg(long, default_value = "assets/rigs")]
     pub rigs: PathBuf,
     /// SMPL-family body model .npz for AMASS / GRAB parameter files.
     #[arg(long)]
     pub body_model: Option<PathBuf>,
+    /// BVH length unit: m, cm, mm, inch, cmu (inch / 0.45) or metres per unit
+    /// (default: the unit that makes the measured subject height plausible).
+    #[arg(long)]
+    pub unit: Option<String>,
+    /// BVH up axis: x, y, z with an optional sign (default: measured from the motion).
+    #[arg(long, allow_hyphen_values = true)]
+    pub up: Option<String>,
+    /// The direction the BVH subject faces in the file: x, y, z with an optional sign
+    /// (default: the rest pose's facing, or the first frame's).
+    #[arg(long, allow_hyphen_values = true)]
+    pub forward: Option<String>,
+    /// The subject's standing height (m): sets the BVH length unit from the measured height.
+    #[arg(long = "subject-height")]
+    pub subject_height: Option<f64>,
+}
+
+impl Default for MotionSource {
+    fn default() -> MotionSource {
+        MotionSource { mapping: None, rigs: PathBuf::from("assets/rigs"), body_model: None, unit: None, up: None, forward: None, subject_height: None }
+    }
+}
+
+/// How the mapping of a BVH file was found.
+#[derive(Debug, Clone)]
+pub struct MappingChoice {
+    pub mapping: RigMapping,
+    pub family: String,
+    pub confidence: f64,
+    /// "given" (--mapping), "detected" (names and tree), "shipped" (a mapping in --rigs).
+    pub how: &'static str,
+    pub explain: Vec<String>,
 }
 
 impl MotionSource {
+    pub fn options(&self) -> Result<ConvertOptions> {
+        let metres_per_unit = match &self.unit {
+            Some(u) => Some(unit_scale(u).with_context(|| format!("--unit {u:?}: expected m, cm, mm, inch, cmu, ft or metres per unit"))?),
+            None => None,
+        };
+        Ok(ConvertOptions { metres_per_unit, up: self.up.clone(), forward: self.forward.clone(), subject_height: self.subject_height })
+    }
+
+    /// The mapping for a BVH file: --mapping, else the one built from names and tree,
+    /// else a shipped mapping whose joints the file has.
+    pub fn mapping_for(&self, bvh: &Bvh, path: &Path) -> Result<MappingChoice> {
+        if let Some(m) = &self.mapping {
+            let mapping = RigMapping::load(m)?;
+            let family = mapping.name.clone();
+            return Ok(MappingChoice { mapping, family, confidence: 1.0, how: "given", explain: vec![format!("mapping given: {}", m.display())] });
+        }
+        let detection = detect_mapping(bvh, &path.display().to_string());
+        match detection {
+            Ok(d) => Ok(MappingChoice { mapping: d.mapping, family: d.family, confidence: d.confidence, how: "detected", explain: d.explain }),
+            Err(e) => {
+                let all = load_rig_dir(&self.rigs).with_context(|| format!("loading rig mappings from {}", self.rigs.display()))?;
+                let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
+                match detect_rig(&all, &names) {
+                    Some(m) => Ok(MappingChoice {
+                        mapping: m.clone(),
+                        family: m.name.clone(),
+                        confidence: 1.0,
+                        how: "shipped",
+                        explain: vec![format!("names and tree gave no mapping ({e}); shipped mapping {} names every joint", m.path.display())],
+                    }),
+                    None => bail!("{}: {e}", path.display()),
+                }
+            }
+        }
+    }
+
+    /// Loads and converts a BVH file.
+    pub fn convert_bvh(&self, path: &Path) -> Result<(Bvh, MappingChoice, Conversion)> {
+        let bvh = Bvh::load(path)?;
+        let choice = self.mapping_for(&bvh, path)?;
+        let mut conv = convert_with(&bvh, &choice.mapping, &path.display().to_string(), &self.options()?)?;
+        if choice.how == "detected" {
+            conv.clip.mapping = format!("{} (detected from the joint names and tree, confidence {:.2})", choice.family, choice.confidence);
+        }
+        Ok((bvh, choice, conv))
+    }
+
     pub fn load(&self, path: &Path) -> Result<HumanClip> {
         if bodyhand_motion::clipfile::is_clip_file(path) {
             return Ok(bodyhand_motion::clipfile::load_clip(path)?);
         }
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         match ext.as_str() {
-            "bvh" => {
-                let bvh = Bvh::load(path)?;
-                let mapping = match &self.mapping {
-                    Some(m) => RigMapping::load(m)?,
-                    None => {
-                        let all = load_rig_dir(&self.rigs).with_context(|| format!("loading rig mappings from {}", self.rigs.display()))?;
-                        let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
-                        match detect_rig(&all, &names) {
-                            Some(m) => m.clone(),
-                            None => bail!("{}: no rig mapping in {} matches its joint names; pass --mapping", path.display(), self.rigs.display()),
-                        }
-                    }
-                };
-                Ok(to_canonical(&bvh, &mapping, &path.display().to_string())?)
-            }
+            "bvh" => Ok(self.convert_bvh(path)?.2.clip),
             "npz" => {
                 let model = self.body_model.as_ref().with_context(|| format!("{}: SMPL parameter files need --body-model", path.display()))?;
                 Ok(bodyhand_motion::smpl::load_smpl_clip(path, model)?.clip)

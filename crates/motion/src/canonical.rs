@@ -56,12 +56,26 @@ pub struct HumanFrame {
     pub hands: [HandFrame; 2],
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipFlags {
-    /// The source had no finger joints: the hands are a neutral open hand.
+    /// The source had no finger joints at all: both hands are a neutral open hand.
     pub no_fingers_in_source: bool,
     /// The clip is a left/right mirror of another clip (named in `mirror_of`).
     pub mirrored: bool,
+    /// Per finger (left thumb, index, middle, ring, little, then the right hand): whether
+    /// its keypoints came from the source; a finger that did not is the neutral hand's.
+    #[serde(default = "all_fingers")]
+    pub finger_mask: [bool; 10],
+}
+
+fn all_fingers() -> [bool; 10] {
+    [true; 10]
+}
+
+impl Default for ClipFlags {
+    fn default() -> ClipFlags {
+        ClipFlags { no_fingers_in_source: false, mirrored: false, finger_mask: all_fingers() }
+    }
 }
 
 /// A canonical human clip.

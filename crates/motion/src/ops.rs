@@ -100,6 +100,7 @@ pub fn mirror(clip: &HumanClip) -> HumanClip {
         .collect();
     let mut out = clip.clone();
     out.frames = frames;
+    out.flags.finger_mask.rotate_left(5);
     match (&clip.mirror_of, clip.flags.mirrored) {
         (Some(orig), true) => {
             out.name = orig.clone();

@@ -444,7 +444,7 @@ pub fn smpl_to_canonical(params: &SmplParams, model: &BodyModel, source: &str) -
         source: source.to_string(),
         mapping: format!("{} body model {}", params.layout, model.path),
         regime: None,
-        flags: ClipFlags { no_fingers_in_source: hands.is_none(), mirrored: false },
+        flags: ClipFlags { no_fingers_in_source: hands.is_none(), mirrored: false, finger_mask: [hands.is_some(); 10] },
         mirror_of: None,
     };
     Ok(SmplConversion { clip, world_up: if a == 2 { "+z".into() } else { "+y".into() } })

@@ -50,7 +50,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             let pairs = PairSet::load(&a.pairs)?;
             let cal = calibrate(&robot, &pairs, Mode::Triaxial, &a.pairs)?;
             let files = motion_files(&corpus)?;
-            let source = MotionSource { mapping: None, rigs: PathBuf::from("assets/rigs"), body_model: None };
+            let source = MotionSource::default();
             let dir = a.work.join("retarget");
             super::retarget::run_batch(ctx, &robot, &cal, &files, &corpus, &source, &dir, &[], "retarget")?;
             dir

@@ -75,7 +75,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
 
     ctx.info(format!("[demo 4/{stages}] retarget: body IK of the corpus with both calibrations (Table I)"));
     let files = motion_files(&corpus)?;
-    let source = MotionSource { mapping: None, rigs: PathBuf::from("assets/rigs"), body_model: None };
+    let source = MotionSource::default();
     let mut table = serde_json::Map::new();
     for (name, cal) in &cals {
         let m = super::retarget::run_batch(ctx, &robot, cal, &files, &corpus, &source, &a.out.join("retarget").join(name), &[], name)

@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use bodyhand_motion::bvh::Bvh;
 use bodyhand_motion::canonical::HumanClip;
 use bodyhand_motion::clipfile::{is_clip_file, load_clip, save_clip};
-use bodyhand_motion::rig::{convert, detect_rig, load_rig_dir, RigMapping, UpAxisChoice};
+use bodyhand_motion::rig::{UpAxisChoice, FINGERS};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -25,6 +25,19 @@ enum Cmd {
     Inspect {
         /// BVH, canonical clip (.hclip / .clip.json) or SMPL .npz (with --body-model).
         file: PathBuf,
+        /// For BVH: print the rig mapping built (canonical joint <- source joint, and why)
+        /// and how sure it is.
+        #[arg(long)]
+        explain: bool,
+        #[command(flatten)]
+        source: MotionSource,
+    },
+    /// Write the rig mapping a BVH file gets (built from its joint names and tree) as a
+    /// mapping TOML to correct and pass back with --mapping.
+    MapRig {
+        file: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
         #[command(flatten)]
         source: MotionSource,
     },
@@ -56,7 +69,8 @@ enum Cmd {
 
 pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
     match args.cmd {
-        Cmd::Inspect { file, source } => inspect(ctx, &file, &source),
+        Cmd::Inspect { file, explain, source } => inspect(ctx, &file, &source, explain),
+        Cmd::MapRig { file, out, source } => map_rig(ctx, &file, &out, &source),
         Cmd::Synth(a) => super::motion_synth::run_synth(ctx, a),
         Cmd::SynthCorpus(a) => super::motion_synth::run_synth_corpus(ctx, a),
         Cmd::Convert { input, out, source, fps, mirror, start, end } => {
@@ -91,29 +105,31 @@ fn load_any(path: &Path, source: &MotionSource) -> Result<(HumanClip, Value)> {
     if ext != "bvh" {
         return Ok((source.load(path)?, json!({"format": if ext == "npz" { "smpl parameters" } else { "unknown" }})));
     }
-    let bvh = Bvh::load(path)?;
-    let mapping = match &source.mapping {
-        Some(m) => RigMapping::load(m)?,
-        None => {
-            let all = load_rig_dir(&source.rigs).with_context(|| format!("loading rig mappings from {}", source.rigs.display()))?;
-            let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
-            match detect_rig(&all, &names) {
-                Some(m) => m.clone(),
-                None => bail!("{}: no rig mapping in {} matches its joint names; pass --mapping", path.display(), source.rigs.display()),
-            }
-        }
+    let (bvh, choice, c) = source.convert_bvh(path)?;
+    let choice_name = |u: UpAxisChoice| match u {
+        UpAxisChoice::Detected => "detected",
+        UpAxisChoice::FromMapping => "mapping",
+        UpAxisChoice::Override => "override",
     };
-    let c = convert(&bvh, &mapping, &path.display().to_string())?;
     let info = json!({
         "format": "bvh",
         "joints": bvh.joints.len(),
         "channels": bvh.num_channels(),
-        "mapping_file": mapping.path.display().to_string(),
+        "mapping_file": choice.mapping.path.display().to_string(),
+        "mapping_from": choice.how,
+        "rig_family": choice.family,
+        "rig_confidence": choice.confidence,
         "up_axis": c.up_axis,
-        "up_axis_detected": c.up_choice == UpAxisChoice::Detected,
+        "up_axis_detected": c.up_axis,
+        "up_axis_from": choice_name(c.up_choice),
         "forward_axis": c.forward_axis,
         "metres_per_unit": c.metres_per_unit,
-        "unit_detected": c.unit_detected,
+        "unit_detected": c.unit_name,
+        "unit_from": if c.unit_detected { "detected" } else if source.unit.is_some() || source.subject_height.is_some() { "override" } else { "mapping" },
+        "rest_pose": c.rest_pose.name(),
+        "height_from": c.height_from,
+        "finger_mask": c.finger_mask,
+        "explain": choice.explain,
     });
     Ok((c.clip, info))
 }
@@ -141,6 +157,7 @@ fn summary(clip: &HumanClip) -> Value {
         "duration_s": clip.duration(),
         "rig": clip.mapping,
         "has_fingers": !clip.flags.no_fingers_in_source,
+        "finger_mask": clip.flags.finger_mask,
         "subject_height_m": clip.subject_height,
         "root_path_length_m": root_path,
         "inter_wrist_mean_m": mean,
@@ -150,11 +167,32 @@ fn summary(clip: &HumanClip) -> Value {
     })
 }
 
-fn inspect(ctx: &Ctx, file: &Path, source: &MotionSource) -> Result<()> {
+fn mask_text(mask: &[bool; 10]) -> String {
+    if mask.iter().all(|x| *x) {
+        return "yes (all ten from the source)".into();
+    }
+    if !mask.iter().any(|x| *x) {
+        return "no (neutral open hand)".into();
+    }
+    let from: Vec<String> = (0..10).filter(|&i| mask[i]).map(|i| format!("{} {}", ["left", "right"][i / 5], FINGERS[i % 5])).collect();
+    format!("partly: {} from the source, the rest neutral", from.join(", "))
+}
+
+fn inspect(ctx: &Ctx, file: &Path, source: &MotionSource, explain: bool) -> Result<()> {
     let (clip, info) = load_any(file, source)?;
     let mut v = summary(&clip);
     v["file"] = json!(file.display().to_string());
-    v["source"] = info;
+    v["source"] = info.clone();
+    for k in ["rig_family", "rig_confidence", "unit_detected", "up_axis_detected", "rest_pose"] {
+        if let Some(x) = info.get(k) {
+            v[k] = x.clone();
+        }
+    }
+    if !explain {
+        if let Some(s) = v["source"].as_object_mut() {
+            s.remove("explain");
+        }
+    }
     ctx.emit(&v, || {
         let mut s = format!(
             "{}: {} frames at {:.3} fps ({:.2} s), rig {}, fingers {}, subject {:.3} m\n  root path (horizontal) {:.3} m, inter-wrist distance mean {:.3} m, min {:.3} m",
@@ -163,7 +201,7 @@ fn inspect(ctx: &Ctx, file: &Path, source: &MotionSource) -> Result<()> {
             clip.fps,
             clip.duration(),
             clip.mapping,
-            if clip.flags.no_fingers_in_source { "no (neutral open hand)" } else { "yes" },
+            mask_text(&clip.flags.finger_mask),
             clip.subject_height,
             v["root_path_length_m"].as_f64().unwrap_or(0.0),
             v["inter_wrist_mean_m"].as_f64().unwrap_or(0.0),
@@ -172,17 +210,54 @@ fn inspect(ctx: &Ctx, file: &Path, source: &MotionSource) -> Result<()> {
         if v["source"]["format"] == "bvh" {
             let src = &v["source"];
             s += &format!(
-                "\n  BVH: {} joints, {} channels; up axis {} ({}), forward {}, {} m per unit ({})",
+                "\n  BVH: {} joints, {} channels; up axis {} ({}), forward {}, unit {} = {} m ({}); rest pose {}; height from the {}",
                 src["joints"],
                 src["channels"],
                 src["up_axis"].as_str().unwrap_or("?"),
-                if src["up_axis_detected"] == true { "detected" } else { "from the mapping" },
+                src["up_axis_from"].as_str().unwrap_or("?"),
                 src["forward_axis"].as_str().unwrap_or("?"),
+                src["unit_detected"].as_str().unwrap_or("?"),
                 src["metres_per_unit"],
-                if src["unit_detected"] == true { "detected" } else { "from the mapping" },
+                src["unit_from"].as_str().unwrap_or("?"),
+                src["rest_pose"].as_str().unwrap_or("?"),
+                src["height_from"].as_str().unwrap_or("?"),
             );
+            if explain {
+                s += &format!("\n  mapping ({}, family {}, confidence {:.2}):", src["mapping_from"].as_str().unwrap_or("?"), src["rig_family"].as_str().unwrap_or("?"), src["rig_confidence"].as_f64().unwrap_or(0.0));
+                for l in src["explain"].as_array().into_iter().flatten() {
+                    s += &format!("\n    {}", l.as_str().unwrap_or(""));
+                }
+            }
         }
         s
     });
+    Ok(())
+}
+
+fn map_rig(ctx: &Ctx, file: &Path, out: &Path, source: &MotionSource) -> Result<()> {
+    if !file.exists() {
+        bail!("{}: no such file", file.display());
+    }
+    let bvh = Bvh::load(file)?;
+    let choice = source.mapping_for(&bvh, file)?;
+    // Convert once so a mapping that cannot convert the file is not written.
+    let c = bodyhand_motion::rig::convert_with(&bvh, &choice.mapping, &file.display().to_string(), &source.options()?)?;
+    let header = format!(
+        "Rig mapping for {} ({} joints), {} (family {}, confidence {:.2}).\nMeasured: up {}, unit {}, rest pose {}, subject {:.3} m. Edit and pass with --mapping.\n{}",
+        file.display(),
+        bvh.joints.len(),
+        choice.how,
+        choice.family,
+        choice.confidence,
+        c.up_axis,
+        c.unit_name,
+        c.rest_pose.name(),
+        c.clip.subject_height,
+        choice.explain.join("\n")
+    );
+    let text = choice.mapping.to_toml(&header);
+    bodyhand_fileio::write_atomic(out, text.as_bytes()).with_context(|| format!("{}: cannot write", out.display()))?;
+    let v = json!({"file": file.display().to_string(), "out": out.display().to_string(), "rig_family": choice.family, "rig_confidence": choice.confidence, "finger_mask": c.finger_mask});
+    ctx.emit(&v, || format!("{} -> {}: mapping ({}, family {}, confidence {:.2})", file.display(), out.display(), choice.how, choice.family, choice.confidence));
     Ok(())
 }

@@ -105,7 +105,7 @@ pub fn build_suite(ctx: &Ctx, robot_path: &Path, pairs_path: &Path, out: &Path, 
     let pairs = PairSet::load(pairs_path)?;
     let cal = calibrate(&robot, &pairs, Mode::Triaxial, pairs_path)?;
     bodyhand_fileio::write_json_atomic(&out.join("calibration.json"), &cal)?;
-    let source = MotionSource { mapping: None, rigs: PathBuf::from("assets/rigs"), body_model: None };
+    let source = MotionSource::default();
     let mut files: Vec<PathBuf> = Vec::new();
     for entry in synth.clips.iter().filter(|c| regimes.contains(&c.regime.name())) {
         let path = corpus.join(&entry.file);

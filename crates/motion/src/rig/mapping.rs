@@ -19,11 +19,17 @@
 //! A source is a BVH joint name, `"Joint/end"` for that joint's End Site, or
 //! `{ between = [A, B], t }`: the point `(1-t)·A + t·B` (each A/B a joint or `/end`) whose
 //! orientation is the slerp of A's and B's world rotations.
+//! `{ between = [A, B], t }` with `t` in 1..2 extrapolates past B (a fingertip the rig lacks).
 //! `rest_pose`: what the rig's zero-channel pose is. "t-pose": the canonical T-pose, so the
 //! rest orientations are the identity. "from-geometry": limb segments (collar, upper arm,
 //! forearm, hand, thigh, shin) get the rest orientation that swings the T-pose direction
 //! onto the rest-pose bone direction, so A-pose rigs come out right; torso, head and feet
-//! are taken as in the T-pose.
+//! are taken as in the T-pose. "auto" (the default): the rest pose is classified from its
+//! geometry (T-pose, A-pose, other); for "other" (bones along their local X, a heap of
+//! zero rotations) the joint frames are built from forward kinematics of the motion.
+//! Hands are optional, and so is each finger: a finger is its four keypoints
+//! (`index1`..`index4`), all or none; a finger that is absent, or names joints the file
+//! lacks, becomes the neutral hand's finger and is flagged in the clip's finger mask.
 
 use crate::canonical::{BODY_JOINTS, HAND_KEYPOINTS};
 use crate::error::{MotionError, Result};
@@ -48,6 +54,7 @@ pub enum UpAxis {
 pub enum RestPose {
     TPose,
     FromGeometry,
+    Auto,
 }
 
 /// Where a canonical joint or keypoint comes from.
@@ -94,9 +101,14 @@ pub struct RigMapping {
     pub head_top: Option<Source>,
     /// Canonical body joints in SMPL order.
     pub body: Vec<Source>,
-    /// Left, right: 21 keypoints in MANO order, or `None` when the rig has no fingers.
-    pub hands: [Option<Vec<Source>>; 2],
+    /// Left, right: per finger (thumb, index, middle, ring, little) its keypoints 1..4 in
+    /// MANO order, or `None` where the rig lacks that finger. The wrist keypoint is the
+    /// body's wrist.
+    pub hands: [[Option<[Source; 4]>; 5]; 2],
 }
+
+/// Finger names in MANO order, as the keypoint names spell them.
+pub const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,7 +134,7 @@ struct RawMapping {
 }
 
 fn default_rest() -> String {
-    "from-geometry".into()
+    "auto".into()
 }
 
 impl RigMapping {
@@ -158,13 +170,57 @@ impl RigMapping {
         let rest_pose = match raw.rest_pose.as_str() {
             "t-pose" => RestPose::TPose,
             "from-geometry" => RestPose::FromGeometry,
-            s => return Err(bad(format!("rest_pose {s:?}: expected t-pose or from-geometry"))),
+            "auto" => RestPose::Auto,
+            s => return Err(bad(format!("rest_pose {s:?}: expected t-pose, from-geometry or auto"))),
         };
         let body = read_table(&raw.body, &BODY_JOINTS, "body").map_err(bad)?;
-        let left = raw.left_hand.as_ref().map(|t| read_table(t, &HAND_KEYPOINTS, "left_hand")).transpose().map_err(bad)?;
-        let right = raw.right_hand.as_ref().map(|t| read_table(t, &HAND_KEYPOINTS, "right_hand")).transpose().map_err(bad)?;
+        let left = raw.left_hand.as_ref().map(|t| read_hand(t, "left_hand")).transpose().map_err(bad)?.unwrap_or_default();
+        let right = raw.right_hand.as_ref().map(|t| read_hand(t, "right_hand")).transpose().map_err(bad)?.unwrap_or_default();
         let head_top = raw.head_top.as_ref().map(|v| read_source(v, "head_top")).transpose().map_err(bad)?;
         Ok(RigMapping { name: raw.name, path: path.to_path_buf(), unit, up, rest_pose, detect: raw.detect, name_prefixes: raw.name_prefixes, head_top, body, hands: [left, right] })
+    }
+
+    /// Writes the mapping as a mapping file (the format above) that reads back to it.
+    pub fn to_toml(&self, header_comment: &str) -> String {
+        let q = |s: &str| toml::Value::String(s.to_string()).to_string();
+        let mut out = String::new();
+        for l in header_comment.lines() {
+            out += &format!("# {l}\n");
+        }
+        out += &format!("name = {}\n", q(&self.name));
+        out += &match self.unit {
+            LengthUnit::Auto => "unit = \"auto\"\n".to_string(),
+            LengthUnit::Scale(s) => format!("unit = {s:?}\n"),
+        };
+        out += &format!("up = \"{}\"\n", match self.up { UpAxis::Auto => "auto", UpAxis::Y => "y", UpAxis::Z => "z" });
+        out += &format!("rest_pose = \"{}\"\n", match self.rest_pose { RestPose::Auto => "auto", RestPose::TPose => "t-pose", RestPose::FromGeometry => "from-geometry" });
+        if !self.name_prefixes.is_empty() {
+            out += &format!("name_prefixes = [{}]\n", self.name_prefixes.iter().map(|p| q(p)).collect::<Vec<_>>().join(", "));
+        }
+        if let Some(h) = &self.head_top {
+            out += &format!("head_top = {}\n", h.to_toml());
+        }
+        out += "\n[body]\n";
+        for (n, s) in BODY_JOINTS.iter().zip(&self.body) {
+            out += &format!("{n} = {}\n", s.to_toml());
+        }
+        for (side, hand) in self.hands.iter().enumerate() {
+            if hand.iter().all(|f| f.is_none()) {
+                continue;
+            }
+            out += &format!("\n[{}_hand]\n", ["left", "right"][side]);
+            for (f, finger) in hand.iter().enumerate() {
+                match finger {
+                    Some(srcs) => {
+                        for (k, s) in srcs.iter().enumerate() {
+                            out += &format!("{}{} = {}\n", FINGERS[f], k + 1, s.to_toml());
+                        }
+                    }
+                    None => out += &format!("# {}: not in the source (neutral hand)\n", FINGERS[f]),
+                }
+            }
+        }
+        out
     }
 
     /// True when every BVH joint the body section names exists (`has` asks by exact name).
@@ -181,6 +237,53 @@ impl RigMapping {
     }
 }
 
+impl Source {
+    /// The source as a mapping-file value.
+    pub fn to_toml(&self) -> String {
+        match self {
+            Source::Joint { name, end_site } => {
+                toml::Value::String(if *end_site { format!("{name}/end") } else { name.clone() }).to_string()
+            }
+            Source::Between { a, b, t } => format!("{{ between = [{}, {}], t = {t:?} }}", a.to_toml(), b.to_toml()),
+        }
+    }
+
+    /// A short human-readable form ("Hips", "Head/end", "between Spine1 and Neck1 at 0.5").
+    pub fn describe(&self) -> String {
+        match self {
+            Source::Joint { name, end_site: false } => name.clone(),
+            Source::Joint { name, end_site: true } => format!("{name}/end (End Site)"),
+            Source::Between { a, b, t } if *t > 1.0 => format!("{} extended past {} by {:.2}", a.describe(), b.describe(), t - 1.0),
+            Source::Between { a, b, t } => format!("between {} and {} at {t:.2}", a.describe(), b.describe()),
+        }
+    }
+}
+
+/// A hand section: per finger all four keypoints or none; `wrist` may be given (it is the
+/// body's wrist) and is otherwise ignored.
+fn read_hand(t: &toml::Table, section: &str) -> std::result::Result<[Option<[Source; 4]>; 5], String> {
+    for k in t.keys() {
+        if !HAND_KEYPOINTS.contains(&k.as_str()) {
+            return Err(format!("[{section}] names {k:?}, which is not a canonical name (expected one of {})", HAND_KEYPOINTS.join(", ")));
+        }
+    }
+    let mut out: [Option<[Source; 4]>; 5] = Default::default();
+    for (f, finger) in FINGERS.iter().enumerate() {
+        let keys: Vec<String> = (1..=4).map(|k| format!("{finger}{k}")).collect();
+        let present: Vec<&String> = keys.iter().filter(|k| t.contains_key(k.as_str())).collect();
+        if present.is_empty() {
+            continue;
+        }
+        if present.len() != 4 {
+            let missing: Vec<&str> = keys.iter().filter(|k| !t.contains_key(k.as_str())).map(|k| k.as_str()).collect();
+            return Err(format!("[{section}] names part of the {finger} ({}): give all four of {finger}1..4 or none", missing.join(", ") + " missing"));
+        }
+        let srcs: Vec<Source> = keys.iter().map(|k| read_source(&t[k.as_str()], &format!("[{section}] {k}"))).collect::<std::result::Result<_, _>>()?;
+        out[f] = Some(srcs.try_into().expect("four keys"));
+    }
+    Ok(out)
+}
+
 fn read_source(v: &toml::Value, what: &str) -> std::result::Result<Source, String> {
     match v {
         toml::Value::String(s) if !s.trim().is_empty() => Ok(Source::parse(s)),
@@ -188,12 +291,12 @@ fn read_source(v: &toml::Value, what: &str) -> std::result::Result<Source, Strin
             let between = t.get("between").and_then(|b| b.as_array()).filter(|a| a.len() == 2);
             let tt = t.get("t").and_then(|x| x.as_float().or(x.as_integer().map(|i| i as f64)));
             match (between, tt, t.len()) {
-                (Some(ab), Some(tv), 2) if (0.0..=1.0).contains(&tv) => Ok(Source::Between {
+                (Some(ab), Some(tv), 2) if (0.0..=2.0).contains(&tv) => Ok(Source::Between {
                     a: Box::new(read_source(&ab[0], what)?),
                     b: Box::new(read_source(&ab[1], what)?),
                     t: tv,
                 }),
-                _ => Err(format!("{what}: expected {{ between = [\"A\", \"B\"], t = 0..1 }}")),
+                _ => Err(format!("{what}: expected {{ between = [\"A\", \"B\"], t = 0..2 }}")),
             }
         }
         _ => Err(format!("{what}: expected a BVH joint name, \"Joint/end\" or {{ between = [A, B], t }}")),
@@ -235,8 +338,15 @@ pub fn detect_rig<'m>(mappings: &'m [RigMapping], joint_names: &[&str]) -> Optio
         .filter(|m| m.body_matches(has))
         .max_by_key(|m| {
             let d = m.detect.iter().filter(|n| m.find(n, has).is_some()).count();
-            let hands =
-                m.hands.iter().flatten().flatten().flat_map(|s| s.joint_names()).filter(|n| m.find(n, has).is_some()).count();
+            let hands = m
+                .hands
+                .iter()
+                .flatten()
+                .flatten()
+                .flatten()
+                .flat_map(|s| s.joint_names())
+                .filter(|n| m.find(n, has).is_some())
+                .count();
             (d, hands)
         })
 }
