@@ -552,6 +552,8 @@ fn family_of(bvh: &Bvh) -> String {
         "xsens-mvn".into()
     } else if has("LeftHip") && has("LeftKnee") && has("LeftAnkle") {
         "biovision".into()
+    } else if has("UpArm_L") && has("LoArm_L") {
+        "makehuman".into()
     } else if has("UpperArm_L") || has("LowerLeg_L") {
         "bandai-namco".into()
     } else if any(&|x| x.contains("Metacarpal")) || (has("LeftThigh") && has("LeftShin")) {
