@@ -8,9 +8,12 @@
 mod profile;
 mod robot;
 mod stats;
+pub mod geometry;
+pub mod draft;
+pub mod lint;
 
-pub use profile::{EffectorSpec, GroupKind, GroupSpec, HandSpec, PdSpec, RobotProfile};
-pub use robot::{Effector, Group, Hand, JointInfo, Robot, RobotError, FINGER_NAMES};
+pub use profile::{ContactsSpec, EffectorSpec, FrameSpec, GainPolicy, GroupKind, GroupSpec, HandSpec, PdSpec, RobotProfile};
+pub use robot::{Contacts, Effector, Group, Hand, JointInfo, Robot, RobotError, FINGER_NAMES};
 pub use stats::{hold_pose_check, standing_height, step_timing, HoldCheck};
 
 /// Re-export of the MuJoCo binding so downstream crates use the exact same version.

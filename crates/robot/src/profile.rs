@@ -15,6 +15,23 @@ pub struct RobotProfile {
     pub effectors: Vec<EffectorSpec>,
     #[serde(default)]
     pub hands: Option<HandsSection>,
+    /// Self-collision and contact settings read by curation and lint.
+    #[serde(default)]
+    pub contacts: ContactsSpec,
+}
+
+/// Self-collision settings for this robot (curation, `suite build`, `robot lint`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactsSpec {
+    /// Penetration between two robot collision geoms that counts as a self-collision (m);
+    /// the curation config's value applies when absent.
+    #[serde(default)]
+    pub self_collision_depth_m: Option<f64>,
+    /// Body pairs whose contacts are not self-collisions (e.g. a hand resting on a hip
+    /// in the robot's design), by body name.
+    #[serde(default)]
+    pub exclude_pairs: Vec<[String; 2]>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -25,20 +42,81 @@ pub struct RobotSection {
     pub mjcf: String,
     /// The floating-base body.
     pub root_body: String,
-    /// Keyframe holding the default (home) pose.
-    pub default_keyframe: String,
+    /// Keyframe holding the default (home) pose. Without one (and without
+    /// `default_pose`) the home pose is the model's reference pose `qpos0`.
+    #[serde(default)]
+    pub default_keyframe: Option<String>,
+    /// MJCF holding `default_keyframe` when it is not the robot's own file: usually the
+    /// scene that includes the robot (relative to the profile). Its keyframe is mapped
+    /// onto the robot's joints by name.
+    #[serde(default)]
+    pub keyframe_file: Option<String>,
+    /// Home-pose joint angles (rad or m) by joint name; they override the keyframe's.
+    #[serde(default)]
+    pub default_pose: std::collections::BTreeMap<String, f64>,
+    /// Home-pose height of the root body (m); overrides the keyframe's.
+    #[serde(default)]
+    pub default_root_height: Option<f64>,
 }
 
-/// Gain rule for position actuators: Kp = armature·ω², Kd = 2ζ·armature·ω, ω = 2π·f.
+/// A frame on the robot: a site of the MJCF, or a body with an offset (position in the
+/// body frame, m, and optionally an orientation quaternion w,x,y,z). A body frame is
+/// realized as a site added to the model at load time, so every consumer sees a site id.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum FrameSpec {
+    Site(String),
+    Body {
+        body: String,
+        #[serde(default)]
+        offset: [f64; 3],
+        #[serde(default = "identity_quat")]
+        quat: [f64; 4],
+    },
+}
+
+fn identity_quat() -> [f64; 4] {
+    [1.0, 0.0, 0.0, 0.0]
+}
+
+/// What the loader does with the MJCF's position-actuator gains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainPolicy {
+    /// The MJCF's gains must follow the rule (natural frequency, damping ratio, armature).
+    Check,
+    /// The rule's gains replace the MJCF's.
+    Apply,
+    /// The MJCF's gains are used as they are (no rule is needed).
+    Keep,
+}
+
+/// Gain rule for position actuators: Kp = armature·ω², Kd = 2ζ·armature·ω, ω = 2π·f,
+/// and what to do with it (`policy`). Whatever the policy, the action scale is
+/// 0.25·effort_limit/Kp with the Kp in use.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PdSpec {
-    pub natural_frequency_hz: f64,
-    pub damping_ratio: f64,
-    /// Rewrite the MJCF's actuator gains from the rule at load time (for MJCFs whose
-    /// gains follow another convention). When false the loader only checks them.
     #[serde(default)]
-    pub apply: bool,
+    pub natural_frequency_hz: Option<f64>,
+    #[serde(default)]
+    pub damping_ratio: Option<f64>,
+    /// `check` (the default), `apply` or `keep`.
+    #[serde(default)]
+    pub policy: Option<GainPolicy>,
+    /// Older spelling of `policy = "apply"` (true) / `"check"` (false).
+    #[serde(default)]
+    pub apply: Option<bool>,
+}
+
+impl PdSpec {
+    pub fn policy(&self) -> GainPolicy {
+        match (self.policy, self.apply) {
+            (Some(p), _) => p,
+            (None, Some(true)) => GainPolicy::Apply,
+            _ => GainPolicy::Check,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -75,7 +153,8 @@ fn default_gate() -> String {
 pub struct EffectorSpec {
     /// Role name: root, head, left_wrist, right_wrist, left_ankle, right_ankle.
     pub name: String,
-    pub site: String,
+    /// The effector frame: `site = "name"`, or `site = { body = "name", offset = [x, y, z] }`.
+    pub site: FrameSpec,
     /// Canonical human joint this effector corresponds to (SMPL name).
     pub human_joint: String,
     #[serde(default = "one")]
@@ -98,6 +177,10 @@ fn one() -> f64 {
 pub struct HandsSection {
     pub left: HandSpec,
     pub right: HandSpec,
+    /// Hand-retargeting config (relative to the profile); `hands.toml` next to the
+    /// profile when absent.
+    #[serde(default)]
+    pub config: Option<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -105,9 +188,15 @@ pub struct HandsSection {
 pub struct HandSpec {
     /// The hand's joint group (kind = "hand").
     pub group: String,
-    /// Site whose frame is the palm frame: x palm normal, z wrist→middle finger.
-    pub palm_site: String,
-    pub wrist_site: String,
-    /// Fingertip sites in the order thumb, index, middle, ring, little.
-    pub tips: Vec<String>,
+    /// Frame that is the palm frame: x palm normal, z wrist→middle finger. It may sit on
+    /// another body than the wrist frame when the two bodies are welded (no joint between).
+    pub palm_site: FrameSpec,
+    pub wrist_site: FrameSpec,
+    /// Fingertip frames, in the order of `fingers`.
+    pub tips: Vec<FrameSpec>,
+    /// Which fingers the tips are (3 to 5 of thumb, index, middle, ring, little, thumb
+    /// first); may be left out for a five-finger hand.
+    #[serde(default)]
+    pub fingers: Option<Vec<String>>,
 }
+

@@ -56,9 +56,7 @@ pub struct HoldCheck {
 /// time, no support, and reports how far the pelvis moved.
 pub fn hold_pose_check(robot: &Robot, seconds: f64) -> HoldCheck {
     let mut d = robot.make_data();
-    let nu = robot.nu();
-    let key_ctrl: Vec<f64> = robot.model.key_ctrl()[robot.default_keyframe * nu..(robot.default_keyframe + 1) * nu].to_vec();
-    let mut ctrl = key_ctrl;
+    let mut ctrl = d.ctrl().to_vec();
     // Command the default pose on every profile joint (the keyframe's ctrl may be unset).
     for j in robot.body_joints.iter().chain(&robot.hand_joints) {
         ctrl[j.actuator_id] = j.default_pos;
