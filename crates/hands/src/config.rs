@@ -1,4 +1,6 @@
-//! The hand-retargeting configuration file (`hands.toml`, next to the robot profile).
+//! The hand-retargeting configuration file: the profile's `[hands] config`, `hands.toml`
+//! next to the profile by default, or `--hands-config` on the commands that retarget hands.
+//! The vector set names fingers; a hand with fewer fingers uses the vectors among its own.
 //! See `assets/robots/ao29/hands.toml` for the documented reference.
 
 use bodyhand_robot::FINGER_NAMES;
@@ -22,6 +24,9 @@ pub struct HandsConfig {
     pub regularization: RegularizationSection,
     pub solver: SolverSection,
     pub filter: FilterSection,
+    /// Passive joints tied to active ones where the MJCF has no joint equality.
+    #[serde(default, rename = "coupling")]
+    pub couplings: Vec<crate::kinematics::Coupling>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -119,6 +124,15 @@ impl HandsConfig {
         profile.parent().unwrap_or(Path::new(".")).join("hands.toml")
     }
 
+    /// The config of `robot`: `explicit` (a `--hands-config` flag) if given, else the
+    /// profile's `[hands] config`, else `hands.toml` next to the profile.
+    pub fn for_robot(robot: &bodyhand_robot::Robot, explicit: Option<&Path>) -> Result<HandsConfig, HandsConfigError> {
+        match explicit {
+            Some(p) => Self::load(p),
+            None => Self::load(&robot.hands_config),
+        }
+    }
+
     pub fn load(path: &Path) -> Result<HandsConfig, HandsConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| bad(path, format!("cannot read hand retargeting config: {e}")))?;
         let cfg: HandsConfig =
@@ -155,6 +169,11 @@ impl HandsConfig {
         }
         let positive = |v: f64, key: &str| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be positive and finite, got {v}")) };
         let non_negative = |v: f64, key: &str| if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be >= 0 and finite, got {v}")) };
+        for c in &self.couplings {
+            if !(c.ratio.is_finite() && c.offset.is_finite()) || c.joint == c.source {
+                return Err(format!("coupling of '{}': ratio and offset must be finite and the source another joint", c.joint));
+            }
+        }
         positive(self.weights.far, "weights.far")?;
         non_negative(self.weights.palm_to_tip, "weights.palm_to_tip")?;
         positive(self.weights.thumb_close, "weights.thumb_close")?;

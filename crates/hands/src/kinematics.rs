@@ -1,4 +1,4 @@
-//! The robot hand's five fingertip chains, read once from the MuJoCo model and evaluated
+//! The robot hand's fingertip chains (three to five fingers), read once from the MuJoCo model and evaluated
 //! without MuJoCo: forward kinematics of each fingertip site and its analytic Jacobian
 //! with respect to the hand's active joints, expressed in the palm-site frame.
 //!
@@ -73,16 +73,38 @@ pub struct FingerFk {
     pub jac: [[f64; 3]; MAX_CHAIN_JOINTS],
 }
 
-/// Forward kinematics of a whole hand: the five tips, thumb first.
+/// Forward kinematics of a whole hand, one slot per finger of [`FINGER_NAMES`] (thumb
+/// first); the slots of fingers the hand lacks stay at the palm origin.
+///
+/// [`FINGER_NAMES`]: bodyhand_robot::FINGER_NAMES
 #[derive(Debug, Clone, Copy, Default)]
 pub struct HandFk {
     pub fingers: [FingerFk; 5],
+}
+
+/// A passive hand joint tied to an active one outside the MJCF (a hand config's
+/// `[[coupling]]`): q_joint = offset + ratio · q_source.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Coupling {
+    pub joint: String,
+    pub source: String,
+    #[serde(default = "unit_ratio")]
+    pub ratio: f64,
+    #[serde(default)]
+    pub offset: f64,
+}
+
+fn unit_ratio() -> f64 {
+    1.0
 }
 
 /// The kinematic model of one robot hand, in its palm-site frame.
 #[derive(Debug, Clone)]
 pub struct HandKinematics {
     chains: [Chain; 5],
+    /// Which finger slots this hand has.
+    present: [bool; 5],
     ndof: usize,
     lower: [f64; MAX_HAND_DOF],
     upper: [f64; MAX_HAND_DOF],
@@ -200,6 +222,12 @@ impl HandKinematics {
     /// `robot.model`. Every joint on a chain must be one of the hand's active joints or
     /// a hinge tied to one by an active joint equality.
     pub fn from_robot(robot: &Robot, hand: &Hand) -> Result<HandKinematics, KinematicsError> {
+        Self::from_robot_with_couplings(robot, hand, &[])
+    }
+
+    /// [`from_robot`](Self::from_robot), with passive joints also tied to active ones by
+    /// `couplings` (joints an MJCF equality does not couple).
+    pub fn from_robot_with_couplings(robot: &Robot, hand: &Hand, couplings: &[Coupling]) -> Result<HandKinematics, KinematicsError> {
         let m = &robot.model;
         let name_of = |ty: MjtObjBase, id: usize| m.id_to_name(ty, id).unwrap_or("?").to_string();
         let active = &robot.hand_joints[hand.joints.clone()];
@@ -207,22 +235,67 @@ impl HandKinematics {
         if ndof == 0 || ndof > MAX_HAND_DOF {
             return Err(KinematicsError(format!("hand '{}' has {ndof} joints; 1..={MAX_HAND_DOF} are supported", hand.side)));
         }
-        let root = m.site_bodyid()[hand.palm_site] as usize;
-        if m.site_bodyid()[hand.wrist_site] as usize != root {
-            return Err(KinematicsError(format!(
-                "hand '{}': wrist site '{}' and palm site '{}' must be on the same body",
-                hand.side,
-                name_of(MjtObjBase::mjOBJ_SITE, hand.wrist_site),
-                name_of(MjtObjBase::mjOBJ_SITE, hand.palm_site)
-            )));
+        if hand.tip_sites.len() != hand.fingers.len() || hand.fingers.iter().any(|&f| f >= 5) {
+            return Err(KinematicsError(format!("hand '{}': tips and fingers disagree", hand.side)));
         }
-        let palm_pos = m.site_pos()[hand.palm_site];
-        let palm_rot = quat_to_mat(m.site_quat()[hand.palm_site]);
-        let wrist_in_palm = mat_t_vec(&palm_rot, sub(m.site_pos()[hand.wrist_site], palm_pos));
+        // The chains hang from the lowest body common to the palm, the wrist and every
+        // tip; palm and wrist frames are rigid in it (they may sit on welded bodies).
+        let ancestors = |mut b: usize| {
+            let mut v = vec![b];
+            while b != 0 {
+                b = m.body_parentid()[b] as usize;
+                v.push(b);
+            }
+            v
+        };
+        let mut common = ancestors(m.site_bodyid()[hand.palm_site] as usize);
+        for &s in std::iter::once(&hand.wrist_site).chain(&hand.tip_sites) {
+            let a = ancestors(m.site_bodyid()[s] as usize);
+            common.retain(|b| a.contains(b));
+        }
+        let root = common[0];
+        let rigid = |site: usize| -> Result<(), KinematicsError> {
+            let mut b = m.site_bodyid()[site] as usize;
+            while b != root {
+                if m.body_jntnum()[b] > 0 {
+                    return Err(KinematicsError(format!(
+                        "hand '{}': site '{}' must be welded to body '{}' (where the fingers branch), but joint '{}' moves it",
+                        hand.side,
+                        name_of(MjtObjBase::mjOBJ_SITE, site),
+                        name_of(MjtObjBase::mjOBJ_BODY, root),
+                        name_of(MjtObjBase::mjOBJ_JOINT, m.body_jntadr()[b] as usize)
+                    )));
+                }
+                b = m.body_parentid()[b] as usize;
+            }
+            Ok(())
+        };
+        rigid(hand.palm_site)?;
+        rigid(hand.wrist_site)?;
+        // Palm and wrist frames in the root body's frame, from the model's reference pose.
+        let mut data = MjData::new(robot.model.clone());
+        data.kinematics();
+        let (rp, rr) = (data.xpos()[root], data.xmat()[root]);
+        let root_rot = [[rr[0], rr[1], rr[2]], [rr[3], rr[4], rr[5]], [rr[6], rr[7], rr[8]]];
+        let in_root = |p: [f64; 3]| mat_t_vec(&root_rot, sub(p, rp));
+        let pr = data.site_xmat()[hand.palm_site];
+        let palm_world = [[pr[0], pr[1], pr[2]], [pr[3], pr[4], pr[5]], [pr[6], pr[7], pr[8]]];
+        let mut palm_rot = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                palm_rot[i][j] = (0..3).map(|k| root_rot[k][i] * palm_world[k][j]).sum();
+            }
+        }
+        let palm_pos = in_root(data.site_xpos()[hand.palm_site]);
+        let wrist_root = in_root(data.site_xpos()[hand.wrist_site]);
+        let wrist_in_palm = mat_t_vec(&palm_rot, sub(wrist_root, palm_pos));
         let qpos0_all = m.qpos0();
 
+        let mut present = [false; 5];
+        hand.fingers.iter().for_each(|&f| present[f] = true);
         let mut kin = HandKinematics {
             chains: Default::default(),
+            present,
             ndof,
             lower: [0.0; MAX_HAND_DOF],
             upper: [0.0; MAX_HAND_DOF],
@@ -243,7 +316,7 @@ impl HandKinematics {
             kin.qpos_adr[k] = j.qpos_adr;
         }
 
-        for (f, &site) in hand.tip_sites.iter().enumerate() {
+        for (&f, &site) in hand.fingers.iter().zip(&hand.tip_sites) {
             let site_name = name_of(MjtObjBase::mjOBJ_SITE, site);
             let mut path = Vec::new();
             let mut b = m.site_bodyid()[site] as usize;
@@ -272,15 +345,23 @@ impl HandKinematics {
                         return Err(KinematicsError(format!("the chain to '{site_name}' has too many joints")));
                     }
                     let qadr = m.jnt_qposadr()[jid] as usize;
+                    let declared = couplings.iter().find(|c| c.joint == jname);
                     let (source, poly) = if let Some(k) = active.iter().position(|a| a.joint_id == jid) {
                         (Some(k), [0.0, 1.0, 0.0, 0.0, 0.0])
+                    } else if let Some(c) = declared {
+                        let k = active.iter().position(|a| a.name == c.source).ok_or_else(|| {
+                            KinematicsError(format!("coupling of '{jname}': source '{}' is not a '{}' hand joint", c.source, hand.side))
+                        })?;
+                        // MuJoCo's form: y − y0 = Σ c_k (x − x0)^k
+                        let (x0, y0) = (qpos0_all[active[k].qpos_adr], qpos0_all[qadr]);
+                        (Some(k), [c.offset + c.ratio * x0 - y0, c.ratio, 0.0, 0.0, 0.0])
                     } else {
                         let eq = (0..m.ffi().neq as usize).find(|&e| {
                             m.eq_type()[e] == MjtEq::mjEQ_JOINT && m.eq_active0()[e] && m.eq_obj1id()[e] as usize == jid
                         });
                         let Some(e) = eq else {
                             return Err(KinematicsError(format!(
-                                "joint '{jname}' on the chain to '{site_name}' is neither a '{}' hand joint nor coupled to one by a joint equality",
+                                "joint '{jname}' on the chain to '{site_name}' is neither a '{}' hand joint nor coupled to one by a joint equality or a [[coupling]] of the hand config",
                                 hand.side
                             )));
                         };
@@ -340,7 +421,7 @@ impl HandKinematics {
             // Bone-chain length: wrist → each joint anchor → tip, at the reference pose.
             let mut pos = [0.0; 3];
             let mut rot = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-            let mut prev = m.site_pos()[hand.wrist_site];
+            let mut prev = wrist_root;
             let mut length = 0.0;
             for body in &chain.bodies[..chain.nbodies] {
                 pos = add(pos, mat_vec(&rot, body.pos));
@@ -381,15 +462,25 @@ impl HandKinematics {
     pub fn wrist(&self) -> [f64; 3] {
         self.wrist_in_palm
     }
-    /// Wrist→tip bone-chain length of each finger (thumb first), metres.
+    /// Wrist→tip bone-chain length of each finger slot (thumb first; 0 for fingers the
+    /// hand lacks), metres.
     pub fn chain_lengths(&self) -> [f64; 5] {
         self.chain_length
+    }
+    /// Which finger slots (thumb, index, middle, ring, little) the hand has.
+    pub fn present(&self) -> [bool; 5] {
+        self.present
+    }
+    /// Mean wrist→tip bone-chain length over the hand's fingers (m).
+    pub fn mean_chain_length(&self) -> f64 {
+        let n = self.present.iter().filter(|&&p| p).count().max(1);
+        self.chain_length.iter().sum::<f64>() / n as f64
     }
 
     /// Fingertip positions in the palm frame at active joint angles `q`, with their
     /// Jacobians when `with_jacobian` (coupled joints contribute through the chain rule).
     pub fn forward(&self, q: &[f64], out: &mut HandFk, with_jacobian: bool) {
-        for (chain, fk) in self.chains.iter().zip(out.fingers.iter_mut()) {
+        for ((chain, fk), _) in self.chains.iter().zip(out.fingers.iter_mut()).zip(self.present).filter(|(_, p)| *p) {
             let mut pos = [0.0; 3];
             let mut rot = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
             let mut axes = [[0.0; 3]; MAX_CHAIN_JOINTS];

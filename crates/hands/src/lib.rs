@@ -24,7 +24,7 @@ mod solver;
 
 pub use config::{BetaMode, HandsConfig, HandsConfigError};
 pub use human_hand::{HumanHandModel, HumanHandPose, PinchSequence};
-pub use kinematics::{FingerFk, HandFk, HandKinematics, KinematicsError, MAX_HAND_DOF};
+pub use kinematics::{Coupling, FingerFk, HandFk, HandKinematics, KinematicsError, MAX_HAND_DOF};
 pub use metrics::{ClipMetrics, MetricsAccumulator, PINCH_HUMAN_M, PINCH_ROBOT_M};
 pub use objective::{Objective, VectorKind, VectorSpec};
 pub use palm_frame::{human_palm_frame, Degenerate, PalmFrame};

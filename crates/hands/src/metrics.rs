@@ -2,7 +2,7 @@
 //!
 //! - thumb-tip error: |d_robot − d_human| of the four thumb→fingertip distances (cm);
 //! - direction error: angle between the robot's and the human's wrist→fingertip
-//!   directions, five fingers (degrees);
+//!   directions, over the fingers the robot hand has (degrees);
 //! - pinch success: among (frame, finger) pairs where the human thumb–finger distance is
 //!   under 1.5 cm, the fraction where the robot's is under 2 cm.
 
@@ -61,7 +61,8 @@ impl MetricsAccumulator {
         let human_tips: [[f64; 3]; 5] = std::array::from_fn(|f| palm.to_local(human.keypoints[FINGERTIPS[f]]));
         let robot_tips: [[f64; 3]; 5] = std::array::from_fn(|f| self.fk.fingers[f].tip);
         let wrist = kin.wrist();
-        for f in 0..5 {
+        let present = kin.present();
+        for f in (0..5).filter(|&f| present[f]) {
             let h = human_tips[f];
             let r = sub(robot_tips[f], wrist);
             let (nh, nr) = (norm(h), norm(r));

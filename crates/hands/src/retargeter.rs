@@ -71,16 +71,24 @@ impl HandRetargeter {
             .hands
             .get(hand_index)
             .ok_or_else(|| KinematicsError(format!("robot '{}' has no hand #{hand_index} in its profile", robot.name)))?;
-        let kin = HandKinematics::from_robot(robot, hand)?;
+        let kin = HandKinematics::from_robot_with_couplings(robot, hand, &cfg.couplings)?;
+        // The configured vector set, kept to the fingers this hand has.
+        let has = kin.present();
         let mut specs = Vec::with_capacity(MAX_VECTORS);
-        for f in &cfg.vectors.palm_to_tip {
-            specs.push(VectorSpec { kind: VectorKind::PalmToTip, from: None, to: finger_index(f) });
+        for f in cfg.vectors.palm_to_tip.iter().map(|f| finger_index(f)).filter(|&f| has[f]) {
+            specs.push(VectorSpec { kind: VectorKind::PalmToTip, from: None, to: f });
         }
-        for f in &cfg.vectors.thumb_to_finger {
-            specs.push(VectorSpec { kind: VectorKind::ThumbToFinger, from: Some(0), to: finger_index(f) });
+        for f in cfg.vectors.thumb_to_finger.iter().map(|f| finger_index(f)).filter(|&f| has[f]) {
+            specs.push(VectorSpec { kind: VectorKind::ThumbToFinger, from: Some(0), to: f });
         }
         for [a, b] in &cfg.vectors.finger_to_finger {
-            specs.push(VectorSpec { kind: VectorKind::FingerToFinger, from: Some(finger_index(a)), to: finger_index(b) });
+            let (a, b) = (finger_index(a), finger_index(b));
+            if has[a] && has[b] {
+                specs.push(VectorSpec { kind: VectorKind::FingerToFinger, from: Some(a), to: b });
+            }
+        }
+        if specs.is_empty() {
+            return Err(KinematicsError(format!("hand '{}': none of the hand config's vectors names only fingers this hand has", hand.side)));
         }
         let mut obj = Objective::new(&specs, cfg.regularization.gamma, cfg.regularization.rest);
         let n = kin.ndof();
@@ -137,7 +145,7 @@ impl HandRetargeter {
     }
     /// Mean wrist→fingertip bone-chain length of the robot hand (m).
     pub fn robot_hand_length(&self) -> f64 {
-        self.kin.chain_lengths().iter().sum::<f64>() / 5.0
+        self.kin.mean_chain_length()
     }
     /// The current joint targets (the hand's joints, profile order).
     pub fn output(&self) -> &[f64] {

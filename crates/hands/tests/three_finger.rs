@@ -1,0 +1,291 @@
+//! A robot written here with three-finger hands (thumb, index, middle; 6 active joints
+//! and 2 passive distal joints per hand, one coupled by an MJCF equality, one by the
+//! hand config), 14 body DoF, palm frames on a welded palm body and fingertips given as
+//! body + offset: it loads, `robot init` drafts a profile for it that loads and lints,
+//! and its hands retarget with the vector set of the fingers it has.
+
+use bodyhand_hands::*;
+use bodyhand_motion::canonical::HandFrame;
+use bodyhand_robot::Robot;
+use std::path::{Path, PathBuf};
+
+const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// One hand: wrist body `{s}hand` (child of the forearm), a welded palm body, three
+/// fingers. `m` mirrors y; flexion curls the fingers toward the palm side (-y on the
+/// left hand, +y on the right).
+fn hand_xml(s: &str, m: f64) -> String {
+    let flex = if m > 0.0 { "-1.6 0" } else { "0 1.6" };
+    let abd = if m > 0.0 { "-0.9 0.2" } else { "-0.2 0.9" };
+    format!(
+        r#"
+          <body name="{s}hand" pos="0 0 -0.2">
+            <joint name="{s}wrist" axis="0 0 1" range="-1.5 1.5" armature="0.005"/>
+            <geom type="box" size="0.02 0.012 0.03" pos="0 0 -0.03" mass="0.2"/>
+            <body name="{s}palm" pos="0 {py} -0.035"/>
+            <body name="{s}thumb_base" pos="0.025 {ty} -0.02">
+              <joint name="{s}thumb_abd" axis="1 0 0" range="{abd}" armature="0.001"/>
+              <joint name="{s}thumb_flex" axis="0 1 0" range="0 1.2" armature="0.001"/>
+              <geom type="capsule" fromto="0 0 0 0.02 0 -0.02" size="0.007" mass="0.02"/>
+              <body name="{s}thumb_distal" pos="0.02 0 -0.02">
+                <geom type="capsule" fromto="0 0 0 0.018 0 -0.018" size="0.006" mass="0.01"/>
+              </body>
+            </body>
+            <body name="{s}index_proximal" pos="0.012 0 -0.06">
+              <joint name="{s}index_mcp" axis="1 0 0" range="{flex}" armature="0.001"/>
+              <geom type="capsule" fromto="0 0 0 0 0 -0.035" size="0.007" mass="0.02"/>
+              <body name="{s}index_middle" pos="0 0 -0.035">
+                <joint name="{s}index_pip" axis="1 0 0" range="{flex}" armature="0.001"/>
+                <geom type="capsule" fromto="0 0 0 0 0 -0.025" size="0.006" mass="0.01"/>
+                <body name="{s}index_distal" pos="0 0 -0.025">
+                  <joint name="{s}index_dip" axis="1 0 0" range="{flex}" armature="0.001"/>
+                  <geom type="capsule" fromto="0 0 0 0 0 -0.018" size="0.006" mass="0.01"/>
+                </body>
+              </body>
+            </body>
+            <body name="{s}middle_proximal" pos="-0.012 0 -0.06">
+              <joint name="{s}middle_mcp" axis="1 0 0" range="{flex}" armature="0.001"/>
+              <geom type="capsule" fromto="0 0 0 0 0 -0.038" size="0.007" mass="0.02"/>
+              <body name="{s}middle_middle" pos="0 0 -0.038">
+                <joint name="{s}middle_pip" axis="1 0 0" range="{flex}" armature="0.001"/>
+                <geom type="capsule" fromto="0 0 0 0 0 -0.027" size="0.006" mass="0.01"/>
+                <body name="{s}middle_distal" pos="0 0 -0.027">
+                  <joint name="{s}middle_dip" axis="1 0 0" range="{flex}" armature="0.001"/>
+                  <geom type="capsule" fromto="0 0 0 0 0 -0.019" size="0.006" mass="0.01"/>
+                </body>
+              </body>
+            </body>
+          </body>"#,
+        py = -0.012 * m,
+        ty = -0.012 * m,
+    )
+}
+
+fn robot_xml() -> String {
+    let mini = include_str!("../../robot/tests/mini.xml");
+    let mut xml = mini
+        .replace("<site name=\"lhand_site\" pos=\"0 0 -0.2\"/>", &hand_xml("l", 1.0))
+        .replace("<site name=\"rhand_site\" pos=\"0 0 -0.2\"/>", &hand_xml("r", -1.0));
+    let mut acts = String::new();
+    for s in ["l", "r"] {
+        acts += &format!("    <position joint=\"{s}wrist\" kp=\"5\" kv=\"0.2\" forcerange=\"-3 3\"/>\n");
+        for j in ["thumb_abd", "thumb_flex", "index_mcp", "index_pip", "middle_mcp", "middle_pip"] {
+            acts += &format!("    <position joint=\"{s}{j}\" kp=\"1\" kv=\"0.05\"/>\n");
+        }
+    }
+    xml = xml.replace("  </actuator>", &format!("{acts}  </actuator>\n  <equality>\n    <joint joint1=\"lmiddle_dip\" joint2=\"lmiddle_pip\" polycoef=\"0 1 0 0 0\"/>\n    <joint joint1=\"rmiddle_dip\" joint2=\"rmiddle_pip\" polycoef=\"0 1 0 0 0\"/>\n  </equality>"));
+    // effort limits of the finger joints on the joints themselves
+    for s in ["l", "r"] {
+        for j in ["thumb_abd", "thumb_flex", "index_mcp", "index_pip", "middle_mcp", "middle_pip"] {
+            xml = xml.replace(&format!("<joint name=\"{s}{j}\" "), &format!("<joint name=\"{s}{j}\" actuatorfrcrange=\"-1 1\" "));
+        }
+    }
+    // the keyframe gains the wrists and the hand joints (zeros)
+    xml.replace("0 0.1 -0.3  0 -0.1 -0.3\"", "0 0.1 -0.3 0 0 0 0 0 0 0 0 0  0 -0.1 -0.3 0 0 0 0 0 0 0 0 0\"")
+}
+
+const PROFILE_TAIL: &str = r#"
+[[group]]
+name = "wrists"
+kind = "body"
+residual_bound = 0.2
+joints = ["lwrist", "rwrist"]
+
+[[group]]
+name = "left_hand"
+kind = "hand"
+residual_bound = 0.1
+joints = ["lthumb_abd", "lthumb_flex", "lindex_mcp", "lindex_pip", "lmiddle_mcp", "lmiddle_pip"]
+
+[[group]]
+name = "right_hand"
+kind = "hand"
+residual_bound = 0.1
+joints = ["rthumb_abd", "rthumb_flex", "rindex_mcp", "rindex_pip", "rmiddle_mcp", "rmiddle_pip"]
+
+[hands]
+config = "three_hands.toml"
+
+[hands.left]
+group = "left_hand"
+palm_site = { body = "lpalm", quat = [0.7071068, 0.0, 0.0, 0.7071068] }
+wrist_site = { body = "lhand" }
+fingers = ["thumb", "index", "middle"]
+tips = [
+  { body = "lthumb_distal", offset = [0.018, 0.0, -0.018] },
+  { body = "lindex_distal", offset = [0.0, 0.0, -0.024] },
+  { body = "lmiddle_distal", offset = [0.0, 0.0, -0.025] },
+]
+
+[hands.right]
+group = "right_hand"
+palm_site = { body = "rpalm", quat = [0.7071068, 0.0, 0.0, -0.7071068] }
+wrist_site = { body = "rhand" }
+fingers = ["thumb", "index", "middle"]
+tips = [
+  { body = "rthumb_distal", offset = [0.018, 0.0, -0.018] },
+  { body = "rindex_distal", offset = [0.0, 0.0, -0.024] },
+  { body = "rmiddle_distal", offset = [0.0, 0.0, -0.025] },
+]
+"#;
+
+/// The palm frames above: z wrist -> fingers is world -z at home, x the palm normal
+/// (the side the fingers curl to), y = z × x. A quaternion turning the body frame into
+/// (x, y, z) = (∓y, ±x?, -z) is built here numerically instead of by hand.
+fn palm_quat(left: bool) -> [f64; 4] {
+    let x: [f64; 3] = if left { [0.0, -1.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let z: [f64; 3] = [0.0, 0.0, -1.0];
+    let y = [z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]];
+    let r = [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]];
+    let w = (1.0 + r[0][0] + r[1][1] + r[2][2]).max(0.0).sqrt() / 2.0;
+    if w > 1e-6 {
+        return [w, (r[2][1] - r[1][2]) / (4.0 * w), (r[0][2] - r[2][0]) / (4.0 * w), (r[1][0] - r[0][1]) / (4.0 * w)];
+    }
+    // 180 degree rotations
+    let xx = ((1.0 + r[0][0] - r[1][1] - r[2][2]).max(0.0)).sqrt() / 2.0;
+    if xx > 1e-6 {
+        return [0.0, xx, (r[0][1] + r[1][0]) / (4.0 * xx), (r[0][2] + r[2][0]) / (4.0 * xx)];
+    }
+    let yy = ((1.0 - r[0][0] + r[1][1] - r[2][2]).max(0.0)).sqrt() / 2.0;
+    [0.0, (r[0][1] + r[1][0]) / (4.0 * yy), yy, (r[1][2] + r[2][1]) / (4.0 * yy)]
+}
+
+fn hands_config_text() -> String {
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/ao29/hands.toml")).unwrap();
+    // the index distal joints have no equality in the MJCF: the config couples them
+    format!("{base}\n[[coupling]]\njoint = \"lindex_dip\"\nsource = \"lindex_pip\"\nratio = 0.8\n\n[[coupling]]\njoint = \"rindex_dip\"\nsource = \"rindex_pip\"\nratio = 0.8\n")
+}
+
+fn write_robot(dir: &Path) -> PathBuf {
+    std::fs::write(dir.join("three.xml"), robot_xml()).unwrap();
+    let mini = include_str!("../../robot/tests/mini.toml").replace("mini.xml", "three.xml").replace("name = \"mini\"", "name = \"three\"");
+    let fmt = |q: [f64; 4]| format!("[{}, {}, {}, {}]", q[0], q[1], q[2], q[3]);
+    let tail = PROFILE_TAIL
+        .replace("[0.7071068, 0.0, 0.0, 0.7071068]", &fmt(palm_quat(true)))
+        .replace("[0.7071068, 0.0, 0.0, -0.7071068]", &fmt(palm_quat(false)));
+    let profile = format!("{}\n{tail}", mini.replace("site = \"lhand_site\"", "site = { body = \"lhand\" }").replace("site = \"rhand_site\"", "site = { body = \"rhand\" }"));
+    let p = dir.join("three.toml");
+    std::fs::write(&p, profile).unwrap();
+    std::fs::write(dir.join("three_hands.toml"), hands_config_text()).unwrap();
+    p
+}
+
+#[test]
+fn three_finger_robot_loads_with_welded_palm_and_body_offset_tips() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = Robot::load(write_robot(dir.path())).unwrap();
+    assert_eq!(r.body_joints.len(), 14);
+    assert_eq!(r.hand_joints.len(), 12);
+    assert_eq!(r.hands.len(), 2);
+    assert_eq!(r.hands[0].fingers, vec![0, 1, 2]);
+    assert_eq!(r.hands[0].tip_sites.len(), 3);
+    assert_ne!(r.model.site_bodyid()[r.hands[0].palm_site], r.model.site_bodyid()[r.hands[0].wrist_site]);
+    assert!(r.hands_config.ends_with("three_hands.toml"));
+    // the hand config is found through the profile
+    let cfg = HandsConfig::for_robot(&r, None).unwrap();
+    assert_eq!(cfg.couplings.len(), 2);
+    // the fingertip frames sit at the distal bodies' ends
+    let d = r.make_data();
+    let tip = d.site_xpos()[r.hands[0].tip_sites[1]];
+    assert!(tip[2] < d.xpos()[r.model.site_bodyid()[r.hands[0].tip_sites[1]] as usize][2] - 0.02);
+}
+
+#[test]
+fn three_finger_kinematics_match_mujoco_with_both_kinds_of_coupling() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = Robot::load(write_robot(dir.path())).unwrap();
+    let cfg = HandsConfig::for_robot(&r, None).unwrap();
+    for h in &r.hands {
+        let kin = HandKinematics::from_robot_with_couplings(&r, h, &cfg.couplings).unwrap();
+        assert_eq!(kin.present(), [true, true, true, false, false]);
+        // without the declared coupling the passive index joint is refused
+        let e = HandKinematics::from_robot(&r, h).unwrap_err().to_string();
+        assert!(e.contains("index_dip") && e.contains("[[coupling]]"), "{e}");
+        let q: Vec<f64> = (0..kin.ndof()).map(|k| 0.5 * (kin.lower()[k] + kin.upper()[k]) + 0.1 * (k as f64).sin()).collect();
+        let mut fk = HandFk::default();
+        kin.forward(&q, &mut fk, false);
+        let mut qpos = r.default_qpos.clone();
+        kin.write_qpos(&q, &mut qpos);
+        let mut data = r.make_data();
+        data.qpos_mut().copy_from_slice(&qpos);
+        data.kinematics();
+        let o = data.site_xpos()[h.palm_site];
+        let m = data.site_xmat()[h.palm_site];
+        for (k, &f) in h.fingers.iter().enumerate() {
+            let p = data.site_xpos()[h.tip_sites[k]];
+            let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+            let local = [m[0] * v[0] + m[3] * v[1] + m[6] * v[2], m[1] * v[0] + m[4] * v[1] + m[7] * v[2], m[2] * v[0] + m[5] * v[1] + m[8] * v[2]];
+            for a in 0..3 {
+                assert!((local[a] - fk.fingers[f].tip[a]).abs() < 1e-9, "{} finger {f}: {local:?} vs {:?}", h.side, fk.fingers[f].tip);
+            }
+        }
+        // the coupled distal joints follow their sources
+        let jid = |n: &str| r.model.jnt_qposadr()[r.model.name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, n).unwrap()] as usize;
+        let s = &h.side[..1];
+        assert!((qpos[jid(&format!("{s}index_dip"))] - 0.8 * q[3]).abs() < 1e-12);
+        assert!((qpos[jid(&format!("{s}middle_dip"))] - q[5]).abs() < 1e-12);
+    }
+}
+
+fn thumb_index_gap(r: &HandRetargeter) -> f64 {
+    let mut fk = HandFk::default();
+    r.kinematics().forward(r.output(), &mut fk, false);
+    let (a, b) = (fk.fingers[0].tip, fk.fingers[1].tip);
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[test]
+fn three_finger_hands_retarget_with_their_own_vector_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = Robot::load(write_robot(dir.path())).unwrap();
+    let cfg = HandsConfig::for_robot(&r, None).unwrap();
+    for (i, right) in [(0usize, false), (1, true)] {
+        let mut rt = HandRetargeter::new(&r, i, &cfg).unwrap();
+        // 3 wrist->tip, 2 thumb->finger, 1 finger->finger vectors
+        assert_eq!(rt.objective().nvec, 6);
+        let model = HumanHandModel::adult(right, 1.0);
+        let open: HandFrame = model.frame(&HumanHandPose::open(), [0.0; 3], &IDENTITY);
+        for _ in 0..5 {
+            rt.step(&open);
+        }
+        let open_gap = thumb_index_gap(&rt);
+        let pinch: HandFrame = model.frame(&model.pinch(1, 0.5, 0.01), [0.0; 3], &IDENTITY);
+        for _ in 0..30 {
+            let rep = rt.step(&pinch);
+            assert!(rep.held.is_none());
+        }
+        let k = rt.kinematics();
+        assert!(rt.output().iter().enumerate().all(|(j, &q)| q.is_finite() && q >= k.lower()[j] && q <= k.upper()[j]));
+        let pinch_gap = thumb_index_gap(&rt);
+        assert!(pinch_gap < 0.6 * open_gap, "{} hand: thumb-index gap {pinch_gap:.4} m pinched vs {open_gap:.4} m open", rt.side());
+    }
+    // both hands through the bimanual retargeter fill the 12 hand joints
+    let mut bi = BimanualRetargeter::new(&r, &cfg).unwrap();
+    assert_eq!(bi.ndof(), 12);
+    let frames = [HumanHandModel::adult(false, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY), HumanHandModel::adult(true, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY)];
+    let mut out = vec![0.0; 12];
+    let mut reports = vec![bi.hands[0].step(&frames[0]); 2];
+    bi.step(&frames, &mut out, &mut reports);
+    assert!(out.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn robot_init_drafts_a_loading_profile_for_the_three_finger_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    write_robot(dir.path());
+    let out = dir.path().join("drafted.toml");
+    let draft = bodyhand_robot::draft::draft_profile(&dir.path().join("three.xml"), &out).unwrap();
+    assert_eq!(draft.body_dofs, 14, "{}", draft.profile_toml);
+    assert_eq!(draft.hand_dofs, 12, "{}", draft.profile_toml);
+    assert_eq!(draft.fingers_per_hand, 3);
+    std::fs::write(&out, &draft.profile_toml).unwrap();
+    std::fs::write(dir.path().join("drafted_hands.toml"), draft.hands_toml.as_ref().unwrap()).unwrap();
+    let r = Robot::load(&out).unwrap_or_else(|e| panic!("{e}\n{}", draft.profile_toml));
+    let checks = bodyhand_robot::lint::lint(&r);
+    let failed: Vec<_> = checks.iter().filter(|c| !c.ok).collect();
+    assert!(failed.is_empty(), "{failed:#?}\n{}", draft.profile_toml);
+    // the drafted couplings let the hands retarget
+    let cfg = HandsConfig::for_robot(&r, None).unwrap();
+    assert_eq!(cfg.couplings.len(), 2, "{:?}", cfg.couplings);
+    BimanualRetargeter::new(&r, &cfg).unwrap();
+}
