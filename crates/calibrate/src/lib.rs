@@ -24,12 +24,14 @@
 //! height is first scaled to it ([`TargetGenerator::for_subject`]), as GMR-style
 //! retargeters do, so a tall performer does not ask for a robot taller than it is.
 
+mod author;
 mod pairs;
 mod render;
 mod rotation;
 mod solve;
 mod targets;
 
+pub use author::{author_pairs, canonical_human_poses, PoseFit};
 pub use pairs::{PairSet, PosePair, RobotPose, RobotPoseFk};
 pub use render::render_pairs;
 pub use rotation::{mat_to_quat, quat_to_mat, rotation_angle};
