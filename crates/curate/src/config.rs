@@ -15,17 +15,18 @@ pub struct CurateConfig {
     pub selection: crate::select::SelectConfig,
 }
 
-/// Which bodies of the robot are the feet (their collision geoms are the soles).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// Robot parts curation measures. Empty lists mean "from the robot profile": the feet
+/// are the bodies of its ground-contact effectors, and the excluded self-collision
+/// pairs its `[contacts] exclude_pairs`. Soles and self-contacts are measured from
+/// collision geoms only (contype or conaffinity nonzero), never visual meshes.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotParts {
+    /// Foot bodies (their subtrees' collision geoms are the soles); empty: the profile's
+    /// ground-contact effectors.
     pub foot_bodies: Vec<String>,
-}
-
-impl Default for RobotParts {
-    fn default() -> Self {
-        RobotParts { foot_bodies: vec!["l_foot".into(), "r_foot".into()] }
-    }
+    /// Body pairs whose contacts are not self-collisions, added to the profile's.
+    pub exclude_pairs: Vec<[String; 2]>,
 }
 
 /// Stage 1: frame-wise post-IK target errors. An effector whose name contains
@@ -129,7 +130,9 @@ pub struct QualityConfig {
     pub slide_mps: f64,
     /// Limit on the 99th percentile of body joint speed (rad/s).
     pub joint_velocity_rps: f64,
-    /// Penetration between two robot geoms that counts as a self-collision (m).
+    /// Penetration between two robot geoms that counts as a self-collision (m). The
+    /// profile's `[contacts] self_collision_depth_m` replaces it when set (see
+    /// [`CurateConfig::for_robot`]).
     pub collision_depth_m: f64,
     /// Limit on the fraction of frames with a self-collision.
     pub collision_fraction: f64,
@@ -166,6 +169,15 @@ impl Default for QualityConfig {
 }
 
 impl CurateConfig {
+    /// This config with the robot profile's self-collision depth applied (when the
+    /// profile sets one).
+    pub fn for_robot(mut self, robot: &bodyhand_robot::Robot) -> CurateConfig {
+        if let Some(d) = robot.contacts.self_collision_depth_m {
+            self.quality.collision_depth_m = d;
+        }
+        self
+    }
+
     pub fn load(path: &Path) -> Result<CurateConfig, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read curation config: {e}", path.display()))?;
         toml::from_str(&text).map_err(|e| format!("{}: invalid curation config: {}", path.display(), e.message().trim()))

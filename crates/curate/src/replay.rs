@@ -1,10 +1,13 @@
 //! Kinematic replay of a robot trajectory in MuJoCo: sole heights and positions from the
-//! foot collision geoms, self-contacts between robot geoms, and effector errors.
+//! foot collision geoms (the feet's subtrees, collision geoms only, mesh soles from their
+//! vertices), self-contacts between robot collision geoms (excluded body pairs aside),
+//! and effector errors.
 
 use crate::config::RobotParts;
 use bodyhand_robot::mujoco_rs::mujoco_c::{mj_collision, mj_kinematics, mju_mat2Quat};
 use bodyhand_robot::mujoco_rs::prelude::*;
-use bodyhand_robot::mujoco_rs::wrappers::mj_model::{MjtGeomBase, MjtObjBase};
+use bodyhand_robot::geometry::{geom_lowest_z, subtree_collision_geoms};
+use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
 use bodyhand_robot::Robot;
 use std::sync::Arc;
 
@@ -14,6 +17,8 @@ pub struct Replay {
     data: MjData<Arc<MjModel>>,
     /// Per foot, its collision geoms.
     foot_geoms: Vec<Vec<usize>>,
+    /// Body pairs (low, high) whose contacts are not self-collisions.
+    excluded: Vec<(usize, usize)>,
 }
 
 /// Per foot and frame: the lowest point of the foot's collision geometry (z) and the
@@ -39,37 +44,35 @@ impl FootTrace {
     }
 }
 
-/// Lowest world z of a geom from its pose and size.
-fn geom_low(kind: MjtGeomBase, pos: [f64; 3], r: [f64; 9], s: [f64; 3], rbound: f64) -> f64 {
-    let ext = match kind {
-        MjtGeomBase::mjGEOM_SPHERE => s[0],
-        MjtGeomBase::mjGEOM_CAPSULE => s[0] + s[1] * r[8].abs(),
-        MjtGeomBase::mjGEOM_CYLINDER => s[0] * (1.0 - r[8] * r[8]).max(0.0).sqrt() + s[1] * r[8].abs(),
-        MjtGeomBase::mjGEOM_BOX => s[0] * r[6].abs() + s[1] * r[7].abs() + s[2] * r[8].abs(),
-        MjtGeomBase::mjGEOM_ELLIPSOID => ((s[0] * r[6]).powi(2) + (s[1] * r[7]).powi(2) + (s[2] * r[8]).powi(2)).sqrt(),
-        _ => rbound,
-    };
-    pos[2] - ext
-}
-
 impl Replay {
     pub fn new(robot: &Robot, parts: &RobotParts) -> Result<Replay, String> {
         let model = robot.model.clone();
+        let body = |name: &str| {
+            model.name_to_id(MjtObjBase::mjOBJ_BODY, name).ok_or_else(|| format!("body '{name}' (curation config) does not exist in robot '{}'", robot.name))
+        };
+        let feet: Vec<usize> = if parts.foot_bodies.is_empty() {
+            robot.foot_bodies()
+        } else {
+            parts.foot_bodies.iter().map(|n| body(n)).collect::<Result<_, _>>()?
+        };
+        if feet.is_empty() {
+            return Err(format!("robot '{}' has no ground-contact effector and the curation config names no foot bodies", robot.name));
+        }
         let mut foot_geoms = Vec::new();
-        for name in &parts.foot_bodies {
-            let b = model
-                .name_to_id(MjtObjBase::mjOBJ_BODY, name)
-                .ok_or_else(|| format!("foot body '{name}' does not exist in robot '{}'", robot.name))?;
-            let geoms: Vec<usize> = (0..model.ffi().ngeom as usize).filter(|&g| model.geom_bodyid()[g] as usize == b).collect();
+        for b in feet {
+            let geoms = subtree_collision_geoms(&model, b);
             if geoms.is_empty() {
+                let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("?");
                 return Err(format!("foot body '{name}' of robot '{}' has no collision geom", robot.name));
             }
             foot_geoms.push(geoms);
         }
-        if foot_geoms.is_empty() {
-            return Err("the curation config names no foot bodies".into());
+        let mut excluded = robot.contacts.excluded_body_pairs.clone();
+        for [a, b] in &parts.exclude_pairs {
+            let (a, b) = (body(a)?, body(b)?);
+            excluded.push((a.min(b), a.max(b)));
         }
-        Ok(Replay { data: robot.make_data(), model, foot_geoms })
+        Ok(Replay { data: robot.make_data(), model, foot_geoms, excluded })
     }
 
     pub fn feet(&self) -> usize {
@@ -91,8 +94,7 @@ impl Replay {
             for k in 0..nf {
                 let mut low = f64::INFINITY;
                 for &g in &self.foot_geoms[k] {
-                    let m = &self.model;
-                    low = low.min(geom_low(m.geom_type()[g], self.data.geom_xpos()[g], self.data.geom_xmat()[g], m.geom_size()[g], m.geom_rbound()[g]));
+                    low = low.min(geom_lowest_z(&self.model, g, self.data.geom_xpos()[g], self.data.geom_xmat()[g]));
                 }
                 tr.low[k].push(low);
                 tr.centre[k].push(self.data.geom_xpos()[self.foot_geoms[k][0]]);
@@ -101,9 +103,9 @@ impl Replay {
         tr
     }
 
-    /// Deepest penetration (m, ≥ 0) between two robot geoms at pose `q`; the floor
-    /// and other world geoms are left out, and MuJoCo's own filters (parent–child,
-    /// excluded pairs, contype/conaffinity) apply.
+    /// Deepest penetration (m, ≥ 0) between two robot collision geoms at pose `q`; the
+    /// floor and other world geoms are left out, so are the excluded body pairs, and
+    /// MuJoCo's own filters (parent–child, excluded pairs, contype/conaffinity) apply.
     pub fn self_penetration(&mut self, q: &[f64]) -> f64 {
         self.set(q);
         // SAFETY: as in `set`; contacts are read within ncon.
@@ -115,7 +117,8 @@ impl Replay {
             // SAFETY: contact has ncon valid entries after mj_collision.
             let c = unsafe { &*d.contact.add(i) };
             let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
-            if bodies[g1] == 0 || bodies[g2] == 0 {
+            let (b1, b2) = (bodies[g1] as usize, bodies[g2] as usize);
+            if b1 == 0 || b2 == 0 || self.excluded.contains(&(b1.min(b2), b1.max(b2))) {
                 continue;
             }
             deepest = deepest.max(-c.dist);
