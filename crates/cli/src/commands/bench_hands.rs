@@ -35,7 +35,7 @@ pub struct Args {
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
-    let cfg = super::hands::load_config(&a.robot, a.config.as_deref())?;
+    let cfg = super::hands::load_config(&robot, a.config.as_deref())?;
     let (frames, label): (Vec<[HandFrame; 2]>, String) = match &a.input {
         Some(p) => {
             let clip = a.source.load(p).with_context(|| format!("loading {}", p.display()))?;

@@ -1,15 +1,40 @@
 //! `bodyhand calibrate`: paired poses -> calibration JSON (triaxial or scalar), with
-//! identifiability (rank, condition number) and per-effector fit residuals.
+//! identifiability (rank, condition number) and per-effector fit residuals;
+//! `bodyhand calibrate author`: the seven paired poses for any robot.
 
 use crate::report::Ctx;
 use anyhow::{Context, Result};
-use bodyhand_calibrate::{calibrate, render_pairs, Mode, PairSet};
+use bodyhand_calibrate::{author_pairs, calibrate, render_pairs, Mode, PairSet};
 use bodyhand_robot::Robot;
 use serde_json::json;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct Args {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    #[command(flatten)]
+    fit: FitArgs,
+}
+
+#[derive(clap::Subcommand)]
+enum Cmd {
+    /// Author the seven calibration pairs for a robot: the canonical human poses, the
+    /// robot's body joints fitted to them by limb directions within limits, on its soles.
+    Author {
+        #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
+        robot: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Draw each pair side by side as PNG into this directory.
+        #[arg(long)]
+        render: Option<PathBuf>,
+    },
+}
+
+#[derive(clap::Args)]
+struct FitArgs {
     #[arg(long, default_value = "assets/robots/ao29/ao29.toml")]
     robot: PathBuf,
     #[arg(long, default_value = "assets/calibration/ao29_pairs.json")]
@@ -26,6 +51,55 @@ pub struct Args {
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    if let Some(Cmd::Author { robot, out, render }) = a.cmd {
+        return author(ctx, &robot, &out, render.as_deref());
+    }
+    fit(ctx, a.fit)
+}
+
+fn author(ctx: &Ctx, robot_path: &std::path::Path, out: &std::path::Path, render: Option<&std::path::Path>) -> Result<()> {
+    let robot = Robot::load(robot_path)?;
+    let t = std::time::Instant::now();
+    let (pairs, fits) = author_pairs(&robot).map_err(|e| anyhow::anyhow!("{}: {e}", robot_path.display()))?;
+    let seconds = t.elapsed().as_secs_f64();
+    bodyhand_fileio::write_json_atomic(out, &pairs).with_context(|| format!("writing {}", out.display()))?;
+    let rendered = match render {
+        Some(dir) => render_pairs(&robot, &pairs, dir).map_err(anyhow::Error::msg)?,
+        None => vec![],
+    };
+    let v = json!({
+        "robot": robot.name,
+        "out": out.display().to_string(),
+        "poses": fits,
+        "subject_height_m": pairs.subject_height,
+        "seconds": seconds,
+        "rendered": rendered.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+    });
+    ctx.emit(&v, || {
+        let mut s = format!("{} pairs for {} -> {} ({:.2} s)\n", pairs.poses.len(), robot.name, out.display(), seconds);
+        for f in &fits {
+            let worst = f.direction_err_deg.iter().max_by(|a, b| a.1.total_cmp(b.1));
+            let worst_o = f.orientation_err_deg.iter().max_by(|a, b| a.1.total_cmp(b.1));
+            s += &format!(
+                "  {:<15} root height {:.3} m, worst limb direction {} {:.1} deg, worst orientation {} {:.1} deg{}\n",
+                f.name,
+                f.root_height_m,
+                worst.map(|w| w.0.as_str()).unwrap_or("-"),
+                worst.map(|w| *w.1).unwrap_or(0.0),
+                worst_o.map(|w| w.0.as_str()).unwrap_or("-"),
+                worst_o.map(|w| *w.1).unwrap_or(0.0),
+                if f.at_limits.is_empty() { String::new() } else { format!(", at limits: {}", f.at_limits.join(" ")) }
+            );
+        }
+        if let Some(d) = render {
+            s += &format!("  rendered into {}", d.display());
+        }
+        s
+    });
+    Ok(())
+}
+
+fn fit(ctx: &Ctx, a: FitArgs) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
     let pairs = PairSet::load(&a.pairs)?;
     let cal = calibrate(&robot, &pairs, a.mode, &a.pairs)?;

@@ -47,6 +47,37 @@ struct CorpusArgs {
     /// Select down to this many hours.
     #[arg(long)]
     target_hours: Option<f64>,
+    #[command(flatten)]
+    self_collision: SelfCollisionArgs,
+}
+
+/// Self-collision settings on the command line; they take precedence over the robot
+/// profile's `[contacts]`, which takes precedence over the curation config.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct SelfCollisionArgs {
+    /// Penetration between two robot collision geoms that counts as a self-collision (m).
+    #[arg(long)]
+    pub self_collision_depth: Option<f64>,
+    /// A body pair whose contacts are not self-collisions, as BODY_A,BODY_B (repeatable).
+    #[arg(long = "exclude-pair", value_name = "BODY_A,BODY_B")]
+    pub exclude_pairs: Vec<String>,
+}
+
+impl SelfCollisionArgs {
+    /// `cfg` with the profile's settings and then these flags applied.
+    pub fn apply(&self, robot: &Robot, cfg: CurateConfig) -> Result<CurateConfig> {
+        let mut cfg = cfg.for_robot(robot);
+        if let Some(d) = self.self_collision_depth {
+            anyhow::ensure!(d >= 0.0 && d.is_finite(), "--self-collision-depth must be >= 0 and finite, got {d}");
+            cfg.quality.collision_depth_m = d;
+        }
+        for p in &self.exclude_pairs {
+            let parts: Vec<&str> = p.split(',').map(str::trim).collect();
+            let [a, b] = parts[..] else { anyhow::bail!("--exclude-pair '{p}' must be BODY_A,BODY_B") };
+            cfg.robot.exclude_pairs.push([a.to_string(), b.to_string()]);
+        }
+        Ok(cfg)
+    }
 }
 
 #[derive(clap::Args)]
@@ -74,7 +105,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let a = a.corpus;
     let (Some(input), Some(out)) = (a.input, a.out) else { anyhow::bail!("curate needs --input DIR and --out DIR") };
     let robot = Robot::load(&a.robot)?;
-    let cfg = load_config(a.config.as_deref())?;
+    let cfg = a.self_collision.apply(&robot, load_config(a.config.as_deref())?)?;
     let target = match (a.target_clips, a.target_hours) {
         (Some(n), _) => Some(Target::Clips(n)),
         (_, Some(h)) if h.is_finite() && h >= 0.0 => Some(Target::Hours(h)),
@@ -140,7 +171,7 @@ pub fn human_summary(summary: &serde_json::Value) -> String {
 
 fn descriptors(ctx: &Ctx, a: DescriptorArgs) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
-    let cfg = load_config(a.config.as_deref())?;
+    let cfg = load_config(a.config.as_deref())?.for_robot(&robot);
     let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
     let clip = RetargetedClip::load(&a.clip).map_err(anyhow::Error::msg)?;
     let mut replay = curator.replay();

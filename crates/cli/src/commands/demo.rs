@@ -95,7 +95,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
 
     ctx.info(format!("[demo 5/{stages}] hands: DexPilot retargeting of the manipulation and close-bimanual clips"));
-    let hands_cfg = super::hands::load_config(&a.robot, None)?;
+    let hands_cfg = super::hands::load_config(&robot, None)?;
     let mut hand_rows = Vec::new();
     let (mut pinch_frames, mut pinch_ok, mut tip_err_sum, mut scored) = (0usize, 0.0f64, 0.0f64, 0usize);
     for c in manifest.clips.iter().filter(|c| matches!(c.regime.name(), "manipulation" | "close-bimanual")) {

@@ -22,8 +22,9 @@ pub struct Args {
     /// Output JSON: per-frame hand joint targets, held frames, metrics.
     #[arg(long)]
     out: PathBuf,
-    /// Retargeting configuration (default: hands.toml next to the robot profile).
-    #[arg(long)]
+    /// Retargeting configuration (default: the profile's `[hands] config`, else hands.toml
+    /// next to the robot profile).
+    #[arg(long, visible_alias = "hands-config")]
     config: Option<PathBuf>,
     #[command(flatten)]
     source: MotionSource,
@@ -93,10 +94,10 @@ pub fn retarget_clip(robot: &Robot, cfg: &HandsConfig, clip: &HumanClip, mut on_
     })
 }
 
-/// The configuration for `robot`: `explicit`, or hands.toml next to its profile.
-pub fn load_config(robot_profile: &Path, explicit: Option<&Path>) -> Result<HandsConfig> {
-    let path = explicit.map(Path::to_path_buf).unwrap_or_else(|| HandsConfig::path_next_to(robot_profile));
-    Ok(HandsConfig::load(&path)?)
+/// The configuration for `robot`: `explicit` (`--hands-config`), else the profile's
+/// `[hands] config`, else hands.toml next to its profile.
+pub fn load_config(robot: &Robot, explicit: Option<&Path>) -> Result<HandsConfig> {
+    Ok(HandsConfig::for_robot(robot, explicit)?)
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
@@ -104,7 +105,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if robot.hands.is_empty() {
         bail!("{}: the profile has no [hands]; nothing to retarget", a.robot.display());
     }
-    let cfg = load_config(&a.robot, a.config.as_deref())?;
+    let cfg = load_config(&robot, a.config.as_deref())?;
     let clip = a.source.load(&a.input)?;
     if clip.frames.is_empty() {
         bail!("{}: the clip has no frames", a.input.display());

@@ -58,6 +58,11 @@ pub struct BuildArgs {
     /// Add the left-right mirror of every motion (training corpora).
     #[arg(long)]
     mirror: bool,
+    /// Curation thresholds (TOML; any subset of configs/curate.toml, the rest default).
+    #[arg(long)]
+    curate_config: Option<PathBuf>,
+    #[command(flatten)]
+    self_collision: super::curate::SelfCollisionArgs,
 }
 
 /// What to synthesize and keep.
@@ -83,8 +88,22 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
 }
 
-/// The whole pipeline into `out`; returns the manifest.
+/// The whole pipeline into `out` with the default curation settings (and the robot
+/// profile's self-collision settings); returns the manifest.
 pub fn build_suite(ctx: &Ctx, robot_path: &Path, pairs_path: &Path, out: &Path, spec: &SuiteSpec) -> Result<SuiteManifest> {
+    build_suite_with(ctx, robot_path, pairs_path, out, spec, None, &super::curate::SelfCollisionArgs::default())
+}
+
+/// [`build_suite`] with a curation config file and self-collision flags.
+pub fn build_suite_with(
+    ctx: &Ctx,
+    robot_path: &Path,
+    pairs_path: &Path,
+    out: &Path,
+    spec: &SuiteSpec,
+    curate_config: Option<&Path>,
+    self_collision: &super::curate::SelfCollisionArgs,
+) -> Result<SuiteManifest> {
     let SuiteSpec { per_regime, seed, seconds, spare, .. } = *spec;
     if per_regime == 0 {
         return Err(anyhow!("--per-regime must be at least 1"));
@@ -96,6 +115,11 @@ pub fn build_suite(ctx: &Ctx, robot_path: &Path, pairs_path: &Path, out: &Path, 
         }
     }
     let robot = Robot::load(robot_path)?;
+    let base_cfg = match curate_config {
+        Some(p) => CurateConfig::load(p).map_err(anyhow::Error::msg)?,
+        None => CurateConfig::default(),
+    };
+    let curate_cfg = self_collision.apply(&robot, base_cfg)?;
     let synth_n = per_regime + ((per_regime as f64 * spare).ceil() as usize).max(1);
     let corpus = out.join("corpus");
     ctx.info(format!("suite: synthesizing {synth_n} motions per regime (seed {seed}, {seconds} s) into {}", corpus.display()));
@@ -124,7 +148,7 @@ pub fn build_suite(ctx: &Ctx, robot_path: &Path, pairs_path: &Path, out: &Path, 
     let retargeted = out.join("retarget");
     super::retarget::run_batch(ctx, &robot, &cal, &files, &corpus, &source, &retargeted, &[], "retarget")?;
     let curated = out.join("curated");
-    let curator = Curator::new(&robot, CurateConfig::default()).map_err(anyhow::Error::msg)?;
+    let curator = Curator::new(&robot, curate_cfg).map_err(anyhow::Error::msg)?;
     let clips = bodyhand_curate::list_clips(&retargeted).map_err(anyhow::Error::msg)?;
     let pb = ctx.progress(clips.len() as u64, "curate");
     let results = curate_corpus(&curator, &clips, &curated, || pb.inc(1)).map_err(anyhow::Error::msg)?;
@@ -163,7 +187,7 @@ pub fn build_suite(ctx: &Ctx, robot_path: &Path, pairs_path: &Path, out: &Path, 
 
 fn build(ctx: &Ctx, a: BuildArgs) -> Result<()> {
     let spec = SuiteSpec { per_regime: a.per_regime, seed: a.seed, seconds: a.seconds, spare: a.spare, regimes: &a.regimes, mirror: a.mirror };
-    let m = build_suite(ctx, &a.robot, &a.pairs, &a.out, &spec).with_context(|| format!("building the suite in {}", a.out.display()))?;
+    let m = build_suite_with(ctx, &a.robot, &a.pairs, &a.out, &spec, a.curate_config.as_deref(), &a.self_collision).with_context(|| format!("building the suite in {}", a.out.display()))?;
     let mut per_regime = serde_json::Map::new();
     for r in REGIMES {
         per_regime.insert(r.into(), json!(m.motions.iter().filter(|x| x.regime == r).count()));
