@@ -214,15 +214,18 @@ impl<'a> Fitter<'a> {
                 for &b in &c[1..] {
                     let adr = robot.model.body_jntadr()[b];
                     for j in (0..robot.model.body_jntnum()[b] as usize).map(|k| adr as usize + k) {
-                        let mut probe = robot.make_data();
+                        // across the joint's whole range (a straight knee's length changes
+                        // only to second order, so a derivative would miss it)
                         let a = robot.model.jnt_qposadr()[j] as usize;
-                        let [lo, hi] = robot.model.jnt_range()[j];
-                        let step = if probe.qpos()[a] + 0.2 <= hi || !robot.model.jnt_limited()[j] { 0.2 } else { -0.2f64.min(probe.qpos()[a] - lo) };
-                        probe.qpos_mut()[a] += step;
-                        probe.kinematics();
-                        let change = (length(&probe) - l0).abs();
-                        if change > best.0 {
-                            best = (change, Some(j));
+                        let [lo, hi] = if robot.model.jnt_limited()[j] { robot.model.jnt_range()[j] } else { [-1.5, 1.5] };
+                        for v in [lo, hi] {
+                            let mut probe = robot.make_data();
+                            probe.qpos_mut()[a] = v;
+                            probe.kinematics();
+                            let change = (length(&probe) - l0).abs();
+                            if change > best.0 {
+                                best = (change, Some(j));
+                            }
                         }
                     }
                 }

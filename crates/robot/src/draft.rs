@@ -546,7 +546,8 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
     let arms: Vec<Vec<usize>> = arms.into_iter().map(|a| a.into_iter().filter(|&j| !hand_joint_set[j]).collect()).collect();
 
     // Waist and head: the remaining commanded joints.
-    let arm_ancestors = tree.ancestors(arms_top);
+    // joints at or above where the arms meet, or where the legs meet, are the waist
+    let arm_ancestors: Vec<usize> = tree.ancestors(arms_top).into_iter().chain(tree.ancestors(legs_top)).collect();
     let used: Vec<usize> = legs.iter().chain(arms.iter().flatten()).copied().collect();
     let mut waist = Vec::new();
     let mut head = Vec::new();

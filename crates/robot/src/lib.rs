@@ -13,7 +13,7 @@ pub mod draft;
 pub mod lint;
 
 pub use profile::{ContactsSpec, EffectorSpec, FrameSpec, GainPolicy, GroupKind, GroupSpec, HandSpec, PdSpec, RobotProfile};
-pub use robot::{Contacts, Effector, Group, Hand, JointInfo, Robot, RobotError, FINGER_NAMES};
+pub use robot::{Contacts, Effector, Group, Hand, JointInfo, Robot, RobotError, FINGER_NAMES, NO_SITE};
 pub use stats::{hold_pose_check, standing_height, step_timing, HoldCheck};
 
 /// Re-export of the MuJoCo binding so downstream crates use the exact same version.

@@ -4,8 +4,9 @@
 //! the figure behind it: the default pose against joint limits, feet on the floor in
 //! the home pose, self-contacts in the home pose (the profile's excluded pairs aside),
 //! and per hand the palm-frame conventions found by flexing the fingers (tips move to
-//! +x, the palm normal; they lie toward +z, wrist → middle finger; the thumb sits at
-//! +y on a right hand and -y on a left one) and fingertips beyond their distal joints.
+//! +x, the palm normal; they lie toward +z, wrist → middle finger; y runs from the
+//! outer fingers toward the index on a right hand and away from it on a left one, as the
+//! human palm frame's knuckle line does) and fingertips beyond their distal joints.
 
 use crate::geometry::{lowest_z, subtree_collision_geoms};
 use crate::Robot;
@@ -103,7 +104,8 @@ pub fn lint(robot: &Robot) -> Vec<LintCheck> {
         let joints = &robot.hand_joints[h.joints.clone()];
         let mut base = robot.make_data();
         base.kinematics();
-        let tips0: Vec<[f64; 3]> = h.tip_sites.iter().map(|&s| in_site_frame(&base, h.palm_site, base.site_xpos()[s])).collect();
+        let tip_sites: Vec<usize> = h.tips().into_iter().map(|(_, s)| s).collect();
+        let tips0: Vec<[f64; 3]> = tip_sites.iter().map(|&s| in_site_frame(&base, h.palm_site, base.site_xpos()[s])).collect();
         let wrist = in_site_frame(&base, h.palm_site, base.site_xpos()[h.wrist_site]);
         let mut q = robot.default_qpos.clone();
         for j in joints {
@@ -116,7 +118,7 @@ pub fn lint(robot: &Robot) -> Vec<LintCheck> {
         flex.qpos_mut().copy_from_slice(&q);
         flex.kinematics();
         // the palm frame is rigid in the hand; read flexed tips in the unflexed palm frame
-        let tips1: Vec<[f64; 3]> = h.tip_sites.iter().map(|&s| in_site_frame(&flex, h.palm_site, flex.site_xpos()[s])).collect();
+        let tips1: Vec<[f64; 3]> = tip_sites.iter().map(|&s| in_site_frame(&flex, h.palm_site, flex.site_xpos()[s])).collect();
         let non_thumb: Vec<usize> = (0..h.fingers.len()).filter(|&k| h.fingers[k] != 0).collect();
         let mean_dx = non_thumb.iter().map(|&k| tips1[k][0] - tips0[k][0]).sum::<f64>() / non_thumb.len().max(1) as f64;
         out.push(check(
@@ -130,18 +132,23 @@ pub fn lint(robot: &Robot) -> Vec<LintCheck> {
             mean_z > 0.0,
             format!("the {side} fingertips lie {:+.1} mm from the wrist along the palm z axis (z points wrist -> middle finger)", mean_z * 1e3),
         ));
-        if let Some(t) = h.fingers.iter().position(|&f| f == 0) {
-            let y = tips0[t][1] - wrist[1];
+        // the knuckle line: y runs little -> index on a right hand, index -> little on a left one
+        if let (Some(i), Some(o)) = (h.fingers.iter().position(|&f| f == 1), h.fingers.iter().rposition(|&f| f > 1)) {
+            let dy = tips0[i][1] - tips0[o][1];
             let want_positive = side == "right";
             out.push(check(
-                format!("palm_y_thumb:{side}"),
-                if want_positive { y > 0.0 } else { y < 0.0 },
-                format!("the {side} thumb tip is at y = {:+.1} mm in the palm frame (right hand: +y, left hand: -y)", y * 1e3),
+                format!("palm_y:{side}"),
+                if want_positive { dy > 0.0 } else { dy < 0.0 },
+                format!(
+                    "the {side} index tip is {:+.1} mm along the palm y axis from the {} tip (y runs toward the index finger on a right hand, away from it on a left one)",
+                    dy * 1e3,
+                    crate::FINGER_NAMES[h.fingers[o]]
+                ),
             ));
         }
         // tips beyond their distal joints (frames at the far ends of the distal bodies)
         let mut short = Vec::new();
-        for (k, &s) in h.tip_sites.iter().enumerate() {
+        for (k, &s) in tip_sites.iter().enumerate() {
             let b = m.site_bodyid()[s] as usize;
             let jadr = m.body_jntadr()[b];
             if jadr < 0 {

@@ -70,10 +70,21 @@ pub struct Hand {
     pub joints: std::ops::Range<usize>,
     pub palm_site: usize,
     pub wrist_site: usize,
-    /// Fingertip sites, one per entry of `fingers`.
-    pub tip_sites: Vec<usize>,
-    /// Which finger each tip is: indices into [`FINGER_NAMES`], ascending (thumb first).
+    /// Fingertip sites by finger slot (thumb, index, middle, ring, little); a finger the
+    /// hand lacks holds [`NO_SITE`]. [`Hand::tips`] lists only the fingers it has.
+    pub tip_sites: [usize; 5],
+    /// The fingers the hand has: indices into [`FINGER_NAMES`], ascending (thumb first).
     pub fingers: Vec<usize>,
+}
+
+/// `Hand::tip_sites` entry of a finger the hand does not have.
+pub const NO_SITE: usize = usize::MAX;
+
+impl Hand {
+    /// (finger slot, tip site) of each finger the hand has, thumb first.
+    pub fn tips(&self) -> Vec<(usize, usize)> {
+        self.fingers.iter().map(|&f| (f, self.tip_sites[f])).collect()
+    }
 }
 
 /// Self-collision settings of the robot (from the profile's `[contacts]`).
@@ -344,9 +355,9 @@ impl Robot {
                         fingers.iter().map(|&f| FINGER_NAMES[f]).collect::<Vec<_>>().join(", ")
                     )));
                 }
-                let mut tip_sites = Vec::with_capacity(fingers.len());
-                for t in &h.tips {
-                    tip_sites.push(frame_site(&model, &frame_sites, t, &format!("hands.{side} tip"), &find)?);
+                let mut tip_sites = [NO_SITE; 5];
+                for (t, &f) in h.tips.iter().zip(&fingers) {
+                    tip_sites[f] = frame_site(&model, &frame_sites, t, &format!("hands.{side} tip"), &find)?;
                 }
                 let palm_site = frame_site(&model, &frame_sites, &h.palm_site, &format!("hands.{side} palm_site"), &find)?;
                 let wrist_site = frame_site(&model, &frame_sites, &h.wrist_site, &format!("hands.{side} wrist_site"), &find)?;
