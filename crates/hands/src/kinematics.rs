@@ -235,7 +235,8 @@ impl HandKinematics {
         if ndof == 0 || ndof > MAX_HAND_DOF {
             return Err(KinematicsError(format!("hand '{}' has {ndof} joints; 1..={MAX_HAND_DOF} are supported", hand.side)));
         }
-        if hand.tip_sites.len() != hand.fingers.len() || hand.fingers.iter().any(|&f| f >= 5) {
+        let tips = hand.tips();
+        if tips.iter().any(|&(f, s)| f >= 5 || s >= m.ffi().nsite as usize) {
             return Err(KinematicsError(format!("hand '{}': tips and fingers disagree", hand.side)));
         }
         // The chains hang from the lowest body common to the palm, the wrist and every
@@ -249,7 +250,7 @@ impl HandKinematics {
             v
         };
         let mut common = ancestors(m.site_bodyid()[hand.palm_site] as usize);
-        for &s in std::iter::once(&hand.wrist_site).chain(&hand.tip_sites) {
+        for s in std::iter::once(hand.wrist_site).chain(tips.iter().map(|t| t.1)) {
             let a = ancestors(m.site_bodyid()[s] as usize);
             common.retain(|b| a.contains(b));
         }
@@ -316,7 +317,7 @@ impl HandKinematics {
             kin.qpos_adr[k] = j.qpos_adr;
         }
 
-        for (&f, &site) in hand.fingers.iter().zip(&hand.tip_sites) {
+        for &(f, site) in &tips {
             let site_name = name_of(MjtObjBase::mjOBJ_SITE, site);
             let mut path = Vec::new();
             let mut b = m.site_bodyid()[site] as usize;

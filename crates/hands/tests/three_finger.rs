@@ -178,7 +178,8 @@ fn three_finger_robot_loads_with_welded_palm_and_body_offset_tips() {
     assert_eq!(r.hand_joints.len(), 12);
     assert_eq!(r.hands.len(), 2);
     assert_eq!(r.hands[0].fingers, vec![0, 1, 2]);
-    assert_eq!(r.hands[0].tip_sites.len(), 3);
+    assert_eq!(r.hands[0].tips().len(), 3);
+    assert_eq!(r.hands[0].tip_sites[3], bodyhand_robot::NO_SITE);
     assert_ne!(r.model.site_bodyid()[r.hands[0].palm_site], r.model.site_bodyid()[r.hands[0].wrist_site]);
     assert!(r.hands_config.ends_with("three_hands.toml"));
     // the hand config is found through the profile
@@ -211,8 +212,8 @@ fn three_finger_kinematics_match_mujoco_with_both_kinds_of_coupling() {
         data.kinematics();
         let o = data.site_xpos()[h.palm_site];
         let m = data.site_xmat()[h.palm_site];
-        for (k, &f) in h.fingers.iter().enumerate() {
-            let p = data.site_xpos()[h.tip_sites[k]];
+        for &f in &h.fingers {
+            let p = data.site_xpos()[h.tip_sites[f]];
             let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
             let local = [m[0] * v[0] + m[3] * v[1] + m[6] * v[2], m[1] * v[0] + m[4] * v[1] + m[7] * v[2], m[2] * v[0] + m[5] * v[1] + m[8] * v[2]];
             for a in 0..3 {
