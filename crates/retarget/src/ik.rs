@@ -30,6 +30,16 @@ pub struct IkConfig {
     /// Iteration cap of a cold start (a clip's first frame, solved without the
     /// smoothness term, to convergence).
     pub cold_start_iterations: usize,
+    /// Offline clips ([`BodyIk::solve_clip_frame`]): stop once an accepted step lowers the
+    /// cost by less than this fraction of it (the last iterations of a converged frame
+    /// move the errors by micrometres). [`BodyIk::solve`] (the live loop) keeps the
+    /// step-size test only.
+    pub relative_cost_tolerance: f64,
+    /// Warm-start each frame from a constant-velocity prediction of the last two
+    /// solutions instead of the last one (offline clips; see `Retargeter::retarget`).
+    /// Off by default: on real 30 fps clips it lands in worse solutions (wrist errors
+    /// 18.8 -> 32 mm at the same iteration count).
+    pub predict_warm_start: bool,
 }
 
 impl Default for IkConfig {
@@ -42,6 +52,8 @@ impl Default for IkConfig {
             smoothness_weight: 6e-3,
             smoothness_reference_fps: 120.0,
             cold_start_iterations: 500,
+            relative_cost_tolerance: 1e-2,
+            predict_warm_start: false,
         }
     }
 }
@@ -233,7 +245,14 @@ impl BodyIk {
     }
 
     pub fn solve(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], prev: &[f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
-        self.solve_with(targets, qpos, prev, pos_err, ori_err, self.frame_smoothness, self.cfg.max_iterations)
+        self.solve_with(targets, qpos, prev, pos_err, ori_err, self.frame_smoothness, self.cfg.max_iterations, 0.0)
+    }
+
+    /// [`Self::solve`] for a frame of an offline clip: also stops on
+    /// `relative_cost_tolerance`.
+    pub fn solve_clip_frame(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], prev: &[f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
+        let tol = self.cfg.relative_cost_tolerance;
+        self.solve_with(targets, qpos, prev, pos_err, ori_err, self.frame_smoothness, self.cfg.max_iterations, tol)
     }
 
     /// Solves a frame with no previous solution (a clip's first frame) to convergence:
@@ -243,7 +262,7 @@ impl BodyIk {
         // prev only feeds the smoothness term, which is off here
         let mut anchor = std::mem::take(&mut self.cold_anchor);
         anchor.copy_from_slice(qpos);
-        let stats = self.solve_with(targets, qpos, &anchor, pos_err, ori_err, 0.0, self.cfg.cold_start_iterations);
+        let stats = self.solve_with(targets, qpos, &anchor, pos_err, ori_err, 0.0, self.cfg.cold_start_iterations, 0.0);
         self.cold_anchor = anchor;
         stats
     }
@@ -257,6 +276,7 @@ impl BodyIk {
         ori_err: &mut [f64],
         smoothness: f64,
         max_iterations: usize,
+        relative_cost_tolerance: f64,
     ) -> IkStats {
         self.smoothness = smoothness;
         self.target_pos[0] = targets.root.pos;
@@ -314,7 +334,7 @@ impl BodyIk {
                 lambda = (lambda * 0.3).max(1e-7);
                 // SAFETY: as in `kinematics`.
                 unsafe { mj_comPos(self.model.ffi(), self.data.ffi_mut()) };
-                if step < self.cfg.step_tolerance || improvement < 1e-12 * (1.0 + cost) {
+                if step < self.cfg.step_tolerance || improvement < 1e-12 * (1.0 + cost) || improvement < relative_cost_tolerance * cost {
                     break;
                 }
             } else {

@@ -47,7 +47,10 @@ impl<'a> Retargeter<'a> {
     }
 
     /// Retargets a whole clip: the first frame solved to convergence from the default
-    /// pose placed on the root target, every later one warm-started from the last.
+    /// pose placed on the root target, every later one warm-started from the last
+    /// solution (or, with `predict_warm_start`, from a constant-velocity prediction of the
+    /// last two; the smoothness term pulls toward the last solution either way) and
+    /// stopped on the relative cost tolerance.
     pub fn retarget(&self, ik: &mut BodyIk, clip: &HumanClip) -> RetargetedClip {
         let robot = self.robot;
         let nq = robot.nq();
@@ -81,6 +84,7 @@ impl<'a> Retargeter<'a> {
             human: clip.clone(),
         };
         let mut prev = q.clone();
+        let mut prev2 = q.clone();
         let mut iterations = 0usize;
         ik.set_frame_rate(clip.fps);
         for (f, frame) in clip.frames.iter().enumerate() {
@@ -94,8 +98,12 @@ impl<'a> Retargeter<'a> {
                 q[a + 3..a + 7].copy_from_slice(&[rot.w, rot.i, rot.j, rot.k]);
                 iterations += ik.solve_cold(&targets, &mut q, &mut pe, &mut oe).iterations;
             } else {
-                iterations += ik.solve(&targets, &mut q, &prev, &mut pe, &mut oe).iterations;
+                if f >= 2 && self.cfg.predict_warm_start {
+                    self.predict(&prev2, &prev, &mut q);
+                }
+                iterations += ik.solve_clip_frame(&targets, &mut q, &prev, &mut pe, &mut oe).iterations;
             }
+            prev2.copy_from_slice(&prev);
             prev.copy_from_slice(&q);
             out.qpos.push(q.clone());
             out.targets.push(targets.clone());
@@ -105,6 +113,26 @@ impl<'a> Retargeter<'a> {
         out.meta.mean_iterations = iterations as f64 / clip.frames.len().max(1) as f64;
         out.qpos_50hz = resample_qpos(&out.qpos, clip.fps, 50.0, robot.root_qpos_adr);
         out
+    }
+}
+
+impl Retargeter<'_> {
+    /// `q = b + (b - a)` for the root position and the body joints (within their ranges),
+    /// `R_b (R_a^-1 R_b)` for the root orientation; other coordinates (hands) stay `b`.
+    fn predict(&self, a: &[f64], b: &[f64], q: &mut [f64]) {
+        let robot = self.robot;
+        q.copy_from_slice(b);
+        let r = robot.root_qpos_adr;
+        for k in 0..3 {
+            q[r + k] = 2.0 * b[r + k] - a[r + k];
+        }
+        let (ra, rb) = (uq([a[r + 3], a[r + 4], a[r + 5], a[r + 6]]), uq([b[r + 3], b[r + 4], b[r + 5], b[r + 6]]));
+        let rp = rb * (ra.inverse() * rb);
+        q[r + 3..r + 7].copy_from_slice(&[rp.w, rp.i, rp.j, rp.k]);
+        for j in &robot.body_joints {
+            let i = j.qpos_adr;
+            q[i] = (2.0 * b[i] - a[i]).clamp(j.range[0], j.range[1]);
+        }
     }
 }
 

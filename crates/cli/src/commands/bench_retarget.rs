@@ -23,8 +23,25 @@ pub struct Args {
     /// Stop after this many clips.
     #[arg(long, default_value_t = 1000)]
     max_clips: usize,
+    /// Warm-start every frame from a constant-velocity prediction of the last two
+    /// solutions (off by default, see IkConfig::predict_warm_start).
+    #[arg(long)]
+    predict: bool,
+    /// The solver's relative cost tolerance (0: the step-size test only, as before).
+    #[arg(long)]
+    relative_cost_tolerance: Option<f64>,
     #[command(flatten)]
     source: MotionSource,
+}
+
+/// CPU seconds the calling thread has used, from /proc/thread-self/stat (10 ms ticks);
+/// `None` off Linux. On a shared machine wall time counts other jobs; this does not.
+fn thread_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let after = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 /// Ratio of a signal's mean absolute second difference to that of its moving-average
@@ -59,18 +76,37 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
     let pairs = PairSet::load(&a.pairs)?;
     let cal = calibrate(&robot, &pairs, Mode::Triaxial, &a.pairs)?;
-    let retargeter = Retargeter::new(&robot, &cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
+    let defaults = IkConfig::default();
+    let cfg = IkConfig { predict_warm_start: a.predict, relative_cost_tolerance: a.relative_cost_tolerance.unwrap_or(defaults.relative_cost_tolerance), ..defaults };
+    let cfg_tol = cfg.relative_cost_tolerance;
+    let retargeter = Retargeter::new(&robot, &cal, cfg).map_err(anyhow::Error::msg)?;
     let mut ik = retargeter.solver();
     let files = motion_files(&a.input)?;
     let files = &files[..files.len().min(a.max_clips)];
     let pb = ctx.progress(files.len() as u64, "bench IK");
     let (mut frames, mut secs, mut iters) = (0usize, 0.0f64, 0.0f64);
+    let mut cpu = Some(0.0f64);
+    let (mut root_mm, mut wrist_mm, mut ankle_mm, mut n_wrist, mut n_ankle) = (0.0, 0.0, 0.0, 0usize, 0usize);
     let (mut out_raw, mut out_smooth, mut src_raw, mut src_smooth) = (0.0, 0.0, 0.0, 0.0);
     for f in files {
         let clip = a.source.load(f)?;
         let t0 = Instant::now();
+        let c0 = thread_cpu_s();
         let r = retargeter.retarget(&mut ik, &clip);
         secs += t0.elapsed().as_secs_f64();
+        cpu = cpu.zip(c0.zip(thread_cpu_s()).map(|(a, b)| b - a)).map(|(s, d)| s + d);
+        for (pe, _) in r.pos_err.iter().zip(&r.ori_err) {
+            root_mm += pe[0] * 1e3;
+            for (k, name) in r.meta.effectors.iter().enumerate() {
+                if name.contains("wrist") {
+                    wrist_mm += pe[k] * 1e3;
+                    n_wrist += 1;
+                } else if name.contains("ankle") {
+                    ankle_mm += pe[k] * 1e3;
+                    n_ankle += 1;
+                }
+            }
+        }
         frames += r.frames();
         iters += r.meta.mean_iterations * r.frames() as f64;
         let joints: Vec<Vec<f64>> = r.qpos.iter().map(|q| robot.body_joints.iter().map(|j| q[j.qpos_adr]).collect()).collect();
@@ -85,6 +121,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
     pb.finish_and_clear();
     let fps = frames as f64 / secs.max(1e-12);
+    let cpu_fps = cpu.filter(|c| *c > 0.0).map(|c| frames as f64 / c);
     let out_ratio = out_raw / out_smooth.max(1e-300);
     let src_ratio = src_raw / src_smooth.max(1e-300);
     let v = json!({
@@ -92,6 +129,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "frames": frames,
         "seconds": secs,
         "frames_per_s_per_core": fps,
+        "cpu_s": cpu,
+        "frames_per_cpu_s": cpu_fps,
+        "prediction": a.predict,
+        "relative_cost_tolerance": cfg_tol,
+        "root_mm": root_mm / frames.max(1) as f64,
+        "wrist_mm": wrist_mm / n_wrist.max(1) as f64,
+        "ankle_mm": ankle_mm / n_ankle.max(1) as f64,
         "mean_iterations": iters / frames.max(1) as f64,
         "output_jitter_ratio": out_ratio,
         "source_jitter_ratio": src_ratio,
@@ -99,9 +143,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     });
     ctx.emit(&v, || {
         format!(
-            "body IK: {frames} frames from {} clips in {secs:.2} s on one core = {fps:.0} frames/s per core ({:.2} LM iterations/frame)\n  jitter (mean |d2| / its 9-sample smoothed value): output {out_ratio:.3}, source motion {src_ratio:.3}",
+            "body IK: {frames} frames from {} clips in {secs:.2} s on one core = {fps:.0} frames/s per core ({:.2} LM iterations/frame){}\n  post-IK mean errors: root {:.2} mm, wrist {:.2} mm, ankle {:.2} mm\n  jitter (mean |d2| / its 9-sample smoothed value): output {out_ratio:.3}, source motion {src_ratio:.3}",
             files.len(),
-            iters / frames.max(1) as f64
+            iters / frames.max(1) as f64,
+            cpu_fps.map_or(String::new(), |f| format!("; {f:.0} frames per CPU-second of the solving thread")),
+            root_mm / frames.max(1) as f64,
+            wrist_mm / n_wrist.max(1) as f64,
+            ankle_mm / n_ankle.max(1) as f64,
         )
     });
     Ok(())
