@@ -30,7 +30,7 @@ fn pick(explicit: Option<&Path>, default: &str) -> Option<PathBuf> {
 pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Path>) -> Result<PlantSetup> {
     let robot = Arc::new(Robot::load(profile)?);
     require_hands(&robot)?;
-    let hands_cfg = HandsConfig::load(&HandsConfig::path_next_to(profile))?;
+    let hands_cfg = HandsConfig::load(&robot.hands_config)?;
     let plant_cfg_path = pick(plant_cfg, DEFAULT_PLANT_CONFIG);
     let gate_cfg_path = pick(gate_cfg, DEFAULT_GATE_CONFIG);
     let cfg = match &plant_cfg_path {
@@ -55,6 +55,17 @@ pub fn require_hands(robot: &Robot) -> Result<()> {
             robot.profile_path.display(),
             robot.hands.len()
         ));
+    }
+    // The metrics and reward compare all five fingertips with the human's.
+    for h in &robot.hands {
+        if let Some(f) = h.tip_sites.iter().position(|s| *s == bodyhand_robot::NO_SITE) {
+            return Err(anyhow!(
+                "{}: the plant (eval, train, teleop) compares five fingertips per hand; the {} hand has no {} (calibrate, retarget and hands work with fewer)",
+                robot.profile_path.display(),
+                h.side,
+                bodyhand_robot::FINGER_NAMES[f]
+            ));
+        }
     }
     Ok(())
 }

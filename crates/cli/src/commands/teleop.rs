@@ -343,7 +343,7 @@ pub fn live_setup(robot: &Path, policy: Option<&Path>, tracker: &str, plant_conf
         Some(p) => GateConfig::load(p)?,
         None => GateConfig::default(),
     };
-    let hands_config = hands_config.map(Path::to_path_buf).unwrap_or_else(|| HandsConfig::path_next_to(&robot.profile_path));
+    let hands_config = hands_config.map(Path::to_path_buf).unwrap_or_else(|| robot.hands_config.clone());
     let hands_cfg = HandsConfig::load(&hands_config)?;
     let mut model = PlantModel::new(robot.clone(), &hands_cfg, plant_cfg)?.with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
     if let Some(r) = &run {
