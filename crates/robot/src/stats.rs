@@ -1,7 +1,6 @@
 //! Whole-robot measurements: standing height, raw stepping speed, PD hold check.
 
 use crate::Robot;
-use mujoco_rs::wrappers::mj_model::MjtGeomBase;
 use std::time::Instant;
 
 /// Height of the highest point of the robot's collision geometry above the floor
@@ -15,16 +14,8 @@ pub fn standing_height(robot: &Robot) -> f64 {
             continue; // world geoms (the floor)
         }
         let p = d.geom_xpos()[g];
-        let r = d.geom_xmat()[g]; // row-major 3x3; row 2 gives the world z of each local axis
-        let s = m.geom_size()[g];
-        let ext = match m.geom_type()[g] {
-            MjtGeomBase::mjGEOM_SPHERE => s[0],
-            MjtGeomBase::mjGEOM_CAPSULE => s[0] + s[1] * r[8].abs(),
-            MjtGeomBase::mjGEOM_CYLINDER => s[0] * (1.0 - r[8] * r[8]).max(0.0).sqrt() + s[1] * r[8].abs(),
-            MjtGeomBase::mjGEOM_BOX => s[0] * r[6].abs() + s[1] * r[7].abs() + s[2] * r[8].abs(),
-            MjtGeomBase::mjGEOM_ELLIPSOID => ((s[0] * r[6]).powi(2) + (s[1] * r[7]).powi(2) + (s[2] * r[8]).powi(2)).sqrt(),
-            _ => m.geom_rbound()[g],
-        };
+        let r = d.geom_xmat()[g];
+        let ext = crate::geometry::primitive_half_height(m.geom_type()[g], m.geom_size()[g], &r).unwrap_or(m.geom_rbound()[g]);
         top = top.max(p[2] + ext);
     }
     top
