@@ -8,7 +8,7 @@
 
 use crate::config::PlantConfig;
 use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, ReferenceTracker, RobotState};
-use crate::geometry::{heading_inverse, Mat3, RobotGeometry};
+use crate::geometry::RobotGeometry;
 use crate::harness::Harness;
 use crate::metrics::{saturated_channels, EpisodeMetrics, MetricAccumulator};
 use crate::reference::{PlantReference, PlantSites};
@@ -350,9 +350,5 @@ impl PlantEnv {
 
     pub fn episode_metrics(&self) -> EpisodeMetrics {
         self.metrics.finish(!self.terminated && self.remaining() == 0)
-    }
-
-    pub fn heading_frame(&self) -> Mat3 {
-        heading_inverse(&self.robot_geometry.root_rot)
     }
 }

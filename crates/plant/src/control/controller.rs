@@ -238,9 +238,4 @@ impl ResidualPolicy {
         }
         Ok(())
     }
-
-    /// The last heads computed.
-    pub fn heads(&self) -> &[f32] {
-        &self.u
-    }
 }
