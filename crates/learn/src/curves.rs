@@ -21,6 +21,12 @@ pub struct IterationLog {
     pub episodes: u64,
     #[serde(deserialize_with = "nan_if_null")]
     pub kl: f64,
+    /// KL of the update's first minibatch before any step (about 0 when the rollout's
+    /// stored policy and the re-evaluated one agree) and the last epoch's mean KL.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub kl_first: f64,
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub kl_last_epoch: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub learning_rate: f64,
     #[serde(deserialize_with = "nan_if_null")]
@@ -45,12 +51,16 @@ pub struct IterationLog {
     pub env: std::collections::BTreeMap<String, f64>,
 }
 
+fn nan() -> f64 {
+    f64::NAN
+}
+
 /// JSON has no NaN: serde_json writes it as null, read back here as NaN.
 fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Option::<f64>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
 }
 
-pub const CSV_HEADER: &str = "iteration,env_steps,mean_return,mean_episode_length,episodes,kl,learning_rate,value_loss,surrogate_loss,entropy,action_std,grad_norm,env_steps_per_s,collection_s,update_ms";
+pub const CSV_HEADER: &str = "iteration,env_steps,mean_return,mean_episode_length,episodes,kl,kl_first,kl_last_epoch,learning_rate,value_loss,surrogate_loss,entropy,action_std,grad_norm,env_steps_per_s,collection_s,update_ms";
 
 pub fn write_csv(path: &Path, rows: &[IterationLog]) -> Result<()> {
     let mut s = String::with_capacity(64 + rows.len() * 160);
@@ -64,13 +74,15 @@ pub fn write_csv(path: &Path, rows: &[IterationLog]) -> Result<()> {
     let f = |v: f64| if v.is_finite() { format!("{v}") } else { String::new() };
     for r in rows {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.iteration,
             r.env_steps,
             f(r.mean_return),
             f(r.mean_episode_length),
             r.episodes,
             f(r.kl),
+            f(r.kl_first),
+            f(r.kl_last_epoch),
             f(r.learning_rate),
             f(r.value_loss),
             f(r.surrogate_loss),
@@ -292,6 +304,8 @@ mod tests {
             mean_episode_length: 300.0,
             episodes: 10,
             kl: 0.01,
+            kl_first: 0.0,
+            kl_last_epoch: 0.02,
             learning_rate: 1e-4,
             value_loss: 0.1,
             surrogate_loss: -0.01,

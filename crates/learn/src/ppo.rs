@@ -27,6 +27,11 @@ pub struct UpdateStats {
     pub surrogate_loss: f64,
     pub entropy: f64,
     pub kl: f64,
+    /// KL of the first minibatch before any gradient step: the stored and re-evaluated
+    /// policies must agree (about 0), or observations or normalizers differ.
+    pub kl_first: f64,
+    /// Mean KL over the last epoch's minibatches (the drift the full update causes).
+    pub kl_last_epoch: f64,
     pub learning_rate: f64,
     pub grad_norm: f64,
 }
@@ -55,8 +60,9 @@ impl Ppo {
         let c = self.cfg.clone();
         let mut sums = UpdateStats::default();
         let mut count = 0usize;
+        let (mut kl_first, mut kl_last_epoch) = (f64::NAN, 0.0);
         let (od, cd, ad) = (storage.obs_dim, storage.critic_obs_dim, storage.action_dim);
-        for _ in 0..c.num_learning_epochs {
+        for epoch in 0..c.num_learning_epochs {
             storage.shuffle(rng);
             for k in 0..c.num_mini_batches {
                 storage.minibatch(k, c.num_mini_batches, &mut self.mb);
@@ -78,6 +84,12 @@ impl Ppo {
                 let mu = f32_vec(mean.clone().inner());
                 let sigma: Vec<f32> = f32_vec(log_std.clone().inner()).into_iter().map(f32::exp).collect();
                 let kl = mean_kl(&mb.mu, &mb.sigma, &mu, &sigma, ad);
+                if count == 0 {
+                    kl_first = kl;
+                }
+                if epoch + 1 == c.num_learning_epochs {
+                    kl_last_epoch += kl / c.num_mini_batches as f64;
+                }
                 if c.schedule == LrSchedule::Adaptive {
                     if kl > 2.0 * c.desired_kl {
                         self.learning_rate = (self.learning_rate / 1.5).max(c.lr_min);
@@ -126,6 +138,8 @@ impl Ppo {
             surrogate_loss: sums.surrogate_loss / n,
             entropy: sums.entropy / n,
             kl: sums.kl / n,
+            kl_first,
+            kl_last_epoch,
             grad_norm: sums.grad_norm / n,
             learning_rate: self.learning_rate,
         }

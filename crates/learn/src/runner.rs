@@ -262,9 +262,13 @@ impl Runner {
         }
         let last_values = f32s(net.value(tensor_f32(self.norm_critic_obs.clone(), [n, cd], &self.infer_device)));
         let a = &self.cfg.algorithm;
-        self.storage.compute_returns(&last_values, a.gamma, a.lam, a.normalize_advantage);
+        let scales = self.storage.compute_returns(&last_values, a.gamma, a.lam, a.normalize_advantage);
         let collection_s = t0.elapsed().as_secs_f64();
-        let env_info = self.env.iteration_info().into_iter().collect();
+        let mut env_info: std::collections::BTreeMap<String, f64> = self.env.iteration_info().into_iter().collect();
+        env_info.insert("ppo_advantage_std".into(), scales.advantage_std);
+        env_info.insert("ppo_return_mean".into(), scales.return_mean);
+        env_info.insert("ppo_return_std".into(), scales.return_std);
+        env_info.insert("ppo_value_mean".into(), scales.value_mean);
 
         let t1 = Instant::now();
         let stats: UpdateStats = self.ppo.update(&mut self.storage, &mut self.rng);
@@ -285,6 +289,8 @@ impl Runner {
             mean_episode_length: self.mean_recent_length(),
             episodes: self.episodes,
             kl: stats.kl,
+            kl_first: stats.kl_first,
+            kl_last_epoch: stats.kl_last_epoch,
             learning_rate: stats.learning_rate,
             value_loss: stats.value_loss,
             surrogate_loss: stats.surrogate_loss,

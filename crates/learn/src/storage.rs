@@ -104,7 +104,9 @@ impl RolloutStorage {
     /// GAE(gamma, lambda) returns and advantages, bootstrapped from `last_values` (the
     /// critic's values of the observations after the last step). With `normalize`, the
     /// advantages are standardized over the whole batch.
-    pub fn compute_returns(&mut self, last_values: &[f32], gamma: f64, lam: f64, normalize: bool) {
+    /// GAE returns and advantages (normalized with `normalize`); returns the scales
+    /// before normalization, which the run log keeps.
+    pub fn compute_returns(&mut self, last_values: &[f32], gamma: f64, lam: f64, normalize: bool) -> ReturnScales {
         let n = self.num_envs;
         for e in 0..n {
             let mut advantage = 0.0f64;
@@ -119,16 +121,15 @@ impl RolloutStorage {
                 self.advantages[i] = (advantage + value - self.values[i] as f64) as f32;
             }
         }
+        let (mean, std) = mean_std(&self.advantages);
+        let (return_mean, return_std) = mean_std(&self.returns);
+        let (value_mean, _) = mean_std(&self.values);
         if normalize {
-            let rows = self.rows() as f64;
-            let mean = self.advantages.iter().map(|&a| a as f64).sum::<f64>() / rows;
-            // Unbiased, as torch.std.
-            let var = self.advantages.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (rows - 1.0).max(1.0);
-            let std = var.sqrt();
             for a in &mut self.advantages {
                 *a = ((*a as f64 - mean) / (std + 1e-8)) as f32;
             }
         }
+        ReturnScales { advantage_mean: mean, advantage_std: std, return_mean, return_std, value_mean }
     }
 
     /// A fresh random order of all rows for one learning epoch.
@@ -218,4 +219,22 @@ mod tests {
         seen.sort();
         assert_eq!(seen, (0..12).collect::<Vec<_>>());
     }
+}
+
+/// Scales of one rollout's targets before advantage normalization.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReturnScales {
+    pub advantage_mean: f64,
+    pub advantage_std: f64,
+    pub return_mean: f64,
+    pub return_std: f64,
+    pub value_mean: f64,
+}
+
+/// Mean and unbiased standard deviation (as torch.std).
+fn mean_std(x: &[f32]) -> (f64, f64) {
+    let rows = x.len() as f64;
+    let mean = x.iter().map(|&a| a as f64).sum::<f64>() / rows.max(1.0);
+    let var = x.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (rows - 1.0).max(1.0);
+    (mean, var.sqrt())
 }
