@@ -1,4 +1,4 @@
-//! Morphology calibration (paper §III-A, SPEC §5).
+//! Morphology calibration (design.md §5).
 //!
 //! In: a robot, and a set of manually paired poses (a canonical human frame next to
 //! the robot's joint angles). Out: a [`Calibration`] — per effector a triaxial scale in

@@ -1,5 +1,5 @@
 //! The paired-pose file: each entry a canonical human frame next to the robot pose a
-//! person matched to it (SPEC §5; `assets/calibration/ao29_pairs.json`).
+//! person matched to it (design.md §5.8; `assets/calibration/ao29_pairs.json`).
 
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_robot::Robot;

@@ -27,7 +27,7 @@ impl CalibError {
 pub enum Mode {
     /// Root-frame triaxial scales and effector offsets from all paired poses.
     Triaxial,
-    /// One height-ratio scale, offsets from the T-pose alone (the paper's baseline).
+    /// One height-ratio scale, offsets from the T-pose alone (the baseline, design.md §5.6).
     Scalar,
 }
 

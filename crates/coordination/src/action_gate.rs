@@ -1,10 +1,10 @@
-//! The human-motion action gate (SPEC §9, paper §IV-C). In: a 25-frame window of the
+//! The human-motion action gate (design.md §10.2-10.3). In: a 25-frame window of the
 //! human reference at 50 Hz (15 past, the current frame, 9 future). Out: the residual
 //! authority multipliers m^M (waist, arms, wrists, hands) and m^L (legs) in [floor, 1].
 //!
 //! Per group: features normalized with fixed bounds, a weighted mean g, a smoothstep over
 //! [0, edge], exponential smoothing ḡ_t = ḡ_{t−1} + α (g_t − ḡ_{t−1}), then
-//! m = floor + (1 − floor) ḡ (the paper's m = 0.5 + 0.5 ḡ). The smoothed state starts at
+//! m = floor + (1 − floor) ḡ (m = 0.5 + 0.5 ḡ at the default floor). The smoothed state starts at
 //! the first step's value, so a clip or stream that opens mid-task gets its authority at
 //! once rather than after a ramp.
 

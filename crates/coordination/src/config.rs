@@ -1,4 +1,4 @@
-//! Gate constants (SPEC §9): feature bounds and weights of the action gate, its score
+//! Gate constants (design.md §10.3-10.4): feature bounds and weights of the action gate, its score
 //! shaping, and the distance bands of the geometry reward gates. `configs/gate.toml`
 //! holds the same values as the `Default` impls and documents each one; a TOML may
 //! override any subset.
@@ -128,7 +128,7 @@ pub struct DistanceBand {
     pub hi_m: f64,
 }
 
-/// Geometry reward gates (SPEC §9 reward).
+/// Geometry reward gates (design.md §10.4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RewardGateConfig {

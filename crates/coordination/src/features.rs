@@ -1,4 +1,4 @@
-//! The action gate's window features (SPEC §9), from human body and hand positions only.
+//! The action gate's window features (design.md §10.2), from human body and hand positions only.
 //!
 //! Every body quantity is taken in the frame's own heading-aligned root frame (origin at
 //! the pelvis, x forward, z up, heading from the hip line), so walking, turning or where

@@ -1,4 +1,4 @@
-//! Gated residual coordination (SPEC §9, paper §IV-C..D).
+//! Gated residual coordination (design.md §10).
 //!
 //! In: the human reference (canonical frames at 50 Hz), generator commands (a^B, q^H),
 //! residual head outputs and per-group bounds. Out: the action-gate multipliers m^M, m^L

@@ -1,4 +1,4 @@
-//! The merge of generator commands and residual corrections (SPEC §9):
+//! The merge of generator commands and residual corrections (design.md §10.1):
 //!
 //! ã^B = a^B + α · m^B ⊙ s^R_B ⊙ tanh(u^B),   q̃^H = q^H + α · m^M s^R_H ⊙ tanh(u^H)
 //!

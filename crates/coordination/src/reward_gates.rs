@@ -1,4 +1,4 @@
-//! Geometry reward gates (SPEC §9 reward, paper §IV-D). In: one human reference frame.
+//! Geometry reward gates (design.md §10.4). In: one human reference frame.
 //! Out: the weights G_k of the inter-hand fingertip, inter-wrist and wrist-direction
 //! reward terms, from human distances only (no object state, no contact labels).
 //!

@@ -60,7 +60,7 @@ impl Default for GeometricConfig {
     }
 }
 
-/// Stage 2: transient IK repair (paper: 3° per frame at 120 Hz).
+/// Stage 2: transient IK repair (design.md §7.3: 3° per frame at 120 Hz).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RepairConfig {

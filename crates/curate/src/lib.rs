@@ -1,4 +1,4 @@
-//! Corpus curation (SPEC §7, paper §III-B).
+//! Corpus curation (design.md §7).
 //!
 //! In: retargeted clips (`*.retarget.npz` from bodyhand-retarget), the robot, and
 //! thresholds ([`CurateConfig`], configs/curate.toml). Out: per clip and stage a

@@ -1,4 +1,4 @@
-//! Hand retargeting, DexPilot style (SPEC §8, Handa et al. 2019).
+//! Hand retargeting, DexPilot style (design.md §8, Handa et al. 2019).
 //!
 //! In: a robot ([`bodyhand_robot::Robot`]) with hands in its profile, the retargeting
 //! configuration (`hands.toml` next to the profile) and, per frame, the canonical human

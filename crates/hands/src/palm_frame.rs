@@ -12,7 +12,7 @@
 //!   right hand and away from it on the left, as the robot's palm sites do;
 //! - x = y × z: the palm normal, pointing out of the palm (the side the fingers curl to).
 //!
-//! This is the robot's palm-frame convention (SPEC §4: x palm normal, z wrist→middle
+//! This is the robot's palm-frame convention (design.md §4.4: x palm normal, z wrist→middle
 //! finger), so a vector expressed in this frame can be compared with the same vector
 //! expressed in the robot's palm site frame. `HandFrame::wrist_quat` is not used.
 

@@ -1,5 +1,5 @@
 //! Retargeting the motion synthesizer's manipulation and close-bimanual clips, the
-//! pinch-heavy regimes (SPEC §3), through the same metrics `bodyhand hands` reports.
+//! pinch-heavy regimes (design.md §3.3), through the same metrics `bodyhand hands` reports.
 
 mod common;
 

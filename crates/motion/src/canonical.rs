@@ -1,7 +1,7 @@
 //! The canonical human clip: the lingua franca every input format is converted to
-//! and every later stage reads (SPEC §3).
+//! and every later stage reads (design.md §3.1).
 //!
-//! Conventions (SPEC §2): metres, world Z-up, X forward, Y left, quaternions (w,x,y,z).
+//! Conventions (design.md §2): metres, world Z-up, X forward, Y left, quaternions (w,x,y,z).
 //! Joint orientations are world rotations of frames attached to each segment, chosen so
 //! that every body joint's orientation is the identity in the canonical rest pose: a
 //! T-pose (arms straight out along ±Y, palms down, thumbs forward) facing +X, standing

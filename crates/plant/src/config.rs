@@ -1,5 +1,5 @@
 //! Plant settings (configs/plant.toml): control timing, support harness, terminations,
-//! observation corruption, domain randomization and the reward of SPEC §9. Every field
+//! observation corruption, domain randomization and the reward of design.md §11.4. Every field
 //! has the documented default of configs/plant.toml; a file may give any subset.
 
 use crate::geometry::RobotGeometry;

@@ -1,4 +1,4 @@
-//! The residual benchmark protocol (SPEC §12): every suite motion × R matched replicas
+//! The residual benchmark protocol (design.md §12.3): every suite motion × R matched replicas
 //! (the same domain-randomization and corruption seeds in every condition), replica
 //! means within a motion, then motion-equal aggregation per regime and overall.
 

@@ -1,4 +1,4 @@
-//! The support harness (SPEC §9): a soft weld of the pelvis to a reference root pose.
+//! The support harness (design.md §9.5): a soft weld of the pelvis to a reference root pose.
 //! Its springs and velocity feed-forward act as a wrench on the pelvis; its dampers act
 //! through the root DoFs' damping, which MuJoCo integrates implicitly (an explicit
 //! damper on the light pelvis body is unstable at a 5 ms step).

@@ -1,4 +1,4 @@
-//! The teleop plant in MuJoCo (SPEC §9, §12; paper §IV, §V).
+//! The teleop plant in MuJoCo (design.md §9-§12).
 //!
 //! In: the robot (profile + MJCF), retargeted and curated reference clips, the hand and
 //! gate configurations, and per step the residual heads (or none). Out: the frozen

@@ -1,4 +1,4 @@
-//! The live reference builder (SPEC §10): what the offline plant's [`PlantReference`]
+//! The live reference builder (design.md §13.3): what the offline plant's [`PlantReference`]
 //! holds for a whole clip, made tick by tick from the teleop buffer's 25-frame human
 //! window (15 past, current, 9 future) — so the live loop's [`Controller`] reads the
 //! same kind of [`ReferenceWindow`] as evaluation and training.

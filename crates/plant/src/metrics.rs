@@ -1,4 +1,4 @@
-//! The evaluation metrics of SPEC §12 (paper Tables III and IV), each a plain function of
+//! The evaluation metrics of design.md §12.4-12.5 (Tables III and IV), each a plain function of
 //! the robot's task-space state and the reference, plus the per-episode accumulator.
 //!
 //! Conventions: the wrist reference is the calibrated wrist targets, already expressed in

@@ -1,4 +1,4 @@
-//! Observations of the residual policy (SPEC §11) in the training and evaluation plant:
+//! Observations of the residual policy (design.md §11.2-11.3) in the training and evaluation plant:
 //! the actor's from the one builder the live loop uses too
 //! (`control::observation`), with the seeded corruption of the plant's configuration;
 //! and the asymmetric critic's: the clean actor inputs, every future frame up to +9,

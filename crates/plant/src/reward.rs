@@ -1,4 +1,4 @@
-//! The residual reward of SPEC §9 (paper Eq. 3):
+//! The residual reward of design.md §11.4:
 //! r_t = Δt [ Σ_k w_k G_k,t ρ_k(E_k,t) + Σ_j λ_j c_j,t ],  ρ_k(E) = exp(−E/σ_k²).
 //!
 //! Rotations use squared geodesic angles, directions cosine error, positions and

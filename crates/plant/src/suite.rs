@@ -1,4 +1,4 @@
-//! Benchmark suites: held-out reference motions with regime labels (SPEC §12).
+//! Benchmark suites: held-out reference motions with regime labels (design.md §12.1).
 //!
 //! A suite directory holds `suite.json` (this manifest) and the curated
 //! `*.retarget.npz` clips it lists. `bodyhand suite build` makes one from the

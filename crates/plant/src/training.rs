@@ -1,6 +1,6 @@
-//! The residual training task (SPEC §11): the `[task]` table of configs/residual*.toml
+//! The residual training task (design.md §11): the `[task]` table of configs/residual*.toml
 //! in, a vectorized plant over the training corpus out, with the ablation variant
-//! applied (SPEC §12) and the constant gates computed from the training corpus.
+//! applied (design.md §12.2) and the constant gates computed from the training corpus.
 
 use crate::env::GateOverrides;
 use crate::reference::PlantReference;

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The training curriculum (SPEC §11): each knob moves linearly from its first to its
+/// The training curriculum (design.md §11.7): each knob moves linearly from its first to its
 /// second value over training; the reference mixture and objectives stay fixed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -1,4 +1,4 @@
-//! Each metric of SPEC §12 against a hand-computed case.
+//! Each metric of design.md §12.4-12.5 against a hand-computed case.
 
 use bodyhand_plant::geometry::{geodesic, Mat3};
 use bodyhand_plant::metrics::*;

@@ -1,4 +1,4 @@
-//! The plant's command path and episode behaviour (SPEC §9, §12).
+//! The plant's command path and episode behaviour (design.md §9, §12).
 
 mod common;
 
@@ -82,7 +82,7 @@ fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
     eprintln!("harness 1: success {:.2}, root xy {:.3} m, wrist dist {:.2} cm, inter-hand tips {:.2} cm", on.overall.success_rate, on.overall.root_xy_m, on.overall.wrist_dist_cm, on.overall.interhand_tips_cm);
     assert_eq!(on.overall.success_rate, 1.0);
     assert!(on.overall.raw_sat_pct.is_none(), "Residual Off has no saturation");
-    // Direct composition is not perfect where the paper says it fails.
+    // Direct composition is not perfect where the method says it fails (design.md §1).
     assert!(on.per_regime["close-bimanual"].interhand_tips_cm > 0.5);
     assert!(on.per_regime["close-bimanual"].wrist_dist_cm > 0.3);
     let mut weak = (*setup.model).clone();

@@ -1,4 +1,4 @@
-//! The residual policy's structure and ablation variants (SPEC §11, §12).
+//! The residual policy's structure and ablation variants (design.md §11, §12.2).
 
 mod common;
 

@@ -9,7 +9,7 @@
 //!
 //! Entity layout: `world/human/body` (joints + bones), `world/human/hands/{left,right}`,
 //! per robot (one per condition, e.g. `residual-off` and `full`, so they play side by
-//! side like the paper's synchronized comparison) `world/ROBOT/bodies` (body origins +
+//! side as a synchronized comparison) `world/ROBOT/bodies` (body origins +
 //! parent links) and `world/ROBOT/sites/NAME` (named point sets, e.g. fingertips),
 //! `errors/ROBOT/NAME` and `signals/NAME` (scalars). Timelines: `frame` (control tick)
 //! and `time` (seconds). World Z-up, metres.

@@ -27,7 +27,7 @@ impl std::str::FromStr for Export {
     }
 }
 
-/// Frame-wise post-IK errors of one clip, grouped as in the paper's Table I.
+/// Frame-wise post-IK errors of one clip, grouped as in Table I (design.md §6.5).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ErrorSums {
     pub frames: usize,

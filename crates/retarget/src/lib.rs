@@ -1,11 +1,11 @@
-//! Body IK retargeting (SPEC §6).
+//! Body IK retargeting (design.md §6).
 //!
 //! In: a robot, a calibration and canonical human clips. Out: per clip a
 //! [`RetargetedClip`] — robot qpos at the source fps and at 50 Hz, the calibrated
 //! targets, the human canonical frames (the human–robot correspondence is kept for
 //! every later stage), and per-frame post-IK errors — plus BeyondMimic-style motion
 //! `.npz` and SOMA-retargeter-style CSV exporters, and the scalar-vs-triaxial
-//! comparison of the paper's Table I.
+//! comparison of Table I (design.md §6.5).
 //!
 //! The solver is Levenberg–Marquardt on MuJoCo site Jacobians over the floating base
 //! and the body joints, with a posture regularizer, a smoothness term toward the

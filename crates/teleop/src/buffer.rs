@@ -13,9 +13,9 @@
 use bodyhand_motion::canonical::HumanFrame;
 use serde::{Deserialize, Serialize};
 
-/// Control period (SPEC §2: 50 Hz).
+/// Control period (design.md §2.3: 50 Hz).
 pub const CONTROL_DT: f64 = 0.02;
-/// Window layout (SPEC §9): 15 past frames, the current one, 9 future frames.
+/// Window layout (design.md §10.2): 15 past frames, the current one, 9 future frames.
 pub const WINDOW_PAST: usize = 15;
 pub const WINDOW_FUTURE: usize = 9;
 pub const WINDOW_LEN: usize = WINDOW_PAST + 1 + WINDOW_FUTURE;

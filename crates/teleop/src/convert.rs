@@ -1,4 +1,4 @@
-//! XR packet <-> canonical human frame (SPEC §3, docs/teleop-protocol.md).
+//! XR packet <-> canonical human frame (design.md §3.1, docs/teleop-protocol.md).
 //!
 //! Frames: the XR world is OpenXR's (Y up, -Z forward, X right, right-handed); ours is
 //! Z up, X forward, Y left. The proper rotation C taking our coordinates to XR ones is

@@ -1,4 +1,4 @@
-//! Live teleop runtime (SPEC §10). In: an XR body+hand stream over UDP (SMPL-24 body
+//! Live teleop runtime (design.md §13). In: an XR body+hand stream over UDP (SMPL-24 body
 //! joints and OpenXR 26-joint hands per packet, [`protocol`], docs/teleop-protocol.md),
 //! a robot profile and a command source (the plant crate's controller: body tracker +
 //! hand retargeter + gated residual, [`live_control`]). Out: 50 Hz safe joint position

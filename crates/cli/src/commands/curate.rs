@@ -1,5 +1,5 @@
 //! `bodyhand curate`: retargeted clips -> geometric validation, transient IK repair,
-//! foot-height alignment, quality screening and density-aware selection (SPEC §7), in
+//! foot-height alignment, quality screening and density-aware selection (design.md §7), in
 //! parallel and resumable, with a decision record per clip and stage, the funnel of
 //! clips and hours, the descriptor coverage ratio and PNG plots (coverage before/after
 //! selection, per-stage clip figures). `bodyhand curate descriptors CLIP` lists one

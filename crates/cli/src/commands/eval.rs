@@ -1,4 +1,4 @@
-//! `bodyhand eval`: the residual benchmark (SPEC §12) on a suite: every motion × R matched
+//! `bodyhand eval`: the residual benchmark (design.md §12) on a suite: every motion × R matched
 //! replicas per condition, replica means within a motion, motion-equal aggregation per
 //! regime and overall; Table III (geometry, raw saturation) and with `--tracking` Table IV
 //! (success, height-normalized body error, root orientation error), as Markdown and JSON.
@@ -10,7 +10,7 @@ use bodyhand_plant::suite::{load_references, SuiteManifest};
 use bodyhand_plant::load_setup;
 use bodyhand_plant::training::{TrainedRun, Variant};
 
-/// Table III's rows, in the paper's order.
+/// Table III's rows, in the order of design.md §12.2.
 pub const CONDITIONS: [&str; 6] = ["residual-off", "full", "const-reward-gate", "const-action-gate", "single-head", "upper-body-only"];
 
 fn variant_of(name: &str) -> Result<Variant> {

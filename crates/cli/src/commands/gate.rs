@@ -1,4 +1,4 @@
-//! `bodyhand gate CLIP`: the human-motion action gate (SPEC §9) over a whole clip at
+//! `bodyhand gate CLIP`: the human-motion action gate (design.md §10.2) over a whole clip at
 //! 50 Hz — summary statistics of m^M and m^L, optionally a PNG of both over time and a
 //! per-frame JSON of multipliers, raw scores and features.
 

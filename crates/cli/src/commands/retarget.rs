@@ -1,5 +1,5 @@
 //! `bodyhand retarget`: canonical clips -> robot motion on all cores (resumable), and
-//! `--compare scalar,triaxial`, the paper's Table I on the same clips.
+//! `--compare scalar,triaxial`, Table I (design.md §6.5) on the same clips.
 
 use crate::inputs::{corpus_labels, motion_files, MotionSource};
 use crate::report::Ctx;

@@ -1,4 +1,4 @@
-//! `bodyhand suite build`: a held-out residual-benchmark suite (SPEC §12) made by the
+//! `bodyhand suite build`: a held-out residual-benchmark suite (design.md §12.1) made by the
 //! project's own pipeline: synthesized motions (5 regimes, seeds recorded), triaxial
 //! calibration, body IK, curation; the first N curated motions of each regime are listed
 //! in `suite.json`. `bodyhand suite wrap` lists an existing retargeted/curated corpus

@@ -1,6 +1,6 @@
 //! The motion synthesizer: a parametric human (height 1.50-1.95 m, per-subject limb
 //! proportions, articulated five-finger hands) performing motions in the five regimes of
-//! SPEC §3. In: a regime, a duration and a seed. Out: a SOMA-rig [`Bvh`] at 120 Hz
+//! design.md §3.3. In: a regime, a duration and a seed. Out: a SOMA-rig [`Bvh`] at 120 Hz
 //! (centimetres, Y-up, as BONES-SEED ships) that goes through the same loader path as
 //! real data (`assets/rigs/soma.toml`), the [`SubjectParams`], and labels (foot
 //! contacts, events with their contact times). [`synth_corpus`] writes a corpus of such
@@ -43,7 +43,7 @@ pub const SYNTH_FPS: f64 = 120.0;
 /// The file convention synthesized BVH uses: centimetres, Y-up.
 pub const SYNTH_BVH: BvhConvention = BvhConvention { units_per_metre: 100.0, y_up: true };
 
-/// Motion regimes (SPEC §3).
+/// Motion regimes (design.md §3.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Regime {

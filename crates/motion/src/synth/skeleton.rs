@@ -1,6 +1,6 @@
 //! The synthetic human's skeleton in the project frame (metres, Z-up, X forward, Y left)
 //! with every joint's rest rotation the identity, its forward kinematics, the canonical
-//! frame it gives (SPEC §3), and its export as a SOMA-rig [`Bvh`].
+//! frame it gives (design.md §3.1), and its export as a SOMA-rig [`Bvh`].
 //!
 //! Because the rest pose is the canonical T-pose, a joint's world rotation is directly
 //! its canonical orientation.
