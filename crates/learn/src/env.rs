@@ -97,4 +97,10 @@ pub trait Env: Send {
         Vec::new()
     }
     fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
+
+    /// Key/value pairs the exported ONNX file carries in its `metadata_props` next to
+    /// bodyhand's own (e.g. a tracker's joint names, gains and observation terms).
+    fn onnx_metadata(&self) -> Vec<(String, String)> {
+        Vec::new()
+    }
 }

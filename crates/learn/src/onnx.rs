@@ -233,7 +233,7 @@ fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &st
 
 /// Serialized ONNX model of the deterministic actor (a single chain, or a trunk whose
 /// heads are concatenated into `actions`).
-pub fn export_actor(net: &ActorCritic, obs_norm: &Normalizer, spec: &EnvSpec, metadata_json: &str) -> Vec<u8> {
+pub fn export_actor(net: &ActorCritic, obs_norm: &Normalizer, spec: &EnvSpec, metadata_json: &str, extra_props: &[(String, String)]) -> Vec<u8> {
     let layers = folded_layers(net, obs_norm);
     let mut nodes = Vec::new();
     let mut inits = Vec::new();
@@ -270,7 +270,9 @@ pub fn export_actor(net: &ActorCritic, obs_norm: &Normalizer, spec: &EnvSpec, me
         doc_string: "Deterministic PPO actor; observation normalization folded into the first layer".into(),
         graph: Some(graph),
         opset_import: vec![OperatorSetIdProto { domain: String::new(), version: OPSET }],
-        metadata_props: vec![StringStringEntryProto { key: "bodyhand".into(), value: metadata_json.into() }],
+        metadata_props: std::iter::once(StringStringEntryProto { key: "bodyhand".into(), value: metadata_json.into() })
+            .chain(extra_props.iter().map(|(k, v)| StringStringEntryProto { key: k.clone(), value: v.clone() }))
+            .collect(),
     };
     model.encode_to_vec()
 }

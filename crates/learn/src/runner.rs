@@ -484,7 +484,7 @@ impl Runner {
         let meta = self.policy_metadata();
         let meta_text = serde_json::to_string(&meta)?;
         let net = self.ppo.inference_net();
-        let bytes = onnx::export_actor(&net, &self.obs_norm, &self.spec, &meta_text);
+        let bytes = onnx::export_actor(&net, &self.obs_norm, &self.spec, &meta_text, &self.env.onnx_metadata());
         let (op, jp) = (out.join("policy.onnx"), out.join("policy.json"));
         bodyhand_fileio::write_atomic(&op, &bytes).with_context(|| format!("writing {}", op.display()))?;
         bodyhand_fileio::write_json_atomic(&jp, &meta).with_context(|| format!("writing {}", jp.display()))?;

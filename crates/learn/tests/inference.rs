@@ -104,7 +104,7 @@ fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
     let rows = 100;
     let obs = draw(rows, &mut rng);
     let trained = training_actions(&net, &norm, &obs, &device);
-    let bytes = export_actor(&net, &norm, &spec(), "{\"task\": \"two_head_test\"}");
+    let bytes = export_actor(&net, &norm, &spec(), "{\"task\": \"two_head_test\"}", &[]);
     let tract = tract_run(&bytes, rows, OD, &obs, 0);
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     assert_eq!((actor.obs_dim, actor.action_dim), (OD, BODY + HAND));
@@ -121,13 +121,13 @@ fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
     assert!(body_peak > 0.1 && hand_peak > 0.1, "head outputs too small: body {body_peak}, hand {hand_peak}");
     // ... the normalizer matters: without it the same network acts very differently,
     // so an export that failed to fold it in would be caught ...
-    let unnormalized = DeployedActor::from_bytes(&export_actor(&net, &Normalizer::new(OD, false), &spec(), "{}")).unwrap();
+    let unnormalized = DeployedActor::from_bytes(&export_actor(&net, &Normalizer::new(OD, false), &spec(), "{}", &[])).unwrap();
     let d_norm = max_abs_diff(&trained, &deployed_run(&unnormalized, &obs));
     assert!(d_norm > 1e-2, "dropping the normalizer changes the actions by only {d_norm:e}");
     // ... and so would an export that lost the hand head's contribution.
     let mut handless = net.clone();
     zero_last_layer(&mut handless, 1, &device);
-    let d_head = max_abs_diff(&trained, &deployed_run(&DeployedActor::from_bytes(&export_actor(&handless, &norm, &spec(), "{}")).unwrap(), &obs));
+    let d_head = max_abs_diff(&trained, &deployed_run(&DeployedActor::from_bytes(&export_actor(&handless, &norm, &spec(), "{}", &[])).unwrap(), &obs));
     assert!(d_head > 1e-2, "zeroing the hand head changes the actions by only {d_head:e}");
     eprintln!("sensitivity: without normalizer {d_norm:.3}, without hand head {d_head:.3} (body peak {body_peak:.3}, hand peak {hand_peak:.3})");
 }

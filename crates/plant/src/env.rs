@@ -160,6 +160,8 @@ pub struct PlantEnv {
     pub(crate) noise_rng: ChaCha8Rng,
     /// The actor observation carries the configured corruption (off: clean, as live).
     pub corrupt_observations: bool,
+    /// The merged joint targets of the step being taken (reused, sized once).
+    targets: Vec<f64>,
 }
 
 impl PlantEnv {
@@ -185,6 +187,7 @@ impl PlantEnv {
             cost_scale: 1.0,
             noise_rng: ChaCha8Rng::seed_from_u64(1),
             corrupt_observations: true,
+            targets: Vec::with_capacity(model.residual_dim()),
             model,
         };
         env.reset(env.reference.clone(), 0, 0, false);
@@ -285,27 +288,21 @@ impl PlantEnv {
     pub fn step(&mut self, residual: Option<&[f32]>) -> StepOutcome {
         let model = self.model.clone();
         let robot = &model.robot;
-        self.t += 1;
-        self.steps += 1;
-        let t = self.t;
-        let reference = self.reference.clone();
         if let Some(u) = residual {
             self.metrics.add_saturation(saturated_channels(u, &self.active), self.active.iter().filter(|a| **a).count());
         }
         let nb = robot.body_joints.len();
-        let harness = self.harness();
-        let targets = self.controller.merge(residual, 1.0);
-        let window = ClipWindow::new(&reference, t);
-        let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
-        actuate(&mut self.sim, robot, &harness, &anchor, &targets[..nb], &targets[nb..], model.cfg.substeps);
-        if self.sim.diverged() {
-            self.terminated = true;
+        let mut targets = std::mem::take(&mut self.targets);
+        targets.clear();
+        targets.extend_from_slice(self.controller.merge(residual, 1.0));
+        let advanced = self.advance(&targets[..nb], &targets[nb..]);
+        self.targets = targets;
+        if !advanced {
             return StepOutcome { reward: 0.0, terminated: true, truncated: false };
         }
-        self.robot_geometry = RobotGeometry::read(&self.sim, &model.sites, robot.root_qpos_adr);
+        let t = self.t;
+        let reference = self.reference.clone();
         let g = &reference.geometry[t];
-        self.metrics.add(&self.robot_geometry, g, &reference.human_thumb_dist[t], model.height);
-
         let ctx = RewardContext {
             cfg: &model.cfg.reward,
             robot: &self.robot_geometry,
@@ -332,12 +329,41 @@ impl PlantEnv {
             self.terminated = true;
         }
         let truncated = !failed && (self.remaining() == 0 || self.steps >= model.cfg.max_episode_steps);
-        self.state.copy_from_sim(&self.sim);
         self.controller.prepare(&self.state, &ClipWindow::new(&reference, t + 1));
         StepOutcome { reward, terminated: failed, truncated }
     }
 
-    fn harness(&self) -> Harness {
+    /// Commands reference frame t + 1 with these joint position targets (rad, profile
+    /// order) and simulates one control period: harness, physics, then the robot's
+    /// geometry, state and tracking metrics. False when the physics diverged (the episode
+    /// is then terminated). The residual step and the tracker task both step through here.
+    pub fn advance(&mut self, body_targets: &[f64], hand_targets: &[f64]) -> bool {
+        let model = self.model.clone();
+        let robot = &model.robot;
+        self.t += 1;
+        self.steps += 1;
+        let t = self.t;
+        let reference = self.reference.clone();
+        let harness = self.harness();
+        let window = ClipWindow::new(&reference, t);
+        let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
+        actuate(&mut self.sim, robot, &harness, &anchor, body_targets, hand_targets, model.cfg.substeps);
+        if self.sim.diverged() {
+            self.terminated = true;
+            return false;
+        }
+        self.robot_geometry = RobotGeometry::read(&self.sim, &model.sites, robot.root_qpos_adr);
+        self.metrics.add(&self.robot_geometry, &reference.geometry[t], &reference.human_thumb_dist[t], model.height);
+        self.state.copy_from_sim(&self.sim);
+        true
+    }
+
+    /// Marks the episode as failed (a termination the caller decided).
+    pub fn terminate(&mut self) {
+        self.terminated = true;
+    }
+
+    pub(crate) fn harness(&self) -> Harness {
         let mut h = Harness::new(&self.model.cfg.harness, self.model.mass, self.model.height);
         h.strength = self.harness_strength;
         h

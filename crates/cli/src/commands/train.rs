@@ -64,9 +64,12 @@ pub fn install_stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// The environment of `cfg`'s task: the plant's residual task, or the learn registry's.
+/// The environment of `cfg`'s task: the plant's residual or tracker task, or the learn
+/// registry's.
 /// For the residual task the constant gates of its training corpus are written to `out`.
-fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<Box<dyn bodyhand_learn::Env>> {
+/// Also returns figures measured while building it (the tracker task's raw physics rate).
+fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<(Box<dyn bodyhand_learn::Env>, serde_json::Map<String, serde_json::Value>)> {
+    let mut extra = serde_json::Map::new();
     if cfg.task.name == bodyhand_plant::training::TASK {
         ctx.info("residual: loading the training corpus (generators and gates run once per clip)".to_string());
         let task = bodyhand_plant::training::make_residual_task(&cfg.task)?;
@@ -85,12 +88,37 @@ fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<Box<dyn bodyhand
             task.constant_gates.inter_wrist,
             task.constant_gates.wrist_dir_far
         ));
-        return Ok(Box::new(task.env));
+        return Ok((Box::new(task.env), extra));
     }
-    bodyhand_learn::tasks::make_env(&cfg.task)
+    if cfg.task.name == bodyhand_plant::tracker_task::TASK {
+        ctx.info("tracker: loading the training corpus".to_string());
+        let task = bodyhand_plant::tracker_task::make_tracker_task(&cfg.task)?;
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        bodyhand_plant::training::write_run_configs(out, &task.setup)?;
+        ctx.info(format!(
+            "tracker: {} clips, {} frames; harness h_max from {} (zero share {}), pushes {}",
+            task.clips,
+            task.frames,
+            task.task.harness.initial_max,
+            task.task.harness.zero_share,
+            if task.task.pushes.enabled { "on" } else { "off" }
+        ));
+        // The physical limit of this run's stepping, on copies of its first states.
+        let mut env = task.env;
+        let mut buf = bodyhand_learn::StepBuffers::new(bodyhand_learn::Env::spec(&env));
+        bodyhand_learn::Env::reset(&mut env, cfg.runner.seed, false, &mut buf);
+        let raw = env.raw_mj_steps_per_s(2.0);
+        let substeps = task.setup.model.cfg.substeps;
+        ctx.info(format!("tracker: raw mj_step {raw:.0}/s on {} threads (physical limit {:.0} env steps/s)", rayon::current_num_threads(), raw / substeps as f64));
+        extra.insert("raw_mj_steps_per_s".into(), json!(raw));
+        extra.insert("physical_limit_env_steps_per_s".into(), json!(raw / substeps as f64));
+        return Ok((Box::new(env), extra));
+    }
+    Ok((bodyhand_learn::tasks::make_env(&cfg.task)?, extra))
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    let mut extra: serde_json::Map<String, serde_json::Value>;
     let mut runner = match &a.resume {
         Some(dir) => {
             let mut cfg = match (&a.config, &a.task) {
@@ -103,7 +131,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             if let Some(m) = a.max_iterations {
                 cfg.runner.max_iterations = m;
             }
-            let r = Runner::resume_with(dir, Some(cfg), |c| make_env(ctx, c, &a.out))?;
+            let mut measured = None;
+            let r = Runner::resume_with(dir, Some(cfg), |c| {
+                let (env, extra) = make_env(ctx, c, &a.out)?;
+                measured = Some(extra);
+                Ok(env)
+            })?;
+            extra = measured.unwrap_or_default();
             ctx.info(format!("resuming {} at iteration {} ({} env steps)", dir.display(), r.iteration, r.env_steps));
             r
         }
@@ -115,7 +149,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             if let Some(m) = a.max_iterations {
                 cfg.runner.max_iterations = m;
             }
-            let env = make_env(ctx, &cfg, &a.out)?;
+            let (env, measured) = make_env(ctx, &cfg, &a.out)?;
+            extra = measured;
             Runner::with_env(cfg, env)?
         }
     };
@@ -125,11 +160,20 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let stop = install_stop_flag()?;
     let pb = ctx.progress(runner.cfg.runner.max_iterations as u64, "train");
     let t0 = Instant::now();
+    let first_new = runner.log.len();
     let outcome = runner.train(&a.out, &stop, Some(&pb))?;
     pb.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
     let last = runner.log.last();
-    let v = json!({
+    // Collection throughput of this invocation's iterations (the update excluded).
+    let new = &runner.log[first_new.min(runner.log.len())..];
+    let collected: f64 = new.iter().map(|r| r.collection_s).sum();
+    let new_steps = (new.len() * runner.spec.num_envs * runner.cfg.runner.num_steps_per_env) as f64;
+    extra.insert("env_steps_per_s".into(), json!(if collected > 0.0 { new_steps / collected } else { 0.0 }));
+    if let Some(h) = last.and_then(|r| r.env.get("harness_max")) {
+        extra.insert("final_harness_max".into(), json!(h));
+    }
+    let mut v = json!({
         "task": runner.spec.task,
         "actor_parameters": runner.ppo.inference_net().actor_parameter_count(),
         "out": a.out,
@@ -146,6 +190,9 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "log_csv": a.out.join("log.csv"),
         "curves_png": a.out.join("curves.png"),
     });
+    if let Some(m) = v.as_object_mut() {
+        m.extend(extra);
+    }
     ctx.emit(&v, || {
         let how = match outcome {
             Outcome::Finished => "finished",

@@ -25,6 +25,7 @@ pub mod learned_tracker;
 pub mod observation;
 pub mod state;
 pub mod tracker;
+pub mod tracker_observation;
 pub mod window;
 
 pub use actuation::{actuate, Anchor};
@@ -32,4 +33,5 @@ pub use controller::{Controller, ResidualPolicy};
 pub use state::RobotState;
 pub use learned_tracker::LearnedTracker;
 pub use tracker::{BodyTracker, ReferenceTracker, TrackerInfo};
+pub use tracker_observation::{Term as TrackerTerm, TrackerObservation};
 pub use window::{ClipWindow, ReferenceFrame, ReferenceWindow, HORIZON};

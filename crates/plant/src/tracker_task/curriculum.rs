@@ -1,0 +1,191 @@
+//! The tracker task's two schedules.
+//!
+//! [`HarnessCurriculum`]: each environment's support-harness strength is drawn from
+//! [0, h_max] at reset, a share of them always at exactly 0; after every rollout h_max
+//! steps down while the robots rarely fall and back up when they fall often, so training
+//! ends on a robot that carries itself. The signal is falls per minute of simulated time
+//! (the benchmark's `falls_per_min`): the share of ended episodes that failed would be
+//! biased early on, when short failing episodes end first. [`StartSampler`]: episode start frames drawn per clip bin
+//! in proportion to the bin's recent failure rate (BeyondMimic's adaptive sampling), mixed
+//! with frame-uniform starts so no part of the corpus is forgotten.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HarnessCurriculum {
+    /// h_max at the start of training (1 = the nominal harness).
+    pub initial_max: f64,
+    /// Share of resets whose strength is exactly 0.
+    pub zero_share: f64,
+    /// Change of h_max per iteration.
+    pub step: f64,
+    /// h_max is lowered while the iteration's falls per minute (terminations over
+    /// simulated minutes) are at most this, raised when they exceed `raise_above`.
+    pub lower_below: f64,
+    pub raise_above: f64,
+}
+
+impl Default for HarnessCurriculum {
+    fn default() -> Self {
+        HarnessCurriculum { initial_max: 1.0, zero_share: 0.25, step: 0.02, lower_below: 2.0, raise_above: 5.0 }
+    }
+}
+
+impl HarnessCurriculum {
+    pub fn validate(&self) -> Result<(), String> {
+        let unit = |name: &str, x: f64| if (0.0..=1.0).contains(&x) { Ok(()) } else { Err(format!("harness.{name} must be in [0, 1], got {x}")) };
+        unit("initial_max", self.initial_max)?;
+        unit("zero_share", self.zero_share)?;
+        unit("step", self.step)?;
+        if !(self.lower_below >= 0.0 && self.raise_above.is_finite()) {
+            return Err(format!("harness.lower_below and raise_above must be non-negative falls per minute, got {} and {}", self.lower_below, self.raise_above));
+        }
+        if self.lower_below > self.raise_above {
+            return Err(format!("harness.lower_below ({}) must not exceed harness.raise_above ({})", self.lower_below, self.raise_above));
+        }
+        Ok(())
+    }
+
+    /// The next h_max after an iteration with these falls per minute (None: nothing ran).
+    pub fn next_max(&self, h_max: f64, falls_per_min: Option<f64>) -> f64 {
+        match falls_per_min {
+            Some(f) if f <= self.lower_below => (h_max - self.step).max(0.0),
+            Some(f) if f > self.raise_above => (h_max + self.step).min(1.0),
+            _ => h_max,
+        }
+    }
+
+    /// A reset's strength from two uniform draws in [0, 1).
+    pub fn draw(&self, h_max: f64, u_zero: f64, u: f64) -> f64 {
+        if u_zero < self.zero_share {
+            0.0
+        } else {
+            u * h_max
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartSampling {
+    /// Length of a start bin (s).
+    pub bin_s: f64,
+    /// Share of starts drawn uniformly over all frames.
+    pub uniform_share: f64,
+    /// Weight of the newest outcome in a bin's failure average.
+    pub decay: f64,
+    /// Probability of starting at a clip's first frame.
+    pub first_frame_prob: f64,
+}
+
+impl Default for StartSampling {
+    fn default() -> Self {
+        StartSampling { bin_s: 1.0, uniform_share: 0.3, decay: 0.1, first_frame_prob: 0.05 }
+    }
+}
+
+/// Per (clip, bin) failure averages and the start distribution they give.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartSampler {
+    pub cfg: StartSampling,
+    /// Frames per bin.
+    bin_frames: usize,
+    /// [clip] → number of start frames (frames − 2).
+    starts: Vec<usize>,
+    /// [clip][bin] failure average in [0, 1].
+    failure: Vec<Vec<f64>>,
+    /// Cumulative sampling weights over all bins, rebuilt by `refresh`.
+    cumulative: Vec<f64>,
+}
+
+impl StartSampler {
+    pub fn new(cfg: StartSampling, clip_frames: &[usize], fps: f64) -> StartSampler {
+        let bin_frames = ((cfg.bin_s * fps).round() as usize).max(1);
+        let starts: Vec<usize> = clip_frames.iter().map(|f| f.saturating_sub(2).max(1)).collect();
+        let failure = starts.iter().map(|s| vec![0.0; s.div_ceil(bin_frames)]).collect();
+        let mut s = StartSampler { cfg, bin_frames, starts, failure, cumulative: Vec::new() };
+        s.refresh();
+        s
+    }
+
+    /// Rebuilds the distribution from the failure averages (once per rollout).
+    pub fn refresh(&mut self) {
+        let total_frames: f64 = self.starts.iter().sum::<usize>() as f64;
+        let total_failure: f64 = self.failure.iter().flatten().sum();
+        self.cumulative.clear();
+        let mut acc = 0.0;
+        for (c, bins) in self.failure.iter().enumerate() {
+            for (b, f) in bins.iter().enumerate() {
+                let frames = (self.starts[c] - b * self.bin_frames).min(self.bin_frames) as f64;
+                let uniform = frames / total_frames;
+                let adaptive = if total_failure > 0.0 { f / total_failure } else { uniform };
+                acc += self.cfg.uniform_share * uniform + (1.0 - self.cfg.uniform_share) * adaptive;
+                self.cumulative.push(acc);
+            }
+        }
+    }
+
+    /// (clip, start frame) from three uniform draws in [0, 1).
+    pub fn sample(&self, u_first: f64, u_bin: f64, u_frame: f64) -> (usize, usize) {
+        let total = *self.cumulative.last().unwrap_or(&1.0);
+        let i = self.cumulative.partition_point(|c| *c <= u_bin * total).min(self.cumulative.len() - 1);
+        let (mut clip, mut bin) = (0, i);
+        while bin >= self.failure[clip].len() {
+            bin -= self.failure[clip].len();
+            clip += 1;
+        }
+        if u_first < self.cfg.first_frame_prob {
+            return (clip, 0);
+        }
+        let lo = bin * self.bin_frames;
+        let n = (self.starts[clip] - lo).min(self.bin_frames);
+        (clip, lo + ((u_frame * n as f64) as usize).min(n - 1))
+    }
+
+    /// Records how an episode that started at (clip, frame) ended.
+    pub fn record(&mut self, clip: usize, start: usize, failed: bool) {
+        let bin = (start / self.bin_frames).min(self.failure[clip].len() - 1);
+        let f = &mut self.failure[clip][bin];
+        *f += self.cfg.decay * (if failed { 1.0 } else { 0.0 } - *f);
+    }
+
+    /// Mean failure average over bins (for the log).
+    pub fn mean_failure(&self) -> f64 {
+        let n: usize = self.failure.iter().map(Vec::len).sum();
+        self.failure.iter().flatten().sum::<f64>() / n.max(1) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn harness_max_walks_down_on_survival_and_up_on_failure() {
+        let c = HarnessCurriculum::default();
+        assert_eq!(c.next_max(0.5, Some(1.5)), 0.48);
+        assert_eq!(c.next_max(0.01, Some(0.0)), 0.0);
+        assert_eq!(c.next_max(0.5, Some(6.0)), 0.52);
+        assert_eq!(c.next_max(0.5, Some(3.0)), 0.5);
+        assert_eq!(c.next_max(0.5, None), 0.5);
+        assert_eq!(c.draw(0.8, 0.1, 0.9), 0.0);
+        assert!((c.draw(0.8, 0.5, 0.5) - 0.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn failing_bins_are_sampled_more() {
+        let cfg = StartSampling { bin_s: 1.0, uniform_share: 0.2, decay: 0.5, first_frame_prob: 0.0 };
+        let mut s = StartSampler::new(cfg, &[202, 102], 50.0);
+        for _ in 0..10 {
+            s.record(1, 60, true);
+        }
+        s.refresh();
+        let hits = (0..1000).filter(|i| s.sample(0.5, (*i as f64 + 0.5) / 1000.0, 0.5) .0 == 1).count();
+        // Clip 1's second bin now carries the adaptive share (80%) plus its uniform part.
+        assert!(hits > 800, "{hits}");
+        let (c, f) = s.sample(0.5, 0.999, 0.999);
+        assert_eq!(c, 1);
+        assert!((50..100).contains(&f), "{f}");
+    }
+}

@@ -1,0 +1,368 @@
+//! One tracker-training environment: the plant stepped by a learned body tracker's
+//! action (joint targets around the reference, q* = q_ref + s ⊙ a), the hands at their
+//! generator command, the support harness at this episode's strength, pushes, and the
+//! tracking reward and terminations.
+//!
+//! In: a reference, a start frame, a seed, a harness strength; per step the policy's
+//! action. Out: the actor observation (written by [`TrackerObservation`], the same code
+//! the deployed tracker runs), the critic observation, reward terms, termination.
+
+use crate::control::{ClipWindow, ReferenceWindow, TrackerObservation};
+use crate::env::{PlantEnv, PlantModel};
+use crate::geometry::{heading_inverse, v};
+use crate::reference::PlantReference;
+use crate::tracker_task::reward::{tracking_reward, TrackingContext, TrackingRewardConfig, TrackingTerms};
+use crate::tracker_task::TrackerTaskConfig;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Random velocity kicks on the root (BeyondMimic's pushes).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Pushes {
+    pub enabled: bool,
+    /// Interval between pushes, uniform in this range (s).
+    pub interval_s: [f64; 2],
+    /// Horizontal and vertical linear velocity change bounds (m/s), angular (rad/s).
+    pub lin_xy_m_s: f64,
+    pub lin_z_m_s: f64,
+    pub ang_rad_s: f64,
+}
+
+impl Default for Pushes {
+    fn default() -> Self {
+        Pushes { enabled: true, interval_s: [1.0, 3.0], lin_xy_m_s: 0.5, lin_z_m_s: 0.2, ang_rad_s: 0.5 }
+    }
+}
+
+/// Reference-state initialization noise (uniform, ±).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartPerturbation {
+    pub joint_pos_rad: f64,
+    pub root_xy_m: f64,
+    pub root_yaw_rad: f64,
+    pub root_tilt_rad: f64,
+    pub root_lin_vel_m_s: f64,
+    pub root_ang_vel_rad_s: f64,
+}
+
+impl Default for StartPerturbation {
+    fn default() -> Self {
+        StartPerturbation { joint_pos_rad: 0.1, root_xy_m: 0.05, root_yaw_rad: 0.2, root_tilt_rad: 0.05, root_lin_vel_m_s: 0.2, root_ang_vel_rad_s: 0.2 }
+    }
+}
+
+/// Extra terminations of the training episodes, on top of the plant's (root and distal
+/// height errors at the evaluation thresholds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerTerminations {
+    /// Angle between the robot's and the reference's up axes (rad).
+    pub anchor_tilt_rad: f64,
+}
+
+impl Default for TrackerTerminations {
+    fn default() -> Self {
+        TrackerTerminations { anchor_tilt_rad: 0.8 }
+    }
+}
+
+pub struct TrackerEnv {
+    pub plant: PlantEnv,
+    pub interface: TrackerObservation,
+    reward_cfg: TrackingRewardConfig,
+    pushes: Pushes,
+    perturbation: StartPerturbation,
+    terminations: TrackerTerminations,
+    /// The policy's last action and the one before (policy units).
+    pub action: Vec<f32>,
+    pub prev_action: Vec<f32>,
+    body_targets: Vec<f64>,
+    pub terms: TrackingTerms,
+    rng: ChaCha8Rng,
+    /// Control steps until the next push.
+    next_push: usize,
+    /// Which clip and frame the episode started at (for the start sampler).
+    pub clip: usize,
+    pub start: usize,
+}
+
+/// The serializable part of an environment between steps (with the plant's simulation
+/// state, what resuming a run needs to continue it exactly).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrackerEnvState {
+    pub clip: usize,
+    pub start: usize,
+    pub t: usize,
+    pub steps: usize,
+    pub episode_seed: u64,
+    pub randomization_scale: f64,
+    pub harness: f64,
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub ctrl: Vec<f64>,
+    pub xfrc: Vec<f64>,
+    pub warmstart: Vec<f64>,
+    pub time: f64,
+    pub action: Vec<f32>,
+    pub prev_action: Vec<f32>,
+    pub next_push: usize,
+    pub rng: (Vec<u8>, u64, String),
+}
+
+impl TrackerEnv {
+    pub fn new(model: Arc<PlantModel>, reference: Arc<PlantReference>, cfg: &TrackerTaskConfig) -> TrackerEnv {
+        let interface = cfg.interface(&model.robot);
+        let n = interface.joints.len();
+        TrackerEnv {
+            plant: PlantEnv::new(model.clone(), reference),
+            interface,
+            reward_cfg: cfg.reward,
+            pushes: cfg.pushes,
+            perturbation: cfg.start_perturbation,
+            terminations: cfg.terminations,
+            action: vec![0.0; n],
+            prev_action: vec![0.0; n],
+            body_targets: vec![0.0; model.body_dof()],
+            terms: TrackingTerms::default(),
+            rng: ChaCha8Rng::seed_from_u64(0),
+            next_push: usize::MAX,
+            clip: 0,
+            start: 0,
+        }
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.interface.dim()
+    }
+
+    /// The critic's extra inputs after the actor observation.
+    pub const CRITIC_EXTRA: usize = 1 + 3 + 3 + 1 + 1 + 15 + 15;
+
+    /// Starts an episode at `frame` of clip `clip` (`reference`), perturbed, with the
+    /// harness at `harness` and model parameters drawn from `seed`.
+    pub fn reset(&mut self, clip: usize, reference: Arc<PlantReference>, frame: usize, seed: u64, randomization_scale: f64, harness: f64) {
+        self.clip = clip;
+        self.start = frame;
+        self.plant.set_harness_strength(harness);
+        self.plant.reset_with(reference, frame, seed, randomization_scale, false);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5851_F42D_4C95_7F2D);
+        self.perturb_start();
+        self.action.fill(0.0);
+        self.prev_action.fill(0.0);
+        self.terms = TrackingTerms::default();
+        self.schedule_push();
+    }
+
+    fn perturb_start(&mut self) {
+        let p = self.perturbation;
+        let model = self.plant.model.clone();
+        let robot = &model.robot;
+        let rng = &mut self.rng;
+        let mut u = |r: f64| if r > 0.0 { rng.gen_range(-r..=r) } else { 0.0 };
+        let (a, d) = (robot.root_qpos_adr, robot.root_dof_adr);
+        let mut q = self.plant.sim.qpos().to_vec();
+        for j in &robot.body_joints {
+            q[j.qpos_adr] = (q[j.qpos_adr] + u(p.joint_pos_rad)).clamp(j.range[0], j.range[1]);
+        }
+        q[a] += u(p.root_xy_m);
+        q[a + 1] += u(p.root_xy_m);
+        let dq = nalgebra::UnitQuaternion::from_euler_angles(u(p.root_tilt_rad), u(p.root_tilt_rad), u(p.root_yaw_rad));
+        let q0 = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[a + 3], q[a + 4], q[a + 5], q[a + 6]));
+        let r = dq * q0;
+        q[a + 3..a + 7].copy_from_slice(&[r.w, r.i, r.j, r.k]);
+        self.plant.sim.qpos_mut().copy_from_slice(&q);
+        let qv = self.plant.sim.qvel_mut();
+        for k in 0..3 {
+            qv[d + k] += u(p.root_lin_vel_m_s);
+            qv[d + 3 + k] += u(p.root_ang_vel_rad_s);
+        }
+        self.plant.sim.forward();
+        self.plant.state.copy_from_sim(&self.plant.sim);
+        self.plant.robot_geometry = crate::geometry::RobotGeometry::read(&self.plant.sim, &model.sites, robot.root_qpos_adr);
+    }
+
+    fn schedule_push(&mut self) {
+        self.next_push = if self.pushes.enabled {
+            let [lo, hi] = self.pushes.interval_s;
+            (self.rng.gen_range(lo..=hi.max(lo)) / crate::reward::CONTROL_DT).round() as usize
+        } else {
+            usize::MAX
+        };
+    }
+
+    fn push(&mut self) {
+        let p = self.pushes;
+        let d = self.plant.model.robot.root_dof_adr;
+        let kick = [
+            self.rng.gen_range(-p.lin_xy_m_s..=p.lin_xy_m_s),
+            self.rng.gen_range(-p.lin_xy_m_s..=p.lin_xy_m_s),
+            self.rng.gen_range(-p.lin_z_m_s..=p.lin_z_m_s),
+            self.rng.gen_range(-p.ang_rad_s..=p.ang_rad_s),
+            self.rng.gen_range(-p.ang_rad_s..=p.ang_rad_s),
+            self.rng.gen_range(-p.ang_rad_s..=p.ang_rad_s),
+        ];
+        let qv = self.plant.sim.qvel_mut();
+        for (k, dv) in kick.iter().enumerate() {
+            qv[d + k] += dv;
+        }
+    }
+
+    /// Writes the actor observation for the frame the next step commands.
+    pub fn write_actor_obs(&self, out: &mut [f32]) {
+        let window = self.plant.next_window();
+        self.interface.write(&self.plant.state, &window, &self.action, out);
+    }
+
+    /// Actor observation, then the root's height and world velocity, the harness
+    /// strength, the reference root height, and the key sites (head, wrists, ankles)
+    /// of robot and reference relative to the root in the heading frame.
+    pub fn write_critic_obs(&self, out: &mut [f32]) {
+        let n = self.interface.dim();
+        self.write_actor_obs(&mut out[..n]);
+        let p = &self.plant;
+        let g = &p.robot_geometry;
+        let r = &p.reference.geometry[p.t.min(p.reference.frames() - 1)];
+        let d = p.model.robot.root_dof_adr;
+        let qv = p.sim.qvel();
+        let mut i = n;
+        let mut push = |x: f64| {
+            out[i] = x as f32;
+            i += 1;
+        };
+        push(g.root_pos[2]);
+        let h = heading_inverse(&g.root_rot);
+        let lin = h * nalgebra::Vector3::new(qv[d], qv[d + 1], qv[d + 2]);
+        (0..3).for_each(|k| push(lin[k]));
+        (0..3).for_each(|k| push(qv[d + 3 + k]));
+        push(p.harness_strength());
+        push(r.root_pos[2]);
+        for s in &g.distal {
+            let x = h * (v(*s) - v(g.root_pos));
+            (0..3).for_each(|k| push(x[k]));
+        }
+        let hr = heading_inverse(&r.root_rot);
+        for s in &r.ref_distal {
+            let x = hr * (v(*s) - v(r.root_pos));
+            (0..3).for_each(|k| push(x[k]));
+        }
+        debug_assert_eq!(i, out.len());
+    }
+
+    /// One control step under the policy's action; (reward, terminated, truncated).
+    pub fn step(&mut self, action: &[f32]) -> (f64, bool, bool) {
+        self.prev_action.copy_from_slice(&self.action);
+        for (a, x) in self.action.iter_mut().zip(action) {
+            // Keeps a diverging policy's targets finite; the joint ranges clamp the rest.
+            *a = x.clamp(-100.0, 100.0);
+        }
+        let model = self.plant.model.clone();
+        let robot = &model.robot;
+        let reference = self.plant.reference.clone();
+        let next = self.plant.t + 1;
+        {
+            let window = ClipWindow::new(&reference, next);
+            let f0 = window.frame(0);
+            for (k, j) in self.interface.joints.iter().enumerate() {
+                self.body_targets[j.body] = self.interface.target(j, &f0, self.action[k] as f64);
+            }
+        }
+        if self.plant.steps >= self.next_push {
+            self.push();
+            self.schedule_push_after(self.plant.steps);
+        }
+        if !self.plant.advance(&self.body_targets, &reference.q_hand[next]) {
+            return (0.0, true, false);
+        }
+        let t = self.plant.t;
+        let root = robot.root_body;
+        let force = {
+            let x = self.plant.sim.xfrc_applied_mut(root);
+            (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+        };
+        let g = &reference.geometry[t];
+        let ctx = TrackingContext {
+            robot: &self.plant.robot_geometry,
+            reference: g,
+            qpos: self.plant.sim.qpos(),
+            qvel: self.plant.sim.qvel(),
+            q_ref: &reference.q_ref[t],
+            qvel_ref: &reference.qvel_ref[t],
+            joints: &robot.body_joints,
+            root_dof_adr: robot.root_dof_adr,
+            action: &self.action,
+            prev_action: &self.prev_action,
+            harness_load: force / (model.mass * 9.81),
+        };
+        self.terms = tracking_reward(&self.reward_cfg, &ctx);
+        let up = |m: &crate::geometry::Mat3| m.column(2).into_owned();
+        let tilt = up(&self.plant.robot_geometry.root_rot).angle(&up(&g.root_rot));
+        let failed = model.cfg.termination.failed(&self.plant.robot_geometry, g, model.height) || tilt > self.terminations.anchor_tilt_rad;
+        if failed {
+            self.plant.terminate();
+        }
+        let truncated = !failed && (self.plant.remaining() == 0 || self.plant.steps >= model.cfg.max_episode_steps);
+        (self.terms.total(), failed, truncated)
+    }
+
+    fn schedule_push_after(&mut self, steps: usize) {
+        self.schedule_push();
+        self.next_push = self.next_push.saturating_add(steps);
+    }
+
+    pub fn save(&self, episode_seed: u64, randomization_scale: f64) -> TrackerEnvState {
+        let s = self.plant.sim.snapshot();
+        TrackerEnvState {
+            clip: self.clip,
+            start: self.start,
+            t: self.plant.t,
+            steps: self.plant.steps,
+            episode_seed,
+            randomization_scale,
+            harness: self.plant.harness_strength(),
+            qpos: s.qpos,
+            qvel: s.qvel,
+            ctrl: s.ctrl,
+            xfrc: s.xfrc,
+            warmstart: s.warmstart,
+            time: self.plant.sim.time(),
+            action: self.action.clone(),
+            prev_action: self.prev_action.clone(),
+            next_push: self.next_push,
+            rng: (self.rng.get_seed().to_vec(), self.rng.get_stream(), self.rng.get_word_pos().to_string()),
+        }
+    }
+
+    /// Restores a state saved by [`TrackerEnv::save`] on the clip `reference`.
+    pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> anyhow::Result<()> {
+        use anyhow::Context;
+        // The episode's model parameters come from its seed, as at its reset.
+        self.plant.set_harness_strength(st.harness);
+        self.plant.reset_with(reference, st.start, st.episode_seed, st.randomization_scale, false);
+        let n = (self.plant.sim.nq(), self.plant.sim.nv());
+        if st.qpos.len() != n.0 || st.qvel.len() != n.1 || st.action.len() != self.action.len() {
+            anyhow::bail!("environment state does not match this robot");
+        }
+        self.plant.sim.restore(&crate::sim::SimState { qpos: st.qpos.clone(), qvel: st.qvel.clone(), ctrl: st.ctrl.clone(), xfrc: st.xfrc.clone(), warmstart: st.warmstart.clone() });
+        self.plant.sim.set_time(st.time);
+        self.plant.sim.step1();
+        self.plant.t = st.t;
+        self.plant.steps = st.steps;
+        self.plant.state.copy_from_sim(&self.plant.sim);
+        let model = self.plant.model.clone();
+        self.plant.robot_geometry = crate::geometry::RobotGeometry::read(&self.plant.sim, &model.sites, model.robot.root_qpos_adr);
+        self.clip = st.clip;
+        self.start = st.start;
+        self.action.copy_from_slice(&st.action);
+        self.prev_action.copy_from_slice(&st.prev_action);
+        self.next_push = st.next_push;
+        let seed: [u8; 32] = st.rng.0.as_slice().try_into().context("bad RNG seed")?;
+        self.rng = ChaCha8Rng::from_seed(seed);
+        self.rng.set_stream(st.rng.1);
+        self.rng.set_word_pos(st.rng.2.parse().context("bad RNG position")?);
+        Ok(())
+    }
+}
