@@ -74,7 +74,19 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
 fn benchmark_and_training_seed_streams_are_disjoint_at_scale() {
     use bodyhand_motion::synth::{clip_seed, Regime};
     let draw = |corpus: u64| -> HashSet<u64> { Regime::ALL.iter().flat_map(|r| (0..500).map(move |i| clip_seed(corpus, *r, i))).collect() };
-    assert!(draw(9001).is_disjoint(&draw(1234)));
+    // The corpus seeds the training configs document (`--seed N` in their comments).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let documented = |file: &str| -> u64 {
+        let text = std::fs::read_to_string(root.join("configs").join(file)).unwrap();
+        let at = text.find("--seed ").unwrap_or_else(|| panic!("{file} documents no corpus seed"));
+        text[at + 7..].split_whitespace().next().unwrap().parse().unwrap()
+    };
+    let suite = draw(9001);
+    for file in ["residual.toml", "tracker.toml"] {
+        let seed = documented(file);
+        assert_ne!(seed, 9001, "{file}");
+        assert!(suite.is_disjoint(&draw(seed)), "{file}: corpus seed {seed} shares clip seeds with the benchmark suite");
+    }
 }
 
 #[test]

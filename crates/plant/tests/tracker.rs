@@ -1,0 +1,137 @@
+//! The tracker task (design.md §9.6): the untrained policy is the reference tracker, the
+//! exported actor acts through `LearnedTracker` exactly as it trained, and a resumed run
+//! continues the uninterrupted one bit for bit.
+
+mod common;
+
+use bodyhand_learn::{Env, Runner, StepBuffers, TrainConfig};
+use bodyhand_motion::synth::Regime;
+use bodyhand_plant::control::{BodyTracker, ClipWindow, LearnedTracker, ReferenceWindow};
+use bodyhand_plant::tracker_task::{TrackerTaskConfig, TrackerVecEnv};
+use bodyhand_plant::{PlantReference, PlantSetup};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// configs/tracker.toml at test scale: two environments, short rollouts.
+fn config(num_envs: usize, iterations: usize) -> TrainConfig {
+    let mut cfg = TrainConfig::load(&common::root().join("configs/tracker.toml")).unwrap();
+    cfg.task.num_envs = num_envs;
+    cfg.runner.num_steps_per_env = 8;
+    cfg.runner.max_iterations = iterations;
+    cfg.runner.save_interval = 1000;
+    cfg.policy.actor_hidden_dims = vec![32, 32];
+    cfg.policy.critic_hidden_dims = vec![32, 32];
+    cfg
+}
+
+fn references(setup: &PlantSetup) -> Vec<Arc<PlantReference>> {
+    vec![common::reference(setup, Regime::Locomotion, 6.0, 71), common::reference(setup, Regime::Manipulation, 6.0, 72)]
+}
+
+fn env(setup: &PlantSetup, refs: &[Arc<PlantReference>], cfg: &TrainConfig) -> Box<dyn Env> {
+    let task = TrackerTaskConfig::parse(&cfg.task).unwrap();
+    Box::new(TrackerVecEnv::new(setup.model.clone(), refs.to_vec(), cfg.task.num_envs, &task))
+}
+
+#[test]
+fn untrained_tracker_commands_the_reference_posture() {
+    let setup = common::setup();
+    let refs = references(&setup);
+    let cfg = config(2, 1);
+    let task = TrackerTaskConfig::parse(&cfg.task).unwrap();
+    let mut venv = TrackerVecEnv::new(setup.model.clone(), refs.clone(), 2, &task);
+    let mut buf = StepBuffers::new(venv.spec());
+    venv.reset(3, false, &mut buf);
+    let runner = Runner::with_env(cfg, env(&setup, &refs, &config(2, 1))).unwrap();
+    let a = runner.act_deterministic(&buf.obs);
+    assert!(a.iter().all(|x| *x == 0.0), "zero-initialized output layer");
+    // Zero actions are targets at the reference: q* = q_ref + s ⊙ 0.
+    let e = venv.envs().next().unwrap();
+    let f = ClipWindow::new(&e.plant.reference, e.plant.t + 1);
+    for j in &e.interface.joints {
+        assert_eq!(e.interface.target(j, &f.frame(0), 0.0), f.frame(0).q_ref[j.qpos_adr]);
+    }
+}
+
+#[test]
+fn exported_tracker_acts_as_it_trained() {
+    let setup = common::setup();
+    let refs = references(&setup);
+    let cfg = config(2, 2);
+    let mut runner = Runner::with_env(cfg.clone(), env(&setup, &refs, &cfg)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    runner.train(dir.path(), &AtomicBool::new(false), None).unwrap();
+    let robot = &setup.model.robot;
+    let mut tracker = LearnedTracker::load(&dir.path().join("policy.onnx"), robot).unwrap();
+    assert_eq!(tracker.interface().dim(), runner.spec.obs_dim);
+
+    // A few steps of a fresh environment under the trained policy; at each, the deployed
+    // tracker (its own observation from the robot state and the window) must give the
+    // targets the training-side actor gives on the environment's observation.
+    let task = TrackerTaskConfig::parse(&cfg.task).unwrap();
+    let mut venv = TrackerVecEnv::new(setup.model.clone(), refs.clone(), 1, &task);
+    let mut buf = StepBuffers::new(venv.spec());
+    venv.reset(5, false, &mut buf);
+    let nb = robot.body_joints.len();
+    let mut out = vec![0.0; nb];
+    let mut prev_applied = vec![0.0; nb];
+    let mut worst = 0.0f64;
+    let mut moved = 0.0f64;
+    {
+        let e = venv.envs().next().unwrap();
+        tracker.reset(&e.plant.state);
+    }
+    for step in 0..20 {
+        let a = runner.act_deterministic(&buf.obs);
+        let e = venv.envs().next().unwrap();
+        let window = ClipWindow::new(&e.plant.reference, e.plant.t + 1);
+        tracker.act(&e.plant.state, &window, &prev_applied, &mut out);
+        let f0 = window.frame(0);
+        for (k, j) in e.interface.joints.iter().enumerate() {
+            let trained = e.interface.target(j, &f0, a[k] as f64);
+            let deployed = robot.body_joints[j.body].default_pos + out[j.body] * robot.body_joints[j.body].action_scale;
+            worst = worst.max((trained - deployed).abs());
+            moved = moved.max((trained - f0.q_ref[j.qpos_adr]).abs());
+        }
+        prev_applied.copy_from_slice(&out);
+        venv.step(&a, &mut buf);
+        if buf.dones[0] {
+            assert!(step > 0);
+            break;
+        }
+    }
+    eprintln!("deployed vs trained targets: max |Δ| {worst:.2e} rad; policy moved targets up to {moved:.3} rad off the reference");
+    assert!(moved > 1e-4, "two PPO iterations move the policy off the reference");
+    assert!(worst < 1e-5, "max target difference {worst} rad");
+}
+
+#[test]
+fn resumed_tracker_training_continues_bit_for_bit() {
+    let setup = common::setup();
+    let refs = references(&setup);
+    let cfg = config(3, 4);
+    let dir = tempfile::tempdir().unwrap();
+    let stop = AtomicBool::new(false);
+
+    let mut whole = Runner::with_env(cfg.clone(), env(&setup, &refs, &cfg)).unwrap();
+    whole.train(&dir.path().join("whole"), &stop, None).unwrap();
+
+    let mut half_cfg = cfg.clone();
+    half_cfg.runner.max_iterations = 2;
+    let mut first = Runner::with_env(half_cfg, env(&setup, &refs, &cfg)).unwrap();
+    let part = dir.path().join("part");
+    first.train(&part, &stop, None).unwrap();
+    drop(first);
+    let mut resumed = Runner::resume_with(&part, Some(cfg.clone()), |c| Ok(env(&setup, &refs, c))).unwrap();
+    assert_eq!(resumed.iteration, 2);
+    resumed.train(&part, &stop, None).unwrap();
+
+    assert_eq!(resumed.env_steps, whole.env_steps);
+    let (a, b) = (whole.flat_parameters(), resumed.flat_parameters());
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "parameters differ after resume");
+    for (x, y) in whole.log.iter().zip(&resumed.log) {
+        assert_eq!(x.mean_return.to_bits(), y.mean_return.to_bits(), "iteration {}", x.iteration);
+        assert_eq!(x.env.get("harness_max"), y.env.get("harness_max"));
+        assert_eq!(x.env.get("reward_total").map(|v| v.to_bits()), y.env.get("reward_total").map(|v| v.to_bits()), "iteration {}", x.iteration);
+    }
+}
