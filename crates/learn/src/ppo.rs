@@ -34,7 +34,12 @@ pub struct UpdateStats {
     pub kl_last_epoch: f64,
     pub learning_rate: f64,
     pub grad_norm: f64,
+    /// Minibatch steps dropped because their loss or gradient was not finite.
+    pub skipped_steps: usize,
 }
+
+/// Bound on |log π_new − log π_old| before the ratio's exponential.
+pub const MAX_LOG_RATIO: f64 = 20.0;
 
 pub fn adam(cfg: &PpoConfig) -> ModuleOptimizer {
     AdamConfig::new()
@@ -61,6 +66,7 @@ impl Ppo {
         let mut sums = UpdateStats::default();
         let mut count = 0usize;
         let (mut kl_first, mut kl_last_epoch) = (f64::NAN, 0.0);
+        let mut skipped = 0usize;
         let (od, cd, ad) = (storage.obs_dim, storage.critic_obs_dim, storage.action_dim);
         for epoch in 0..c.num_learning_epochs {
             storage.shuffle(rng);
@@ -99,7 +105,9 @@ impl Ppo {
                 }
 
                 let log_probs = ActorCritic::log_prob(mean, log_std.clone(), actions);
-                let ratio = (log_probs - old_log_probs).exp();
+                // Bounded so one sample far off the new policy cannot overflow exp() into
+                // inf·0 = NaN; the clipped surrogate ignores such ratios anyway.
+                let ratio = (log_probs - old_log_probs).clamp(-MAX_LOG_RATIO, MAX_LOG_RATIO).exp();
                 let surrogate = advantages.clone().neg().mul(ratio.clone());
                 let surrogate_clipped =
                     advantages.neg().mul(ratio.clamp(1.0 - c.clip_param, 1.0 + c.clip_param));
@@ -119,9 +127,17 @@ impl Ppo {
                 let loss = surrogate_loss.clone()
                     + value_loss.clone().mul_scalar(c.value_loss_coef)
                     - entropy.clone().mul_scalar(c.entropy_coef);
+                let loss_value = scalar(loss.clone());
                 let grads = loss.backward();
                 let mut grads = GradientsParams::from_grads(grads, &self.net);
                 let grad_norm = clip_grad_norm(&self.net, &mut grads, c.max_grad_norm);
+                if !(loss_value.is_finite() && grad_norm.is_finite()) {
+                    // A non-finite step would poison every parameter for good: drop it
+                    // and count it (the run log shows `skipped_steps`).
+                    skipped += 1;
+                    count += 1;
+                    continue;
+                }
                 self.net = self.optim.step(self.learning_rate, self.net.clone(), grads);
 
                 sums.value_loss += scalar(value_loss);
@@ -132,8 +148,9 @@ impl Ppo {
                 count += 1;
             }
         }
-        let n = count as f64;
+        let n = (count - skipped).max(1) as f64;
         UpdateStats {
+            skipped_steps: skipped,
             value_loss: sums.value_loss / n,
             surrogate_loss: sums.surrogate_loss / n,
             entropy: sums.entropy / n,

@@ -213,6 +213,7 @@ impl Runner {
         let sigma: Vec<f64> = net.std();
         let log_norm: f64 = sigma.iter().map(|s| s.ln()).sum::<f64>() + 0.5 * ad as f64 * LN_2PI;
         self.storage.clear();
+        let mut nonfinite = 0usize;
         self.env.set_progress(self.iteration as f64 / self.cfg.runner.max_iterations.max(1) as f64);
         for _ in 0..self.cfg.runner.num_steps_per_env {
             let mean = f32s(net.action_mean(tensor_f32(self.norm_obs.clone(), [n, od], &self.infer_device)));
@@ -238,6 +239,7 @@ impl Runner {
             slot.actions.copy_from_slice(&self.actions);
 
             self.env.step(&self.actions, &mut self.step_out);
+            nonfinite += sanitize(&mut self.step_out.obs) + sanitize(&mut self.step_out.critic_obs) + sanitize(&mut self.step_out.rewards);
 
             let slot = self.storage.slot();
             for e in 0..n {
@@ -269,10 +271,12 @@ impl Runner {
         env_info.insert("ppo_return_mean".into(), scales.return_mean);
         env_info.insert("ppo_return_std".into(), scales.return_std);
         env_info.insert("ppo_value_mean".into(), scales.value_mean);
+        env_info.insert("nonfinite_env_values".into(), nonfinite as f64);
 
         let t1 = Instant::now();
         let stats: UpdateStats = self.ppo.update(&mut self.storage, &mut self.rng);
         let update_ms = t1.elapsed().as_secs_f64() * 1e3;
+        env_info.insert("ppo_skipped_steps".into(), stats.skipped_steps as f64);
 
         let steps = (n * self.cfg.runner.num_steps_per_env) as u64;
         self.env_steps += steps;
@@ -513,6 +517,17 @@ impl Runner {
         v.extend(crate::actor_critic::to_vec(net.log_std.val()));
         v
     }
+}
+
+/// Replaces non-finite environment outputs by 0 (one NaN would poison the normalizer
+/// and the network for good) and returns how many there were, for the run log.
+fn sanitize(values: &mut [f32]) -> usize {
+    let mut n = 0;
+    for v in values.iter_mut().filter(|v| !v.is_finite()) {
+        *v = 0.0;
+        n += 1;
+    }
+    n
 }
 
 /// The config stored in the checkpoint of the run in `dir`.

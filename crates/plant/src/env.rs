@@ -375,6 +375,6 @@ impl PlantEnv {
     }
 
     pub fn episode_metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish(!self.terminated && self.remaining() == 0)
+        self.metrics.finish(!self.terminated && self.remaining() == 0, self.terminated)
     }
 }

@@ -182,10 +182,22 @@ pub fn geometry_table(reports: &[ConditionReport], regime: Option<&str>) -> Stri
 
 /// Table IV (tracking preservation) as Markdown.
 pub fn tracking_table(reports: &[ConditionReport]) -> String {
-    let mut s = String::from("| Condition | Success (%) | Body pos. err. / height | Root ori. err. (rad) | Root XY (m) |\n|---|---:|---:|---:|---:|\n");
+    let mut s = String::from(
+        "| Condition | Success (%) | MPJPE global (mm) | MPJPE root-rel. (mm) | Root XY (m) | Falls/min | Body pos. err. / height | Root ori. err. (rad) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
     for r in reports {
         let m = &r.overall;
-        s += &format!("| {} | {:.1} | {:.4} | {:.4} | {:.3} |\n", r.name, 100.0 * m.success_rate, m.body_pos_err_per_height, m.root_ori_rad, m.root_xy_m);
+        s += &format!(
+            "| {} | {:.1} | {:.1} | {:.1} | {:.3} | {:.2} | {:.4} | {:.4} |\n",
+            r.name,
+            100.0 * m.tracking_success,
+            m.mpjpe_global_mm,
+            m.mpjpe_local_mm,
+            m.root_xy_m,
+            m.falls_per_min,
+            m.body_pos_err_per_height,
+            m.root_ori_rad
+        );
     }
     s
 }

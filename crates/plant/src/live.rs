@@ -65,7 +65,7 @@ impl LivePlant {
     /// The eval metrics over every measured tick; success means no termination
     /// condition was ever met.
     pub fn metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish(!self.failed)
+        self.metrics.finish(!self.failed, self.failed)
     }
 
     /// Places the robot at a full posture (e.g. the first reference frame), at rest.

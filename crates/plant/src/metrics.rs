@@ -107,6 +107,12 @@ pub struct EpisodeMetrics {
     pub body_pos_err_per_height: f64,
     /// Mean root orientation error (rad).
     pub root_ori_rad: f64,
+    /// Mean per-joint position error over the key points (root, head, wrists, ankles):
+    /// in the world, and relative to the root (mm).
+    pub mpjpe_global_mm: f64,
+    pub mpjpe_local_mm: f64,
+    /// The episode ended in a termination (a fall or a lost track).
+    pub fell: bool,
     pub frames: usize,
 }
 
@@ -120,6 +126,8 @@ pub struct MetricAccumulator {
     tips: f64,
     thumb: f64,
     body_pos: f64,
+    mpjpe_global: f64,
+    mpjpe_local: f64,
     sat: usize,
     sat_den: usize,
 }
@@ -135,6 +143,12 @@ impl MetricAccumulator {
         self.tips += e.interhand_tips_m;
         self.thumb += e.thumb_tips_m;
         self.body_pos += (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>() / 5.0 / height;
+        let rel = |p: V3, root: V3| [p[0] - root[0], p[1] - root[1], p[2] - root[2]];
+        let global = dist(robot.root_pos, reference.root_pos) + (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>();
+        let local = (0..5).map(|i| dist(rel(robot.distal[i], robot.root_pos), rel(reference.ref_distal[i], reference.root_pos))).sum::<f64>();
+        self.mpjpe_global += global / 6.0;
+        // The root itself is at zero in the root-relative frame: it counts, with no error.
+        self.mpjpe_local += local / 6.0;
     }
 
     pub fn add_saturation(&mut self, saturated: usize, active: usize) {
@@ -142,7 +156,8 @@ impl MetricAccumulator {
         self.sat_den += active;
     }
 
-    pub fn finish(&self, success: bool) -> EpisodeMetrics {
+    /// `success`: reached the motion's end untouched; `fell`: ended by a termination.
+    pub fn finish(&self, success: bool, fell: bool) -> EpisodeMetrics {
         let n = self.n.max(1) as f64;
         EpisodeMetrics {
             root_xy_m: self.root_xy / n,
@@ -155,6 +170,9 @@ impl MetricAccumulator {
             success,
             body_pos_err_per_height: self.body_pos / n,
             root_ori_rad: self.root_ori / n,
+            mpjpe_global_mm: 1000.0 * self.mpjpe_global / n,
+            mpjpe_local_mm: 1000.0 * self.mpjpe_local / n,
+            fell,
             frames: self.n,
         }
     }
@@ -171,8 +189,14 @@ impl EpisodeMetrics {
             thumb_tips_cm: self.thumb_tips_cm,
             raw_sat_pct: self.raw_sat_pct,
             success_rate: if self.success { 1.0 } else { 0.0 },
+            tracking_success: if self.success { 1.0 } else { 0.0 },
             body_pos_err_per_height: self.body_pos_err_per_height,
             root_ori_rad: self.root_ori_rad,
+            mpjpe_global_mm: self.mpjpe_global_mm,
+            mpjpe_local_mm: self.mpjpe_local_mm,
+            falls: self.fell as usize,
+            minutes: self.frames as f64 * crate::reward::CONTROL_DT / 60.0,
+            falls_per_min: if self.frames > 0 { self.fell as usize as f64 / (self.frames as f64 * crate::reward::CONTROL_DT / 60.0) } else { 0.0 },
             episodes: 1,
         }
     }
@@ -184,6 +208,9 @@ pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
     let n = items.len().max(1) as f64;
     let m = |f: fn(&AggregateMetrics) -> f64| items.iter().map(f).sum::<f64>() / n;
     let sats: Vec<f64> = items.iter().filter_map(|e| e.raw_sat_pct).collect();
+    // Falls per minute pool the time: total falls over total simulated minutes.
+    let falls: usize = items.iter().map(|e| e.falls).sum();
+    let minutes: f64 = items.iter().map(|e| e.minutes).sum();
     AggregateMetrics {
         root_xy_m: m(|e| e.root_xy_m),
         root_ori_deg: m(|e| e.root_ori_deg),
@@ -193,8 +220,14 @@ pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
         thumb_tips_cm: m(|e| e.thumb_tips_cm),
         raw_sat_pct: (!sats.is_empty()).then(|| sats.iter().sum::<f64>() / sats.len() as f64),
         success_rate: m(|e| e.success_rate),
+        tracking_success: m(|e| e.tracking_success),
         body_pos_err_per_height: m(|e| e.body_pos_err_per_height),
         root_ori_rad: m(|e| e.root_ori_rad),
+        mpjpe_global_mm: m(|e| e.mpjpe_global_mm),
+        mpjpe_local_mm: m(|e| e.mpjpe_local_mm),
+        falls,
+        minutes,
+        falls_per_min: if minutes > 0.0 { falls as f64 / minutes } else { 0.0 },
         episodes: items.iter().map(|e| e.episodes).sum(),
     }
 }
@@ -210,8 +243,17 @@ pub struct AggregateMetrics {
     pub thumb_tips_cm: f64,
     pub raw_sat_pct: Option<f64>,
     pub success_rate: f64,
+    /// Share of episodes that tracked their motion to the end (= success_rate; the
+    /// tracking benchmark's name).
+    pub tracking_success: f64,
     pub body_pos_err_per_height: f64,
     pub root_ori_rad: f64,
+    pub mpjpe_global_mm: f64,
+    pub mpjpe_local_mm: f64,
+    pub falls: usize,
+    /// Simulated minutes.
+    pub minutes: f64,
+    pub falls_per_min: f64,
     pub episodes: usize,
 }
 

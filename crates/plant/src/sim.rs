@@ -6,7 +6,7 @@
 //! the raw C structs so the per-step path allocates nothing.
 
 use bodyhand_robot::mujoco_rs::mujoco_c::{
-    mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_makeData, mj_step, mj_step1, mj_step2,
+    mjData, mjModel, mjtWarning, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_makeData, mj_step, mj_step1, mj_step2,
     mjtNum,
 };
 use bodyhand_robot::Robot;
@@ -213,6 +213,9 @@ impl Sim {
         slice_mut!(self.data().xfrc_applied, 6 * nbody).fill(0.0);
         slice_mut!(self.data().qfrc_applied, nv).fill(0.0);
         slice_mut!(self.data().ctrl, nu).fill(0.0);
+        for w in unsafe { (*self.d).warning.iter_mut() } {
+            w.number = 0;
+        }
     }
 
     /// The dynamic state an `mj_step` reads: positions, velocities, controls, applied
@@ -253,8 +256,12 @@ impl Sim {
     pub fn step2(&mut self) {
         unsafe { mj_step2(self.m, self.d) }
     }
-    /// True when the state has blown up (MuJoCo warnings reset nothing by themselves here).
+    /// True when the state has blown up: non-finite, or MuJoCo found a bad position,
+    /// velocity or acceleration since the last `clear_dynamics` (it then resets the data
+    /// to the model's qpos0 by itself, which would otherwise pass for a finite state).
     pub fn diverged(&self) -> bool {
-        self.qpos().iter().chain(self.qvel()).any(|x| !x.is_finite())
+        let w = &self.data().warning;
+        let bad = [mjtWarning::mjWARN_BADQPOS, mjtWarning::mjWARN_BADQVEL, mjtWarning::mjWARN_BADQACC].iter().any(|k| w[*k as usize].number > 0);
+        bad || self.qpos().iter().chain(self.qvel()).any(|x| !x.is_finite())
     }
 }
