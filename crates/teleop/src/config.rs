@@ -1,9 +1,10 @@
-//! The runtime configuration file (configs/teleop.toml): buffer, link monitor, safety
-//! and loop settings. Every section and key is optional; missing ones take the
+//! The runtime configuration file (configs/teleop.toml): buffer, link monitor, safety,
+//! input plausibility and loop settings. Every section and key is optional; missing ones take the
 //! defaults, which are the values the shipped file spells out.
 
 use crate::buffer::BufferConfig;
 use crate::link::LinkConfig;
+use crate::protocol::PlausibleBody;
 use crate::safety::SafetyConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -13,14 +14,17 @@ use std::path::{Path, PathBuf};
 pub struct LoopConfig {
     /// After the stream was live, stop once it has been lost this long (s); 0 = never.
     pub stream_end_s: f64,
-    /// Most datagrams read per tick (the rest wait for the next tick), so a flood
-    /// cannot stall the loop.
+    /// Most datagrams read and checked per tick, so a flood cannot stall the loop.
     pub max_datagrams_per_tick: usize,
+    /// Past that budget, at most this many more pending datagrams are read and dropped
+    /// unchecked (counted as flood overflow), so a backlog drains within a few ticks
+    /// instead of delaying every later packet; the rest wait for the next tick.
+    pub max_discard_per_tick: usize,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        LoopConfig { stream_end_s: 3.0, max_datagrams_per_tick: 256 }
+        LoopConfig { stream_end_s: 3.0, max_datagrams_per_tick: 256, max_discard_per_tick: 1024 }
     }
 }
 
@@ -30,6 +34,8 @@ pub struct TeleopConfig {
     pub buffer: BufferConfig,
     pub link: LinkConfig,
     pub safety: SafetyConfig,
+    /// Bounds of a plausible operator: packets outside them are invalid frames.
+    pub input: PlausibleBody,
     #[serde(rename = "loop")]
     pub loop_: LoopConfig,
 }
@@ -46,6 +52,7 @@ impl TeleopConfig {
         self.buffer.validate()?;
         self.link.validate()?;
         self.safety.validate()?;
+        self.input.validate()?;
         if !(self.loop_.stream_end_s.is_finite() && self.loop_.stream_end_s >= 0.0) {
             return Err(format!("loop.stream_end_s = {} must be >= 0", self.loop_.stream_end_s));
         }

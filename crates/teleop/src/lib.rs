@@ -9,9 +9,11 @@
 //! Pieces: packet codec ([`protocol`]), XR <-> canonical frames ([`convert`]), the
 //! ~180 ms receive buffer that supplies the 9-frame future ([`buffer`]), the link
 //! monitor that fades residual authority and triggers the safe hold ([`link`]), the
-//! safety filter ([`safety`]), the loop ([`runtime`]), and clip replay as a stand-in
-//! headset with seeded loss and jitter ([`replay`]).
+//! safety filter ([`safety`]), the loop ([`runtime`]) with its engage / disengage /
+//! e-stop state, the links' authentication and replay protection ([`auth`]), and clip
+//! replay as a stand-in headset with seeded loss and jitter ([`replay`]).
 
+pub mod auth;
 pub mod buffer;
 pub mod command_stream;
 pub mod config;
@@ -30,9 +32,10 @@ pub use command_stream::{CommandOut, CommandSender};
 pub use config::TeleopConfig;
 pub use convert::{CanonicalToXr, XrToCanonical};
 pub use link::{LinkConfig, LinkMonitor, LinkState};
-pub use protocol::{decode, encode, DecodeError, XrPacket};
+pub use auth::{Authentication, LinkKey};
+pub use protocol::{decode, encode, DecodeError, OperatorMode, XrPacket};
 pub use replay::{replay, ReplayControl, ReplayOptions, ReplayPlan, ReplayReport};
-pub use runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
+pub use runtime::{CommandSink, CommandSource, EngageRequest, Engagement, LocalControl, Runtime, RuntimeReport};
 pub use safety::{SafetyConfig, SafetyFilter};
 pub use live_control::{ControlledSource, SimSink};
 pub use state_stream::RobotLink;

@@ -84,7 +84,8 @@ impl SimSink {
 
 impl CommandSink for SimSink {
     fn send(&mut self, cmd: &CommandOut<'_>, reference: Option<&dyn ReferenceWindow>) {
-        if self.diverged {
+        // No targets: nothing to command (never the case here: the plant's state is known).
+        if self.diverged || cmd.targets.is_empty() {
             return;
         }
         let (body, hand) = cmd.targets.split_at(self.nb);

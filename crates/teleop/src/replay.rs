@@ -3,9 +3,12 @@
 //! amount, which reorders packets when the jitter exceeds the packet interval).
 //! Sender timestamps are the nominal sample times on the sender's clock (clip time
 //! divided by the speed factor); sequence numbers count every sample, dropped or not.
+//! Every packet carries the replay's stream id and operator mode, and is signed when a
+//! link key is given.
 
+use crate::auth::LinkKey;
 use crate::convert::CanonicalToXr;
-use crate::protocol::{encode_into, XrPacket, MAX_PACKET_BYTES};
+use crate::protocol::{encode_into, OperatorMode, XrPacket, MAX_PACKET_BYTES};
 use bodyhand_motion::canonical::HumanClip;
 use bodyhand_motion::ops::sample;
 use rand::Rng;
@@ -16,7 +19,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ReplayOptions {
     /// Packet rate (Hz).
     pub rate_hz: f64,
@@ -27,11 +30,17 @@ pub struct ReplayOptions {
     pub seed: u64,
     /// Playback speed (2 = twice as fast).
     pub speed: f64,
+    /// The stream id every packet carries (a restarted sender must use a newer one).
+    pub stream_id: u32,
+    /// The operator mode every packet carries.
+    pub mode: OperatorMode,
+    /// Signs every packet.
+    pub key: Option<LinkKey>,
 }
 
 impl Default for ReplayOptions {
     fn default() -> Self {
-        ReplayOptions { rate_hz: 60.0, drop: 0.0, jitter_s: 0.0, seed: 0, speed: 1.0 }
+        ReplayOptions { rate_hz: 60.0, drop: 0.0, jitter_s: 0.0, seed: 0, speed: 1.0, stream_id: 0, mode: OperatorMode::Engaged, key: None }
     }
 }
 
@@ -144,7 +153,7 @@ pub fn replay(clip: &HumanClip, to: SocketAddr, opts: &ReplayOptions, control: &
     let bind: SocketAddr = if to.is_ipv4() { "0.0.0.0:0".parse().expect("literal") } else { "[::]:0".parse().expect("literal") };
     let socket = UdpSocket::bind(bind)?;
     let conv = CanonicalToXr::new();
-    let mut packet = XrPacket::default();
+    let mut packet = XrPacket { stream_id: opts.stream_id, mode: opts.mode, ..XrPacket::default() };
     let mut buf = vec![0u8; MAX_PACKET_BYTES];
     let mut report = ReplayReport { samples: plan.samples, dropped: plan.dropped, reordered: plan.reordered, ..Default::default() };
     let start = Instant::now();
@@ -165,7 +174,7 @@ pub fn replay(clip: &HumanClip, to: SocketAddr, opts: &ReplayOptions, control: &
         }
         let frame = sample(clip, p.clip_time);
         conv.convert(&frame, p.seq, p.stamp, &mut packet);
-        let n = encode_into(&packet, &mut buf);
+        let n = encode_into(&packet, opts.key.as_ref(), &mut buf);
         match socket.send_to(&buf[..n], to) {
             Ok(_) => {
                 report.sent += 1;

@@ -1,28 +1,41 @@
-//! The 50 Hz teleop loop. Each tick: drain every pending datagram from a non-blocking
-//! UDP socket (decode, convert, push into the receive buffer), update the link monitor,
-//! advance the buffer to get the 25-frame window, ask the command source for merged
-//! joint targets (with the monitor's residual authority), pass them through the safety
-//! filter (or move to the safe hold pose when the link is lost), and hand the result to
+//! The 50 Hz teleop loop. Each tick: apply the local engage / disengage / e-stop
+//! requests ([`LocalControl`]), drain the pending datagrams from a non-blocking UDP
+//! socket (a bounded number per tick) and admit only the operator's (a valid tag with a
+//! link key, else the first sender's address; newer than the last accepted packet in
+//! (stream id, sequence) order; a plausible human pose), act on changes of the
+//! operator's mode byte, convert and push the frames into the receive buffer, update the
+//! link monitor, advance the buffer to get the 25-frame window, ask the command source
+//! for merged joint targets (with the residual authority the link, the robot's state and
+//! the engagement allow), pass them through the safety filter (or hold: the hold pose
+//! when disengaged or lost, the measured pose when e-stopped), and hand the result to
 //! the sink. Nothing in a tick blocks on the network or allocates.
+//!
+//! Engagement: Idle (never engaged: the robot is held where it stood) -> Engaged (a
+//! rate-limited blend from where the output is, residual authority ramping from 0) ->
+//! Disengaged (blend to the hold pose) -> Engaged ...; an e-stop from any state holds
+//! the measured pose at once and only an engage leaves it. Every transition is kept in
+//! the report (and passed to [`Runtime::on_transition`]).
 //!
 //! Latency is measured per tick from the start of the socket drain (when this tick's
 //! packets become visible to the loop) to the command leaving through the sink; a
 //! packet also waits up to one period in the socket before the drain. A deadline miss
 //! is a tick whose command left more than one period after its scheduled start.
 
+use crate::auth::{Authentication, Order, StreamOrder};
 use crate::buffer::{PushOutcome, ReceiveBuffer, CONTROL_DT, WINDOW_LEN};
 use crate::command_stream::{CommandOut, CommandSender};
 use crate::config::TeleopConfig;
 use crate::convert::XrToCanonical;
 use crate::latency::{LatencyHistogram, LatencySummary};
 use crate::link::{LinkCounters, LinkMonitor, LinkState};
-use crate::protocol::{decode_into, XrPacket};
+use crate::protocol::{check_plausible, decode_into, OperatorMode, XrPacket};
 use crate::safety::SafetyFilter;
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_plant::control::{ReferenceWindow, RobotState};
 use serde::Serialize;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Produces the merged command vector (joint position targets, rad, the profile's body
@@ -66,37 +79,172 @@ impl CommandSink for CommandSender {
     }
 }
 
-/// Receive-side counters.
+/// Receive-side counters; every datagram read is accepted or rejected for one reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct ReceiveCounters {
     pub datagrams: u64,
     pub accepted: u64,
     /// Undecodable datagrams (wrong magic/version, truncated, non-finite, ...).
     pub malformed: u64,
+    /// With a link key: no tag, or one that does not verify.
+    pub bad_mac: u64,
+    /// Without a key: from another address than the first sender's.
+    pub wrong_peer: u64,
     pub duplicates: u64,
+    /// An older sequence number (late, or a replayed capture) in the current stream.
     pub out_of_order: u64,
+    /// An older stream id than the current one (a replayed earlier session).
+    pub old_stream: u64,
+    /// Poses outside a plausible human workspace (`[input]`).
+    pub implausible: u64,
     /// Valid packets without a body section (no frame can be formed).
     pub no_body: u64,
+    /// Read and dropped unchecked past the per-tick budget during a flood.
+    pub flood_overflow: u64,
     /// Sequence numbers skipped between accepted packets (lost on the way).
     pub missing: u64,
+    /// Accepted packets that started a new stream id (a restarted sender).
+    pub stream_restarts: u64,
+    /// Accepted packets whose sender time stepped back within a stream.
+    pub clock_steps: u64,
 }
 
 impl ReceiveCounters {
     /// Datagrams that arrived but did not become frames.
     pub fn dropped(&self) -> u64 {
-        self.malformed + self.duplicates + self.out_of_order + self.no_body
+        self.malformed + self.bad_mac + self.wrong_peer + self.duplicates + self.out_of_order + self.old_stream + self.implausible + self.no_body + self.flood_overflow
+    }
+
+    /// The rejections by reason (the `--json` `rejected` object).
+    pub fn rejected(&self) -> Rejections {
+        Rejections {
+            malformed: self.malformed,
+            bad_mac: self.bad_mac,
+            wrong_peer: self.wrong_peer,
+            duplicate: self.duplicates,
+            out_of_order: self.out_of_order,
+            old_stream: self.old_stream,
+            implausible: self.implausible,
+            no_body: self.no_body,
+            flood_overflow: self.flood_overflow,
+        }
     }
 }
+
+/// Rejected operator datagrams by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Rejections {
+    pub malformed: u64,
+    pub bad_mac: u64,
+    pub wrong_peer: u64,
+    pub duplicate: u64,
+    pub out_of_order: u64,
+    pub old_stream: u64,
+    pub implausible: u64,
+    pub no_body: u64,
+    pub flood_overflow: u64,
+}
+
+/// Whether the operator has the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Engagement {
+    /// Never engaged: held where the robot stood when the loop started.
+    Idle,
+    Engaged,
+    /// Blending to / at the hold pose.
+    Disengaged,
+    /// Holding the pose the robot was stopped at, residual off, until an engage.
+    EStopped,
+}
+
+impl Engagement {
+    pub fn name(self) -> &'static str {
+        match self {
+            Engagement::Idle => "idle",
+            Engagement::Engaged => "engaged",
+            Engagement::Disengaged => "disengaged",
+            Engagement::EStopped => "estopped",
+        }
+    }
+}
+
+/// A request to change the engagement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EngageRequest {
+    Engage,
+    Disengage,
+    EStop,
+}
+
+impl EngageRequest {
+    fn of_mode(m: OperatorMode) -> EngageRequest {
+        match m {
+            OperatorMode::Engaged => EngageRequest::Engage,
+            OperatorMode::Disengaged => EngageRequest::Disengage,
+            OperatorMode::EStop => EngageRequest::EStop,
+        }
+    }
+}
+
+/// Who asked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RequestSource {
+    /// The mode byte of an accepted operator packet changed.
+    Operator,
+    /// The runtime's side ([`LocalControl`]: a signal, a key, a test).
+    Local,
+}
+
+/// One engagement change.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Transition {
+    pub tick: u64,
+    /// Link clock (s since the loop started).
+    pub time_s: f64,
+    pub from: Engagement,
+    pub to: Engagement,
+    pub by: RequestSource,
+}
+
+/// The runtime side's engage / disengage / e-stop requests, settable from any thread or
+/// a signal handler (each flag is an `Arc<AtomicBool>`, as `signal_hook::flag` takes);
+/// the loop reads them at the start of each tick, e-stop first.
+#[derive(Debug, Clone, Default)]
+pub struct LocalControl {
+    pub engage: Arc<AtomicBool>,
+    pub disengage: Arc<AtomicBool>,
+    pub estop: Arc<AtomicBool>,
+}
+
+impl LocalControl {
+    pub fn request(&self, r: EngageRequest) {
+        match r {
+            EngageRequest::Engage => &self.engage,
+            EngageRequest::Disengage => &self.disengage,
+            EngageRequest::EStop => &self.estop,
+        }
+        .store(true, Ordering::SeqCst);
+    }
+}
+
+/// Transitions kept in the report (later ones are counted only).
+pub const MAX_TRANSITIONS_KEPT: usize = 1024;
 
 /// What one tick did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickReport {
     pub state: LinkState,
+    pub engagement: Engagement,
     pub authority: f64,
     /// Frames accepted this tick.
     pub frames: usize,
     /// The command came from the source (false: safe hold).
     pub tracking: bool,
+    /// The command carried targets (false: the robot's pose is not known yet).
+    pub targets: bool,
     /// Seconds from the start of the drain to the command leaving.
     pub latency_s: f64,
 }
@@ -116,7 +264,23 @@ pub struct RuntimeReport {
     pub packets_out_of_order: u64,
     pub packets_no_body: u64,
     pub packets_missing: u64,
+    /// Every rejected datagram by reason.
+    pub rejected: Rejections,
+    pub stream_restarts: u64,
+    pub clock_steps: u64,
+    /// True with a link key; false: first sender's address only.
+    pub authenticated: bool,
+    /// The operator's address (the first accepted sender's).
+    pub peer: Option<SocketAddr>,
+    /// Command datagrams handed to the sink, and those that carried targets.
+    pub commands: u64,
+    pub commands_with_targets: u64,
+    /// Sent commands that moved a joint further than its rate limit from the previous
+    /// sent command (an independent check of the filter's output; 0). The `--sim`
+    /// plant's placement at the operator's first pose is not counted.
+    pub commands_out_of_rate: u64,
     pub limit_violations: u64,
+    /// Joint values the source asked to move faster than the rate limit (limited).
     pub rate_violations: u64,
     pub nan_commands: u64,
     pub hold_ticks: u64,
@@ -127,11 +291,38 @@ pub struct RuntimeReport {
     /// The robot-state link: residual authority also fades when the state goes stale.
     pub state_link: LinkCounters,
     pub final_state: LinkState,
+    pub engagement: Engagement,
+    pub transitions: Vec<Transition>,
+    pub transitions_total: u64,
+    pub engaged_ticks: u64,
+    pub estop_ticks: u64,
 }
 
 pub struct Runtime {
     cfg: TeleopConfig,
     socket: UdpSocket,
+    auth: Authentication,
+    /// The first accepted sender (the only one believed without a key).
+    peer: Option<SocketAddr>,
+    order: StreamOrder,
+    operator_mode: Option<OperatorMode>,
+    engagement: Engagement,
+    /// An e-stop arrived this tick: a later engage in the same tick is ignored.
+    estop_this_tick: bool,
+    local: LocalControl,
+    transitions: Vec<Transition>,
+    transitions_total: u64,
+    on_transition: Option<Box<dyn FnMut(&Transition)>>,
+    /// Residual authority the engagement allows: 0 unless engaged, then ramping.
+    engage_authority: f64,
+    measured: Vec<f64>,
+    prev_sent: Vec<f64>,
+    have_prev_sent: bool,
+    commands: u64,
+    commands_with_targets: u64,
+    commands_out_of_rate: u64,
+    engaged_ticks: u64,
+    estop_ticks: u64,
     datagram: Vec<u8>,
     packet: XrPacket,
     frame: HumanFrame,
@@ -158,8 +349,9 @@ pub struct Runtime {
 }
 
 impl Runtime {
-    /// Binds `listen` (non-blocking). `template` only initializes frame storage.
-    pub fn bind(listen: SocketAddr, cfg: TeleopConfig, safety: SafetyFilter, template: &HumanFrame) -> anyhow::Result<Runtime> {
+    /// Binds `listen` (non-blocking); operator packets are believed as `auth` says.
+    /// `template` only initializes frame storage.
+    pub fn bind(listen: SocketAddr, cfg: TeleopConfig, safety: SafetyFilter, template: &HumanFrame, auth: Authentication) -> anyhow::Result<Runtime> {
         cfg.validate().map_err(anyhow::Error::msg)?;
         let socket = UdpSocket::bind(listen).map_err(|e| anyhow::anyhow!("cannot listen on udp://{listen}: {e}"))?;
         socket.set_nonblocking(true)?;
@@ -171,6 +363,25 @@ impl Runtime {
         Ok(Runtime {
             cfg,
             socket,
+            auth,
+            peer: None,
+            order: StreamOrder::default(),
+            operator_mode: None,
+            engagement: Engagement::Idle,
+            estop_this_tick: false,
+            local: LocalControl::default(),
+            transitions: Vec::with_capacity(MAX_TRANSITIONS_KEPT),
+            transitions_total: 0,
+            on_transition: None,
+            engage_authority: 0.0,
+            measured: vec![0.0; n],
+            prev_sent: vec![0.0; n],
+            have_prev_sent: false,
+            commands: 0,
+            commands_with_targets: 0,
+            commands_out_of_rate: 0,
+            engaged_ticks: 0,
+            estop_ticks: 0,
             // The largest UDP payload: oversized datagrams are then seen whole and rejected.
             datagram: vec![0u8; 65536],
             packet: XrPacket::default(),
@@ -225,45 +436,167 @@ impl Runtime {
         self.rx
     }
 
+    pub fn engagement(&self) -> Engagement {
+        self.engagement
+    }
+
+    /// Handles for requesting engage / disengage / e-stop from outside the loop.
+    pub fn local_control(&self) -> LocalControl {
+        self.local.clone()
+    }
+
+    /// Called at every engagement transition (as it happens, on the loop's thread).
+    pub fn on_transition(&mut self, f: impl FnMut(&Transition) + 'static) {
+        self.on_transition = Some(Box::new(f));
+    }
+
+    pub fn safety(&self) -> &SafetyFilter {
+        &self.safety
+    }
+
+    fn request(&mut self, r: EngageRequest, by: RequestSource) {
+        use Engagement::*;
+        let to = match (self.engagement, r) {
+            // An e-stop wins over an engage in the same tick; only a later one re-engages.
+            (EStopped, EngageRequest::Engage) if self.estop_this_tick => return,
+            (EStopped, EngageRequest::Engage) => Engaged,
+            // Nothing but an engage leaves an e-stop (a disengage would move the robot).
+            (EStopped, _) => return,
+            (_, EngageRequest::EStop) => EStopped,
+            (Engaged, EngageRequest::Engage) => return,
+            (Idle | Disengaged, EngageRequest::Engage) => Engaged,
+            (Engaged, EngageRequest::Disengage) => Disengaged,
+            (Idle | Disengaged, EngageRequest::Disengage) => return,
+        };
+        if to == EStopped {
+            self.estop_this_tick = true;
+        }
+        let t = Transition { tick: self.ticks, time_s: self.last_tick, from: self.engagement, to, by };
+        self.engagement = to;
+        self.transitions_total += 1;
+        if self.transitions.len() < MAX_TRANSITIONS_KEPT {
+            self.transitions.push(t);
+        }
+        if let Some(f) = &mut self.on_transition {
+            f(&t);
+        }
+    }
+
+    /// A new stream id, or the sender's clock stepped back: the buffer's time axis no
+    /// longer applies, so it starts over, and the output re-joins with the resume blend.
+    fn restart_stream(&mut self) {
+        self.buffer.reset_stream();
+        self.safety.rejoin();
+    }
+
     fn drain(&mut self) -> usize {
         let mut frames = 0;
-        for _ in 0..self.cfg.loop_.max_datagrams_per_tick {
-            let n = match self.socket.recv_from(&mut self.datagram) {
-                Ok((n, _)) => n,
+        let budget = self.cfg.loop_.max_datagrams_per_tick;
+        let limit = budget + self.cfg.loop_.max_discard_per_tick;
+        let mut read = 0;
+        while read < limit {
+            let (n, from) = match self.socket.recv_from(&mut self.datagram) {
+                Ok(r) => r,
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
                 // ICMP errors surfaced on UDP sockets (e.g. connection refused) carry no data.
                 Err(_) => continue,
             };
+            read += 1;
             self.rx.datagrams += 1;
-            if decode_into(&self.datagram[..n], &mut self.packet).is_err() {
-                self.rx.malformed += 1;
+            if read > budget {
+                self.rx.flood_overflow += 1;
                 continue;
             }
-            let newest = self.buffer.newest_seq();
-            if self.conv.convert(&self.packet, &mut self.frame).is_none() {
-                self.rx.no_body += 1;
-                continue;
-            }
-            match self.buffer.push(self.packet.seq, self.packet.time, &self.frame) {
-                PushOutcome::Accepted => {
-                    self.rx.accepted += 1;
-                    if let Some(prev) = newest {
-                        self.rx.missing += (self.packet.seq.wrapping_sub(prev) as u64).saturating_sub(1);
-                    }
-                    frames += 1;
-                }
-                PushOutcome::Duplicate => self.rx.duplicates += 1,
-                PushOutcome::OutOfOrder => self.rx.out_of_order += 1,
-            }
+            frames += self.admit(n, from) as usize;
         }
         frames
     }
 
-    /// The first live command goes out as is, with no blend from the hold pose: for a
-    /// simulated robot that is placed at the operator's first pose (see
-    /// [`SafetyFilter::join_first_command`]).
-    pub fn join_first_command(&mut self) {
-        self.safety.join_first_command();
+    /// Checks one datagram; true when it became a frame in the buffer.
+    fn admit(&mut self, n: usize, from: SocketAddr) -> bool {
+        if let (Authentication::FirstSenderOnly, Some(peer)) = (&self.auth, self.peer) {
+            if from != peer {
+                self.rx.wrong_peer += 1;
+                return false;
+            }
+        }
+        let bytes = &self.datagram[..n];
+        if decode_into(bytes, &mut self.packet).is_err() {
+            self.rx.malformed += 1;
+            return false;
+        }
+        match &self.auth {
+            Authentication::Key(k) => {
+                if !self.packet.tagged() || !k.verify_datagram(bytes) {
+                    self.rx.bad_mac += 1;
+                    return false;
+                }
+                self.peer.get_or_insert(from);
+            }
+            Authentication::FirstSenderOnly => {
+                self.peer.get_or_insert(from);
+            }
+        }
+        let newest = self.order.newest();
+        let p = &self.packet;
+        match self.order.admit(p.stream_id, p.seq, p.time) {
+            Order::Next => {
+                if let Some((stream, seq)) = newest {
+                    if stream == p.stream_id {
+                        self.rx.missing += (p.seq.wrapping_sub(seq) as u64).saturating_sub(1);
+                    }
+                }
+            }
+            Order::ClockStep => {
+                self.rx.clock_steps += 1;
+                self.restart_stream();
+            }
+            Order::NewStream => {
+                self.rx.stream_restarts += 1;
+                self.restart_stream();
+            }
+            Order::Duplicate => {
+                self.rx.duplicates += 1;
+                return false;
+            }
+            Order::Older => {
+                self.rx.out_of_order += 1;
+                return false;
+            }
+            Order::OldStream => {
+                self.rx.old_stream += 1;
+                return false;
+            }
+        }
+        // The operator's mode counts from any authentic, newest packet, even one whose
+        // poses are refused below (an e-stop must get through a tracking fault).
+        let mode = self.packet.mode;
+        if self.operator_mode != Some(mode) {
+            self.operator_mode = Some(mode);
+            self.request(EngageRequest::of_mode(mode), RequestSource::Operator);
+        }
+        if check_plausible(&self.packet, &self.cfg.input).is_err() {
+            self.rx.implausible += 1;
+            return false;
+        }
+        if self.conv.convert(&self.packet, &mut self.frame).is_none() {
+            self.rx.no_body += 1;
+            return false;
+        }
+        match self.buffer.push(self.packet.seq, self.packet.time, &self.frame) {
+            PushOutcome::Accepted => {
+                self.rx.accepted += 1;
+                true
+            }
+            PushOutcome::Duplicate => {
+                self.rx.duplicates += 1;
+                false
+            }
+            PushOutcome::OutOfOrder => {
+                self.rx.out_of_order += 1;
+                false
+            }
+        }
     }
 
     /// Runs one control tick now.
@@ -275,14 +608,25 @@ impl Runtime {
     /// of recorded timing drive the clock; the loop passes the current time).
     pub fn tick_at(&mut self, at: Instant, source: &mut dyn CommandSource, sink: &mut dyn CommandSink) -> TickReport {
         let t0 = Instant::now();
-        let frames = self.drain();
         let now = at.saturating_duration_since(self.start).as_secs_f64();
         self.last_tick = now;
+        self.estop_this_tick = false;
+        for (flag, r) in [(self.local.estop.clone(), EngageRequest::EStop), (self.local.disengage.clone(), EngageRequest::Disengage), (self.local.engage.clone(), EngageRequest::Engage)] {
+            if flag.swap(false, Ordering::SeqCst) {
+                self.request(r, RequestSource::Local);
+            }
+        }
+        let frames = self.drain();
         let before = self.link.update(now, frames);
         let state = self.link.state();
         if state == LinkState::Lost && before != LinkState::Lost {
-            // A sender that restarts (sequence and clock from zero) must be accepted.
             self.buffer.reset_stream();
+            // Without a key a sender that restarts from the same address (sequence and
+            // clock from zero, same stream id) must be accepted. With a key the order is
+            // kept for good: after an outage a replayed capture would be "new" again.
+            if !self.auth.is_authenticated() {
+                self.order.forget();
+            }
         }
         match state {
             LinkState::Live => {
@@ -295,34 +639,98 @@ impl Runtime {
             LinkState::Stale => {}
         }
         // The residual reads the robot's state: without a fresh one it fades out too.
-        let authority = match sink.poll_state() {
-            Some(fresh) => {
-                self.state_link.update(now, fresh as usize);
+        let fresh = sink.poll_state();
+        let link_authority = match fresh {
+            Some(f) => {
+                self.state_link.update(now, f as usize);
                 self.link.authority().min(self.state_link.authority())
             }
             None => self.link.authority(),
         };
+        self.engage_authority = if self.engagement == Engagement::Engaged { (self.engage_authority + CONTROL_DT / self.cfg.link.ramp_up_s).min(1.0) } else { 0.0 };
+        let authority = link_authority.min(self.engage_authority);
+        // Start from where the robot stands: its measured pose once it reports one; a
+        // sink with no state channel is assumed at the hold pose once engaged.
+        if !self.safety.is_seeded() {
+            if let Some(s) = sink.state() {
+                if self.safety.measured(s, &mut self.measured) {
+                    self.safety.seed(&self.measured);
+                }
+            } else if fresh.is_none() && self.engagement == Engagement::Engaged {
+                self.measured.copy_from_slice(self.safety.hold_pose());
+                self.safety.seed(&self.measured);
+            }
+        }
+        // Playback advances whatever the engagement, so an engage starts at the present.
         let window = if state == LinkState::Lost { None } else { self.buffer.advance() };
-        let tracking = match window {
-            Some(w) => {
-                debug_assert_eq!(w.len(), WINDOW_LEN);
-                source.tick(w, authority, sink.state(), &mut self.raw);
-                self.safety.command(&self.raw, &mut self.safe);
-                true
+        let seeded = self.safety.is_seeded();
+        let mut tracking = false;
+        // The simulated plant's placement jump is by design, not a rate fault.
+        let placing = self.safety.joins_at_once();
+        if seeded {
+            match self.engagement {
+                Engagement::Idle => self.safety.idle(&mut self.safe),
+                Engagement::EStopped => {
+                    self.estop_ticks += 1;
+                    let measured = match sink.state() {
+                        Some(s) => self.safety.measured(s, &mut self.measured),
+                        None => false,
+                    };
+                    self.safety.estop(measured.then_some(&self.measured[..]), &mut self.safe);
+                }
+                Engagement::Disengaged => {
+                    self.safety.hold(&mut self.safe);
+                    self.hold_ticks += 1;
+                }
+                Engagement::Engaged => {
+                    self.engaged_ticks += 1;
+                    match window {
+                        Some(w) => {
+                            debug_assert_eq!(w.len(), WINDOW_LEN);
+                            source.tick(w, authority, sink.state(), &mut self.raw);
+                            self.safety.command(&self.raw, &mut self.safe);
+                            tracking = true;
+                        }
+                        // Before the stream was ever live there is nothing to return
+                        // from: the robot stays where it is. After, an outage holds.
+                        None if !self.ever_live => {
+                            self.safety.idle(&mut self.safe);
+                            self.hold_ticks += 1;
+                        }
+                        None => {
+                            self.safety.hold(&mut self.safe);
+                            self.hold_ticks += 1;
+                        }
+                    }
+                }
             }
-            None => {
-                self.safety.hold(&mut self.safe);
-                self.hold_ticks += 1;
-                false
+            let step = self.safety.max_step();
+            let placed = placing && !self.safety.joins_at_once();
+            if self.have_prev_sent && !placed && (0..self.safe.len()).any(|i| (self.safe[i] - self.prev_sent[i]).abs() > step[i] + 1e-9) {
+                self.commands_out_of_rate += 1;
             }
+            self.prev_sent.copy_from_slice(&self.safe);
+            self.have_prev_sent = true;
+            self.commands_with_targets += 1;
+        }
+        let authority = if tracking { authority } else { 0.0 };
+        let out = CommandOut {
+            seq: self.seq_out,
+            time: now,
+            state: state.code(),
+            tracking: seeded && self.safety.tracking(),
+            engaged: self.engagement == Engagement::Engaged,
+            estop: self.engagement == Engagement::EStopped,
+            authority: authority as f32,
+            targets: if seeded { &self.safe } else { &[] },
         };
-        let out = CommandOut { seq: self.seq_out, time: now, state: state.code(), tracking: self.safety.tracking(), authority: authority as f32, targets: &self.safe };
         sink.send(&out, if tracking { source.reference() } else { None });
+        self.commands += 1;
         self.seq_out = self.seq_out.wrapping_add(1);
         self.ticks += 1;
         let latency_s = t0.elapsed().as_secs_f64();
         self.latency.record(latency_s);
-        TickReport { state, authority, frames, tracking, latency_s }
+        TickReport { state, engagement: self.engagement, authority, frames, tracking, targets: seeded, latency_s }
     }
 
     /// True once the stream was live and has now been lost for `loop.stream_end_s`
@@ -378,6 +786,14 @@ impl Runtime {
             packets_out_of_order: self.rx.out_of_order,
             packets_no_body: self.rx.no_body,
             packets_missing: self.rx.missing,
+            rejected: self.rx.rejected(),
+            stream_restarts: self.rx.stream_restarts,
+            clock_steps: self.rx.clock_steps,
+            authenticated: self.auth.is_authenticated(),
+            peer: self.peer,
+            commands: self.commands,
+            commands_with_targets: self.commands_with_targets,
+            commands_out_of_rate: self.commands_out_of_rate,
             limit_violations: s.limit_violations,
             rate_violations: s.rate_violations,
             nan_commands: s.nan_commands,
@@ -388,6 +804,11 @@ impl Runtime {
             link: self.link.counters(),
             state_link: self.state_link.counters(),
             final_state: self.link.state(),
+            engagement: self.engagement,
+            transitions: self.transitions.clone(),
+            transitions_total: self.transitions_total,
+            engaged_ticks: self.engaged_ticks,
+            estop_ticks: self.estop_ticks,
         }
     }
 }

@@ -3,7 +3,14 @@
 //! values (the last safe command is held), clamped to the joint limits, and limited in
 //! rate per tick per joint group. The move to the safe hold pose (each joint's default
 //! position) and the return from it are quintic blends that also obey the rate limit,
-//! so the output never jumps.
+//! so the output never jumps. The output starts where the robot stands: seeded with its
+//! measured pose ([`SafetyFilter::seed`]), or, for a robot that reports none, with the
+//! hold pose it is then assumed to stand at. An e-stop holds the measured pose (within
+//! one rate-limited step of the last output) until the next command.
+//!
+//! Only a filter made for a simulated plant ([`SafetyFilter::for_simulated_plant`], which
+//! takes the plant) may jump to its first command, because that plant is placed there;
+//! no other constructor or setter can turn that on.
 
 use bodyhand_robot::Robot;
 use serde::{Deserialize, Serialize};
@@ -59,6 +66,10 @@ pub struct SafetyCounters {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Mode {
+    /// Holding the seed (where the robot stood) before the first command.
+    Idle,
+    /// E-stop: holding the pose the robot was stopped at.
+    Stopped,
     Track,
     /// Blending from `from` to the hold pose.
     ToHold,
@@ -90,9 +101,20 @@ pub struct SafetyFilter {
     hold_s: f64,
     resume_s: f64,
     counters: SafetyCounters,
-    /// Jump to the first command instead of blending to it (a simulated robot placed
-    /// at the operator's first pose); cleared once used.
-    join_first: bool,
+    /// Whether `last` is where the robot stands (measured, or assumed at the hold pose).
+    seeded: bool,
+    join: Join,
+    /// Each command joint's qpos address (from a robot), to read a measured pose.
+    qpos_adr: Vec<usize>,
+}
+
+/// How the first command is reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Join {
+    /// A rate-limited blend from where the robot stands (every physical robot).
+    Blend,
+    /// At once: a simulated plant placed at the operator's first pose. Cleared once used.
+    PlaceAtFirst,
 }
 
 impl SafetyFilter {
@@ -122,13 +144,15 @@ impl SafetyFilter {
             lo,
             hi,
             max_step,
-            mode: Mode::ToHold,
-            blend_t: f64::INFINITY,
+            mode: Mode::Idle,
+            blend_t: 0.0,
             dt,
             hold_s: cfg.hold_blend_s,
             resume_s: cfg.resume_blend_s,
             counters: SafetyCounters::default(),
-            join_first: false,
+            seeded: false,
+            join: Join::Blend,
+            qpos_adr: Vec::new(),
         })
     }
 
@@ -151,14 +175,74 @@ impl SafetyFilter {
                 }
             }
         }
-        SafetyFilter::new(
+        let mut f = SafetyFilter::new(
             joints.iter().map(|j| j.range[0]).collect(),
             joints.iter().map(|j| j.range[1]).collect(),
             rate.iter().map(|r| r * dt).collect(),
             joints.iter().map(|j| j.default_pos).collect(),
             dt,
             cfg,
-        )
+        )?;
+        f.qpos_adr = joints.iter().map(|j| j.qpos_adr).collect();
+        Ok(f)
+    }
+
+    /// For the simulated plant of `teleop --sim`: the first command is the output at
+    /// once, without the blend or the rate limit, because that plant is placed at the
+    /// operator's first pose. Needs the plant itself, so a physical robot's path
+    /// cannot get this filter.
+    pub fn for_simulated_plant(plant: &bodyhand_plant::LivePlant, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, String> {
+        let mut f = SafetyFilter::from_robot(plant.robot(), dt, cfg)?;
+        f.join = Join::PlaceAtFirst;
+        Ok(f)
+    }
+
+    /// True until a simulated plant's filter has jumped to its first command.
+    pub fn joins_at_once(&self) -> bool {
+        self.join == Join::PlaceAtFirst
+    }
+
+    /// Whether the output starts where the robot stands (see [`SafetyFilter::seed`]).
+    pub fn is_seeded(&self) -> bool {
+        self.seeded
+    }
+
+    /// Makes `pose` (clamped to the limits) the output the next one is rate-limited
+    /// from: where the robot stands. Ignored once seeded (re-seeding would jump).
+    pub fn seed(&mut self, pose: &[f64]) {
+        if self.seeded {
+            return;
+        }
+        assert_eq!(pose.len(), self.len(), "seed length");
+        for i in 0..self.len() {
+            let p = if pose[i].is_finite() { pose[i].clamp(self.lo[i], self.hi[i]) } else { self.hold_pose[i] };
+            self.last[i] = p;
+        }
+        self.last_safe_in.copy_from_slice(&self.last);
+        self.from.copy_from_slice(&self.last);
+        self.target.copy_from_slice(&self.last);
+        self.seeded = true;
+    }
+
+    /// Reads the command joints' measured positions from `state` into `out` (false for a
+    /// filter not made from a robot).
+    pub fn measured(&self, state: &bodyhand_plant::control::RobotState, out: &mut [f64]) -> bool {
+        if self.qpos_adr.len() != self.len() {
+            return false;
+        }
+        for (o, &a) in out.iter_mut().zip(&self.qpos_adr) {
+            *o = state.qpos.get(a).copied().unwrap_or(f64::NAN);
+        }
+        true
+    }
+
+    /// An unseeded filter asked for output assumes the robot stands at the hold pose.
+    fn ensure_seeded(&mut self) {
+        if !self.seeded {
+            let hold = std::mem::take(&mut self.hold_pose);
+            self.seed(&hold);
+            self.hold_pose = hold;
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -190,13 +274,6 @@ impl SafetyFilter {
         &self.last
     }
 
-    /// Makes the first command the output at once, without the blend from the hold
-    /// pose or the rate limit: for a simulated plant that places the robot at the
-    /// operator's first pose (`teleop --sim`), never for a physical robot.
-    pub fn join_first_command(&mut self) {
-        self.join_first = true;
-    }
-
     /// True while the output follows the incoming commands (rate and joint limits only),
     /// not blending to or from the hold pose.
     pub fn tracking(&self) -> bool {
@@ -208,10 +285,51 @@ impl SafetyFilter {
         self.mode == Mode::ToHold
     }
 
-    /// Tracks `cmd` (returning from the hold pose with a blend if holding). Writes the
-    /// safe command to `out`.
+    /// True while e-stopped (until the next [`SafetyFilter::command`]).
+    pub fn stopped(&self) -> bool {
+        self.mode == Mode::Stopped
+    }
+
+    /// Holds the output where it is (before the first command: the seed).
+    pub fn idle(&mut self, out: &mut [f64]) {
+        self.ensure_seeded();
+        out.copy_from_slice(&self.last);
+    }
+
+    /// E-stop: the output goes to `measured` (the robot's pose now; None: where the
+    /// output is) at once, as far as one rate-limited step allows, and stays there on
+    /// every later call until [`SafetyFilter::command`] re-engages with a blend.
+    pub fn estop(&mut self, measured: Option<&[f64]>, out: &mut [f64]) {
+        self.ensure_seeded();
+        if self.mode != Mode::Stopped {
+            self.mode = Mode::Stopped;
+            for i in 0..self.len() {
+                let m = measured.map_or(self.last[i], |m| if m[i].is_finite() { m[i].clamp(self.lo[i], self.hi[i]) } else { self.last[i] });
+                self.target[i] = m;
+            }
+            self.emit(out, false);
+            // The stop pose is the one just reached, not a target still to be approached.
+            self.target.copy_from_slice(&self.last);
+        }
+        out.copy_from_slice(&self.last);
+    }
+
+    /// The command stream changed under the filter (a restarted sender, a sender clock
+    /// step): while tracking, the next commands are reached with the resume blend from
+    /// the current output again instead of being followed at once.
+    pub fn rejoin(&mut self) {
+        if self.mode == Mode::Track {
+            self.mode = Mode::Resume;
+            self.blend_t = 0.0;
+            self.from.copy_from_slice(&self.last);
+        }
+    }
+
+    /// Tracks `cmd` (from the seed, the hold pose or an e-stop with the resume blend).
+    /// Writes the safe command to `out`.
     pub fn command(&mut self, cmd: &[f64], out: &mut [f64]) {
         assert_eq!(cmd.len(), self.len(), "command length");
+        self.ensure_seeded();
         if cmd.iter().all(|v| v.is_finite()) {
             for i in 0..cmd.len() {
                 let c = cmd[i].clamp(self.lo[i], self.hi[i]);
@@ -223,15 +341,15 @@ impl SafetyFilter {
         } else {
             self.counters.nan_commands += 1;
         }
-        if self.join_first {
-            self.join_first = false;
+        if self.join == Join::PlaceAtFirst {
+            self.join = Join::Blend;
             self.mode = Mode::Track;
             self.last.copy_from_slice(&self.last_safe_in);
             self.target.copy_from_slice(&self.last_safe_in);
             out.copy_from_slice(&self.last);
             return;
         }
-        if self.mode == Mode::ToHold {
+        if matches!(self.mode, Mode::ToHold | Mode::Idle | Mode::Stopped) {
             self.mode = Mode::Resume;
             self.blend_t = 0.0;
             self.from.copy_from_slice(&self.last);
@@ -254,6 +372,7 @@ impl SafetyFilter {
     /// Moves toward the safe hold pose (a quintic blend from where the output was when
     /// the hold began). Writes the safe command to `out`.
     pub fn hold(&mut self, out: &mut [f64]) {
+        self.ensure_seeded();
         if self.mode != Mode::ToHold {
             self.mode = Mode::ToHold;
             self.blend_t = 0.0;

@@ -2,9 +2,12 @@
 //! robot (or its bridge) answers the command stream with `BHST` datagrams to the
 //! address the commands come from — joint positions and velocities in the command
 //! stream's joint order, base orientation and angular velocity, base position
-//! optionally. [`RobotLink`] is the `--send` sink: it sends the commands and reads these
-//! back into a [`RobotState`] without blocking.
+//! optionally — with the robot's stream id and, with a link key, an HMAC-SHA256 tag.
+//! [`RobotLink`] is the `--send` sink: it sends the commands and reads these back into
+//! a [`RobotState`] without blocking, refusing any that is not the robot's (tag, address),
+//! not newer (a replay) or not its joint list.
 
+use crate::auth::{Authentication, LinkKey, Order, StreamOrder, MAC_BYTES};
 use crate::command_stream::{names_hash, CommandOut, CommandSender};
 use crate::runtime::CommandSink;
 use bodyhand_plant::control::{ReferenceWindow, RobotState};
@@ -13,13 +16,17 @@ use serde::Serialize;
 use std::net::SocketAddr;
 
 pub const MAGIC: [u8; 4] = *b"BHST";
-pub const VERSION: u16 = 1;
-/// magic 4, version 2, flags 2, seq 4, time 8, names hash 8, count 2, base quaternion
-/// 16, base angular velocity 12, base position 12.
-pub const HEADER_BYTES: usize = 70;
+/// This build's version (1: no stream id or tag).
+pub const VERSION: u16 = 2;
+/// magic 4, version 2, flags 2, seq 4, stream id 4, time 8, names hash 8, count 2,
+/// base quaternion 16, base angular velocity 12, base position 12.
+pub const HEADER_BYTES: usize = 74;
 /// Flags bit 0: the base position is measured.
 pub const FLAG_BASE_POSITION: u16 = 1;
+/// A 32-byte HMAC-SHA256 tag follows the joint values.
+pub const FLAG_MAC: u16 = 1 << 15;
 
+/// Unsigned length for `joints` joints (a signed datagram has [`MAC_BYTES`] more).
 pub fn encoded_len(joints: usize) -> usize {
     HEADER_BYTES + 8 * joints
 }
@@ -28,6 +35,8 @@ pub fn encoded_len(joints: usize) -> usize {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StatePacket {
     pub seq: u32,
+    /// The robot's stream id: newer (serial order) after a restart of its bridge.
+    pub stream_id: u32,
     pub time: f64,
     pub names_hash: u64,
     pub base_quat: [f32; 4],
@@ -37,19 +46,26 @@ pub struct StatePacket {
     pub joint_vel: Vec<f32>,
 }
 
-pub fn encode(p: &StatePacket) -> Vec<u8> {
+/// The datagram, signed with `key` if given.
+pub fn encode(p: &StatePacket, key: Option<&LinkKey>) -> Vec<u8> {
     let n = p.joint_pos.len();
-    let mut out = Vec::with_capacity(encoded_len(n));
+    let mut out = Vec::with_capacity(encoded_len(n) + MAC_BYTES);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
-    out.extend_from_slice(&(if p.base_pos.is_some() { FLAG_BASE_POSITION } else { 0 }).to_le_bytes());
+    let flags = if p.base_pos.is_some() { FLAG_BASE_POSITION } else { 0 } | if key.is_some() { FLAG_MAC } else { 0 };
+    out.extend_from_slice(&flags.to_le_bytes());
     out.extend_from_slice(&p.seq.to_le_bytes());
+    out.extend_from_slice(&p.stream_id.to_le_bytes());
     out.extend_from_slice(&p.time.to_le_bytes());
     out.extend_from_slice(&p.names_hash.to_le_bytes());
     out.extend_from_slice(&(n as u16).to_le_bytes());
     let f32s = p.base_quat.iter().chain(&p.base_ang_vel).chain(p.base_pos.as_ref().unwrap_or(&[0.0; 3])).chain(&p.joint_pos).chain(&p.joint_vel);
     for x in f32s {
         out.extend_from_slice(&x.to_le_bytes());
+    }
+    if let Some(k) = key {
+        let tag = k.tag(&out);
+        out.extend_from_slice(&tag);
     }
     out
 }
@@ -69,7 +85,10 @@ pub enum StateDecodeError {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateHeader {
     pub seq: u32,
+    pub stream_id: u32,
     pub time: f64,
+    /// The datagram carried a tag (checked by the receiver, not by [`decode_header`]).
+    pub tagged: bool,
     pub names_hash: u64,
     pub joints: usize,
     pub base_quat: [f32; 4],
@@ -81,8 +100,8 @@ fn f32_at(b: &[u8], i: usize) -> f32 {
     f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]])
 }
 
-/// Checks a datagram and reads its header; every value is finite and the quaternion
-/// unit (tolerance 1e-2), or the datagram is refused whole.
+/// Checks a datagram's structure and reads its header; every value is finite and the
+/// quaternion unit (tolerance 1e-2), or the datagram is refused whole.
 pub fn decode_header(b: &[u8]) -> Result<StateHeader, StateDecodeError> {
     if b.len() < HEADER_BYTES || b[..4] != MAGIC {
         return Err(StateDecodeError::Magic);
@@ -91,29 +110,32 @@ pub fn decode_header(b: &[u8]) -> Result<StateHeader, StateDecodeError> {
         return Err(StateDecodeError::Version);
     }
     let flags = u16::from_le_bytes([b[6], b[7]]);
-    if flags & !FLAG_BASE_POSITION != 0 {
+    if flags & !(FLAG_BASE_POSITION | FLAG_MAC) != 0 {
         return Err(StateDecodeError::Flags);
     }
-    let joints = u16::from_le_bytes([b[28], b[29]]) as usize;
-    if b.len() != encoded_len(joints) {
+    let tagged = flags & FLAG_MAC != 0;
+    let joints = u16::from_le_bytes([b[32], b[33]]) as usize;
+    if b.len() != encoded_len(joints) + if tagged { MAC_BYTES } else { 0 } {
         return Err(StateDecodeError::Length);
     }
-    let time = f64::from_le_bytes(b[12..20].try_into().expect("8 bytes"));
-    if !time.is_finite() || (30..b.len()).step_by(4).any(|i| !f32_at(b, i).is_finite()) {
+    let time = f64::from_le_bytes(b[16..24].try_into().expect("8 bytes"));
+    if !time.is_finite() || (34..encoded_len(joints)).step_by(4).any(|i| !f32_at(b, i).is_finite()) {
         return Err(StateDecodeError::NonFinite);
     }
-    let q = [f32_at(b, 30), f32_at(b, 34), f32_at(b, 38), f32_at(b, 42)];
+    let q = [f32_at(b, 34), f32_at(b, 38), f32_at(b, 42), f32_at(b, 46)];
     if ((q.iter().map(|x| x * x).sum::<f32>()).sqrt() - 1.0).abs() > 1e-2 {
         return Err(StateDecodeError::Quaternion);
     }
     Ok(StateHeader {
         seq: u32::from_le_bytes(b[8..12].try_into().expect("4 bytes")),
+        stream_id: u32::from_le_bytes(b[12..16].try_into().expect("4 bytes")),
         time,
-        names_hash: u64::from_le_bytes(b[20..28].try_into().expect("8 bytes")),
+        tagged,
+        names_hash: u64::from_le_bytes(b[24..32].try_into().expect("8 bytes")),
         joints,
         base_quat: q,
-        base_ang_vel: [f32_at(b, 46), f32_at(b, 50), f32_at(b, 54)],
-        base_pos: (flags & FLAG_BASE_POSITION != 0).then(|| [f32_at(b, 58), f32_at(b, 62), f32_at(b, 66)]),
+        base_ang_vel: [f32_at(b, 50), f32_at(b, 54), f32_at(b, 58)],
+        base_pos: (flags & FLAG_BASE_POSITION != 0).then(|| [f32_at(b, 62), f32_at(b, 66), f32_at(b, 70)]),
     })
 }
 
@@ -123,12 +145,16 @@ pub struct StateCounters {
     pub received: u64,
     pub accepted: u64,
     pub malformed: u64,
+    /// With a link key: no tag, or a wrong one.
+    pub bad_mac: u64,
     /// Another joint list (names hash or count) than the command stream's.
     pub mismatched: u64,
-    /// Not newer than the last accepted one (sequence or robot time).
+    /// Not newer than the last accepted one (sequence or robot time; an older stream id).
     pub stale: u64,
     /// From another address than the commands go to.
     pub foreign: u64,
+    /// Accepted packets that started a new robot stream (its bridge restarted).
+    pub restarts: u64,
 }
 
 /// The `--send` sink: the command stream out, the robot's state back.
@@ -139,24 +165,25 @@ pub struct RobotLink {
     joints: Vec<(usize, usize)>,
     state: RobotState,
     have_state: bool,
-    last: Option<(u32, f64)>,
+    order: StreamOrder,
     buf: Vec<u8>,
     pub counters: StateCounters,
 }
 
 impl RobotLink {
-    /// Commands to `to` for `robot`'s command joints (body then hand, profile order).
-    pub fn new(robot: &Robot, to: SocketAddr) -> std::io::Result<RobotLink> {
+    /// Commands to `to` for `robot`'s command joints (body then hand, profile order);
+    /// with a key both directions are signed and the state must be.
+    pub fn new(robot: &Robot, to: SocketAddr, auth: &Authentication) -> std::io::Result<RobotLink> {
         let names: Vec<&str> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.name.as_str()).collect();
         let joints = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| (j.qpos_adr, j.dof_adr)).collect();
         Ok(RobotLink {
-            sender: CommandSender::new(to, &names)?,
+            sender: CommandSender::new(to, &names, auth.key().cloned())?,
             to,
             names_hash: names_hash(&names),
             joints,
             state: RobotState::new(robot),
             have_state: false,
-            last: None,
+            order: StreamOrder::default(),
             buf: vec![0u8; 65536],
             counters: StateCounters::default(),
         })
@@ -180,17 +207,26 @@ impl RobotLink {
                 return;
             }
         };
+        if let Some(k) = self.sender.key() {
+            if !h.tagged || !k.verify_datagram(b) {
+                self.counters.bad_mac += 1;
+                return;
+            }
+        }
         if h.names_hash != self.names_hash || h.joints != self.joints.len() {
             self.counters.mismatched += 1;
             return;
         }
-        if let Some((seq, time)) = self.last {
-            if !crate::buffer::seq_newer(h.seq, seq) || h.time <= time {
+        match self.order.admit(h.stream_id, h.seq, h.time) {
+            Order::Next => {}
+            // A robot state is a measurement, not a stream to resample: a clock step or a
+            // restarted bridge is simply its newest state.
+            Order::NewStream | Order::ClockStep => self.counters.restarts += 1,
+            Order::Duplicate | Order::Older | Order::OldStream => {
                 self.counters.stale += 1;
                 return;
             }
         }
-        self.last = Some((h.seq, h.time));
         let s = &mut self.state;
         let root = s.root_qpos_adr();
         for k in 0..4 {

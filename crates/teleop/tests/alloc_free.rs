@@ -1,6 +1,6 @@
 //! The per-tick path allocates nothing: decoding, conversion, buffering, the link
 //! monitor, safety and the command encoding, and a whole runtime tick with its UDP
-//! receive. Counted with a global allocator that counts on this test's thread only.
+//! receive and the tag checks of a keyed link. Counted with a global allocator that counts on this test's thread only.
 
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_motion::synth::{synthesize_clip, Regime};
@@ -11,7 +11,7 @@ use bodyhand_teleop::convert::CanonicalToXr;
 use bodyhand_teleop::protocol::{encode_into, XrPacket, MAX_PACKET_BYTES};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime};
 use bodyhand_teleop::safety::SafetyFilter;
-use bodyhand_teleop::{CommandSender, CONTROL_DT};
+use bodyhand_teleop::{Authentication, CommandSender, LinkKey, CONTROL_DT};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::net::UdpSocket;
@@ -66,11 +66,12 @@ fn runtime_ticks_do_not_allocate() {
     let cfg = TeleopConfig::default();
     let safety = SafetyFilter::from_robot(&robot, CONTROL_DT, &cfg.safety).unwrap();
     let mut source = HoldPose(safety.hold_pose().to_vec());
-    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &frames[0]).unwrap();
+    let key = LinkKey::from_bytes(&[42u8; 32]).unwrap();
+    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &frames[0], Authentication::Key(key.clone())).unwrap();
     let to = rt.local_addr().unwrap();
     let out_sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     let names: Vec<String> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.name.clone()).collect();
-    let mut sender = CommandSender::new(out_sock.local_addr().unwrap(), &names).unwrap();
+    let mut sender = CommandSender::new(out_sock.local_addr().unwrap(), &names, Some(key.clone())).unwrap();
     let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
     let conv = CanonicalToXr::new();
     let mut packet = XrPacket::default();
@@ -79,10 +80,16 @@ fn runtime_ticks_do_not_allocate() {
     let mut counted_ticks = 0;
     for (k, f) in frames.iter().enumerate().step_by(2).take(400) {
         conv.convert(f, k as u32, k as f64 / 120.0, &mut packet);
-        let n = encode_into(&packet, &mut bytes);
+        let n = encode_into(&packet, Some(&key), &mut bytes);
         tx.send_to(&bytes[..n], to).unwrap();
         if k % 7 == 0 {
             tx.send_to(&bytes[..n - 3], to).unwrap(); // malformed
+        }
+        if k % 5 == 0 {
+            let mut forged = bytes[..n].to_vec();
+            forged[n - 1] ^= 1;
+            forged[8..12].copy_from_slice(&(k as u32 + 7).to_le_bytes());
+            tx.send_to(&forged, to).unwrap(); // a wrong tag
         }
         // Let the first ticks warm up (the command buffer grows once).
         let warm = k > 40;
@@ -97,7 +104,7 @@ fn runtime_ticks_do_not_allocate() {
         }
     }
     let r = rt.report();
-    assert!(r.packets_accepted > 200 && r.packets_malformed > 0, "{r:?}");
+    assert!(r.packets_accepted > 200 && r.packets_malformed > 0 && r.rejected.bad_mac > 0, "{r:?}");
     assert!(counted_ticks > 700);
     assert_eq!(ALLOCS.load(Ordering::Relaxed), 0, "allocations during {counted_ticks} ticks");
 }

@@ -44,7 +44,7 @@ fn synthesized_clip_survives_the_wire() {
         let (mut worst_p, mut worst_q): (f64, f64) = (0.0, 0.0);
         for (k, f) in frames.iter().enumerate() {
             to_xr.convert(f, k as u32, k as f64 / 120.0, &mut packet);
-            let wire = decode(&encode(&packet)).expect("own packets decode");
+            let wire = decode(&encode(&packet, None)).expect("own packets decode");
             let src = from_xr.convert(&wire, &mut back).expect("body present");
             assert_eq!(src.hand_tracked, [true, true]);
             let (p, q) = frame_err(f, &back);

@@ -33,18 +33,19 @@ fn round_trip_is_exact_for_every_flag_combination() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     for flags in 0..8u16 {
         let p = random_packet(&mut rng, flags);
-        let bytes = encode(&p);
+        let bytes = encode(&p, None);
         assert_eq!(bytes.len(), encoded_len(flags));
         let q = decode(&bytes).expect("valid packet decodes");
         assert!(same_valid(&p, &q), "flags {flags}");
+        assert!(!q.tagged());
     }
-    assert_eq!(encoded_len(7), MAX_PACKET_BYTES);
+    assert_eq!(encoded_len(7 | FLAG_MAC), MAX_PACKET_BYTES);
 }
 
 #[test]
 fn every_truncation_and_extension_is_an_error() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let bytes = encode(&random_packet(&mut rng, FLAG_BODY | FLAG_LEFT_HAND | FLAG_RIGHT_HAND));
+    let bytes = encode(&random_packet(&mut rng, FLAG_BODY | FLAG_LEFT_HAND | FLAG_RIGHT_HAND), None);
     for n in 0..bytes.len() {
         match decode(&bytes[..n]) {
             Err(DecodeError::Truncated { got, .. }) => assert_eq!(got, n),
@@ -68,6 +69,8 @@ fn random_bytes_never_panic() {
             b[..4].copy_from_slice(&MAGIC);
             b[4..6].copy_from_slice(&VERSION.to_le_bytes());
             b[6..8].copy_from_slice(&(rng.gen_range(0..8u16)).to_le_bytes());
+            b[24] = rng.gen_range(0..3);
+            b[25] = 0;
         }
         if decode(&b).is_ok() {
             ok += 1;
@@ -80,7 +83,7 @@ fn random_bytes_never_panic() {
 #[test]
 fn flipped_bytes_of_a_valid_packet_never_panic() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let good = encode(&random_packet(&mut rng, FLAG_BODY | FLAG_RIGHT_HAND));
+    let good = encode(&random_packet(&mut rng, FLAG_BODY | FLAG_RIGHT_HAND), None);
     for _ in 0..20_000 {
         let mut b = good.clone();
         for _ in 0..rng.gen_range(1..4) {
@@ -101,7 +104,7 @@ fn with_float(bytes: &[u8], float_index: usize, v: f32) -> Vec<u8> {
 #[test]
 fn non_finite_fields_name_their_section_and_joint() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let bytes = encode(&random_packet(&mut rng, FLAG_BODY | FLAG_LEFT_HAND | FLAG_RIGHT_HAND));
+    let bytes = encode(&random_packet(&mut rng, FLAG_BODY | FLAG_LEFT_HAND | FLAG_RIGHT_HAND), None);
     let body_floats = BODY_JOINTS * POSE_FLOATS;
     let hand_floats = HAND_JOINTS * POSE_FLOATS;
     for (idx, section, joint) in [
@@ -127,16 +130,80 @@ fn non_finite_fields_name_their_section_and_joint() {
 #[test]
 fn wrong_magic_version_and_flags_are_rejected() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
-    let bytes = encode(&random_packet(&mut rng, FLAG_BODY));
+    let bytes = encode(&random_packet(&mut rng, FLAG_BODY), None);
     let mut b = bytes.clone();
     b[0] = b'X';
     assert!(matches!(decode(&b), Err(DecodeError::BadMagic(_))));
     let mut b = bytes.clone();
-    b[4..6].copy_from_slice(&2u16.to_le_bytes());
-    assert_eq!(decode(&b).unwrap_err(), DecodeError::WrongVersion(2));
+    b[4..6].copy_from_slice(&1u16.to_le_bytes());
+    assert_eq!(decode(&b).unwrap_err(), DecodeError::WrongVersion(1), "version 1 packets are refused");
     let mut b = bytes.clone();
     b[6..8].copy_from_slice(&(FLAG_BODY | 0x40).to_le_bytes());
     assert_eq!(decode(&b).unwrap_err(), DecodeError::UnknownFlags(0x40));
     // Errors print as one line.
     assert!(!decode(&b).unwrap_err().to_string().contains('\n'));
+    // An operator mode other than 0, 1, 2 and a reserved byte other than 0.
+    let mut b = bytes.clone();
+    b[24] = 3;
+    assert_eq!(decode(&b).unwrap_err(), DecodeError::BadMode(3));
+    let mut b = bytes.clone();
+    b[25] = 1;
+    assert_eq!(decode(&b).unwrap_err(), DecodeError::Reserved(1));
+}
+
+/// A signed packet: the tag verifies with the key, not with another one, and not after
+/// any change of the header (the sequence number and stream id are inside the MAC).
+#[test]
+fn signed_packets_verify_only_unchanged_and_with_their_key() {
+    use bodyhand_teleop::auth::LinkKey;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let key = LinkKey::from_bytes(&[7u8; 32]).unwrap();
+    let other = LinkKey::from_bytes(&[8u8; 32]).unwrap();
+    let mut p = random_packet(&mut rng, FLAG_BODY | FLAG_LEFT_HAND);
+    p.stream_id = 99;
+    p.mode = OperatorMode::EStop;
+    let bytes = encode(&p, Some(&key));
+    assert_eq!(bytes.len(), encoded_len(FLAG_BODY | FLAG_LEFT_HAND) + 32);
+    let q = decode(&bytes).unwrap();
+    assert!(q.tagged() && same_valid(&p, &XrPacket { flags: q.flags & !FLAG_MAC, ..q }) && q.stream_id == 99 && q.mode == OperatorMode::EStop);
+    assert!(key.verify_datagram(&bytes));
+    assert!(!other.verify_datagram(&bytes));
+    for at in [8, 12, 20, 24, HEADER_BYTES + 5, bytes.len() - 1] {
+        let mut b = bytes.clone();
+        b[at] ^= 1;
+        assert!(!key.verify_datagram(&b), "byte {at} flipped");
+    }
+    // Without its tag (flag cleared, tag cut off) it is a valid but unsigned packet.
+    let mut b = bytes[..bytes.len() - 32].to_vec();
+    b[6..8].copy_from_slice(&(FLAG_BODY | FLAG_LEFT_HAND).to_le_bytes());
+    assert!(!decode(&b).unwrap().tagged());
+}
+
+/// Finite but absurd poses are refused by the plausibility check, a person's are not.
+#[test]
+fn implausible_poses_are_refused() {
+    let mut p = XrPacket { flags: FLAG_BODY | FLAG_LEFT_HAND, ..Default::default() };
+    for (j, pose) in p.body.iter_mut().enumerate() {
+        pose.pos = [0.1 * (j % 3) as f32, 0.9 + 0.03 * j as f32, 0.05];
+    }
+    for (j, pose) in p.hands[0].iter_mut().enumerate() {
+        pose.pos = [-0.3 + 0.005 * j as f32, 1.3, 0.1];
+    }
+    let limits = PlausibleBody::default();
+    assert_eq!(check_plausible(&p, &limits), Ok(()));
+    let mut far = p;
+    for pose in far.body.iter_mut().chain(far.hands[0].iter_mut()) {
+        pose.pos[0] += 1e6;
+    }
+    let e = check_plausible(&far, &limits).unwrap_err();
+    assert!(e.to_string().contains("XR origin"), "{e}");
+    let mut spread = p;
+    spread.body[15].pos[1] += 3.0;
+    assert!(matches!(check_plausible(&spread, &limits), Err(Implausible { section: Section::Body, joint: 15, .. })));
+    let mut hand = p;
+    hand.hands[0][10].pos[2] += 1.0;
+    assert!(matches!(check_plausible(&hand, &limits), Err(Implausible { section: Section::LeftHand, joint: 10, .. })));
+    // A hand whose flag is clear is not looked at.
+    hand.flags = FLAG_BODY;
+    assert_eq!(check_plausible(&hand, &limits), Ok(()));
 }

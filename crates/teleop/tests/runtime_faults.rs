@@ -12,7 +12,7 @@ use bodyhand_teleop::convert::CanonicalToXr;
 use bodyhand_teleop::protocol::{encode, XrPacket};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime};
 use bodyhand_teleop::safety::SafetyFilter;
-use bodyhand_teleop::{LinkState, CONTROL_DT};
+use bodyhand_teleop::{Authentication, LinkState, CONTROL_DT};
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
@@ -45,14 +45,14 @@ fn outage_hold_and_recovery_are_smooth() {
     let far: Vec<f64> = (0..lo.len()).map(|i| lo[i] + 0.7 * (hi[i] - lo[i])).collect();
     let mut source = FixedPose(far.clone(), Vec::new());
     let mut sink = Record::default();
-    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &frames[0]).unwrap();
+    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &frames[0], Authentication::FirstSenderOnly).unwrap();
     let to = rt.local_addr().unwrap();
     let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
     let conv = CanonicalToXr::new();
     let mut packet = XrPacket::default();
     let mut send = |seq: u32, time: f64, k: usize| {
         conv.convert(&frames[k % frames.len()], seq, time, &mut packet);
-        tx.send_to(&encode(&packet), to).unwrap();
+        tx.send_to(&encode(&packet, None), to).unwrap();
     };
 
     let t0 = Instant::now();
@@ -85,12 +85,16 @@ fn outage_hold_and_recovery_are_smooth() {
     let c = rt.receive_counters();
     assert_eq!((c.duplicates, c.out_of_order), (15, 15));
 
-    // Phase 2: silence, with garbage arriving; Stale then Lost, moving to the hold pose.
-    let garbage = UdpSocket::bind("127.0.0.1:0").unwrap();
+    // Phase 2: silence, with garbage arriving from the sender and packets from another
+    // address; Stale then Lost, moving to the hold pose.
+    let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
     let quiet_from = states.len();
     for k in 0..200 {
         if k % 20 == 0 {
-            garbage.send_to(b"not a packet", to).unwrap();
+            tx.send_to(b"not a packet", to).unwrap();
+            let mut forged = XrPacket::default();
+            conv.convert(&frames[0], 1000 + k, 100.0 + k as f64, &mut forged);
+            stranger.send_to(&encode(&forged, None), to).unwrap();
         }
         states.push(step(&mut rt, &mut source, &mut sink));
     }
@@ -105,6 +109,7 @@ fn outage_hold_and_recovery_are_smooth() {
         assert!((at_rest[i] - hold[i]).abs() < 1e-9, "joint {i} reached the hold pose");
     }
     assert_eq!(rt.receive_counters().malformed, 10);
+    assert_eq!(rt.receive_counters().wrong_peer, 10, "only the first sender is believed without a key");
 
     // Phase 3: the sender restarts from sequence 0 and clock 0: accepted, Live again.
     let back_from = states.len();

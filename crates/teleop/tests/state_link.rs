@@ -7,7 +7,7 @@ use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
 use bodyhand_teleop::runtime::CommandSink;
 use bodyhand_teleop::state_stream::{encode, StatePacket};
-use bodyhand_teleop::RobotLink;
+use bodyhand_teleop::{Authentication, RobotLink};
 use std::net::UdpSocket;
 use std::time::Duration;
 
@@ -36,15 +36,16 @@ fn state_packets_become_the_robot_state_and_bad_ones_are_counted() {
     let n = names.len();
     let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
     peer.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
-    let mut link = RobotLink::new(&robot, peer.local_addr().unwrap()).unwrap();
+    let mut link = RobotLink::new(&robot, peer.local_addr().unwrap(), &Authentication::FirstSenderOnly).unwrap();
     assert!(link.state().is_none(), "no state before the robot reports one");
     let targets = vec![0.0; n];
-    link.send(&CommandOut { seq: 0, time: 0.0, state: 0, tracking: true, authority: 1.0, targets: &targets }, None);
+    link.send(&CommandOut { seq: 0, time: 0.0, state: 0, tracking: true, engaged: true, estop: false, authority: 1.0, targets: &targets }, None);
     let mut buf = [0u8; 4096];
     let (_, link_addr) = peer.recv_from(&mut buf).unwrap();
 
     let mut p = StatePacket {
         seq: 1,
+        stream_id: 5,
         time: 10.0,
         names_hash: names_hash(&names),
         base_quat: [0.0, 0.0, 0.0, 1.0],
@@ -53,7 +54,7 @@ fn state_packets_become_the_robot_state_and_bad_ones_are_counted() {
         joint_pos: (0..n).map(|i| 0.01 * i as f32).collect(),
         joint_vel: (0..n).map(|i| -0.02 * i as f32).collect(),
     };
-    peer.send_to(&encode(&p), link_addr).unwrap();
+    peer.send_to(&encode(&p, None), link_addr).unwrap();
     assert!(poll_until(&mut link, 1));
     let s = link.state().expect("a state arrived").clone();
     assert!(!s.base_position_known);
@@ -65,25 +66,25 @@ fn state_packets_become_the_robot_state_and_bad_ones_are_counted() {
     }
 
     // Replayed (not newer), another joint list, garbage, and a packet from another host.
-    peer.send_to(&encode(&p), link_addr).unwrap();
+    peer.send_to(&encode(&p, None), link_addr).unwrap();
     let mut other = p.clone();
     other.seq = 2;
     other.time = 10.02;
     other.names_hash ^= 1;
-    peer.send_to(&encode(&other), link_addr).unwrap();
+    peer.send_to(&encode(&other, None), link_addr).unwrap();
     peer.send_to(b"BHST not a state packet", link_addr).unwrap();
     let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
     p.seq = 3;
     p.time = 10.04;
     p.base_pos = Some([5.0, 5.0, 5.0]);
-    stranger.send_to(&encode(&p), link_addr).unwrap();
+    stranger.send_to(&encode(&p, None), link_addr).unwrap();
     assert!(!poll_until(&mut link, 5), "none of these is a new state");
     let c = link.counters;
     assert_eq!((c.accepted, c.stale, c.mismatched, c.malformed, c.foreign), (1, 1, 1, 1, 1), "{c:?}");
     assert_eq!(link.state().unwrap(), &s, "the state is unchanged");
 
     // The next good one, now with the base position.
-    peer.send_to(&encode(&p), link_addr).unwrap();
+    peer.send_to(&encode(&p, None), link_addr).unwrap();
     assert!(poll_until(&mut link, 6));
     let s = link.state().unwrap();
     assert!(s.base_position_known);
@@ -134,7 +135,7 @@ fn residual_authority_fades_when_the_robot_state_goes_stale() {
     let cfg = TeleopConfig::default();
     let link = cfg.link.clone();
     let safety = SafetyFilter::from_robot(&robot, CONTROL_DT, &cfg.safety).unwrap();
-    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &frames[0]).unwrap();
+    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &frames[0], Authentication::FirstSenderOnly).unwrap();
     let to = rt.local_addr().unwrap();
     let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
     let conv = CanonicalToXr::new();
@@ -146,7 +147,7 @@ fn residual_authority_fades_when_the_robot_state_goes_stale() {
     let mut states = Vec::new();
     for k in 0..300u32 {
         conv.convert(&frames[k as usize % frames.len()], k, k as f64 * CONTROL_DT, &mut packet);
-        tx.send_to(&encode_xr(&packet), to).unwrap();
+        tx.send_to(&encode_xr(&packet, None), to).unwrap();
         std::thread::sleep(Duration::from_micros(200));
         states.push(rt.tick_at(t0 + Duration::from_secs_f64(k as f64 * CONTROL_DT), &mut source, &mut sink).state);
     }

@@ -11,7 +11,7 @@ use bodyhand_teleop::config::TeleopConfig;
 use bodyhand_teleop::replay::{replay, ReplayControl, ReplayOptions};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime};
 use bodyhand_teleop::safety::SafetyFilter;
-use bodyhand_teleop::{LinkState, CONTROL_DT, WINDOW_LEN, WINDOW_PAST};
+use bodyhand_teleop::{Authentication, LinkState, CONTROL_DT, WINDOW_LEN, WINDOW_PAST};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -63,10 +63,10 @@ fn lossy_jittery_stream_gives_a_continuous_window() {
     cfg.loop_.stream_end_s = 0.5;
     let safety = SafetyFilter::from_robot(&robot, CONTROL_DT, &cfg.safety).unwrap();
     let mut source = HoldPose(safety.hold_pose().to_vec());
-    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &clip.frames[0]).unwrap();
+    let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &clip.frames[0], Authentication::FirstSenderOnly).unwrap();
     let to = rt.local_addr().unwrap();
 
-    let opts = ReplayOptions { rate_hz: 60.0, drop: 0.2, jitter_s: 0.03, seed: 5, speed: 1.0 };
+    let opts = ReplayOptions { rate_hz: 60.0, drop: 0.2, jitter_s: 0.03, seed: 5, speed: 1.0, ..Default::default() };
     let control = Arc::new(ReplayControl::default());
     let sender = {
         let (clip, control, opts) = (clip.clone(), control.clone(), opts.clone());

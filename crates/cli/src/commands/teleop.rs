@@ -1,7 +1,10 @@
 //! `bodyhand teleop`: the live 50 Hz runtime (XR stream in over UDP, safe joint
 //! targets out to the MuJoCo plant or a UDP command stream), and `bodyhand teleop
 //! replay`, which streams a recorded clip as XR packets in real time with optional
-//! seeded loss and jitter. Wire formats: docs/teleop-protocol.md.
+//! seeded loss and jitter. Wire formats: docs/teleop-protocol.md. The links are
+//! authenticated with `--link-key FILE`, or run keyless only with
+//! `--allow-unauthenticated`; engage / disengage / e-stop come from the operator's
+//! packets or, on the runtime's side, SIGUSR1 / SIGUSR2 / SIGQUIT (Ctrl-\).
 
 use crate::inputs::MotionSource;
 use crate::report::Ctx;
@@ -15,8 +18,8 @@ use bodyhand_plant::training::TrainedRun;
 use bodyhand_plant::{LivePlant, LiveReference, PlantConfig, PlantModel};
 use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
-use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport};
-use bodyhand_teleop::{replay, ControlledSource, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink, TeleopConfig, CONTROL_DT};
+use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport, Transition};
+use bodyhand_teleop::{replay, Authentication, ControlledSource, LinkKey, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink, TeleopConfig, CONTROL_DT};
 use serde_json::json;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -80,9 +83,17 @@ pub struct LiveArgs {
     /// Send the commands as a UDP stream to udp://HOST:PORT.
     #[arg(long)]
     pub send: Option<String>,
-    /// Runtime configuration (buffer, link monitor, safety).
+    /// Runtime configuration (buffer, link monitor, safety, input plausibility).
     #[arg(long, default_value = "configs/teleop.toml")]
     pub config: PathBuf,
+    /// Pre-shared key file (hex digits or raw bytes, at least 16 bytes): every operator,
+    /// command and state packet carries its HMAC-SHA256 tag.
+    #[arg(long)]
+    pub link_key: Option<PathBuf>,
+    /// Run without a link key: only the first sender's address is accepted, and the
+    /// command and state links are unsigned (a warning is printed).
+    #[arg(long, conflicts_with = "link_key")]
+    pub allow_unauthenticated: bool,
     /// Stop after this many seconds (default: Ctrl-C, or the stream ending).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -114,8 +125,47 @@ pub struct ReplayArgs {
     /// Packet rate (Hz).
     #[arg(long, default_value_t = 60.0)]
     rate: f64,
+    /// Sign every packet with this pre-shared key file (as `teleop --link-key`).
+    #[arg(long)]
+    link_key: Option<PathBuf>,
+    /// The packets' stream id (default: the Unix time in ms, so a later replay is newer).
+    #[arg(long)]
+    stream_id: Option<u32>,
+    /// The operator mode every packet carries.
+    #[arg(long, value_enum, default_value = "engaged")]
+    mode: ModeArg,
     #[command(flatten)]
     source: MotionSource,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModeArg {
+    Engaged,
+    Disengaged,
+    Estop,
+}
+
+impl From<ModeArg> for OperatorMode {
+    fn from(m: ModeArg) -> OperatorMode {
+        match m {
+            ModeArg::Engaged => OperatorMode::Engaged,
+            ModeArg::Disengaged => OperatorMode::Disengaged,
+            ModeArg::Estop => OperatorMode::EStop,
+        }
+    }
+}
+
+/// The links' authentication from the flags: a key file, or the explicit keyless mode
+/// (with its warning); neither is refused in one line.
+pub fn link_authentication(ctx: &Ctx, key: Option<&Path>, allow_unauthenticated: bool) -> Result<Authentication> {
+    match key {
+        Some(p) => Ok(Authentication::Key(LinkKey::load(p).map_err(anyhow::Error::msg)?)),
+        None if allow_unauthenticated => {
+            ctx.info("[teleop] warning: --allow-unauthenticated: no link key; the operator stream is accepted from the first sender's address only and the command and state links are unsigned (anyone who can spoof that address can command the robot)");
+            Ok(Authentication::FirstSenderOnly)
+        }
+        None => bail!("teleop refuses to start without --link-key FILE (a pre-shared key authenticating the operator, command and state links); pass --allow-unauthenticated to accept the first sender's address instead"),
+    }
 }
 
 /// `udp://HOST:PORT` (or `HOST:PORT`) -> a socket address; `flag` names the option.
@@ -146,7 +196,10 @@ fn stop_on_ctrl_c() -> Result<Arc<AtomicBool>> {
 
 fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
     let to = parse_udp("--to", &a.to)?;
-    let opts = ReplayOptions { rate_hz: a.rate, drop: a.drop, jitter_s: a.jitter / 1000.0, seed: a.seed, speed: a.speed };
+    let key = a.link_key.as_deref().map(LinkKey::load).transpose().map_err(anyhow::Error::msg)?;
+    let signed = key.is_some();
+    let stream_id = a.stream_id.unwrap_or_else(bodyhand_teleop::auth::stream_id_now);
+    let opts = ReplayOptions { rate_hz: a.rate, drop: a.drop, jitter_s: a.jitter / 1000.0, seed: a.seed, speed: a.speed, stream_id, mode: a.mode.into(), key };
     opts.validate().map_err(anyhow::Error::msg)?;
     let clip = a.source.load(&a.clip)?;
     if clip.frames.is_empty() {
@@ -177,6 +230,9 @@ fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
         "drop": opts.drop,
         "jitter_ms": a.jitter,
         "seed": opts.seed,
+        "stream_id": opts.stream_id,
+        "mode": opts.mode.name(),
+        "signed": signed,
         "samples": r.samples,
         "packets_sent": r.sent,
         "packets_dropped": r.dropped,
@@ -212,33 +268,59 @@ pub fn load_config(path: &Path) -> Result<TeleopConfig> {
 }
 
 /// Runs the loop with a command source and sink until Ctrl-C, `duration` or the
-/// stream's end, and reports. Shared by `teleop` and `bench teleop`.
+/// stream's end, and reports. `safety` is the caller's: only `--sim` may build the
+/// filter that joins its first command at once ([`SafetyFilter::for_simulated_plant`]).
+/// `on_bound` sees the runtime once it listens (its address, its local control).
+/// Shared by `teleop` and `bench teleop`.
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop(
-    robot: &Robot,
     cfg: TeleopConfig,
     listen: SocketAddr,
+    safety: SafetyFilter,
+    auth: Authentication,
     source: &mut dyn CommandSource,
     sink: &mut dyn CommandSink,
     stop: &AtomicBool,
     duration: Option<f64>,
-    simulated: bool,
-    on_bound: impl FnOnce(SocketAddr),
+    on_bound: impl FnOnce(&mut Runtime) -> Result<()>,
 ) -> Result<RuntimeReport> {
-    let mut safety = SafetyFilter::from_robot(robot, CONTROL_DT, &cfg.safety).map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
-    if simulated {
-        // The simulated robot is placed at the operator's first pose; a physical one
-        // always blends there from where it stands.
-        safety.join_first_command();
-    }
     let template = bodyhand_motion::canonical::HumanFrame {
         body_pos: [[0.0; 3]; 22],
         body_quat: [[1.0, 0.0, 0.0, 0.0]; 22],
         hands: [bodyhand_motion::canonical::HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2],
     };
-    let mut rt = Runtime::bind(listen, cfg, safety, &template)?;
-    on_bound(rt.local_addr()?);
+    let mut rt = Runtime::bind(listen, cfg, safety, &template, auth)?;
+    on_bound(&mut rt)?;
     Ok(rt.run(source, sink, stop, duration))
+}
+
+/// The robot's safety filter for a physical (or unknown) robot: always a blend.
+pub fn robot_safety(robot: &Robot, cfg: &TeleopConfig) -> Result<SafetyFilter> {
+    SafetyFilter::from_robot(robot, CONTROL_DT, &cfg.safety).map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))
+}
+
+/// One stderr line per engagement transition.
+pub fn log_transition(t: &Transition) {
+    eprintln!("[teleop] tick {} ({:.2} s): {} -> {} ({})", t.tick, t.time_s, t.from.name(), t.to.name(), match t.by {
+        bodyhand_teleop::runtime::RequestSource::Operator => "operator packet",
+        bodyhand_teleop::runtime::RequestSource::Local => "local request",
+    });
+}
+
+/// SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT (Ctrl-\ on a terminal) e-stops: each
+/// sets the runtime's local request flag, read at the next tick.
+pub fn control_by_signals(rt: &Runtime) -> Result<()> {
+    #[cfg(unix)]
+    {
+        use signal_hook::consts::{SIGQUIT, SIGUSR1, SIGUSR2};
+        let c = rt.local_control();
+        for (sig, flag) in [(SIGUSR1, c.engage), (SIGUSR2, c.disengage), (SIGQUIT, c.estop)] {
+            signal_hook::flag::register(sig, flag).context("installing the engage / disengage / e-stop signal handlers")?;
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = rt;
+    Ok(())
 }
 
 /// The summary every loop run prints.
@@ -258,6 +340,19 @@ pub fn report_json(robot: &Robot, r: &RuntimeReport, output: &str) -> serde_json
         "packets_duplicate": r.packets_duplicate,
         "packets_out_of_order": r.packets_out_of_order,
         "packets_missing": r.packets_missing,
+        "rejected": r.rejected,
+        "stream_restarts": r.stream_restarts,
+        "clock_steps": r.clock_steps,
+        "authenticated": r.authenticated,
+        "peer": r.peer.map(|p| format!("udp://{p}")),
+        "commands": r.commands,
+        "commands_with_targets": r.commands_with_targets,
+        "commands_out_of_rate": r.commands_out_of_rate,
+        "engagement": r.engagement.name(),
+        "transitions": r.transitions,
+        "transitions_total": r.transitions_total,
+        "engaged_ticks": r.engaged_ticks,
+        "estop_ticks": r.estop_ticks,
         "limit_violations": r.limit_violations,
         "rate_violations": r.rate_violations,
         "nan_commands": r.nan_commands,
@@ -272,8 +367,9 @@ pub fn report_json(robot: &Robot, r: &RuntimeReport, output: &str) -> serde_json
 }
 
 pub fn report_human(r: &RuntimeReport) -> String {
+    let j = &r.rejected;
     format!(
-        "{} ticks in {:.1} s: latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; {} deadline misses\n  packets: {} received, {} accepted, {} dropped ({} malformed, {} out of order, {} duplicate), {} missing\n  safety: {} limit violations, {} rate violations, {} non-finite commands; {} hold ticks; link live {:.1} s, stale {:.1} s, lost {:.1} s",
+        "{} ticks in {:.1} s: latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; {} deadline misses\n  packets: {} received, {} accepted, {} dropped ({} malformed, {} bad MAC, {} wrong peer, {} out of order, {} duplicate, {} old stream, {} implausible, {} flood overflow), {} missing; {} stream restarts, {} clock steps{}\n  engagement: {} at the end, {} transitions, {} engaged ticks, {} e-stop ticks; {} commands out of rate\n  safety: {} limit violations, {} rate violations, {} non-finite commands; {} hold ticks; link live {:.1} s, stale {:.1} s, lost {:.1} s",
         r.ticks,
         r.duration_s,
         r.latency.p50_us,
@@ -283,10 +379,23 @@ pub fn report_human(r: &RuntimeReport) -> String {
         r.packets_received,
         r.packets_accepted,
         r.packets_dropped,
-        r.packets_malformed,
-        r.packets_out_of_order,
-        r.packets_duplicate,
+        j.malformed,
+        j.bad_mac,
+        j.wrong_peer,
+        j.out_of_order,
+        j.duplicate,
+        j.old_stream,
+        j.implausible,
+        j.flood_overflow,
         r.packets_missing,
+        r.stream_restarts,
+        r.clock_steps,
+        if r.authenticated { "" } else { " (unauthenticated)" },
+        r.engagement.name(),
+        r.transitions_total,
+        r.engaged_ticks,
+        r.estop_ticks,
+        r.commands_out_of_rate,
         r.limit_violations,
         r.rate_violations,
         r.nan_commands,
@@ -388,6 +497,7 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     if !a.sim && send.is_none() {
         bail!("teleop needs an output: --sim (MuJoCo plant) or --send udp://HOST:PORT");
     }
+    let auth = link_authentication(ctx, a.link_key.as_deref(), a.allow_unauthenticated)?;
     let calib = a.calib.as_deref().context("--calib is required (a calibration JSON from `bodyhand calibrate`)")?;
     let calibration = load_calibration(calib)?;
     let setup = live_setup(&a.robot, a.policy.as_deref(), &a.tracker, a.plant_config.as_deref(), a.gate_config.as_deref(), a.hands_config.as_deref(), a.harness)?;
@@ -406,16 +516,30 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     let recorder = a.record.as_deref().map(TickRecorder::create).transpose()?;
     let (report, output, sim, recorder, state) = match send {
         Some(to) => {
-            let link = RobotLink::new(&robot, to).with_context(|| format!("opening the command stream to udp://{to}"))?;
+            let link = RobotLink::new(&robot, to, &auth).with_context(|| format!("opening the command stream to udp://{to}"))?;
             let mut sink = Recorded { inner: link, recorder, sim: false };
-            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, false, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, sending to udp://{to}; Ctrl-C stops")))?;
+            let safety = robot_safety(&robot, &cfg)?;
+            let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
+                control_by_signals(rt)?;
+                rt.on_transition(log_transition);
+                ctx.info(format!("[teleop] listening on udp://{}, sending to udp://{to}; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops", rt.local_addr()?));
+                Ok(())
+            })?;
             let state = json!(sink.inner.counters);
             (r, format!("udp://{to}"), serde_json::Value::Null, sink.recorder, state)
         }
         None => {
             let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?;
+            // The simulated robot is placed at the operator's first pose; a physical one
+            // always blends there from where it stands.
+            let safety = SafetyFilter::for_simulated_plant(&plant, CONTROL_DT, &cfg.safety).map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
             let mut sink = Recorded { inner: SimSink::new(plant), recorder, sim: true };
-            let r = run_loop(&robot, cfg, listen, &mut source, &mut sink, &stop, a.duration, true, |addr| ctx.info(format!("[teleop] listening on udp://{addr}, stepping the MuJoCo plant; Ctrl-C stops")))?;
+            let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
+                control_by_signals(rt)?;
+                rt.on_transition(log_transition);
+                ctx.info(format!("[teleop] listening on udp://{}, stepping the MuJoCo plant; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops", rt.local_addr()?));
+                Ok(())
+            })?;
             let s = &sink.inner;
             let m = s.plant.metrics();
             let sim = json!({"control_steps": s.steps, "diverged": s.diverged, "root_height_final_m": s.root_z(), "root_height_min_m": s.min_root_z,
