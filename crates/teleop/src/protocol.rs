@@ -416,22 +416,24 @@ fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
 /// a body spread over metres, a hand far from its wrist) are refused.
 pub fn check_plausible(p: &XrPacket, b: &PlausibleBody) -> Result<(), Implausible> {
     let far = |section, joint, distance, limit, from| Err(Implausible { section, joint, distance, limit, from });
-    let mut sections: [(Section, &[XrPose], usize, f32); 3] =
-        [(Section::Body, &p.body, 0, b.max_body_extent_m), (Section::LeftHand, &p.hands[0], crate::convert::XR_WRIST, b.max_hand_extent_m), (Section::RightHand, &p.hands[1], crate::convert::XR_WRIST, b.max_hand_extent_m)];
-    let valid = [p.body_valid(), p.hand_valid(0), p.hand_valid(1)];
-    for (k, (section, poses, root, extent)) in sections.iter_mut().enumerate() {
-        if !valid[k] {
+    let sections: [(bool, Section, &[XrPose], usize, f32); 3] = [
+        (p.body_valid(), Section::Body, &p.body, 0, b.max_body_extent_m),
+        (p.hand_valid(0), Section::LeftHand, &p.hands[0], crate::convert::XR_WRIST, b.max_hand_extent_m),
+        (p.hand_valid(1), Section::RightHand, &p.hands[1], crate::convert::XR_WRIST, b.max_hand_extent_m),
+    ];
+    for &(valid, section, poses, root, extent) in &sections {
+        if !valid {
             continue;
         }
-        let origin = poses[*root].pos;
+        let origin = poses[root].pos;
         for (j, pose) in poses.iter().enumerate() {
             let d0 = dist(pose.pos, [0.0; 3]);
             if !(d0 <= b.max_position_m) {
-                return far(*section, j, d0, b.max_position_m, "the XR origin");
+                return far(section, j, d0, b.max_position_m, "the XR origin");
             }
             let d = dist(pose.pos, origin);
-            if !(d <= *extent) {
-                return far(*section, j, d, *extent, if *section == Section::Body { "the pelvis" } else { "its wrist" });
+            if !(d <= extent) {
+                return far(section, j, d, extent, if section == Section::Body { "the pelvis" } else { "its wrist" });
             }
         }
     }

@@ -202,6 +202,10 @@ fn an_injector_never_takes_over_a_keyed_link() {
             max_err = max_err.max(dist(rt.window()[WINDOW_PAST].body_pos[0], truth));
         }
     }
+    // A few more ticks read anything still on its way (counts are then exact).
+    for k in n_ticks..n_ticks + 3 {
+        tick(&mut rt, t0, k, &mut source, &mut sink);
+    }
     let c = rt.receive_counters();
     let report = rt.report();
     eprintln!(
@@ -231,7 +235,7 @@ fn an_injector_never_takes_over_a_keyed_link() {
     for i in 0..want.len() {
         assert!((last[i] - want[i]).abs() < 1e-9, "joint {i} follows the operator's command");
     }
-    assert!(assert_within_rate(&sink.0, &hold, &max_step) as u32 == n_ticks);
+    assert!(assert_within_rate(&sink.0, &hold, &max_step) as u32 == n_ticks + 3);
     assert_eq!(report.commands_out_of_rate, 0);
 }
 

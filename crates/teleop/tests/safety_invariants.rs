@@ -145,3 +145,62 @@ fn hold_and_resume_are_smooth() {
         assert!((out[i] - far[i]).abs() < 1e-9);
     }
 }
+
+/// A robot's filter starts where the robot stands and never jumps: the first command
+/// far away is one rate-limited step from the seed; the e-stop goes one step toward the
+/// measured pose and then holds; re-seeding later is ignored; a stream change re-joins
+/// with the blend. (Only `SafetyFilter::for_simulated_plant`, which needs the simulated
+/// plant, jumps to its first command.)
+#[test]
+fn a_robot_filter_blends_from_where_the_robot_stands_and_the_estop_holds() {
+    let r = robot();
+    let mut f = SafetyFilter::from_robot(&r, CONTROL_DT, &SafetyConfig::default()).unwrap();
+    assert!(!f.joins_at_once() && !f.is_seeded());
+    let (lo, hi) = (f.limits().0.to_vec(), f.limits().1.to_vec());
+    let n = lo.len();
+    let at = |a: f64| -> Vec<f64> { (0..n).map(|i| lo[i] + a * (hi[i] - lo[i])).collect() };
+    let stand = at(0.2);
+    f.seed(&stand);
+    assert!(f.is_seeded());
+    let mut out = vec![0.0; n];
+    f.idle(&mut out);
+    assert_eq!(out, stand, "held where it stands");
+    let mut prev = out.clone();
+    let far = at(0.9);
+    for _ in 0..10 {
+        f.command(&far, &mut out);
+        check_step(&f, &prev, &out);
+        prev.clone_from(&out);
+    }
+    assert!(!f.tracking(), "still blending");
+    f.seed(&at(0.5));
+    f.command(&far, &mut out);
+    check_step(&f, &prev, &out);
+    prev.clone_from(&out);
+    // E-stop toward a measured pose further than one step: one step, then held.
+    let measured = at(0.6);
+    f.estop(Some(&measured), &mut out);
+    check_step(&f, &prev, &out);
+    let stopped = out.clone();
+    for i in 0..n {
+        let toward = (measured[i] - prev[i]).clamp(-f.max_step()[i], f.max_step()[i]);
+        assert!((stopped[i] - (prev[i] + toward)).abs() < 1e-12);
+    }
+    for _ in 0..20 {
+        f.estop(Some(&at(0.1)), &mut out);
+        assert_eq!(out, stopped, "the e-stop holds its pose");
+    }
+    assert!(f.stopped());
+    // Re-engage: a blend from the stop pose.
+    prev.clone_from(&out);
+    for _ in 0..200 {
+        f.command(&far, &mut out);
+        check_step(&f, &prev, &out);
+        prev.clone_from(&out);
+    }
+    assert!(f.tracking());
+    f.rejoin();
+    assert!(!f.tracking(), "a stream change re-joins with the blend");
+    f.command(&at(0.3), &mut out);
+    check_step(&f, &prev, &out);
+}
