@@ -70,10 +70,17 @@ impl Default for PolicyConfig {
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum LrSchedule {
-    /// Learning rate adapted to keep the policy KL near `desired_kl`.
+    /// rsl_rl's rule: the learning rate is multiplied or divided by 1.5 before every
+    /// minibatch step whose KL is below half or above twice `desired_kl`. With many
+    /// minibatches per update it sweeps its bounds within one update (up while the
+    /// first minibatches, still at KL ≈ 0, pass; down after the overshoot), so the value
+    /// logged at the end of an update says little.
     Adaptive,
+    /// The same rule applied once per update on the update's mean KL: the learning rate
+    /// moves smoothly inside its bounds and the KL settles near the target.
+    AdaptivePerUpdate,
     Fixed,
 }
 

@@ -97,11 +97,7 @@ impl Ppo {
                     kl_last_epoch += kl / c.num_mini_batches as f64;
                 }
                 if c.schedule == LrSchedule::Adaptive {
-                    if kl > 2.0 * c.desired_kl {
-                        self.learning_rate = (self.learning_rate / 1.5).max(c.lr_min);
-                    } else if kl < 0.5 * c.desired_kl && kl > 0.0 {
-                        self.learning_rate = (self.learning_rate * 1.5).min(c.lr_max);
-                    }
+                    self.learning_rate = adapt(self.learning_rate, kl, &c);
                 }
 
                 let log_probs = ActorCritic::log_prob(mean, log_std.clone(), actions);
@@ -149,6 +145,9 @@ impl Ppo {
             }
         }
         let n = (count - skipped).max(1) as f64;
+        if c.schedule == LrSchedule::AdaptivePerUpdate {
+            self.learning_rate = adapt(self.learning_rate, sums.kl / n, &c);
+        }
         UpdateStats {
             skipped_steps: skipped,
             value_loss: sums.value_loss / n,
@@ -160,6 +159,18 @@ impl Ppo {
             grad_norm: sums.grad_norm / n,
             learning_rate: self.learning_rate,
         }
+    }
+}
+
+/// The adaptive-KL step: ÷1.5 above twice the target, ×1.5 below half of it, within
+/// the bounds.
+fn adapt(lr: f64, kl: f64, c: &PpoConfig) -> f64 {
+    if kl > 2.0 * c.desired_kl {
+        (lr / 1.5).max(c.lr_min)
+    } else if kl < 0.5 * c.desired_kl && kl > 0.0 {
+        (lr * 1.5).min(c.lr_max)
+    } else {
+        lr
     }
 }
 

@@ -6,7 +6,7 @@
 //! the raw C structs so the per-step path allocates nothing.
 
 use bodyhand_robot::mujoco_rs::mujoco_c::{
-    mjData, mjModel, mjtWarning, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_makeData, mj_step, mj_step1, mj_step2,
+    mjData, mjModel, mjcb_time, mjtNum as MjNum, mjtWarning, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_makeData, mj_step, mj_step1, mj_step2,
     mjtNum,
 };
 use bodyhand_robot::Robot;
@@ -67,7 +67,81 @@ macro_rules! slice_mut {
     };
 }
 
+/// MuJoCo's per-stage timers, summed over the steps since the last reset (µs, calls).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct StageTimes {
+    pub steps: u64,
+    pub step_us: f64,
+    pub position_us: f64,
+    pub kinematics_us: f64,
+    pub inertia_us: f64,
+    pub collision_us: f64,
+    pub broadphase_us: f64,
+    pub narrowphase_us: f64,
+    pub make_constraints_us: f64,
+    pub project_us: f64,
+    pub velocity_us: f64,
+    pub actuation_us: f64,
+    pub constraint_solver_us: f64,
+    pub advance_us: f64,
+    /// Means per step: solver iterations, contacts, constraint rows.
+    pub solver_iterations: f64,
+    pub contacts: f64,
+    pub constraint_rows: f64,
+}
+
+static TIMER_CLOCK: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+
+extern "C" fn timer_now_us() -> MjNum {
+    TIMER_CLOCK.get_or_init(std::time::Instant::now).elapsed().as_secs_f64() * 1e6
+}
+
+/// Turns MuJoCo's stage timers on for the whole process (they cost a clock read per
+/// stage, so only benchmarks do this).
+pub fn enable_stage_timers() {
+    TIMER_CLOCK.get_or_init(std::time::Instant::now);
+    // A process-wide callback MuJoCo reads at every timed stage; set once, before any
+    // timed step, to a function that only reads a monotonic clock.
+    unsafe { mjcb_time = Some(timer_now_us as unsafe extern "C" fn() -> MjNum) };
+}
+
 impl Sim {
+    /// Zeroes the stage timers and the per-step statistics sums.
+    pub fn reset_stage_times(&mut self) {
+        let d = unsafe { &mut *self.d };
+        for t in d.timer.iter_mut() {
+            t.duration = 0.0;
+            t.number = 0;
+        }
+    }
+
+    /// The stage timers since the last reset (MuJoCo fills them only after
+    /// [`enable_stage_timers`]).
+    pub fn stage_times(&self) -> StageTimes {
+        use bodyhand_robot::mujoco_rs::mujoco_c::mjtTimer as T;
+        let d = self.data();
+        let t = |k: T| d.timer[k as usize].duration;
+        StageTimes {
+            steps: d.timer[T::mjTIMER_STEP as usize].number.max(0) as u64,
+            step_us: t(T::mjTIMER_STEP),
+            position_us: t(T::mjTIMER_POSITION),
+            kinematics_us: t(T::mjTIMER_POS_KINEMATICS),
+            inertia_us: t(T::mjTIMER_POS_INERTIA),
+            collision_us: t(T::mjTIMER_POS_COLLISION),
+            broadphase_us: t(T::mjTIMER_COL_BROAD),
+            narrowphase_us: t(T::mjTIMER_COL_NARROW),
+            make_constraints_us: t(T::mjTIMER_POS_MAKE),
+            project_us: t(T::mjTIMER_POS_PROJECT),
+            velocity_us: t(T::mjTIMER_VELOCITY),
+            actuation_us: t(T::mjTIMER_ACTUATION),
+            constraint_solver_us: t(T::mjTIMER_CONSTRAINT),
+            advance_us: t(T::mjTIMER_ADVANCE),
+            solver_iterations: d.solver_niter[0] as f64,
+            contacts: d.ncon as f64,
+            constraint_rows: d.nefc as f64,
+        }
+    }
+
     pub fn new(robot: &Robot) -> Sim {
         let m = unsafe { mj_copyModel(std::ptr::null_mut(), robot.model.ffi()) };
         assert!(!m.is_null(), "mj_copyModel failed (out of memory)");

@@ -111,3 +111,77 @@ pub fn measure(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num
         ratio: plant_steps_per_s / physical,
     }
 }
+
+/// Where one `mj_step` of the plant spends its time: MuJoCo's stage timers over every
+/// physics step of `num_envs` environments driven like [`measure`]'s for about
+/// `seconds`, as means per `mj_step` (µs), with the mean solver iterations, contacts and
+/// constraint rows per control step.
+pub fn profile(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num_envs: usize, seconds: f64, seed: u64) -> crate::sim::StageTimes {
+    crate::sim::enable_stage_timers();
+    let residual_dim = model.residual_dim();
+    let substeps = model.cfg.substeps;
+    let mut env = PlantVecEnv::new(model, references, num_envs, Default::default());
+    let mut buf = StepBuffers::new(env.spec());
+    env.reset(seed, false, &mut buf);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let actions: Vec<f32> = (0..num_envs * residual_dim).map(|_| rng.gen_range(-0.5..0.5)).collect();
+    for _ in 0..16 {
+        env.step(&actions, &mut buf);
+    }
+    for e in env.envs_mut() {
+        e.sim.reset_stage_times();
+    }
+    let (mut iters, mut contacts, mut rows, mut samples) = (0.0, 0.0, 0.0, 0.0);
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < seconds {
+        env.step(&actions, &mut buf);
+        for e in env.envs() {
+            let s = e.sim.stage_times();
+            iters += s.solver_iterations;
+            contacts += s.contacts;
+            rows += s.constraint_rows;
+            samples += 1.0;
+        }
+    }
+    let mut total = crate::sim::StageTimes::default();
+    for e in env.envs() {
+        let s = e.sim.stage_times();
+        total.steps += s.steps;
+        total.step_us += s.step_us;
+        total.position_us += s.position_us;
+        total.kinematics_us += s.kinematics_us;
+        total.inertia_us += s.inertia_us;
+        total.collision_us += s.collision_us;
+        total.broadphase_us += s.broadphase_us;
+        total.narrowphase_us += s.narrowphase_us;
+        total.make_constraints_us += s.make_constraints_us;
+        total.project_us += s.project_us;
+        total.velocity_us += s.velocity_us;
+        total.actuation_us += s.actuation_us;
+        total.constraint_solver_us += s.constraint_solver_us;
+        total.advance_us += s.advance_us;
+    }
+    // Per physics step: control steps × substeps (the plant steps with mj_step2 then
+    // mj_step1, each of which MuJoCo times as a "step").
+    let n = (samples * substeps as f64).max(1.0);
+    let per = |x: f64| x / n;
+    crate::sim::StageTimes {
+        steps: total.steps,
+        step_us: per(total.step_us),
+        position_us: per(total.position_us),
+        kinematics_us: per(total.kinematics_us),
+        inertia_us: per(total.inertia_us),
+        collision_us: per(total.collision_us),
+        broadphase_us: per(total.broadphase_us),
+        narrowphase_us: per(total.narrowphase_us),
+        make_constraints_us: per(total.make_constraints_us),
+        project_us: per(total.project_us),
+        velocity_us: per(total.velocity_us),
+        actuation_us: per(total.actuation_us),
+        constraint_solver_us: per(total.constraint_solver_us),
+        advance_us: per(total.advance_us),
+        solver_iterations: iters / samples.max(1.0),
+        contacts: contacts / samples.max(1.0),
+        constraint_rows: rows / samples.max(1.0),
+    }
+}

@@ -23,6 +23,9 @@ pub struct Args {
     seconds: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Also time MuJoCo's pipeline stages (µs per mj_step) with its stage timers.
+    #[arg(long)]
+    profile: bool,
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
@@ -44,10 +47,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let threads = rayon::current_num_threads();
     let envs = a.envs.unwrap_or(8 * threads);
     ctx.info(format!("bench sim: {envs} environments on {threads} threads, {:.1} s per measurement", a.seconds));
-    let t = bodyhand_plant::throughput::measure(setup.model.clone(), refs, envs, a.seconds, a.seed);
-    let v = serde_json::to_value(&t)?;
+    let t = bodyhand_plant::throughput::measure(setup.model.clone(), refs.clone(), envs, a.seconds, a.seed);
+    let stages = a.profile.then(|| bodyhand_plant::throughput::profile(setup.model.clone(), refs, envs, a.seconds, a.seed));
+    let mut v = serde_json::to_value(&t)?;
+    if let Some(p) = &stages {
+        v["stages_per_mj_step"] = serde_json::to_value(p)?;
+    }
     ctx.emit(&v, || {
-        format!(
+        let mut s = format!(
             "raw mj_step {:.0}/s on {} threads -> physical limit {:.0} control steps/s ({} substeps); plant {:.0} control steps/s = {:.1}% of the limit",
             t.raw_steps_per_s,
             t.threads,
@@ -55,7 +62,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             t.substeps,
             t.plant_steps_per_s,
             100.0 * t.ratio
-        )
+        );
+        if let Some(p) = &stages {
+            s += &format!(
+                "\nper mj_step (µs): kinematics {:.1}, inertia {:.1}, collision {:.1} (broad {:.1}, narrow {:.1}), make constraints {:.1}, project {:.1}, velocity {:.1}, actuation {:.1}, constraint solver {:.1}, advance {:.1}; solver iterations {:.2}, contacts {:.1}, constraint rows {:.1}",
+                p.kinematics_us, p.inertia_us, p.collision_us, p.broadphase_us, p.narrowphase_us, p.make_constraints_us, p.project_us, p.velocity_us, p.actuation_us, p.constraint_solver_us, p.advance_us, p.solver_iterations, p.contacts, p.constraint_rows
+            );
+        }
+        s
     });
     Ok(())
 }
