@@ -55,9 +55,12 @@ impl Gen {
     #[allow(clippy::too_many_arguments)]
     fn joint(&mut self, name: &str, axis: [f64; 3], range: [f64; 2], armature: f64, effort: f64, home: f64, actuated: bool) {
         let damping = if actuated { 0.0 } else { 0.002 };
+        // Dry friction only on the body joints: on the fingers 0.002 N·m changed no plant
+        // figure by more than 0.3% but added one constraint row per hand joint (46 of
+        // 106), which made the constraint solver the largest part of every mj_step.
         self.line(&format!(
             "<joint name=\"{name}\" axis=\"{}\" range=\"{} {}\" armature=\"{}\" damping=\"{}\" frictionloss=\"{}\"/>",
-            v3(axis), f(range[0]), f(range[1]), f(armature), f(damping), f(if effort > 5.0 { 0.1 } else { 0.002 })
+            v3(axis), f(range[0]), f(range[1]), f(armature), f(damping), f(if effort > 5.0 { 0.1 } else { 0.0 })
         ));
         self.joints.push(Joint { name: name.into(), range, armature, effort, home, actuated });
     }

@@ -83,77 +83,77 @@
             <joint name="l_elbow" axis="0 -1 0" range="-0.1 2.5" armature="0.01" damping="0" frictionloss="0.1"/>
             <geom class="body" type="capsule" fromto="0 0 -0.02 0 0 -0.19" size="0.032" mass="0.9"/>
             <body name="l_hand" pos="0 0 -0.22" quat="0 0.70711 -0.70711 0">
-              <joint name="l_wrist_yaw" axis="0 0 1" range="-2.6 2.6" armature="0.004" damping="0" frictionloss="0.002"/>
-              <joint name="l_wrist_pitch" axis="0 1 0" range="-1.4 1.4" armature="0.004" damping="0" frictionloss="0.002"/>
-              <joint name="l_wrist_roll" axis="1 0 0" range="-0.6 0.6" armature="0.004" damping="0" frictionloss="0.002"/>
+              <joint name="l_wrist_yaw" axis="0 0 1" range="-2.6 2.6" armature="0.004" damping="0" frictionloss="0"/>
+              <joint name="l_wrist_pitch" axis="0 1 0" range="-1.4 1.4" armature="0.004" damping="0" frictionloss="0"/>
+              <joint name="l_wrist_roll" axis="1 0 0" range="-0.6 0.6" armature="0.004" damping="0" frictionloss="0"/>
               <geom class="hand" type="box" pos="0 0.004 0.045" size="0.011 0.040 0.045" mass="0.25"/>
               <site name="l_wrist" pos="0 0 0" size="0.008"/>
               <site name="l_palm" pos="0 0 0.045" size="0.008"/>
               <body name="l_thumb_meta" pos="0.015 -0.02 0.035" quat="0.15959 0.07979 -0.44004 0.88007">
-                <joint name="l_thumb_cmc_abd" axis="0 -0.81837 0.5747" range="0 1.8" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="l_thumb_cmc_flex" axis="1 0 0" range="-0.3 1.2" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="l_thumb_cmc_abd" axis="0 -0.81837 0.5747" range="0 1.8" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="l_thumb_cmc_flex" axis="1 0 0" range="-0.3 1.2" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.046" size="0.01" mass="0.022"/>
                 <body name="l_thumb_prox" pos="0 0 0.046">
-                  <joint name="l_thumb_mcp" axis="1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="l_thumb_mcp" axis="1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.034" size="0.009" mass="0.013"/>
                   <body name="l_thumb_dist" pos="0 0 0.034">
-                    <joint name="l_thumb_ip" axis="1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0.002"/>
+                    <joint name="l_thumb_ip" axis="1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0205" size="0.0085" mass="0.008"/>
                     <site name="l_thumb_tip" pos="0 0 0.029" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="l_index_prox" pos="0 -0.023 0.09">
-                <joint name="l_index_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="l_index_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="l_index_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="l_index_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.038" size="0.0085" mass="0.015"/>
                 <body name="l_index_mid" pos="0 0 0.038">
-                  <joint name="l_index_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="l_index_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.024" size="0.00808" mass="0.01"/>
                   <body name="l_index_dist" pos="0 0 0.024">
-                    <joint name="l_index_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="l_index_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0115" size="0.00765" mass="0.006"/>
                     <site name="l_index_tip" pos="0 0 0.02" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="l_middle_prox" pos="0 0 0.093">
-                <joint name="l_middle_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="l_middle_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="l_middle_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="l_middle_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.042" size="0.0085" mass="0.015"/>
                 <body name="l_middle_mid" pos="0 0 0.042">
-                  <joint name="l_middle_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="l_middle_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.027" size="0.00808" mass="0.01"/>
                   <body name="l_middle_dist" pos="0 0 0.027">
-                    <joint name="l_middle_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="l_middle_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0125" size="0.00765" mass="0.006"/>
                     <site name="l_middle_tip" pos="0 0 0.021" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="l_ring_prox" pos="0 0.018 0.09">
-                <joint name="l_ring_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="l_ring_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="l_ring_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="l_ring_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.039" size="0.0082" mass="0.015"/>
                 <body name="l_ring_mid" pos="0 0 0.039">
-                  <joint name="l_ring_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="l_ring_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.025" size="0.00779" mass="0.01"/>
                   <body name="l_ring_dist" pos="0 0 0.025">
-                    <joint name="l_ring_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="l_ring_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0118" size="0.00738" mass="0.006"/>
                     <site name="l_ring_tip" pos="0 0 0.02" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="l_little_prox" pos="0 0.034 0.083">
-                <joint name="l_little_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="l_little_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="l_little_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="l_little_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.031" size="0.0075" mass="0.015"/>
                 <body name="l_little_mid" pos="0 0 0.031">
-                  <joint name="l_little_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="l_little_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.019" size="0.00712" mass="0.01"/>
                   <body name="l_little_dist" pos="0 0 0.019">
-                    <joint name="l_little_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="l_little_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0105" size="0.00675" mass="0.006"/>
                     <site name="l_little_tip" pos="0 0 0.018" size="0.008"/>
                   </body>
@@ -171,77 +171,77 @@
             <joint name="r_elbow" axis="0 -1 0" range="-0.1 2.5" armature="0.01" damping="0" frictionloss="0.1"/>
             <geom class="body" type="capsule" fromto="0 0 -0.02 0 0 -0.19" size="0.032" mass="0.9"/>
             <body name="r_hand" pos="0 0 -0.22" quat="0 0.70711 0.70711 0">
-              <joint name="r_wrist_yaw" axis="0 0 1" range="-2.6 2.6" armature="0.004" damping="0" frictionloss="0.002"/>
-              <joint name="r_wrist_pitch" axis="0 1 0" range="-1.4 1.4" armature="0.004" damping="0" frictionloss="0.002"/>
-              <joint name="r_wrist_roll" axis="1 0 0" range="-0.6 0.6" armature="0.004" damping="0" frictionloss="0.002"/>
+              <joint name="r_wrist_yaw" axis="0 0 1" range="-2.6 2.6" armature="0.004" damping="0" frictionloss="0"/>
+              <joint name="r_wrist_pitch" axis="0 1 0" range="-1.4 1.4" armature="0.004" damping="0" frictionloss="0"/>
+              <joint name="r_wrist_roll" axis="1 0 0" range="-0.6 0.6" armature="0.004" damping="0" frictionloss="0"/>
               <geom class="hand" type="box" pos="0 -0.004 0.045" size="0.011 0.040 0.045" mass="0.25"/>
               <site name="r_wrist" pos="0 0 0" size="0.008"/>
               <site name="r_palm" pos="0 0 0.045" size="0.008"/>
               <body name="r_thumb_meta" pos="0.015 0.02 0.035" quat="0.88007 -0.44004 0.07979 0.15959">
-                <joint name="r_thumb_cmc_abd" axis="0 0.81837 -0.5747" range="0 1.8" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="r_thumb_cmc_flex" axis="1 0 0" range="-0.3 1.2" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="r_thumb_cmc_abd" axis="0 0.81837 -0.5747" range="0 1.8" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="r_thumb_cmc_flex" axis="1 0 0" range="-0.3 1.2" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.046" size="0.01" mass="0.022"/>
                 <body name="r_thumb_prox" pos="0 0 0.046">
-                  <joint name="r_thumb_mcp" axis="1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="r_thumb_mcp" axis="1 0 0" range="-0.2 1" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.034" size="0.009" mass="0.013"/>
                   <body name="r_thumb_dist" pos="0 0 0.034">
-                    <joint name="r_thumb_ip" axis="1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0.002"/>
+                    <joint name="r_thumb_ip" axis="1 0 0" range="-0.2 1.3" armature="0.0012" damping="0" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0205" size="0.0085" mass="0.008"/>
                     <site name="r_thumb_tip" pos="0 0 0.029" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="r_index_prox" pos="0 0.023 0.09">
-                <joint name="r_index_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="r_index_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="r_index_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="r_index_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.038" size="0.0085" mass="0.015"/>
                 <body name="r_index_mid" pos="0 0 0.038">
-                  <joint name="r_index_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="r_index_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.024" size="0.00808" mass="0.01"/>
                   <body name="r_index_dist" pos="0 0 0.024">
-                    <joint name="r_index_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="r_index_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0115" size="0.00765" mass="0.006"/>
                     <site name="r_index_tip" pos="0 0 0.02" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="r_middle_prox" pos="0 0 0.093">
-                <joint name="r_middle_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="r_middle_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="r_middle_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="r_middle_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.042" size="0.0085" mass="0.015"/>
                 <body name="r_middle_mid" pos="0 0 0.042">
-                  <joint name="r_middle_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="r_middle_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.027" size="0.00808" mass="0.01"/>
                   <body name="r_middle_dist" pos="0 0 0.027">
-                    <joint name="r_middle_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="r_middle_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0125" size="0.00765" mass="0.006"/>
                     <site name="r_middle_tip" pos="0 0 0.021" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="r_ring_prox" pos="0 -0.018 0.09">
-                <joint name="r_ring_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="r_ring_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="r_ring_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="r_ring_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.039" size="0.0082" mass="0.015"/>
                 <body name="r_ring_mid" pos="0 0 0.039">
-                  <joint name="r_ring_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="r_ring_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.025" size="0.00779" mass="0.01"/>
                   <body name="r_ring_dist" pos="0 0 0.025">
-                    <joint name="r_ring_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="r_ring_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0118" size="0.00738" mass="0.006"/>
                     <site name="r_ring_tip" pos="0 0 0.02" size="0.008"/>
                   </body>
                 </body>
               </body>
               <body name="r_little_prox" pos="0 -0.034 0.083">
-                <joint name="r_little_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0.002"/>
-                <joint name="r_little_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0.002"/>
+                <joint name="r_little_mcp_abd" axis="1 0 0" range="-0.35 0.35" armature="0.0012" damping="0" frictionloss="0"/>
+                <joint name="r_little_mcp_flex" axis="0 1 0" range="-0.2 1.6" armature="0.0012" damping="0" frictionloss="0"/>
                 <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.031" size="0.0075" mass="0.015"/>
                 <body name="r_little_mid" pos="0 0 0.031">
-                  <joint name="r_little_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0.002"/>
+                  <joint name="r_little_pip" axis="0 1 0" range="0 1.75" armature="0.0012" damping="0" frictionloss="0"/>
                   <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.019" size="0.00712" mass="0.01"/>
                   <body name="r_little_dist" pos="0 0 0.019">
-                    <joint name="r_little_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0.002"/>
+                    <joint name="r_little_dip" axis="0 1 0" range="0 1.25" armature="0.0006" damping="0.002" frictionloss="0"/>
                     <geom class="finger" type="capsule" fromto="0 0 0 0 0 0.0105" size="0.00675" mass="0.006"/>
                     <site name="r_little_tip" pos="0 0 0.018" size="0.008"/>
                   </body>
