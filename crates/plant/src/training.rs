@@ -39,7 +39,7 @@ impl Variant {
     }
 }
 
-fn default_robot() -> PathBuf {
+pub(crate) fn default_robot() -> PathBuf {
     PathBuf::from("assets/robots/ao29/ao29.toml")
 }
 fn default_variant() -> Variant {
@@ -148,12 +148,19 @@ pub fn parse_task(task: &TaskConfig) -> Result<ResidualTaskConfig> {
     toml::Value::Table(task.params.clone()).try_into().map_err(|e| anyhow!("[task] table of the residual task: {e}"))
 }
 
+/// The plant a training task runs on and its training corpus (a `suite build` folder),
+/// made ready as plant references; `task` names the task in errors.
+pub(crate) fn load_training_corpus(robot: &Path, plant_config: Option<&Path>, gate_config: Option<&Path>, corpus: &Path, task: &str) -> Result<(PlantSetup, Vec<Arc<PlantReference>>)> {
+    let setup = load_setup(robot, plant_config, gate_config)?;
+    let suite = SuiteManifest::load(corpus).with_context(|| format!("the {task} task's training corpus"))?;
+    let refs = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, corpus, &suite)?.into_iter().map(Arc::new).collect();
+    Ok((setup, refs))
+}
+
 /// Builds the residual task's environments from its `[task]` table.
 pub fn make_residual_task(task: &TaskConfig) -> Result<ResidualTask> {
     let cfg = parse_task(task)?;
-    let setup = load_setup(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref())?;
-    let suite = SuiteManifest::load(&cfg.corpus).with_context(|| "the residual task's training corpus")?;
-    let refs: Vec<Arc<PlantReference>> = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &cfg.corpus, &suite)?.into_iter().map(Arc::new).collect();
+    let (setup, refs) = load_training_corpus(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref(), &cfg.corpus, "residual")?;
     let constant_gates = ConstantGates::of(&refs);
     let model = Arc::new(apply_variant(&setup, cfg.variant));
     let mut env = PlantVecEnv::new(model, refs.clone(), task.num_envs, constant_gates.overrides(cfg.variant));

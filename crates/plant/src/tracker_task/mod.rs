@@ -16,9 +16,8 @@ pub mod reward;
 pub mod vec_env;
 
 use crate::control::{TrackerObservation, TrackerTerm};
-use crate::setup::load_setup;
-use crate::suite::{load_references, SuiteManifest};
-use anyhow::{anyhow, Context, Result};
+use crate::training::{default_robot, load_training_corpus};
+use anyhow::{anyhow, Result};
 use bodyhand_learn::config::TaskConfig;
 use bodyhand_robot::Robot;
 use curriculum::{HarnessCurriculum, StartSampling};
@@ -26,14 +25,10 @@ use env::{Pushes, StartPerturbation, TrackerTerminations};
 use reward::TrackingRewardConfig;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
-use std::sync::Arc;
 pub use vec_env::TrackerVecEnv;
 
 pub const TASK: &str = "tracker";
 
-fn default_robot() -> PathBuf {
-    PathBuf::from("assets/robots/ao29/ao29.toml")
-}
 fn default_future() -> Vec<usize> {
     vec![3, 6, 9]
 }
@@ -117,9 +112,7 @@ pub struct TrackerTask {
 /// Builds the tracker task's environments from its `[task]` table.
 pub fn make_tracker_task(task: &TaskConfig) -> Result<TrackerTask> {
     let cfg = TrackerTaskConfig::parse(task)?;
-    let setup = load_setup(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref())?;
-    let suite = SuiteManifest::load(&cfg.corpus).with_context(|| "the tracker task's training corpus")?;
-    let refs: Vec<Arc<crate::reference::PlantReference>> = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &cfg.corpus, &suite)?.into_iter().map(Arc::new).collect();
+    let (setup, refs) = load_training_corpus(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref(), &cfg.corpus, "tracker")?;
     let frames = refs.iter().map(|r| r.frames()).sum();
     let clips = refs.len();
     let env = TrackerVecEnv::new(setup.model.clone(), refs, task.num_envs, &cfg);
