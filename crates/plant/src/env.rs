@@ -135,6 +135,34 @@ pub struct StepOutcome {
     pub truncated: bool,
 }
 
+/// How an episode was started (the arguments of [`PlantEnv::reset_with`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeStart {
+    pub frame: usize,
+    pub seed: u64,
+    pub randomization_scale: f64,
+    pub default_pose: bool,
+}
+
+/// One plant environment's state between steps.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct PlantEnvState {
+    pub start: EpisodeStart,
+    pub t: usize,
+    pub steps: usize,
+    pub terminated: bool,
+    pub harness: f64,
+    pub cost_scale: f64,
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub ctrl: Vec<f64>,
+    pub xfrc: Vec<f64>,
+    pub warmstart: Vec<f64>,
+    pub time: f64,
+    pub controller: crate::control::ControllerState,
+    pub noise_rng: crate::rng_state::RngState,
+}
+
 pub struct PlantEnv {
     pub model: Arc<PlantModel>,
     pub sim: Sim,
@@ -372,6 +400,51 @@ impl PlantEnv {
     fn set_harness_damping(&mut self) {
         let h = self.harness();
         h.set_damping(&mut self.sim, self.model.robot.root_dof_adr);
+    }
+
+    /// The episode's state between steps, for checkpoints. `start` says how the
+    /// episode began (its reset arguments), so the restore redraws the same model.
+    pub fn save(&self, start: EpisodeStart) -> PlantEnvState {
+        let s = self.sim.snapshot();
+        PlantEnvState {
+            start,
+            t: self.t,
+            steps: self.steps,
+            terminated: self.terminated,
+            harness: self.harness_strength,
+            cost_scale: self.cost_scale,
+            qpos: s.qpos,
+            qvel: s.qvel,
+            ctrl: s.ctrl,
+            xfrc: s.xfrc,
+            warmstart: s.warmstart,
+            time: self.sim.time(),
+            controller: self.controller.save(),
+            noise_rng: crate::rng_state::RngState::of(&self.noise_rng),
+        }
+    }
+
+    /// Continues the episode saved by [`PlantEnv::save`] on `reference` (the clip it ran on).
+    pub fn restore(&mut self, st: &PlantEnvState, reference: Arc<PlantReference>) -> Result<()> {
+        let e = st.start;
+        self.cost_scale = st.cost_scale;
+        self.set_harness_strength(st.harness);
+        self.reset_with(reference, e.frame, e.seed, e.randomization_scale, e.default_pose);
+        if st.qpos.len() != self.sim.nq() || st.qvel.len() != self.sim.nv() {
+            anyhow::bail!("environment state does not match this robot");
+        }
+        self.sim.restore(&crate::sim::SimState { qpos: st.qpos.clone(), qvel: st.qvel.clone(), ctrl: st.ctrl.clone(), xfrc: st.xfrc.clone(), warmstart: st.warmstart.clone() });
+        self.sim.set_time(st.time);
+        // The state is always left after step1 (actuation's split step); redo it.
+        self.sim.step1();
+        self.t = st.t;
+        self.steps = st.steps;
+        self.terminated = st.terminated;
+        self.state.copy_from_sim(&self.sim);
+        self.robot_geometry = RobotGeometry::read(&self.sim, &self.model.sites, self.model.robot.root_qpos_adr);
+        self.controller.restore(&st.controller).map_err(anyhow::Error::msg)?;
+        self.noise_rng = st.noise_rng.to_rng()?;
+        Ok(())
     }
 
     pub fn episode_metrics(&self) -> EpisodeMetrics {

@@ -25,6 +25,7 @@ pub mod metrics;
 pub mod observation;
 pub mod reference;
 pub mod reward;
+pub mod rng_state;
 pub mod setup;
 pub mod sim;
 pub mod suite;

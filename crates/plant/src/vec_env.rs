@@ -3,7 +3,8 @@
 //! resets; an episode ends at a termination, the end of its clip or the step limit (the
 //! last two are timeouts the runner bootstraps through).
 
-use crate::env::{GateOverrides, PlantEnv, PlantModel};
+use crate::env::{EpisodeStart, GateOverrides, PlantEnv, PlantEnvState, PlantModel};
+use crate::rng_state::RngState;
 use crate::observation::{actor_layout, critic_layout, dim};
 use crate::reference::PlantReference;
 use bodyhand_learn::{Env, EnvSpec, StepBuffers};
@@ -54,12 +55,34 @@ impl Curriculum {
 struct Slot {
     env: PlantEnv,
     rng: ChaCha8Rng,
+    /// The reference the episode runs on and how it started (for checkpoints).
+    reference: usize,
+    start: EpisodeStart,
     episode_return: f64,
     /// Sums since the last `iteration_info`: reward terms, steps, episodes, terminations.
     term_sums: [f64; 15],
     steps: u64,
     ended: u64,
     failed: u64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct SlotState {
+    env: PlantEnvState,
+    reference: usize,
+    rng: RngState,
+    episode_return: f64,
+    term_sums: Vec<f64>,
+    steps: u64,
+    ended: u64,
+    failed: u64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct VecState {
+    seed: u64,
+    episodes: u64,
+    slots: Vec<SlotState>,
 }
 
 pub struct PlantVecEnv {
@@ -109,7 +132,17 @@ impl PlantVecEnv {
             })
             .collect();
         let slots = (0..num_envs)
-            .map(|_| Slot { env: PlantEnv::new(model.clone(), references[0].clone()), rng: ChaCha8Rng::seed_from_u64(0), episode_return: 0.0, term_sums: [0.0; 15], steps: 0, ended: 0, failed: 0 })
+            .map(|_| Slot {
+                env: PlantEnv::new(model.clone(), references[0].clone()),
+                rng: ChaCha8Rng::seed_from_u64(0),
+                reference: 0,
+                start: EpisodeStart { frame: 0, seed: 0, randomization_scale: 0.0, default_pose: false },
+                episode_return: 0.0,
+                term_sums: [0.0; 15],
+                steps: 0,
+                ended: 0,
+                failed: 0,
+            })
             .collect();
         let curriculum = Curriculum::default();
         PlantVecEnv { spec, model, references, cumulative, slots, schedule: curriculum.at(0.0), curriculum, overrides, seed: 0, episodes: 0 }
@@ -142,6 +175,8 @@ fn reset_slot(slot: &mut Slot, refs: &[Arc<PlantReference>], cumulative: &[f64],
     let seed = slot.rng.gen();
     slot.env.set_overrides(overrides);
     slot.env.cost_scale = schedule.cost_scale;
+    slot.reference = i;
+    slot.start = EpisodeStart { frame, seed, randomization_scale: schedule.randomization_scale, default_pose };
     slot.env.reset_with(r, frame, seed, schedule.randomization_scale, default_pose);
     if random_progress {
         slot.env.steps = slot.rng.gen_range(0..slot.env.model.cfg.max_episode_steps / 2);
@@ -235,16 +270,54 @@ impl Env for PlantVecEnv {
         out
     }
 
+    /// Every environment's episode (physics, controller, counters, RNG streams), so a
+    /// resumed run continues the uninterrupted one bit for bit.
     fn save_state(&self) -> Vec<u8> {
-        // Episodes restart from fresh samples on resume: the learner state (weights,
-        // optimizer, normalizers, counters) is what a checkpoint must keep bit-exact.
-        serde_json::to_vec(&(self.seed, self.episodes)).unwrap_or_default()
+        let st = VecState {
+            seed: self.seed,
+            episodes: self.episodes,
+            slots: self
+                .slots
+                .iter()
+                .map(|s| SlotState {
+                    env: s.env.save(s.start),
+                    reference: s.reference,
+                    rng: RngState::of(&s.rng),
+                    episode_return: s.episode_return,
+                    term_sums: s.term_sums.to_vec(),
+                    steps: s.steps,
+                    ended: s.ended,
+                    failed: s.failed,
+                })
+                .collect(),
+        };
+        serde_json::to_vec(&st).unwrap_or_default()
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
-        let (seed, episodes): (u64, u64) = serde_json::from_slice(bytes)?;
-        self.seed = seed;
-        self.episodes = episodes;
-        Ok(())
+        let st: VecState = serde_json::from_slice(bytes)?;
+        if st.slots.len() != self.slots.len() {
+            anyhow::bail!("{} environments saved, {} configured", st.slots.len(), self.slots.len());
+        }
+        self.seed = st.seed;
+        self.episodes = st.episodes;
+        let (refs, overrides) = (&self.references, self.overrides);
+        self.slots.par_iter_mut().zip(&st.slots).try_for_each(|(slot, s)| -> anyhow::Result<()> {
+            let r = refs.get(s.reference).ok_or_else(|| anyhow::anyhow!("saved reference {} is not in the corpus", s.reference))?;
+            slot.env.set_overrides(overrides);
+            slot.env.restore(&s.env, r.clone())?;
+            slot.reference = s.reference;
+            slot.start = s.env.start;
+            slot.rng = s.rng.to_rng()?;
+            slot.episode_return = s.episode_return;
+            if s.term_sums.len() != slot.term_sums.len() {
+                anyhow::bail!("reward terms in the checkpoint do not match");
+            }
+            slot.term_sums.copy_from_slice(&s.term_sums);
+            slot.steps = s.steps;
+            slot.ended = s.ended;
+            slot.failed = s.failed;
+            Ok(())
+        })
     }
 }

@@ -105,3 +105,46 @@ fn untrained_policy_is_exactly_direct_composition_and_constant_gates_are_corpus_
     }
     let _ = Arc::strong_count(&refs[0]);
 }
+
+/// A residual run interrupted after two iterations and resumed from its checkpoint ends
+/// where the uninterrupted run ends: every environment's episode (physics, controller,
+/// curriculum counters, RNG streams) is in the checkpoint, not only the learner.
+#[test]
+fn resumed_residual_training_continues_bit_for_bit() {
+    let setup = common::setup();
+    let refs = vec![common::reference(&setup, Regime::CloseBimanual, 6.0, 31), common::reference(&setup, Regime::Manipulation, 6.0, 32)];
+    let mut cfg = config("residual.toml");
+    cfg.task.num_envs = 3;
+    cfg.runner.num_steps_per_env = 8;
+    cfg.runner.max_iterations = 4;
+    cfg.runner.save_interval = 1000;
+    cfg.policy.actor_hidden_dims = vec![32];
+    cfg.policy.critic_hidden_dims = vec![32];
+    for h in &mut cfg.policy.actor_heads {
+        h.hidden_dims = vec![16];
+    }
+    let env = |c: &TrainConfig| -> Box<dyn bodyhand_learn::Env> { Box::new(PlantVecEnv::new(setup.model.clone(), refs.clone(), c.task.num_envs, GateOverrides::default())) };
+    let dir = tempfile::tempdir().unwrap();
+    let stop = AtomicBool::new(false);
+    let mut whole = Runner::with_env(cfg.clone(), env(&cfg)).unwrap();
+    whole.train(&dir.path().join("whole"), &stop, None).unwrap();
+
+    // Stopped after two of its four iterations (the curriculum reads the progress through
+    // max_iterations, so the first part runs under the same config).
+    let part = dir.path().join("part");
+    std::fs::create_dir_all(&part).unwrap();
+    let mut first = Runner::with_env(cfg.clone(), env(&cfg)).unwrap();
+    first.iterate();
+    first.iterate();
+    first.save(&part).unwrap();
+    drop(first);
+    let mut resumed = Runner::resume_with(&part, Some(cfg.clone()), |c| Ok(env(c))).unwrap();
+    resumed.train(&part, &stop, None).unwrap();
+
+    let (a, b) = (whole.flat_parameters(), resumed.flat_parameters());
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "parameters differ after resume");
+    for (x, y) in whole.log.iter().zip(&resumed.log) {
+        assert_eq!(x.mean_return.to_bits(), y.mean_return.to_bits(), "iteration {}", x.iteration);
+        assert_eq!(x.env.get("reward_total").map(|v| v.to_bits()), y.env.get("reward_total").map(|v| v.to_bits()), "iteration {}", x.iteration);
+    }
+}

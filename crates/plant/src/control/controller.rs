@@ -195,6 +195,53 @@ impl Controller {
     }
 }
 
+/// A controller's state between ticks (checkpoints of training environments).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ControllerState {
+    pub a_body: Vec<f64>,
+    pub q_hand: Vec<f64>,
+    pub gate: [f64; 2],
+    pub u: Vec<f64>,
+    pub merged: Vec<f64>,
+    pub applied: Vec<f64>,
+    pub prev_applied: Vec<f64>,
+    pub targets: Vec<f64>,
+    pub tracker: Vec<f64>,
+}
+
+impl Controller {
+    pub fn save(&self) -> ControllerState {
+        ControllerState {
+            a_body: self.a_body.clone(),
+            q_hand: self.q_hand.clone(),
+            gate: [self.gate.manip, self.gate.loco],
+            u: self.u.clone(),
+            merged: self.merged.clone(),
+            applied: self.applied.clone(),
+            prev_applied: self.prev_applied.clone(),
+            targets: self.targets.clone(),
+            tracker: self.tracker.save_state(),
+        }
+    }
+
+    /// Restores a state saved by [`Controller::save`] on a controller of the same robot.
+    pub fn restore(&mut self, s: &ControllerState) -> Result<(), String> {
+        let n = self.merged.len();
+        if s.a_body.len() != self.nb || s.q_hand.len() != n - self.nb || [&s.u, &s.merged, &s.applied, &s.prev_applied, &s.targets].iter().any(|v| v.len() != n) {
+            return Err("controller state does not match this robot".into());
+        }
+        self.a_body.copy_from_slice(&s.a_body);
+        self.q_hand.copy_from_slice(&s.q_hand);
+        self.gate = GateMultipliers { manip: s.gate[0], loco: s.gate[1] };
+        self.u.copy_from_slice(&s.u);
+        self.merged.copy_from_slice(&s.merged);
+        self.applied.copy_from_slice(&s.applied);
+        self.prev_applied.copy_from_slice(&s.prev_applied);
+        self.targets.copy_from_slice(&s.targets);
+        self.tracker.load_state(&s.tracker)
+    }
+}
+
 impl Clone for Controller {
     fn clone(&self) -> Controller {
         Controller {

@@ -107,6 +107,23 @@ impl BodyTracker for LearnedTracker {
         }
     }
 
+    /// Last tick's action offsets, then the previous action in the policy's units.
+    fn save_state(&self) -> Vec<f64> {
+        self.last_offset.iter().copied().chain(self.last_raw.iter().map(|a| *a as f64)).collect()
+    }
+
+    fn load_state(&mut self, state: &[f64]) -> Result<(), String> {
+        let n = self.last_raw.len();
+        if state.len() != 2 * n {
+            return Err(format!("tracker '{}': {} state values, {} expected", self.info.name, state.len(), 2 * n));
+        }
+        self.last_offset.copy_from_slice(&state[..n]);
+        for (r, s) in self.last_raw.iter_mut().zip(&state[n..]) {
+            *r = *s as f32;
+        }
+        Ok(())
+    }
+
     /// A copy with its own inference buffers (one per parallel environment).
     fn boxed_clone(&self) -> Box<dyn BodyTracker> {
         Box::new(LearnedTracker {

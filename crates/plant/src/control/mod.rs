@@ -29,7 +29,7 @@ pub mod tracker_observation;
 pub mod window;
 
 pub use actuation::{actuate, Anchor};
-pub use controller::{Controller, ResidualPolicy};
+pub use controller::{Controller, ControllerState, ResidualPolicy};
 pub use state::RobotState;
 pub use learned_tracker::LearnedTracker;
 pub use tracker::{BodyTracker, ReferenceTracker, TrackerInfo};

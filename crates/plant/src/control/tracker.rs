@@ -33,6 +33,20 @@ pub trait BodyTracker: Send + Sync {
 
     /// An independent copy (one per parallel environment).
     fn boxed_clone(&self) -> Box<dyn BodyTracker>;
+
+    /// The tracker's history between ticks, for checkpoints (empty when stateless).
+    fn save_state(&self) -> Vec<f64> {
+        Vec::new()
+    }
+
+    /// Restores what [`BodyTracker::save_state`] returned.
+    fn load_state(&mut self, state: &[f64]) -> Result<(), String> {
+        if state.is_empty() {
+            Ok(())
+        } else {
+            Err(format!("tracker '{}' keeps no state, {} values given", self.info().name, state.len()))
+        }
+    }
 }
 
 /// a^B = (q_ref − q0) / action_scale: PD targets at the retargeted joint positions.

@@ -110,7 +110,7 @@ pub struct TrackerEnvState {
     pub action: Vec<f32>,
     pub prev_action: Vec<f32>,
     pub next_push: usize,
-    pub rng: (Vec<u8>, u64, String),
+    pub rng: crate::rng_state::RngState,
 }
 
 impl TrackerEnv {
@@ -332,13 +332,12 @@ impl TrackerEnv {
             action: self.action.clone(),
             prev_action: self.prev_action.clone(),
             next_push: self.next_push,
-            rng: (self.rng.get_seed().to_vec(), self.rng.get_stream(), self.rng.get_word_pos().to_string()),
+            rng: crate::rng_state::RngState::of(&self.rng),
         }
     }
 
     /// Restores a state saved by [`TrackerEnv::save`] on the clip `reference`.
     pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> anyhow::Result<()> {
-        use anyhow::Context;
         // The episode's model parameters come from its seed, as at its reset.
         self.plant.set_harness_strength(st.harness);
         self.plant.reset_with(reference, st.start, st.episode_seed, st.randomization_scale, false);
@@ -359,10 +358,7 @@ impl TrackerEnv {
         self.action.copy_from_slice(&st.action);
         self.prev_action.copy_from_slice(&st.prev_action);
         self.next_push = st.next_push;
-        let seed: [u8; 32] = st.rng.0.as_slice().try_into().context("bad RNG seed")?;
-        self.rng = ChaCha8Rng::from_seed(seed);
-        self.rng.set_stream(st.rng.1);
-        self.rng.set_word_pos(st.rng.2.parse().context("bad RNG position")?);
+        self.rng = st.rng.to_rng()?;
         Ok(())
     }
 }

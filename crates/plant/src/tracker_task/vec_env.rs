@@ -4,6 +4,7 @@
 
 use crate::env::PlantModel;
 use crate::reference::PlantReference;
+use crate::rng_state::RngState;
 use crate::tracker_task::curriculum::{HarnessCurriculum, StartSampler};
 use crate::tracker_task::env::{TrackerEnv, TrackerEnvState};
 use crate::tracker_task::reward::TrackingTerms;
@@ -40,7 +41,7 @@ pub struct TrackerVecEnv {
 #[derive(Serialize, Deserialize)]
 struct SlotState {
     env: TrackerEnvState,
-    rng: (Vec<u8>, u64, String),
+    rng: RngState,
     term_sums: [f64; 9],
     steps: u64,
     ended: Vec<(usize, usize, bool)>,
@@ -54,17 +55,6 @@ struct VecState {
     slots: Vec<SlotState>,
 }
 
-fn rng_state(r: &ChaCha8Rng) -> (Vec<u8>, u64, String) {
-    (r.get_seed().to_vec(), r.get_stream(), r.get_word_pos().to_string())
-}
-
-fn rng_from(s: &(Vec<u8>, u64, String)) -> anyhow::Result<ChaCha8Rng> {
-    let seed: [u8; 32] = s.0.as_slice().try_into().map_err(|_| anyhow::anyhow!("bad RNG seed"))?;
-    let mut r = ChaCha8Rng::from_seed(seed);
-    r.set_stream(s.1);
-    r.set_word_pos(s.2.parse().map_err(|_| anyhow::anyhow!("bad RNG position"))?);
-    Ok(r)
-}
 
 impl TrackerVecEnv {
     pub fn new(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num_envs: usize, cfg: &TrackerTaskConfig) -> TrackerVecEnv {
@@ -262,7 +252,7 @@ impl Env for TrackerVecEnv {
             slots: self
                 .slots
                 .iter()
-                .map(|s| SlotState { env: s.env.save(s.episode_seed, self.randomization_scale), rng: rng_state(&s.rng), term_sums: s.term_sums, steps: s.steps, ended: s.ended.clone() })
+                .map(|s| SlotState { env: s.env.save(s.episode_seed, self.randomization_scale), rng: RngState::of(&s.rng), term_sums: s.term_sums, steps: s.steps, ended: s.ended.clone() })
                 .collect(),
         };
         serde_json::to_vec(&st).unwrap_or_default()
@@ -280,7 +270,7 @@ impl Env for TrackerVecEnv {
         self.slots.par_iter_mut().zip(&st.slots).try_for_each(|(slot, s)| -> anyhow::Result<()> {
             let r = refs.get(s.env.clip).ok_or_else(|| anyhow::anyhow!("saved clip {} is not in the corpus", s.env.clip))?;
             slot.env.restore(&s.env, r.clone())?;
-            slot.rng = rng_from(&s.rng)?;
+            slot.rng = s.rng.to_rng()?;
             slot.episode_seed = s.env.episode_seed;
             slot.term_sums = s.term_sums;
             slot.steps = s.steps;
