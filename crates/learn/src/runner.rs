@@ -314,6 +314,8 @@ impl Runner {
     /// `stop_when_solved`, or `stop` being raised), checkpointing into `out`.
     pub fn train(&mut self, out: &Path, stop: &AtomicBool, progress: Option<&ProgressBar>) -> Result<Outcome> {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        // A run killed while writing leaves its temporaries behind; this run owns the folder.
+        bodyhand_fileio::remove_stale_temporaries(out).with_context(|| format!("cleaning {}", out.display()))?;
         bodyhand_fileio::write_atomic(&out.join("config.toml"), self.config_toml()?.as_bytes())
             .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
         let max = self.cfg.runner.max_iterations;
