@@ -81,6 +81,45 @@ fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
     assert!(csv.lines().next().unwrap().starts_with("frame,time,root_x"));
     let v = json(&bodyhand().args(args).output().unwrap());
     assert_eq!(v["resumed"], 5);
+
+    // Another calibration into the same folder is refused in one line, nothing touched.
+    let scalar = out.join("scalar/calibration.json");
+    let other = bodyhand().args(["retarget", "--calib", scalar.to_str().unwrap(), "--input", corpus.to_str().unwrap(), "--out", rt.to_str().unwrap()]).output().unwrap();
+    assert!(!other.status.success());
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(err.contains("another robot, calibration or IK configuration") && err.contains("rt") && err.lines().count() == 1, "{err}");
+
+    // SIGKILL at seeded random points, then reruns: the same clips and exports, byte
+    // for byte, as the uninterrupted run, and no temporaries.
+    let killed = dir.path().join("killed");
+    let kargs: Vec<String> = args.iter().map(|a| if *a == rt.to_str().unwrap() { killed.to_str().unwrap().to_string() } else { a.to_string() }).collect();
+    let clips_in = |d: &Path| std::fs::read_dir(d).map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".retarget.npz")).count()).unwrap_or(0);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(16);
+    let mut interrupted = 0;
+    for _ in 0..2 {
+        use rand::Rng;
+        let mut child = bodyhand().args(&kargs).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let target = clips_in(&killed) + rng.gen_range(1..=2);
+        while clips_in(&killed) < target && child.try_wait().unwrap().is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(rng.gen_range(0..300)));
+        interrupted += child.try_wait().unwrap().is_none() as usize;
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    assert!(interrupted > 0, "no kill interrupted the run");
+    let last = json(&bodyhand().args(&kargs).output().unwrap());
+    assert!(last["resumed"].as_u64().unwrap() > 0, "{last:#}");
+    let names = |d: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&killed), names(&rt));
+    for n in names(&rt).iter().filter(|n| n.ends_with(".npz") || n.ends_with(".csv")) {
+        assert!(std::fs::read(killed.join(n)).unwrap() == std::fs::read(rt.join(n)).unwrap(), "{n} differs from the uninterrupted run's");
+    }
 }
 
 #[test]

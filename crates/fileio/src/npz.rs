@@ -37,17 +37,20 @@ impl NpzOut {
 
     pub fn to_bytes(&self) -> std::io::Result<Vec<u8>> {
         let mut buf = Cursor::new(Vec::new());
+        // A fixed entry time (the zip epoch): the same arrays give the same bytes, so a
+        // rerun's outputs can be compared with an earlier run's.
+        let options = || zip::write::FileOptions::default().last_modified_time(zip::DateTime::default());
         {
             let mut w = npyz::npz::NpzWriter::new(&mut buf);
             for (name, shape, data) in &self.arrays {
                 match data {
                     Data::F64(v) => {
-                        let mut a = w.array::<f64>(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
+                        let mut a = w.array::<f64>(name, options())?.default_dtype().shape(shape).begin_nd()?;
                         a.extend(v.iter().copied())?;
                         a.finish()?;
                     }
                     Data::U8(v) => {
-                        let mut a = w.array::<u8>(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
+                        let mut a = w.array::<u8>(name, options())?.default_dtype().shape(shape).begin_nd()?;
                         a.extend(v.iter().copied())?;
                         a.finish()?;
                     }

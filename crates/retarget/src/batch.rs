@@ -145,7 +145,28 @@ fn entry(clip: &RetargetedClip, file: &str, resumed: bool) -> ClipEntry {
     }
 }
 
-/// Retargets every input into `out_dir`, skipping clips an earlier run finished.
+/// The file a batch folder records its retargeter's fingerprint in.
+pub const FINGERPRINT_FILE: &str = "retarget.fingerprint";
+
+/// Records `fingerprint` in `out_dir`, or refuses a folder whose clips were made with
+/// another robot, calibration or IK configuration.
+fn check_fingerprint(out_dir: &Path, fingerprint: &str) -> std::io::Result<()> {
+    let p = out_dir.join(FINGERPRINT_FILE);
+    match std::fs::read_to_string(&p) {
+        Ok(old) if old.trim() == fingerprint => Ok(()),
+        Ok(old) => Err(std::io::Error::other(format!(
+            "{}: its clips were retargeted with another robot, calibration or IK configuration (fingerprint {} here, {} now); retarget into a new --out folder or empty this one",
+            out_dir.display(),
+            &old.trim()[..old.trim().len().min(12)],
+            &fingerprint[..12]
+        ))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => bodyhand_fileio::write_atomic(&p, format!("{fingerprint}\n").as_bytes()),
+        Err(e) => Err(e),
+    }
+}
+
+/// Retargets every input into `out_dir`, skipping clips an earlier run finished (and
+/// making any of their exports that are missing).
 /// `load` turns an input path into a canonical clip; `tick` is called per clip.
 pub fn retarget_batch<L, T>(
     retargeter: &Retargeter,
@@ -160,6 +181,10 @@ where
     T: Fn() + Sync,
 {
     std::fs::create_dir_all(out_dir)?;
+    // A run killed mid-write leaves temporaries; clips are written atomically, so a clip
+    // is either whole (and resumed) or absent (and redone).
+    bodyhand_fileio::remove_stale_temporaries(out_dir)?;
+    check_fingerprint(out_dir, &retargeter.fingerprint())?;
     let results: Vec<Result<ClipEntry, (String, String)>> = inputs
         .par_iter()
         .map_init(
@@ -169,22 +194,35 @@ where
                 let path = out_dir.join(&file);
                 let src = input.display().to_string();
                 let r = (|| {
+                    let stem = file.trim_end_matches(".retarget.npz");
+                    // Exports a killed run did not get to are made from the finished clip.
+                    let write_exports = |clip: &RetargetedClip, only_missing: bool| -> Result<(), String> {
+                        for x in exports {
+                            let target = match x {
+                                Export::Beyondmimic => out_dir.join(format!("{stem}.motion.npz")),
+                                Export::SomaCsv => out_dir.join(format!("{stem}.csv")),
+                            };
+                            if only_missing && target.is_file() {
+                                continue;
+                            }
+                            match x {
+                                Export::Beyondmimic => export_beyondmimic(retargeter.robot, clip, &target),
+                                Export::SomaCsv => export_soma_csv(retargeter.robot, clip, &target),
+                            }
+                            .map_err(|e| format!("{stem}: export failed: {e}"))?;
+                        }
+                        Ok(())
+                    };
                     if path.exists() {
                         if let Ok(done) = RetargetedClip::load(&path) {
+                            write_exports(&done, true)?;
                             return Ok(entry(&done, &file, true));
                         }
                     }
                     let human = load(input)?;
                     let clip = retargeter.retarget(ik, &human);
                     clip.save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-                    let stem = file.trim_end_matches(".retarget.npz");
-                    for x in exports {
-                        match x {
-                            Export::Beyondmimic => export_beyondmimic(retargeter.robot, &clip, &out_dir.join(format!("{stem}.motion.npz"))),
-                            Export::SomaCsv => export_soma_csv(retargeter.robot, &clip, &out_dir.join(format!("{stem}.csv"))),
-                        }
-                        .map_err(|e| format!("{stem}: export failed: {e}"))?;
-                    }
+                    write_exports(&clip, false)?;
                     Ok(entry(&clip, &file, false))
                 })();
                 tick();
