@@ -13,7 +13,7 @@ use crate::harness::Harness;
 use crate::metrics::{saturated_channels, EpisodeMetrics, MetricAccumulator};
 use crate::reference::{PlantReference, PlantSites};
 use crate::reward::{RewardContext, RewardTerms};
-use crate::sim::Sim;
+use crate::sim::{Sim, SimState};
 use anyhow::Result;
 use bodyhand_coordination::{GateChannel, GateMultipliers, MergeLayout, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandKinematics, HandsConfig};
@@ -153,11 +153,7 @@ pub struct PlantEnvState {
     pub terminated: bool,
     pub harness: f64,
     pub cost_scale: f64,
-    pub qpos: Vec<f64>,
-    pub qvel: Vec<f64>,
-    pub ctrl: Vec<f64>,
-    pub xfrc: Vec<f64>,
-    pub warmstart: Vec<f64>,
+    pub sim: SimState,
     pub time: f64,
     pub controller: crate::control::ControllerState,
     pub noise_rng: crate::rng_state::RngState,
@@ -405,7 +401,6 @@ impl PlantEnv {
     /// The episode's state between steps, for checkpoints. `start` says how the
     /// episode began (its reset arguments), so the restore redraws the same model.
     pub fn save(&self, start: EpisodeStart) -> PlantEnvState {
-        let s = self.sim.snapshot();
         PlantEnvState {
             start,
             t: self.t,
@@ -413,11 +408,7 @@ impl PlantEnv {
             terminated: self.terminated,
             harness: self.harness_strength,
             cost_scale: self.cost_scale,
-            qpos: s.qpos,
-            qvel: s.qvel,
-            ctrl: s.ctrl,
-            xfrc: s.xfrc,
-            warmstart: s.warmstart,
+            sim: self.sim.snapshot(),
             time: self.sim.time(),
             controller: self.controller.save(),
             noise_rng: crate::rng_state::RngState::of(&self.noise_rng),
@@ -430,10 +421,11 @@ impl PlantEnv {
         self.cost_scale = st.cost_scale;
         self.set_harness_strength(st.harness);
         self.reset_with(reference, e.frame, e.seed, e.randomization_scale, e.default_pose);
-        if st.qpos.len() != self.sim.nq() || st.qvel.len() != self.sim.nv() {
+        let s = &st.sim;
+        if s.qpos.len() != self.sim.nq() || s.qvel.len() != self.sim.nv() || s.ctrl.len() != self.sim.nu() || s.warmstart.len() != self.sim.nv() {
             anyhow::bail!("environment state does not match this robot");
         }
-        self.sim.restore(&crate::sim::SimState { qpos: st.qpos.clone(), qvel: st.qvel.clone(), ctrl: st.ctrl.clone(), xfrc: st.xfrc.clone(), warmstart: st.warmstart.clone() });
+        self.sim.restore(s);
         self.sim.set_time(st.time);
         // The state is always left after step1 (actuation's split step); redo it.
         self.sim.step1();

@@ -25,7 +25,7 @@ impl Randomization {
     pub const OFF: Randomization = Randomization { friction: 0.0, link_mass: 0.0, pd_gains: 0.0 };
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SimState {
     pub qpos: Vec<f64>,
     pub qvel: Vec<f64>,

@@ -8,7 +8,7 @@
 //! the deployed tracker runs), the critic observation, reward terms, termination.
 
 use crate::control::{ClipWindow, ReferenceWindow, TrackerObservation};
-use crate::env::{PlantEnv, PlantModel};
+use crate::env::{EpisodeStart, PlantEnv, PlantEnvState, PlantModel};
 use crate::geometry::{heading_inverse, v};
 use crate::reference::PlantReference;
 use crate::tracker_task::reward::{tracking_reward, TrackingContext, TrackingRewardConfig, TrackingTerms};
@@ -85,28 +85,18 @@ pub struct TrackerEnv {
     rng: ChaCha8Rng,
     /// Control steps until the next push.
     next_push: usize,
-    /// Which clip and frame the episode started at (for the start sampler).
+    /// Which clip the episode runs on and how it started (frame for the start sampler,
+    /// seed and randomization for checkpoints).
     pub clip: usize,
-    pub start: usize,
+    pub episode: EpisodeStart,
 }
 
-/// The serializable part of an environment between steps (with the plant's simulation
-/// state, what resuming a run needs to continue it exactly).
+/// An environment's state between steps: the plant's episode (physics, how it started)
+/// and the policy-side history, what resuming a run needs to continue it exactly.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrackerEnvState {
     pub clip: usize,
-    pub start: usize,
-    pub t: usize,
-    pub steps: usize,
-    pub episode_seed: u64,
-    pub randomization_scale: f64,
-    pub harness: f64,
-    pub qpos: Vec<f64>,
-    pub qvel: Vec<f64>,
-    pub ctrl: Vec<f64>,
-    pub xfrc: Vec<f64>,
-    pub warmstart: Vec<f64>,
-    pub time: f64,
+    pub plant: PlantEnvState,
     pub action: Vec<f32>,
     pub prev_action: Vec<f32>,
     pub next_push: usize,
@@ -131,7 +121,7 @@ impl TrackerEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             next_push: usize::MAX,
             clip: 0,
-            start: 0,
+            episode: EpisodeStart { frame: 0, seed: 0, randomization_scale: 0.0, default_pose: false },
         }
     }
 
@@ -146,7 +136,7 @@ impl TrackerEnv {
     /// harness at `harness` and model parameters drawn from `seed`.
     pub fn reset(&mut self, clip: usize, reference: Arc<PlantReference>, frame: usize, seed: u64, randomization_scale: f64, harness: f64) {
         self.clip = clip;
-        self.start = frame;
+        self.episode = EpisodeStart { frame, seed, randomization_scale, default_pose: false };
         self.plant.set_harness_strength(harness);
         self.plant.reset_with(reference, frame, seed, randomization_scale, false);
         self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5851_F42D_4C95_7F2D);
@@ -313,22 +303,10 @@ impl TrackerEnv {
         self.next_push = self.next_push.saturating_add(steps);
     }
 
-    pub fn save(&self, episode_seed: u64, randomization_scale: f64) -> TrackerEnvState {
-        let s = self.plant.sim.snapshot();
+    pub fn save(&self) -> TrackerEnvState {
         TrackerEnvState {
             clip: self.clip,
-            start: self.start,
-            t: self.plant.t,
-            steps: self.plant.steps,
-            episode_seed,
-            randomization_scale,
-            harness: self.plant.harness_strength(),
-            qpos: s.qpos,
-            qvel: s.qvel,
-            ctrl: s.ctrl,
-            xfrc: s.xfrc,
-            warmstart: s.warmstart,
-            time: self.plant.sim.time(),
+            plant: self.plant.save(self.episode),
             action: self.action.clone(),
             prev_action: self.prev_action.clone(),
             next_push: self.next_push,
@@ -338,23 +316,12 @@ impl TrackerEnv {
 
     /// Restores a state saved by [`TrackerEnv::save`] on the clip `reference`.
     pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> anyhow::Result<()> {
-        // The episode's model parameters come from its seed, as at its reset.
-        self.plant.set_harness_strength(st.harness);
-        self.plant.reset_with(reference, st.start, st.episode_seed, st.randomization_scale, false);
-        let n = (self.plant.sim.nq(), self.plant.sim.nv());
-        if st.qpos.len() != n.0 || st.qvel.len() != n.1 || st.action.len() != self.action.len() {
+        if st.action.len() != self.action.len() || st.prev_action.len() != self.action.len() {
             anyhow::bail!("environment state does not match this robot");
         }
-        self.plant.sim.restore(&crate::sim::SimState { qpos: st.qpos.clone(), qvel: st.qvel.clone(), ctrl: st.ctrl.clone(), xfrc: st.xfrc.clone(), warmstart: st.warmstart.clone() });
-        self.plant.sim.set_time(st.time);
-        self.plant.sim.step1();
-        self.plant.t = st.t;
-        self.plant.steps = st.steps;
-        self.plant.state.copy_from_sim(&self.plant.sim);
-        let model = self.plant.model.clone();
-        self.plant.robot_geometry = crate::geometry::RobotGeometry::read(&self.plant.sim, &model.sites, model.robot.root_qpos_adr);
+        self.plant.restore(&st.plant, reference)?;
         self.clip = st.clip;
-        self.start = st.start;
+        self.episode = st.plant.start;
         self.action.copy_from_slice(&st.action);
         self.prev_action.copy_from_slice(&st.prev_action);
         self.next_push = st.next_push;

@@ -19,7 +19,6 @@ use std::sync::Arc;
 struct Slot {
     env: TrackerEnv,
     rng: ChaCha8Rng,
-    episode_seed: u64,
     term_sums: [f64; 9],
     steps: u64,
     /// Episodes that ended since the last rollout: (clip, start, failed).
@@ -85,9 +84,9 @@ impl TrackerVecEnv {
         let frames: Vec<usize> = references.iter().map(|r| r.frames()).collect();
         let sampler = StartSampler::new(cfg.start_sampling, &frames, 1.0 / crate::reward::CONTROL_DT);
         let mut slots = Vec::with_capacity(num_envs);
-        slots.push(Slot { env: probe, rng: ChaCha8Rng::seed_from_u64(0), episode_seed: 0, term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
+        slots.push(Slot { env: probe, rng: ChaCha8Rng::seed_from_u64(0), term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
         while slots.len() < num_envs {
-            slots.push(Slot { env: TrackerEnv::new(model.clone(), references[0].clone(), cfg), rng: ChaCha8Rng::seed_from_u64(0), episode_seed: 0, term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
+            slots.push(Slot { env: TrackerEnv::new(model.clone(), references[0].clone(), cfg), rng: ChaCha8Rng::seed_from_u64(0), term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
         }
         TrackerVecEnv {
             spec,
@@ -144,8 +143,8 @@ struct Shared<'a> {
 fn reset_slot(slot: &mut Slot, s: &Shared) {
     let (clip, frame) = slot.env_sample(s.sampler);
     let harness = s.curriculum.draw(s.harness_max, slot.rng.gen(), slot.rng.gen());
-    slot.episode_seed = slot.rng.gen();
-    slot.env.reset(clip, s.refs[clip].clone(), frame, slot.episode_seed, s.randomization_scale, harness);
+    let seed = slot.rng.gen();
+    slot.env.reset(clip, s.refs[clip].clone(), frame, seed, s.randomization_scale, harness);
 }
 
 impl Slot {
@@ -197,7 +196,7 @@ impl Env for TrackerVecEnv {
                 *done = failed || truncated;
                 *timeout = truncated;
                 if *done {
-                    slot.ended.push((slot.env.clip, slot.env.start, failed));
+                    slot.ended.push((slot.env.clip, slot.env.episode.frame, failed));
                     reset_slot(slot, &shared);
                 }
                 slot.env.write_actor_obs(obs);
@@ -252,7 +251,7 @@ impl Env for TrackerVecEnv {
             slots: self
                 .slots
                 .iter()
-                .map(|s| SlotState { env: s.env.save(s.episode_seed, self.randomization_scale), rng: RngState::of(&s.rng), term_sums: s.term_sums, steps: s.steps, ended: s.ended.clone() })
+                .map(|s| SlotState { env: s.env.save(), rng: RngState::of(&s.rng), term_sums: s.term_sums, steps: s.steps, ended: s.ended.clone() })
                 .collect(),
         };
         serde_json::to_vec(&st).unwrap_or_default()
@@ -271,7 +270,6 @@ impl Env for TrackerVecEnv {
             let r = refs.get(s.env.clip).ok_or_else(|| anyhow::anyhow!("saved clip {} is not in the corpus", s.env.clip))?;
             slot.env.restore(&s.env, r.clone())?;
             slot.rng = s.rng.to_rng()?;
-            slot.episode_seed = s.env.episode_seed;
             slot.term_sums = s.term_sums;
             slot.steps = s.steps;
             slot.ended = s.ended.clone();
