@@ -1,4 +1,4 @@
-//! Project tasks: `cargo xtask setup | demo | test | bench [ARGS]`.
+//! Project tasks: `cargo xtask setup | demo | test | bench [ARGS] | fuzz [TARGET ...]`.
 //!
 //! `setup` installs MuJoCo's shared library from the PyPI wheel `mujoco==3.17.0` into
 //! `third_party/mujoco` (lib/ and include/), which `.cargo/config.toml` points the
@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod ao29;
+mod fuzz;
 
 const MUJOCO_VERSION: &str = "3.17.0";
 
@@ -45,8 +46,12 @@ fn main() -> Result<()> {
             a.extend(rest.iter().map(String::as_str));
             cargo(&root, &a)
         }
+        "fuzz" => {
+            setup(&root)?;
+            fuzz::run(&root, &rest)
+        }
         _ => {
-            eprintln!("usage: cargo xtask <setup|demo|test|bench|gen-ao29> [ARGS...]");
+            eprintln!("usage: cargo xtask <setup|demo|test|bench|fuzz|gen-ao29> [ARGS...]");
             if task == "help" {
                 Ok(())
             } else {

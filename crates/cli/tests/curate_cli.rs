@@ -51,6 +51,51 @@ fn bench_then_curate_then_descriptors_on_a_synthesized_corpus() {
     }
     assert!(out.join("decisions.jsonl").is_file());
 
+    // Other curation settings into the same folder are refused in one line.
+    let other = bodyhand().args(["curate", "--input", clips.to_str().unwrap(), "--out", out.to_str().unwrap(), "--self-collision-depth", "0.5"]).output().unwrap();
+    assert!(!other.status.success());
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(err.contains("another robot, curation configuration or retarget") && err.lines().count() == 1, "{err}");
+
+    // SIGKILL at seeded random points, then a rerun: the same curated clips, records and
+    // decisions as the uninterrupted run, and no temporaries.
+    let killed = dir.path().join("killed");
+    let kargs: Vec<&str> = args.iter().map(|a| if *a == out.to_str().unwrap() { killed.to_str().unwrap() } else { a }).collect();
+    let records_in = |d: &Path| std::fs::read_dir(d.join("records")).map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".json")).count()).unwrap_or(0);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(21);
+    let mut interrupted = 0;
+    for _ in 0..3 {
+        use rand::Rng;
+        let mut child = bodyhand().args(&kargs).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let target = records_in(&killed) + rng.gen_range(0..=1);
+        while records_in(&killed) < target && child.try_wait().unwrap().is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(rng.gen_range(0..400)));
+        interrupted += child.try_wait().unwrap().is_none() as usize;
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    assert!(interrupted > 0, "no kill interrupted the run");
+    json(&bodyhand().args(&kargs).output().unwrap());
+    let listing = |d: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        v.sort();
+        v
+    };
+    for sub in ["clips", "records"] {
+        assert_eq!(listing(&killed.join(sub)), listing(&out.join(sub)), "{sub}");
+    }
+    for n in listing(&out.join("clips")) {
+        assert!(std::fs::read(killed.join("clips").join(&n)).unwrap() == std::fs::read(out.join("clips").join(&n)).unwrap(), "{n} differs");
+    }
+    for n in listing(&out.join("records")) {
+        let read = |d: &Path| std::fs::read_to_string(d.join("records").join(&n)).unwrap().replace(d.to_str().unwrap(), "OUT");
+        assert_eq!(read(&killed), read(&out), "record {n}");
+    }
+    assert!(std::fs::read(killed.join("decisions.jsonl")).unwrap() == std::fs::read(out.join("decisions.jsonl")).unwrap());
+    assert!(!listing(&killed).iter().chain(&listing(&killed.join("clips"))).any(|n| n.starts_with(".tmp-")));
+
     // one clip's descriptors
     let clip = clips.join("locomotion-000.retarget.npz");
     let d = json(&bodyhand().args(["curate", "descriptors", clip.to_str().unwrap(), "--json"]).output().unwrap());

@@ -64,10 +64,62 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     // The training corpus command documented in configs/residual.toml draws other seeds.
     let train = dir.path().join("train");
     let t = train.to_str().unwrap();
-    json(&bodyhand().args(["suite", "build", "--out", t, "--per-regime", "1", "--seed", "1234", "--regimes", "manipulation,close-bimanual", "--mirror", "--spare", "2", "--json"]).output().unwrap());
+    let train_args = |out: &str| -> Vec<String> {
+        ["suite", "build", "--out", out, "--per-regime", "1", "--seed", "1234", "--regimes", "manipulation,close-bimanual", "--mirror", "--spare", "2", "--json"].map(String::from).to_vec()
+    };
+    let started = std::time::Instant::now();
+    json(&bodyhand().args(train_args(t)).output().unwrap());
+    let uninterrupted = started.elapsed();
     let (a, b) = (seeds(&suite), seeds(&train));
     assert!(!a.is_empty() && !b.is_empty());
     assert!(a.is_disjoint(&b), "suite and training corpus share seeds: {:?}", a.intersection(&b).collect::<Vec<_>>());
+
+    // The same folder with another seed is refused in one line.
+    let other = bodyhand().args(["suite", "build", "--out", t, "--per-regime", "1", "--seed", "77", "--regimes", "manipulation,close-bimanual", "--mirror", "--spare", "2"]).output().unwrap();
+    assert!(!other.status.success());
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(err.contains("another seed") && err.lines().count() == 1, "{err}");
+
+    // SIGKILL at seeded random moments of the build (a fraction of the uninterrupted run's
+    // duration: synthesis, retargeting or curation), then a rerun: the same manifest and
+    // curated clips: every array bit for bit, the metadata the same but for the folder
+    // (each clip names its source file).
+    let killed = dir.path().join("killed").join("train");
+    let k = killed.to_str().unwrap();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(5);
+    let mut interrupted = 0;
+    for _ in 0..2 {
+        use rand::Rng;
+        let mut child = bodyhand().args(train_args(k)).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        std::thread::sleep(uninterrupted.mul_f64(rng.gen_range(0.1..0.9)));
+        interrupted += child.try_wait().unwrap().is_none() as usize;
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    assert!(interrupted > 0, "no kill interrupted the build");
+    json(&bodyhand().args(train_args(k)).output().unwrap());
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{}: {e}", d.join(f).display()));
+    assert!(read(&killed, "suite.json") == read(&train, "suite.json"));
+    let manifest: serde_json::Value = serde_json::from_slice(&read(&train, "suite.json")).unwrap();
+    for m in manifest["motions"].as_array().unwrap() {
+        let f = m["file"].as_str().unwrap();
+        let (mut a, mut b) = (bodyhand_fileio::npz::NpzIn::open(&killed.join(f)).unwrap(), bodyhand_fileio::npz::NpzIn::open(&train.join(f)).unwrap());
+        let sorted = |z: &bodyhand_fileio::npz::NpzIn<_>| {
+            let mut n = z.names();
+            n.sort();
+            n
+        };
+        assert_eq!(sorted(&a), sorted(&b), "{f}");
+        for n in sorted(&a) {
+            if n == "meta" {
+                let meta = |z: &mut bodyhand_fileio::npz::NpzIn<std::io::BufReader<std::fs::File>>, d: &Path| String::from_utf8(z.bytes("meta").unwrap().unwrap()).unwrap().replace(d.to_str().unwrap(), "OUT");
+                assert_eq!(meta(&mut a, &killed), meta(&mut b, &train), "{f}");
+            } else {
+                let (x, y) = (a.f64(&n).unwrap().unwrap(), b.f64(&n).unwrap().unwrap());
+                assert!(x.0 == y.0 && x.1.iter().zip(&y.1).all(|(p, q)| p.to_bits() == q.to_bits()), "{f}: array {n} differs from the uninterrupted build's");
+            }
+        }
+    }
 }
 
 #[test]

@@ -31,6 +31,20 @@ pub struct Curator<'a> {
 }
 
 impl<'a> Curator<'a> {
+    /// What a curated folder's contents depend on besides the clips' names: the robot
+    /// (name and model sizes), the curation configuration, and the stamp of every input
+    /// folder (`retarget.fingerprint`: its robot, calibration and IK settings).
+    pub fn fingerprint(&self, inputs: &[PathBuf]) -> std::io::Result<String> {
+        let mut f = bodyhand_fileio::Fingerprint::new().part(self.robot.signature()).json(&self.cfg);
+        let mut dirs: Vec<&Path> = inputs.iter().filter_map(|p| p.parent()).collect();
+        dirs.sort();
+        dirs.dedup();
+        for d in dirs {
+            f = f.file(&d.join(bodyhand_retarget::FINGERPRINT_FILE))?;
+        }
+        Ok(f.hex())
+    }
+
     pub fn new(robot: &'a Robot, cfg: CurateConfig) -> Result<Curator<'a>, String> {
         Replay::new(robot, &cfg.robot)?;
         let joint_adrs = robot.body_joints.iter().map(|j| j.qpos_adr).collect();
@@ -221,11 +235,28 @@ pub fn list_clips(dir: &Path) -> Result<Vec<PathBuf>, String> {
 /// Curates every clip in `files` into `out` (curated clips in `out/clips/`, one
 /// decision file per clip in `out/records/`). A clip whose record already exists is
 /// not redone (resume), so an interrupted run picks up where it stopped.
+///
+/// A run killed at any point leaves whole files only (each is written atomically) plus
+/// temporaries, which the rerun removes; a clip written without its record is redone.
+/// The folder is stamped ([`FINGERPRINT_FILE`]) with what its contents depend on, so a
+/// rerun with another robot, configuration or retargeted input is refused.
 pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, String> {
     let (clips_dir, rec_dir) = (out.join("clips"), out.join("records"));
     for d in [&clips_dir, &rec_dir] {
         std::fs::create_dir_all(d).map_err(|e| format!("{}: cannot create directory: {e}", d.display()))?;
     }
+    for d in [out, &clips_dir, &rec_dir] {
+        bodyhand_fileio::remove_stale_temporaries(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let fingerprint = cur.fingerprint(files).map_err(|e| e.to_string())?;
+    bodyhand_fileio::claim_folder(
+        out,
+        FINGERPRINT_FILE,
+        &fingerprint,
+        "its clips were curated with another robot, curation configuration or retargeted input",
+        "curate into a new --out folder or empty this one",
+    )
+    .map_err(|e| e.to_string())?;
     let results: Result<Vec<ClipResult>, String> = files
         .par_iter()
         .map_init(
@@ -265,6 +296,9 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
 }
 
 pub const SELECTION: &str = "selection";
+
+/// The file a curated folder records its curator's fingerprint in.
+pub const FINGERPRINT_FILE: &str = "curate.fingerprint";
 
 /// Worker threads [`curate_corpus`] runs on (the rayon pool's size).
 pub fn worker_threads() -> usize {

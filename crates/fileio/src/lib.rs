@@ -3,7 +3,10 @@
 //! directory, flushed, then renamed over the destination, so a killed run never leaves
 //! a half-written artifact behind.
 
+pub mod folder;
 pub mod npz;
+
+pub use folder::{claim_folder, Fingerprint};
 
 use std::io::Write;
 use std::path::Path;

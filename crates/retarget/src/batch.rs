@@ -148,23 +148,6 @@ fn entry(clip: &RetargetedClip, file: &str, resumed: bool) -> ClipEntry {
 /// The file a batch folder records its retargeter's fingerprint in.
 pub const FINGERPRINT_FILE: &str = "retarget.fingerprint";
 
-/// Records `fingerprint` in `out_dir`, or refuses a folder whose clips were made with
-/// another robot, calibration or IK configuration.
-fn check_fingerprint(out_dir: &Path, fingerprint: &str) -> std::io::Result<()> {
-    let p = out_dir.join(FINGERPRINT_FILE);
-    match std::fs::read_to_string(&p) {
-        Ok(old) if old.trim() == fingerprint => Ok(()),
-        Ok(old) => Err(std::io::Error::other(format!(
-            "{}: its clips were retargeted with another robot, calibration or IK configuration (fingerprint {} here, {} now); retarget into a new --out folder or empty this one",
-            out_dir.display(),
-            &old.trim()[..old.trim().len().min(12)],
-            &fingerprint[..12]
-        ))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => bodyhand_fileio::write_atomic(&p, format!("{fingerprint}\n").as_bytes()),
-        Err(e) => Err(e),
-    }
-}
-
 /// Retargets every input into `out_dir`, skipping clips an earlier run finished (and
 /// making any of their exports that are missing).
 /// `load` turns an input path into a canonical clip; `tick` is called per clip.
@@ -184,7 +167,13 @@ where
     // A run killed mid-write leaves temporaries; clips are written atomically, so a clip
     // is either whole (and resumed) or absent (and redone).
     bodyhand_fileio::remove_stale_temporaries(out_dir)?;
-    check_fingerprint(out_dir, &retargeter.fingerprint())?;
+    bodyhand_fileio::claim_folder(
+        out_dir,
+        FINGERPRINT_FILE,
+        &retargeter.fingerprint(),
+        "its clips were retargeted with another robot, calibration or IK configuration",
+        "retarget into a new --out folder or empty this one",
+    )?;
     let results: Vec<Result<ClipEntry, (String, String)>> = inputs
         .par_iter()
         .map_init(

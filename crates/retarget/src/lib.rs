@@ -18,7 +18,7 @@ mod ik;
 mod linalg;
 mod pipeline;
 
-pub use batch::{retarget_batch, ClipEntry, ErrorSums, Export, Manifest};
+pub use batch::{retarget_batch, ClipEntry, ErrorSums, Export, Manifest, FINGERPRINT_FILE};
 pub use clip::{RetargetMeta, RetargetedClip};
 pub use export::{export_beyondmimic, export_soma_csv};
 pub use ik::{BodyIk, IkConfig, IkStats};

@@ -28,16 +28,11 @@ impl<'a> Retargeter<'a> {
     /// calibration, IK settings — as a SHA-256 hex digest. A batch folder records it, so a
     /// rerun never mixes clips made another way.
     pub fn fingerprint(&self) -> String {
-        use sha2::{Digest, Sha256};
-        let mut h = Sha256::new();
-        h.update(self.robot.name.as_bytes());
-        h.update([0]);
-        h.update(format!("nq {} nv {} nu {}", self.robot.nq(), self.robot.nv(), self.robot.nu()).as_bytes());
-        h.update([0]);
-        h.update(serde_json::to_vec(self.calibration).unwrap_or_default());
-        h.update([0]);
-        h.update(serde_json::to_vec(&self.cfg).unwrap_or_default());
-        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+        bodyhand_fileio::Fingerprint::new()
+            .part(self.robot.signature())
+            .json(self.calibration)
+            .json(&self.cfg)
+            .hex()
     }
 
     pub fn new(robot: &'a Robot, calibration: &'a Calibration, cfg: IkConfig) -> Result<Self, String> {

@@ -410,6 +410,12 @@ impl Robot {
         })
     }
 
+    /// The robot's name and model sizes, the part of an output folder's fingerprint
+    /// that says which robot made it.
+    pub fn signature(&self) -> String {
+        format!("{} nq {} nv {} nu {}", self.name, self.nq(), self.nv(), self.nu())
+    }
+
     pub fn nq(&self) -> usize {
         self.model.ffi().nq as usize
     }

@@ -65,6 +65,9 @@ pub struct BuildArgs {
     self_collision: super::curate::SelfCollisionArgs,
 }
 
+/// The file a suite folder records what it was built from in.
+pub const SUITE_FINGERPRINT_FILE: &str = "suite.fingerprint";
+
 /// What to synthesize and keep.
 pub struct SuiteSpec<'a> {
     pub per_regime: usize,
@@ -122,6 +125,27 @@ pub fn build_suite_with(
     let curate_cfg = self_collision.apply(&robot, base_cfg)?;
     let synth_n = per_regime + ((per_regime as f64 * spare).ceil() as usize).max(1);
     let corpus = out.join("corpus");
+    // A rerun (after a kill) resumes: synthesis is deterministic and rewrites the same
+    // clips, retargeting and curation skip finished clips. Other settings would mix two
+    // suites under one set of clip names, so they are refused.
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    for d in [out, corpus.as_path()] {
+        bodyhand_fileio::remove_stale_temporaries(d).with_context(|| format!("cleaning {}", d.display()))?;
+    }
+    let fingerprint = bodyhand_fileio::Fingerprint::new()
+        .part(robot.signature())
+        .file(pairs_path)?
+        .json(&(per_regime, synth_n, seed, seconds, spec.mirror))
+        .json(&regimes)
+        .json(&curate_cfg)
+        .hex();
+    bodyhand_fileio::claim_folder(
+        out,
+        SUITE_FINGERPRINT_FILE,
+        &fingerprint,
+        "it holds a suite built with another seed, size, robot, calibration pairs or curation configuration",
+        "build into a new --out folder or empty this one",
+    )?;
     ctx.info(format!("suite: synthesizing {synth_n} motions per regime (seed {seed}, {seconds} s) into {}", corpus.display()));
     let pb = ctx.progress((synth_n * REGIMES.len()) as u64, "synthesize");
     let synth = bodyhand_motion::synth::synth_corpus(&corpus, synth_n, seed, seconds, |_| pb.inc(1))?;
