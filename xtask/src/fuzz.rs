@@ -4,7 +4,7 @@
 //! Each target runs until `--seconds` (default 600) or `--runs` executions (default
 //! 10,000,000), whichever comes first, starting from its checked-in corpus
 //! (`fuzz/corpus/<target>/`). New inputs go to `target/fuzz/corpus/<target>/`; at the end
-//! the ones that add coverage are merged into the checked-in corpus, and every crash
+//! the checked-in corpus is replaced by a smallest set covering what both reach, and every crash
 //! input is copied there too (the stable test `crates/fuzz/tests/corpus.rs` replays it,
 //! so it fails until the parser is fixed). Prints executions, coverage and crashes per
 //! target.
@@ -24,7 +24,7 @@ struct Outcome {
     coverage: u64,
     features: u64,
     corpus_files: usize,
-    added_to_corpus: usize,
+    corpus_files_before: usize,
     crashes: Vec<PathBuf>,
 }
 
@@ -59,7 +59,7 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
     for t in &targets {
         let o = fuzz_one(root, &bin, t, seconds, runs)?;
         eprintln!(
-            "xtask fuzz: {:<15} {:>11} runs in {:>6.0} s ({:>8.0}/s), cov {:>5}, ft {:>6}, corpus {:>4} (+{}), crashes {}",
+            "xtask fuzz: {:<15} {:>11} runs in {:>6.0} s ({:>8.0}/s), cov {:>5}, ft {:>6}, corpus {:>4} (was {}), crashes {}",
             o.target,
             o.executions,
             o.seconds,
@@ -67,7 +67,7 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
             o.coverage,
             o.features,
             o.corpus_files,
-            o.added_to_corpus,
+            o.corpus_files_before,
             o.crashes.len()
         );
         outcomes.push(o);
@@ -77,14 +77,14 @@ pub fn run(root: &Path, args: &[String]) -> Result<()> {
             .iter()
             .map(|o| {
                 format!(
-                    "{{\"target\":\"{}\",\"executions\":{},\"seconds\":{:.1},\"coverage\":{},\"features\":{},\"corpus_files\":{},\"added_to_corpus\":{},\"crashes\":[{}]}}",
+                    "{{\"target\":\"{}\",\"executions\":{},\"seconds\":{:.1},\"coverage\":{},\"features\":{},\"corpus_files\":{},\"corpus_files_before\":{},\"crashes\":[{}]}}",
                     o.target,
                     o.executions,
                     o.seconds,
                     o.coverage,
                     o.features,
                     o.corpus_files,
-                    o.added_to_corpus,
+                    o.corpus_files_before,
                     o.crashes.iter().map(|c| format!("\"{}\"", c.display())).collect::<Vec<_>>().join(",")
                 )
             })
@@ -192,19 +192,7 @@ fn fuzz_one(root: &Path, bin: &Path, target: &str, seconds: u64, runs: u64) -> R
     if crashes.is_empty() && !out.status.success() {
         bail!("{target}: the fuzzer stopped with {} and no crash input; see target/fuzz/{target}.log", out.status);
     }
-    // Keep only what adds coverage over the checked-in corpus.
-    let merge = Command::new(bin)
-        .env("BODYHAND_FUZZ_TARGET", target)
-        .arg("-merge=1")
-        .arg("-max_len=65536")
-        .arg("-timeout=20")
-        .arg(&corpus)
-        .arg(&found)
-        .output()
-        .context("merging the corpus")?;
-    if !merge.status.success() {
-        bail!("{target}: merging new inputs into {} failed: {}", corpus.display(), String::from_utf8_lossy(&merge.stderr).lines().last().unwrap_or(""));
-    }
+    minimize_corpus(root, bin, target, &corpus, &found)?;
     Ok(Outcome {
         target: target.to_string(),
         executions: stat("stat::number_of_executed_units:").unwrap_or(0),
@@ -212,9 +200,45 @@ fn fuzz_one(root: &Path, bin: &Path, target: &str, seconds: u64, runs: u64) -> R
         coverage: field("cov:"),
         features: field("ft:"),
         corpus_files: count_files(&corpus),
-        added_to_corpus: count_files(&corpus).saturating_sub(before),
+        corpus_files_before: before,
         crashes,
     })
+}
+
+/// Replaces the checked-in corpus by a smallest set of inputs (libFuzzer's set-cover merge)
+/// that covers every feature the checked-in and the new inputs reach together; seeds
+/// (`seed-*`) and regression inputs (`crash-*`, `timeout-*`, `oom-*`) always stay.
+fn minimize_corpus(root: &Path, bin: &Path, target: &str, corpus: &Path, found: &Path) -> Result<()> {
+    let merged = root.join("target/fuzz/merged").join(target);
+    let _ = std::fs::remove_dir_all(&merged);
+    std::fs::create_dir_all(&merged)?;
+    let out = Command::new(bin)
+        .env("BODYHAND_FUZZ_TARGET", target)
+        .arg("-set_cover_merge=1")
+        .arg("-max_len=65536")
+        .arg("-timeout=20")
+        .arg(&merged)
+        .arg(corpus)
+        .arg(found)
+        .output()
+        .context("merging the corpus")?;
+    if !out.status.success() {
+        bail!("{target}: merging the corpus failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or(""));
+    }
+    let kept = |p: &Path| {
+        let n = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        ["seed-", "crash-", "timeout-", "oom-"].iter().any(|k| n.starts_with(k))
+    };
+    for f in list_files(corpus).into_iter().filter(|f| !kept(f)) {
+        std::fs::remove_file(f)?;
+    }
+    for f in list_files(&merged) {
+        let dest = corpus.join(f.file_name().expect("a file"));
+        if !dest.exists() {
+            std::fs::copy(&f, dest)?;
+        }
+    }
+    Ok(())
 }
 
 fn list_files(dir: &Path) -> Vec<PathBuf> {

@@ -66,6 +66,67 @@ impl NpzOut {
     }
 }
 
+/// The longest `.npy` header accepted, and the deepest bracket nesting in it. Headers of
+/// plain arrays are about 120 bytes with two levels (`{...(...)}`); the limits stop
+/// crafted headers before npyz's header parser (a backtracking grammar) sees them — 118
+/// nested braces kept it busy for minutes (found by fuzzing).
+const MAX_HEADER_BYTES: usize = 4096;
+const MAX_HEADER_DEPTH: usize = 4;
+
+/// Checks an `.npy` header's size and shape (magic, version, length, printable ASCII,
+/// bracket depth) without parsing it.
+fn check_npy_header(r: &mut impl Read) -> std::io::Result<()> {
+    let bad = |m: &str| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("malformed .npy header: {m}"));
+    let mut pre = [0u8; 8];
+    r.read_exact(&mut pre).map_err(|_| bad("truncated"))?;
+    if &pre[..6] != b"\x93NUMPY" {
+        return Err(bad("no NUMPY magic"));
+    }
+    let len = match pre[6] {
+        1 => {
+            let mut b = [0u8; 2];
+            r.read_exact(&mut b).map_err(|_| bad("truncated"))?;
+            u16::from_le_bytes(b) as usize
+        }
+        2 | 3 => {
+            let mut b = [0u8; 4];
+            r.read_exact(&mut b).map_err(|_| bad("truncated"))?;
+            u32::from_le_bytes(b) as usize
+        }
+        v => return Err(bad(&format!("unknown version {v}"))),
+    };
+    if len > MAX_HEADER_BYTES {
+        return Err(bad(&format!("{len} bytes long (at most {MAX_HEADER_BYTES})")));
+    }
+    let mut text = vec![0u8; len];
+    r.read_exact(&mut text).map_err(|_| bad("truncated"))?;
+    let mut depth = 0usize;
+    for &c in &text {
+        match c {
+            b'{' | b'(' | b'[' => {
+                depth += 1;
+                if depth > MAX_HEADER_DEPTH {
+                    return Err(bad(&format!("nested deeper than {MAX_HEADER_DEPTH} brackets")));
+                }
+            }
+            b'}' | b')' | b']' => depth = depth.saturating_sub(1),
+            b' '..=b'~' | b'\n' => {}
+            _ => return Err(bad("not printable ASCII")),
+        }
+    }
+    Ok(())
+}
+
+/// `archive.by_name(name)`, with the entry's header checked first ([`check_npy_header`]).
+pub fn checked_by_name<'a, R: Read + Seek>(archive: &'a mut npyz::npz::NpzArchive<R>, name: &str) -> std::io::Result<Option<npyz::NpyFile<zip::read::ZipFile<'a>>>> {
+    match archive.zip_archive().by_name(&npyz::npz::file_name_from_array_name(name)) {
+        Ok(mut entry) => check_npy_header(&mut entry).map_err(|e| std::io::Error::new(e.kind(), format!("array {name:?}: {e}")))?,
+        Err(zip::result::ZipError::FileNotFound) => return Ok(None),
+        Err(e) => return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string())),
+    }
+    archive.by_name(name)
+}
+
 /// Reading side: arrays by name, with their shapes.
 pub struct NpzIn<R: Read + Seek> {
     archive: npyz::npz::NpzArchive<R>,
@@ -84,7 +145,7 @@ impl<R: Read + Seek> NpzIn<R> {
 
     /// An f64 array and its shape; `Ok(None)` when absent.
     pub fn f64(&mut self, name: &str) -> std::io::Result<Option<(Vec<usize>, Vec<f64>)>> {
-        match self.archive.by_name(name)? {
+        match checked_by_name(&mut self.archive, name)? {
             None => Ok(None),
             Some(npy) => {
                 let shape = npy.shape().iter().map(|&s| s as usize).collect();
@@ -94,7 +155,7 @@ impl<R: Read + Seek> NpzIn<R> {
     }
 
     pub fn bytes(&mut self, name: &str) -> std::io::Result<Option<Vec<u8>>> {
-        match self.archive.by_name(name)? {
+        match checked_by_name(&mut self.archive, name)? {
             None => Ok(None),
             Some(npy) => Ok(Some(npy.into_vec::<u8>()?)),
         }
@@ -118,5 +179,23 @@ mod tests {
         assert_eq!(v, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.5]);
         assert_eq!(r.bytes("meta").unwrap().unwrap(), b"{\"x\":1}");
         assert!(r.f64("missing").unwrap().is_none());
+    }
+
+    #[test]
+    fn deeply_nested_or_oversized_headers_are_refused_before_parsing() {
+        let header = |text: &[u8]| {
+            let mut v = b"\x93NUMPY\x01\x00".to_vec();
+            v.extend((text.len() as u16).to_le_bytes());
+            v.extend(text);
+            v
+        };
+        let plain = header(b"{'descr': '<f8', 'fortran_order': False, 'shape': (3, 3), }\n");
+        assert!(check_npy_header(&mut plain.as_slice()).is_ok());
+        let nested = header(&[b'{'; 118]);
+        let e = check_npy_header(&mut nested.as_slice()).unwrap_err().to_string();
+        assert!(e.contains("nested deeper"), "{e}");
+        let long = header(&vec![b' '; 5000]);
+        assert!(check_npy_header(&mut long.as_slice()).unwrap_err().to_string().contains("5000 bytes"));
+        assert!(check_npy_header(&mut &b"\x93NUMPX\x01\x00\x00\x00"[..]).is_err());
     }
 }

@@ -55,7 +55,7 @@ pub struct BodyModel {
 
 fn read_array(arch: &mut npyz::npz::NpzArchive<std::io::BufReader<std::fs::File>>, name: &str) -> std::io::Result<Option<(Vec<f64>, Vec<u64>)>> {
     use npyz::{DType, TypeChar};
-    let Some(f) = arch.by_name(name)? else { return Ok(None) };
+    let Some(f) = bodyhand_fileio::npz::checked_by_name(arch, name)? else { return Ok(None) };
     let shape = f.shape().to_vec();
     let bad = |m: String| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("array {name:?}: {m}"));
     let DType::Plain(ts) = f.dtype() else {

@@ -408,6 +408,11 @@ fn open_joint(
     if name.is_empty() {
         return Err(tok_err(&name_tok, "joint has no name"));
     }
+    // A brace or a control character inside a name would not survive writing the file
+    // back (found by fuzzing: a name ending in "{" read back as an inline brace).
+    if name.contains(['{', '}']) || name.chars().any(char::is_control) {
+        return Err(tok_err(&name_tok, format!("joint name {name:?} contains a brace or a control character")));
+    }
     if !names.insert(name.to_string()) {
         return Err(tok_err(&name_tok, format!("joint name {name:?} appears twice")));
     }
