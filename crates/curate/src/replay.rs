@@ -4,9 +4,9 @@
 //! and effector errors.
 
 use crate::config::RobotParts;
-use bodyhand_robot::mujoco_rs::mujoco_c::{mj_collision, mj_kinematics, mju_mat2Quat};
 use bodyhand_robot::mujoco_rs::prelude::*;
 use bodyhand_robot::geometry::{geom_lowest_z, subtree_collision_geoms};
+use bodyhand_robot::physics::mat_to_quat;
 use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
 use bodyhand_robot::Robot;
 use std::sync::Arc;
@@ -81,8 +81,7 @@ impl Replay {
 
     fn set(&mut self, q: &[f64]) {
         self.data.qpos_mut().copy_from_slice(q);
-        // SAFETY: data was made from this model.
-        unsafe { mj_kinematics(self.model.ffi(), self.data.ffi_mut()) };
+        self.data.kinematics();
     }
 
     /// Sole heights and centres over a whole trajectory.
@@ -108,14 +107,10 @@ impl Replay {
     /// MuJoCo's own filters (parent–child, excluded pairs, contype/conaffinity) apply.
     pub fn self_penetration(&mut self, q: &[f64]) -> f64 {
         self.set(q);
-        // SAFETY: as in `set`; contacts are read within ncon.
-        unsafe { mj_collision(self.model.ffi(), self.data.ffi_mut()) };
-        let d = self.data.ffi();
+        self.data.collision();
         let bodies = self.model.geom_bodyid();
         let mut deepest = 0.0f64;
-        for i in 0..d.ncon as usize {
-            // SAFETY: contact has ncon valid entries after mj_collision.
-            let c = unsafe { &*d.contact.add(i) };
+        for c in self.data.contact() {
             let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
             let (b1, b2) = (bodies[g1] as usize, bodies[g2] as usize);
             if b1 == 0 || b2 == 0 || self.excluded.contains(&(b1.min(b2), b1.max(b2))) {
@@ -134,10 +129,7 @@ impl Replay {
             let p = self.data.site_xpos()[s];
             let t = target_pos[k];
             pe[k] = ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt();
-            let mut quat = [0.0; 4];
-            let mat = self.data.site_xmat()[s];
-            // SAFETY: both are fixed-size arrays of the sizes MuJoCo expects.
-            unsafe { mju_mat2Quat(&mut quat, &mat) };
+            let quat = mat_to_quat(&self.data.site_xmat()[s]);
             let tq = target_quat[k];
             let n = (tq.iter().map(|x| x * x).sum::<f64>()).sqrt().max(1e-12);
             let dot = (quat[0] * tq[0] + quat[1] * tq[1] + quat[2] * tq[2] + quat[3] * tq[3]).abs() / n;

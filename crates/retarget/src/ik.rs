@@ -2,8 +2,8 @@
 
 use crate::linalg::cholesky_solve;
 use bodyhand_calibrate::{CalibratedTargets, Calibration};
-use bodyhand_robot::mujoco_rs::mujoco_c::{mj_comPos, mj_integratePos, mj_jacSite, mj_kinematics};
 use bodyhand_robot::mujoco_rs::prelude::*;
+use bodyhand_robot::physics::jac_site_into;
 use bodyhand_robot::Robot;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -194,14 +194,9 @@ impl BodyIk {
     }
 
     fn kinematics(&mut self, with_com: bool) {
-        // SAFETY: model and data belong together (data was made from this model).
-        unsafe {
-            let m = self.model.ffi() as *const _;
-            let d = self.data.ffi_mut() as *mut _;
-            mj_kinematics(m, d);
-            if with_com {
-                mj_comPos(m, d);
-            }
+        self.data.kinematics();
+        if with_com {
+            self.data.com_pos();
         }
     }
 
@@ -314,12 +309,7 @@ impl BodyIk {
             for j in &self.joints {
                 self.dq_full[j.dof] = self.g[j.col];
             }
-            // SAFETY: qpos has nq entries and dq_full nv entries, as mj_integratePos expects.
-            unsafe {
-                let m = self.model.ffi() as *const _;
-                let q = self.data.ffi_mut().qpos;
-                mj_integratePos(m, q, self.dq_full.as_ptr(), 1.0);
-            }
+            self.model.integrate_pos(self.data.qpos_mut(), &self.dq_full, 1.0);
             {
                 let q = self.data.qpos_mut();
                 for j in &self.joints {
@@ -332,8 +322,7 @@ impl BodyIk {
                 let improvement = cost - trial;
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-7);
-                // SAFETY: as in `kinematics`.
-                unsafe { mj_comPos(self.model.ffi(), self.data.ffi_mut()) };
+                self.data.com_pos();
                 if step < self.cfg.step_tolerance || improvement < 1e-12 * (1.0 + cost) || improvement < relative_cost_tolerance * cost {
                     break;
                 }
@@ -369,10 +358,7 @@ impl BodyIk {
         let cols: [usize; 6] = std::array::from_fn(|a| self.root_dof + a);
         for k in 0..self.effectors.len() {
             let e = &self.effectors[k];
-            // SAFETY: jacp/jacr hold 3·nv values; the site id was validated at load.
-            unsafe {
-                mj_jacSite(self.model.ffi(), self.data.ffi(), self.jacp.as_mut_ptr(), self.jacr.as_mut_ptr(), e.site);
-            }
+            jac_site_into(&self.data, e.site as usize, &mut self.jacp, &mut self.jacr);
             let p = self.data.site_xpos()[e.site as usize];
             let t = self.target_pos[k];
             let ep = [p[0] - t[0], p[1] - t[1], p[2] - t[2]];

@@ -11,6 +11,7 @@ mod stats;
 pub mod geometry;
 pub mod draft;
 pub mod lint;
+pub mod physics;
 
 pub use profile::{ContactsSpec, EffectorSpec, FrameSpec, GainPolicy, GroupKind, GroupSpec, HandSpec, PdSpec, RobotProfile};
 pub use robot::{Contacts, Effector, Group, Hand, JointInfo, Robot, RobotError, FINGER_NAMES, NO_SITE};

@@ -5,7 +5,7 @@
 use bodyhand_calibrate::{CalibratedTargets, EffectorTarget, Mode};
 use bodyhand_motion::canonical::{ClipFlags, HandFrame, HumanClip, HumanFrame};
 use bodyhand_retarget::{resample_qpos, RetargetMeta, RetargetedClip};
-use bodyhand_robot::mujoco_rs::mujoco_c::{mj_kinematics, mju_mat2Quat};
+use bodyhand_robot::physics::mat_to_quat;
 use bodyhand_robot::Robot;
 
 pub fn robot() -> Robot {
@@ -22,13 +22,8 @@ pub fn refresh(robot: &Robot, clip: &mut RetargetedClip) {
     clip.targets.clear();
     for q in &clip.qpos {
         d.qpos_mut().copy_from_slice(q);
-        unsafe { mj_kinematics(robot.model.ffi(), d.ffi_mut()) };
-        let et = |s: usize| {
-            let mut quat = [0.0; 4];
-            let mat = d.site_xmat()[s];
-            unsafe { mju_mat2Quat(&mut quat, &mat) };
-            EffectorTarget { pos: d.site_xpos()[s], quat }
-        };
+        d.kinematics();
+        let et = |s: usize| EffectorTarget { pos: d.site_xpos()[s], quat: mat_to_quat(&d.site_xmat()[s]) };
         clip.targets.push(CalibratedTargets { root: et(robot.effectors[0].site_id), effectors: robot.effectors[1..].iter().map(|e| et(e.site_id)).collect() });
     }
     clip.qpos_50hz = resample_qpos(&clip.qpos, clip.meta.fps, 50.0, robot.root_qpos_adr);
