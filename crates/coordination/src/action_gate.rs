@@ -10,18 +10,12 @@
 
 use crate::config::GateConfig;
 use crate::features::{FeatureScratch, FeatureValues, GateFeatures};
+use crate::merge::GateMultipliers;
 use bodyhand_motion::canonical::HumanFrame;
 
-/// Frames in a gate window.
-pub const WINDOW: usize = 25;
-/// Past frames before the current one.
-pub const PAST: usize = 15;
-/// Future frames after the current one (SONIC's 180 ms buffer at 50 Hz).
-pub const FUTURE: usize = 9;
-/// Frame rate the window is defined at (Hz).
-pub const GATE_FPS: f64 = 50.0;
-
-const _: () = assert!(PAST + 1 + FUTURE == WINDOW);
+/// The gate window: `WINDOW` frames, `PAST` before the current one, `FUTURE` after it
+/// (SONIC's 180 ms buffer), at `GATE_FPS` — the control grid's window.
+pub use bodyhand_motion::timing::{CONTROL_HZ as GATE_FPS, WINDOW_FUTURE as FUTURE, WINDOW_LEN as WINDOW, WINDOW_PAST as PAST};
 
 /// One step of the gate.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -37,10 +31,24 @@ pub struct GateOutput {
     pub features: GateFeatures,
 }
 
+impl GateOutput {
+    /// The two multipliers the merge applies.
+    pub fn multipliers(&self) -> GateMultipliers {
+        GateMultipliers { manip: self.m_manip, loco: self.m_loco }
+    }
+}
+
 /// 3x² − 2x³ over [0, edge], clamped.
 pub fn smoothstep(edge: f64, g: f64) -> f64 {
     let x = (g / edge).clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
+}
+
+/// A score of each group: manipulation (waist, arms, wrists, hands) and locomotion (legs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GroupScores {
+    manip: f64,
+    loco: f64,
 }
 
 /// The stateful gate: features, scores and the smoothed state of both groups.
@@ -48,8 +56,8 @@ pub fn smoothstep(edge: f64, g: f64) -> f64 {
 pub struct ActionGate {
     cfg: GateConfig,
     scratch: FeatureScratch,
-    /// ḡ of (manipulation, locomotion); None before the first step.
-    smoothed: Option<(f64, f64)>,
+    /// ḡ of both groups; None before the first step.
+    smoothed: Option<GroupScores>,
 }
 
 impl ActionGate {
@@ -84,14 +92,14 @@ impl ActionGate {
             / (l.leg_range.weight + l.foot_swing.weight + l.alternation.weight);
         let s = &self.cfg.score;
         let (g_manip, g_loco) = (smoothstep(s.smoothstep_edge, manip), smoothstep(s.smoothstep_edge, loco));
-        let (bm, bl) = match self.smoothed {
-            None => (g_manip, g_loco),
-            Some((bm, bl)) => (bm + s.smoothing * (g_manip - bm), bl + s.smoothing * (g_loco - bl)),
+        let smoothed = match self.smoothed {
+            None => GroupScores { manip: g_manip, loco: g_loco },
+            Some(b) => GroupScores { manip: b.manip + s.smoothing * (g_manip - b.manip), loco: b.loco + s.smoothing * (g_loco - b.loco) },
         };
-        self.smoothed = Some((bm, bl));
+        self.smoothed = Some(smoothed);
         GateOutput {
-            m_manip: s.floor + (1.0 - s.floor) * bm,
-            m_loco: s.floor + (1.0 - s.floor) * bl,
+            m_manip: s.floor + (1.0 - s.floor) * smoothed.manip,
+            m_loco: s.floor + (1.0 - s.floor) * smoothed.loco,
             g_manip,
             g_loco,
             features: GateFeatures { raw, normalized },

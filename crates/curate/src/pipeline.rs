@@ -137,7 +137,7 @@ impl<'a> Curator<'a> {
         }
         self.shift_height(&mut clip, &mut trace, shift);
         if shift != 0.0 || !changed.is_empty() {
-            clip.qpos_50hz = resample_qpos(&clip.qpos, fps, 50.0, self.robot.root_qpos_adr);
+            clip.qpos_50hz = resample_qpos(&clip.qpos, fps, bodyhand_motion::timing::CONTROL_HZ, self.robot.root_qpos_adr);
         }
         let diag = quality::diagnose(&clip.qpos, fps, &self.joint_adrs, &trace, replay, &self.cfg.quality);
         if push(quality::screen(&diag, &self.cfg.quality), &mut out) {
@@ -240,7 +240,7 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
                         return Ok(ClipResult { resumed: true, ..prev });
                     }
                 }
-                let clip = RetargetedClip::load(path)?;
+                let clip = RetargetedClip::load(path).map_err(|e| e.to_string())?;
                 let frames = clip.frames();
                 let hours = frames as f64 / clip.meta.fps / 3600.0;
                 let mirrored = clip.meta.flags.mirrored || clip.meta.mirror_of.is_some();

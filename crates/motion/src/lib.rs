@@ -12,5 +12,6 @@ pub mod smpl;
 pub mod ops;
 pub mod clipfile;
 pub mod synth;
+pub mod timing;
 
 pub use error::{MotionError, Result};

@@ -24,7 +24,7 @@ pub struct Condition<'a> {
 impl<'a> Condition<'a> {
     /// Direct composition: every residual scale 0, the same inference path.
     pub fn residual_off(model: &PlantModel) -> Condition<'a> {
-        Condition { name: "residual-off".into(), layout: model.layout.zeroed(), overrides: GateOverrides::default(), policy: None }
+        Condition { name: crate::training::RESIDUAL_OFF.into(), layout: model.layout.zeroed(), overrides: GateOverrides::default(), policy: None }
     }
 }
 

@@ -181,7 +181,7 @@ impl LiveReference {
         }
         self.hands.step(&window[PAST].hands, &mut self.q_hand, &mut self.reports);
         let g = self.gate.step(window);
-        self.gate_now = GateMultipliers { manip: g.m_manip, loco: g.m_loco };
+        self.gate_now = g.multipliers();
     }
 
     /// Retargets `frame` into ring slot `k`: from cold (root placed at the calibrated root

@@ -21,8 +21,8 @@ use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, GateMultipliers
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
 use bodyhand_motion::canonical::{HandFrame, HumanFrame, FINGERTIPS};
 use bodyhand_motion::ops;
+use bodyhand_motion::timing::{CONTROL_DT, CONTROL_HZ};
 use bodyhand_retarget::RetargetedClip;
-use bodyhand_robot::mujoco_rs::mujoco_c::mj_kinematics;
 use bodyhand_robot::mujoco_rs::prelude::{MjData, MjModel};
 use bodyhand_robot::Robot;
 use bodyhand_calibrate::EffectorTarget;
@@ -104,16 +104,16 @@ impl PlantReference {
     }
 
     pub fn build(robot: &Robot, sites: &PlantSites, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, clip: &RetargetedClip) -> Result<PlantReference> {
-        let human50 = ops::resample(&clip.human, 50.0).map_err(|e| anyhow!("{}: {e}", clip.meta.name))?;
+        let human50 = ops::resample(&clip.human, CONTROL_HZ).map_err(|e| anyhow!("{}: {e}", clip.meta.name))?;
         let t = clip.qpos_50hz.len().min(human50.frames.len());
         if t < 30 {
             return Err(anyhow!("{}: only {t} control frames at 50 Hz; the plant needs at least 30", clip.meta.name));
         }
         let human: Vec<HumanFrame> = human50.frames[..t].to_vec();
         let q_ref: Vec<Vec<f64>> = clip.qpos_50hz[..t].to_vec();
-        let qvel_ref = finite_difference_qvel(robot, &q_ref, 0.02);
+        let qvel_ref = finite_difference_qvel(robot, &q_ref, CONTROL_DT);
         let q_hand = hand_commands(robot, hands_cfg, &human)?;
-        let gate = gate_clip(gate_cfg, &human).iter().map(|g| GateMultipliers { manip: g.m_manip, loco: g.m_loco }).collect();
+        let gate = gate_clip(gate_cfg, &human).iter().map(|g| g.multipliers()).collect();
         let rg = human.iter().map(|f| reward_gates(&gate_cfg.reward_gates, f)).collect();
 
         // Calibrated wrist targets, sampled at the control times.
@@ -131,7 +131,7 @@ impl PlantReference {
         let mut geometry = Vec::with_capacity(t);
         let mut human_thumb_dist = Vec::with_capacity(t);
         for k in 0..t {
-            let src = (k as f64 * clip.meta.fps / 50.0).round() as usize;
+            let src = (k as f64 * clip.meta.fps / CONTROL_HZ).round() as usize;
             let tg = &clip.targets[src.min(clip.targets.len() - 1)];
             let wrists = [&tg.effectors[lw], &tg.effectors[rw]];
             let (g, thumb) = fk.frame(&q_ref[k], &q_hand[k], wrists, &human[k], beta);
@@ -185,7 +185,7 @@ impl ReferenceKinematics {
             self.qfull[a] = *v;
         }
         self.data.qpos_mut().copy_from_slice(&self.qfull);
-        unsafe { mj_kinematics(self.data.model().ffi(), self.data.ffi_mut()) };
+        self.data.kinematics();
         let ref_distal = self.sites.distal().map(|s| self.data.site_xpos()[s]);
         let tips = |h: &HandFrame| FINGERTIPS.map(|i| h.keypoints[i]);
         let human_tips = [tips(&human.hands[0]), tips(&human.hands[1])];
@@ -247,7 +247,5 @@ pub fn finite_difference_qvel(robot: &Robot, q: &[Vec<f64>], dt: f64) -> Vec<Vec
 /// `mj_differentiatePos`: quaternion joints differentiate on the sphere).
 pub fn differentiate(robot: &Robot, a: &[f64], b: &[f64], h: f64, out: &mut [f64]) {
     debug_assert!(a.len() == robot.default_qpos.len() && b.len() == a.len() && out.len() == robot.nv());
-    unsafe {
-        bodyhand_robot::mujoco_rs::mujoco_c::mj_differentiatePos(robot.model.ffi(), out.as_mut_ptr(), h, a.as_ptr(), b.as_ptr());
-    }
+    robot.model.differentiate_pos_into(h, a, b, out);
 }

@@ -13,10 +13,10 @@ use bodyhand_coordination::RewardGates;
 use bodyhand_robot::JointInfo;
 use serde::Serialize;
 
-pub const CONTROL_DT: f64 = 0.02;
+pub use bodyhand_motion::timing::CONTROL_DT;
 
 /// Names of the logged terms, in [`RewardTerms::values`] order.
-pub const TERM_NAMES: [&str; 15] = [
+pub const TERM_NAMES: [&str; RewardTerms::COUNT] = [
     "root_ori",
     "root_xy",
     "wrist_root_ori",
@@ -34,13 +34,51 @@ pub const TERM_NAMES: [&str; 15] = [
     "total",
 ];
 
-/// Weighted, gated contributions of every term to one step's reward (already × Δt).
+/// Weighted, gated contributions of every term to one step's reward (already × Δt);
+/// the `cost_*` terms are ≤ 0 and carry the curriculum's cost scale.
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
-pub struct RewardTerms(pub [f64; 15]);
+pub struct RewardTerms {
+    pub root_ori: f64,
+    pub root_xy: f64,
+    pub wrist_root_ori: f64,
+    pub wrist_dir: f64,
+    pub thumb_tips: f64,
+    pub interhand_tips: f64,
+    pub inter_wrist_pos: f64,
+    pub inter_wrist_rot: f64,
+    pub cost_joint_motion: f64,
+    pub cost_soft_limit: f64,
+    pub cost_self_collision: f64,
+    pub cost_residual: f64,
+    pub cost_lower_body: f64,
+    pub cost_temporal: f64,
+    /// The sum of the other terms: the step's reward.
+    pub total: f64,
+}
 
 impl RewardTerms {
-    pub fn values(&self) -> &[f64; 15] {
-        &self.0
+    /// Logged values a step (the terms and their total).
+    pub const COUNT: usize = 15;
+
+    /// Every term then the total, in [`TERM_NAMES`] order.
+    pub fn values(&self) -> [f64; Self::COUNT] {
+        [
+            self.root_ori,
+            self.root_xy,
+            self.wrist_root_ori,
+            self.wrist_dir,
+            self.thumb_tips,
+            self.interhand_tips,
+            self.inter_wrist_pos,
+            self.inter_wrist_rot,
+            self.cost_joint_motion,
+            self.cost_soft_limit,
+            self.cost_self_collision,
+            self.cost_residual,
+            self.cost_lower_body,
+            self.cost_temporal,
+            self.total,
+        ]
     }
 }
 
@@ -84,12 +122,10 @@ fn direction(root_rot: &crate::geometry::Mat3, root: [f64; 3], p: [f64; 3]) -> n
 pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
     let w = c.cfg;
     let (r, g) = (c.robot, c.reference);
-    let mut t = [0.0; 15];
-
     let e_root_ori = geodesic(&r.root_rot, &g.root_rot).powi(2);
-    t[0] = w.w_root_ori * rho(e_root_ori, w.sigma_root_ori_rad);
+    let root_ori = w.w_root_ori * rho(e_root_ori, w.sigma_root_ori_rad);
     let dxy = (r.root_pos[0] - g.root_pos[0]).powi(2) + (r.root_pos[1] - g.root_pos[1]).powi(2);
-    t[1] = w.w_root_xy * rho(dxy, w.sigma_root_xy_m);
+    let root_xy = w.w_root_xy * rho(dxy, w.sigma_root_xy_m);
 
     let mut e_wo = 0.0;
     let mut e_dir = 0.0;
@@ -101,8 +137,8 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
         let dg = direction(&g.root_rot, g.root_pos, g.wrist_pos[h]);
         e_dir += 0.5 * (1.0 - dr.dot(&dg));
     }
-    t[2] = w.w_wrist_root_ori * rho(e_wo, w.sigma_wrist_root_ori_rad);
-    t[3] = w.w_wrist_dir * c.gates.wrist_dir_far * rho(e_dir, w.sigma_wrist_dir);
+    let wrist_root_ori = w.w_wrist_root_ori * rho(e_wo, w.sigma_wrist_root_ori_rad);
+    let wrist_dir = w.w_wrist_dir * c.gates.wrist_dir_far * rho(e_dir, w.sigma_wrist_dir);
 
     let mut e_thumb = 0.0;
     for h in 0..2 {
@@ -110,19 +146,19 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
             e_thumb += (dist(r.tips[h][0], r.tips[h][f]) - c.human_thumb_dist[h][f - 1]).powi(2) / 8.0;
         }
     }
-    t[4] = w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m);
+    let thumb_tips = w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m);
     let e_tips = (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.tip_targets[0][f], g.tip_targets[1][f])).powi(2)).sum::<f64>() / 5.0;
-    t[5] = w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m);
+    let interhand_tips = w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m);
     let (pr, rr) = inter_wrist(&r.wrist_pos, &r.wrist_rot);
     let (pg, rg) = inter_wrist(&g.wrist_pos, &g.wrist_rot);
-    t[6] = w.w_inter_wrist_pos * c.gates.inter_wrist * rho((pr - pg).norm_squared(), w.sigma_inter_wrist_pos_m);
-    t[7] = w.w_inter_wrist_rot * c.gates.inter_wrist * rho(geodesic(&rr, &rg).powi(2), w.sigma_inter_wrist_rot_rad);
+    let inter_wrist_pos = w.w_inter_wrist_pos * c.gates.inter_wrist * rho((pr - pg).norm_squared(), w.sigma_inter_wrist_pos_m);
+    let inter_wrist_rot = w.w_inter_wrist_rot * c.gates.inter_wrist * rho(geodesic(&rr, &rg).powi(2), w.sigma_inter_wrist_rot_rad);
 
     // Costs (c ≥ 0, λ ≤ 0).
     let joints = || c.body.iter().chain(c.hand);
     let n = (c.body.len() + c.hand.len()).max(1) as f64;
     let motion = joints().map(|j| c.qvel[j.dof_adr].powi(2)).sum::<f64>() / n;
-    t[8] = w.l_joint_motion * motion;
+    let joint_motion = w.l_joint_motion * motion;
     let soft = joints()
         .map(|j| {
             let span = j.range[1] - j.range[0];
@@ -132,24 +168,38 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
         })
         .sum::<f64>()
         / n;
-    t[9] = w.l_soft_limit * soft;
-    t[10] = w.l_self_collision * c.self_contacts as f64;
+    let soft_limit = w.l_soft_limit * soft;
+    let self_collision = w.l_self_collision * c.self_contacts as f64;
     let active = c.active.iter().filter(|a| **a).count().max(1) as f64;
     let resid = c.u.iter().zip(c.active).filter(|(_, a)| **a).map(|(u, _)| u.tanh().powi(2)).sum::<f64>() / active;
-    t[11] = w.l_residual * resid;
+    let residual = w.l_residual * resid;
     let legs = c.leg_channels.iter().filter(|a| **a).count().max(1) as f64;
     let lower = c.u.iter().zip(c.leg_channels).zip(c.active).filter(|((_, l), a)| **l && **a).map(|((u, _), _)| u.tanh().powi(2)).sum::<f64>() / legs;
-    t[12] = w.l_lower_body * lower;
+    let lower_body = w.l_lower_body * lower;
     let temporal = c.applied.iter().zip(c.prev_applied).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / active * 100.0;
-    t[13] = w.l_temporal * temporal;
+    let temporal_cost = w.l_temporal * temporal;
 
-    for x in t.iter_mut().take(14).skip(8) {
-        *x *= c.cost_scale;
-    }
-    for x in t.iter_mut().take(14) {
-        *x *= CONTROL_DT;
-    }
-    let total: f64 = t[..14].iter().sum();
-    t[14] = total;
-    (total, RewardTerms(t))
+    // Costs carry the curriculum scale, then every term the control period (in this
+    // order, so the products round as they always have).
+    let cost = |x: f64| x * c.cost_scale * CONTROL_DT;
+    let mut terms = RewardTerms {
+        root_ori: root_ori * CONTROL_DT,
+        root_xy: root_xy * CONTROL_DT,
+        wrist_root_ori: wrist_root_ori * CONTROL_DT,
+        wrist_dir: wrist_dir * CONTROL_DT,
+        thumb_tips: thumb_tips * CONTROL_DT,
+        interhand_tips: interhand_tips * CONTROL_DT,
+        inter_wrist_pos: inter_wrist_pos * CONTROL_DT,
+        inter_wrist_rot: inter_wrist_rot * CONTROL_DT,
+        cost_joint_motion: cost(joint_motion),
+        cost_soft_limit: cost(soft_limit),
+        cost_self_collision: cost(self_collision),
+        cost_residual: cost(residual),
+        cost_lower_body: cost(lower_body),
+        cost_temporal: cost(temporal_cost),
+        total: 0.0,
+    };
+    let total: f64 = terms.values()[..RewardTerms::COUNT - 1].iter().sum();
+    terms.total = total;
+    (total, terms)
 }

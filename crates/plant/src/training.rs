@@ -28,7 +28,12 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub fn name(self) -> &'static str {
+    /// Every trained variant, in Table III's order.
+    pub const ALL: [Variant; 5] = [Variant::Full, Variant::ConstRewardGate, Variant::ConstActionGate, Variant::SingleHead, Variant::UpperBodyOnly];
+
+    /// The variant's name in configs, run folders and reports (serde writes the same
+    /// kebab-case names).
+    pub const fn name(self) -> &'static str {
         match self {
             Variant::Full => "full",
             Variant::ConstRewardGate => "const-reward-gate",
@@ -37,7 +42,24 @@ impl Variant {
             Variant::UpperBodyOnly => "upper-body-only",
         }
     }
+
+    pub fn from_name(name: &str) -> Option<Variant> {
+        Variant::ALL.into_iter().find(|v| v.name() == name)
+    }
 }
+
+/// The condition evaluated without a residual (nothing to train).
+pub const RESIDUAL_OFF: &str = "residual-off";
+
+/// Table III's rows (design.md §12.2): residual-off, then every trained variant.
+pub const CONDITIONS: [&str; 6] = [
+    RESIDUAL_OFF,
+    Variant::ALL[0].name(),
+    Variant::ALL[1].name(),
+    Variant::ALL[2].name(),
+    Variant::ALL[3].name(),
+    Variant::ALL[4].name(),
+];
 
 pub(crate) fn default_robot() -> PathBuf {
     PathBuf::from("assets/robots/ao29/ao29.toml")
@@ -79,20 +101,26 @@ pub struct ConstantGates {
 
 impl ConstantGates {
     pub fn of(refs: &[Arc<PlantReference>]) -> ConstantGates {
-        let mut s = [0.0; 5];
-        let mut n = 0usize;
+        let mut sum = ConstantGates { action_manip: 0.0, action_loco: 0.0, interhand_tips: 0.0, inter_wrist: 0.0, wrist_dir_far: 0.0, frames: 0 };
         for r in refs {
             for (g, rg) in r.gate.iter().zip(&r.reward_gates) {
-                s[0] += g.manip;
-                s[1] += g.loco;
-                s[2] += rg.interhand_tips;
-                s[3] += rg.inter_wrist;
-                s[4] += rg.wrist_dir_far;
-                n += 1;
+                sum.action_manip += g.manip;
+                sum.action_loco += g.loco;
+                sum.interhand_tips += rg.interhand_tips;
+                sum.inter_wrist += rg.inter_wrist;
+                sum.wrist_dir_far += rg.wrist_dir_far;
+                sum.frames += 1;
             }
         }
-        let m = |i: usize| s[i] / n.max(1) as f64;
-        ConstantGates { action_manip: m(0), action_loco: m(1), interhand_tips: m(2), inter_wrist: m(3), wrist_dir_far: m(4), frames: n }
+        let n = sum.frames.max(1) as f64;
+        ConstantGates {
+            action_manip: sum.action_manip / n,
+            action_loco: sum.action_loco / n,
+            interhand_tips: sum.interhand_tips / n,
+            inter_wrist: sum.inter_wrist / n,
+            wrist_dir_far: sum.wrist_dir_far / n,
+            frames: sum.frames,
+        }
     }
 
     pub fn overrides(&self, variant: Variant) -> GateOverrides {
@@ -216,4 +244,18 @@ pub fn write_run_configs(dir: &Path, setup: &PlantSetup) -> Result<()> {
     bodyhand_fileio::write_atomic(&dir.join(RUN_PLANT_CONFIG), plant.as_bytes())?;
     bodyhand_fileio::write_atomic(&dir.join(RUN_GATE_CONFIG), gate.as_bytes())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod variant_names {
+    use super::Variant;
+
+    #[test]
+    fn serde_and_reports_use_one_name_per_variant() {
+        for v in Variant::ALL {
+            assert_eq!(serde_json::to_string(&v).unwrap(), format!("\"{}\"", v.name()));
+            assert_eq!(Variant::from_name(v.name()), Some(v));
+        }
+        assert_eq!(super::CONDITIONS[1..], Variant::ALL.map(Variant::name));
+    }
 }

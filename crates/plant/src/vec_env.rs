@@ -60,7 +60,7 @@ struct Slot {
     start: EpisodeStart,
     episode_return: f64,
     /// Sums since the last `iteration_info`: reward terms, steps, episodes, terminations.
-    term_sums: [f64; 15],
+    term_sums: [f64; crate::reward::RewardTerms::COUNT],
     steps: u64,
     ended: u64,
     failed: u64,
@@ -138,7 +138,7 @@ impl PlantVecEnv {
                 reference: 0,
                 start: EpisodeStart { frame: 0, seed: 0, randomization_scale: 0.0, default_pose: false },
                 episode_return: 0.0,
-                term_sums: [0.0; 15],
+                term_sums: [0.0; crate::reward::RewardTerms::COUNT],
                 steps: 0,
                 ended: 0,
                 failed: 0,
@@ -250,7 +250,7 @@ impl Env for PlantVecEnv {
     }
 
     fn iteration_info(&mut self) -> Vec<(String, f64)> {
-        let mut sums = [0.0; 15];
+        let mut sums = [0.0; crate::reward::RewardTerms::COUNT];
         let (mut steps, mut ended, mut failed) = (0u64, 0u64, 0u64);
         for s in &mut self.slots {
             for (a, b) in sums.iter_mut().zip(&s.term_sums) {
@@ -259,7 +259,7 @@ impl Env for PlantVecEnv {
             steps += s.steps;
             ended += s.ended;
             failed += s.failed;
-            s.term_sums = [0.0; 15];
+            s.term_sums = [0.0; crate::reward::RewardTerms::COUNT];
             s.steps = 0;
             s.ended = 0;
             s.failed = 0;
@@ -296,13 +296,8 @@ impl Env for PlantVecEnv {
 
     fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
         let st: VecState = serde_json::from_slice(bytes)?;
-        if st.slots.len() != self.slots.len() {
-            anyhow::bail!("{} environments saved, {} configured", st.slots.len(), self.slots.len());
-        }
-        self.seed = st.seed;
-        self.episodes = st.episodes;
         let (refs, overrides) = (&self.references, self.overrides);
-        self.slots.par_iter_mut().zip(&st.slots).try_for_each(|(slot, s)| -> anyhow::Result<()> {
+        restore_slots(&mut self.slots, &st.slots, |slot, s| {
             let r = refs.get(s.reference).ok_or_else(|| anyhow::anyhow!("saved reference {} is not in the corpus", s.reference))?;
             slot.env.set_overrides(overrides);
             slot.env.restore(&s.env, r.clone())?;
@@ -318,6 +313,19 @@ impl Env for PlantVecEnv {
             slot.ended = s.ended;
             slot.failed = s.failed;
             Ok(())
-        })
+        })?;
+        self.seed = st.seed;
+        self.episodes = st.episodes;
+        Ok(())
     }
+}
+
+/// Restores every environment of a checkpoint in parallel, `restore` once a slot with
+/// its saved state; refuses a checkpoint of another environment count. Shared by the
+/// residual and the tracker task.
+pub(crate) fn restore_slots<Slot: Send, Saved: Sync>(slots: &mut [Slot], saved: &[Saved], restore: impl Fn(&mut Slot, &Saved) -> anyhow::Result<()> + Sync + Send) -> anyhow::Result<()> {
+    if saved.len() != slots.len() {
+        anyhow::bail!("{} environments saved, {} configured", saved.len(), slots.len());
+    }
+    slots.par_iter_mut().zip(saved).try_for_each(|(slot, s)| restore(slot, s))
 }

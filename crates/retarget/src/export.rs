@@ -14,7 +14,7 @@ use std::path::Path;
 pub fn export_beyondmimic(robot: &Robot, clip: &RetargetedClip, path: &Path) -> std::io::Result<()> {
     let q = &clip.qpos_50hz;
     let t = q.len();
-    let fps = 50.0;
+    let fps = bodyhand_motion::timing::CONTROL_HZ;
     let dt = 1.0 / fps;
     let nb = robot.model.ffi().nbody as usize - 1;
     let nj = robot.body_joints.len();

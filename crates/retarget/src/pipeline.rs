@@ -127,7 +127,7 @@ impl<'a> Retargeter<'a> {
             out.ori_err.push(oe.clone());
         }
         out.meta.mean_iterations = iterations as f64 / clip.frames.len().max(1) as f64;
-        out.qpos_50hz = resample_qpos(&out.qpos, clip.fps, 50.0, robot.root_qpos_adr);
+        out.qpos_50hz = resample_qpos(&out.qpos, clip.fps, bodyhand_motion::timing::CONTROL_HZ, robot.root_qpos_adr);
         out
     }
 }

@@ -13,12 +13,9 @@
 use bodyhand_motion::canonical::HumanFrame;
 use serde::{Deserialize, Serialize};
 
-/// Control period (design.md §2.3: 50 Hz).
-pub const CONTROL_DT: f64 = 0.02;
-/// Window layout (design.md §10.2): 15 past frames, the current one, 9 future frames.
-pub const WINDOW_PAST: usize = 15;
-pub const WINDOW_FUTURE: usize = 9;
-pub const WINDOW_LEN: usize = WINDOW_PAST + 1 + WINDOW_FUTURE;
+/// Control period and window layout (design.md §2.3, §10.2): 15 past frames, the
+/// current one, 9 future frames.
+pub use bodyhand_motion::timing::{CONTROL_DT, WINDOW_FUTURE, WINDOW_LEN, WINDOW_PAST};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -8,20 +8,13 @@ use anyhow::{bail, Context, Result};
 use bodyhand_plant::eval::{evaluate, geometry_table, tracking_table, Condition, ConditionReport, EvalOptions};
 use bodyhand_plant::suite::{load_references, SuiteManifest};
 use bodyhand_plant::load_setup;
-use bodyhand_plant::training::{TrainedRun, Variant};
-
-/// Table III's rows, in the order of design.md §12.2.
-pub const CONDITIONS: [&str; 6] = ["residual-off", "full", "const-reward-gate", "const-action-gate", "single-head", "upper-body-only"];
+use bodyhand_plant::training::{TrainedRun, Variant, CONDITIONS, RESIDUAL_OFF};
 
 fn variant_of(name: &str) -> Result<Variant> {
-    Ok(match name {
-        "full" => Variant::Full,
-        "const-reward-gate" => Variant::ConstRewardGate,
-        "const-action-gate" => Variant::ConstActionGate,
-        "single-head" => Variant::SingleHead,
-        "upper-body-only" => Variant::UpperBodyOnly,
-        other => bail!("unknown condition '{other}' (known: {})", CONDITIONS.join(", ")),
-    })
+    match Variant::from_name(name) {
+        Some(v) => Ok(v),
+        None => bail!("unknown condition '{name}' (known: {})", CONDITIONS.join(", ")),
+    }
 }
 
 fn suffix(v: Variant) -> String {
@@ -42,7 +35,7 @@ use std::sync::Arc;
 pub fn load_conditions(names: &[String], runs: &std::path::Path, model: &bodyhand_plant::PlantModel) -> Result<Vec<Option<TrainedRun>>> {
     let mut learned = Vec::new();
     for name in names {
-        if name == "residual-off" {
+        if name == RESIDUAL_OFF {
             learned.push(None);
             continue;
         }
@@ -283,7 +276,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
 /// must agree, so every condition is evaluated on the plant it learned on).
 fn run_configs(names: &[String], runs: &std::path::Path) -> Result<(Option<PathBuf>, Option<PathBuf>)> {
     let mut found: [Option<(PathBuf, Vec<u8>)>; 2] = [None, None];
-    for name in names.iter().filter(|n| n.as_str() != "residual-off") {
+    for name in names.iter().filter(|n| n.as_str() != RESIDUAL_OFF) {
         for (slot, file) in found.iter_mut().zip([bodyhand_plant::training::RUN_PLANT_CONFIG, bodyhand_plant::training::RUN_GATE_CONFIG]) {
             let p = runs.join(name).join(file);
             let Ok(bytes) = std::fs::read(&p) else { continue };
@@ -303,7 +296,7 @@ fn run_configs(names: &[String], runs: &std::path::Path) -> Result<(Option<PathB
 /// Conditions without a readable log are left out (the policy alone is enough to evaluate).
 fn training_table(names: &[String], runs: &std::path::Path) -> String {
     let mut rows = String::new();
-    for name in names.iter().filter(|n| n.as_str() != "residual-off") {
+    for name in names.iter().filter(|n| n.as_str() != RESIDUAL_OFF) {
         let dir = runs.join(name);
         let Ok(text) = std::fs::read_to_string(dir.join("log.csv")) else { continue };
         let mut lines = text.lines();

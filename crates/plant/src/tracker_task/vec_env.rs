@@ -259,14 +259,8 @@ impl Env for TrackerVecEnv {
 
     fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
         let st: VecState = serde_json::from_slice(bytes)?;
-        if st.slots.len() != self.slots.len() {
-            anyhow::bail!("{} environments saved, {} configured", st.slots.len(), self.slots.len());
-        }
-        self.harness_max = st.harness_max;
-        self.sampler = st.sampler;
-        self.episodes = st.episodes;
         let refs = &self.references;
-        self.slots.par_iter_mut().zip(&st.slots).try_for_each(|(slot, s)| -> anyhow::Result<()> {
+        crate::vec_env::restore_slots(&mut self.slots, &st.slots, |slot, s| {
             let r = refs.get(s.env.clip).ok_or_else(|| anyhow::anyhow!("saved clip {} is not in the corpus", s.env.clip))?;
             slot.env.restore(&s.env, r.clone())?;
             slot.rng = s.rng.to_rng()?;
@@ -274,7 +268,11 @@ impl Env for TrackerVecEnv {
             slot.steps = s.steps;
             slot.ended = s.ended.clone();
             Ok(())
-        })
+        })?;
+        self.harness_max = st.harness_max;
+        self.sampler = st.sampler;
+        self.episodes = st.episodes;
+        Ok(())
     }
 
     fn onnx_metadata(&self) -> Vec<(String, String)> {
