@@ -2,7 +2,15 @@
 //! configs/curate.toml hold the same values); a TOML may override any subset.
 
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A curation config that cannot be used: the file and the problem, on one line.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct CurateConfigError {
+    pub file: PathBuf,
+    pub message: String,
+}
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -178,8 +186,9 @@ impl CurateConfig {
         self
     }
 
-    pub fn load(path: &Path) -> Result<CurateConfig, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read curation config: {e}", path.display()))?;
-        toml::from_str(&text).map_err(|e| format!("{}: invalid curation config: {}", path.display(), e.message().trim()))
+    pub fn load(path: &Path) -> Result<CurateConfig, CurateConfigError> {
+        let bad = |message: String| CurateConfigError { file: path.to_path_buf(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read curation config: {e}")))?;
+        toml::from_str(&text).map_err(|e| bad(format!("invalid curation config: {}", e.message().trim())))
     }
 }

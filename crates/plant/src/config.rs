@@ -6,7 +6,15 @@ use crate::geometry::RobotGeometry;
 use crate::reference::FrameGeometry;
 use crate::sim::Randomization;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A plant config that cannot be used: the file and the problem, on one line.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct PlantConfigError {
+    pub file: PathBuf,
+    pub message: String,
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -161,10 +169,11 @@ impl Default for RewardConfig {
 }
 
 impl PlantConfig {
-    pub fn load(path: &Path) -> Result<PlantConfig, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        let cfg: PlantConfig = toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.message().trim()))?;
-        cfg.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<PlantConfig, PlantConfigError> {
+        let bad = |message: String| PlantConfigError { file: path.to_path_buf(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let cfg: PlantConfig = toml::from_str(&text).map_err(|e| bad(e.message().trim().to_string()))?;
+        cfg.validate().map_err(bad)?;
         Ok(cfg)
     }
 

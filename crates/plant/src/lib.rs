@@ -34,7 +34,7 @@ pub mod tracker_task;
 pub mod training;
 pub mod vec_env;
 
-pub use config::PlantConfig;
+pub use config::{PlantConfig, PlantConfigError};
 pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome};
 pub use metrics::{AggregateMetrics, EpisodeMetrics};
 pub use reference::{PlantReference, PlantSites};

@@ -14,9 +14,28 @@
 //! `errors/ROBOT/NAME` and `signals/NAME` (scalars). Timelines: `frame` (control tick)
 //! and `time` (seconds). World Z-up, metres.
 
-use anyhow::{anyhow, Context, Result};
 use bodyhand_motion::canonical::{HumanFrame, BODY_PARENTS};
 use std::path::{Path, PathBuf};
+
+/// Why a recording could not be written. Each names the recording's file; a rerun
+/// failure keeps rerun's error as its source.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{}: the folder {} does not exist", file.display(), dir.display())]
+    NoFolder { file: PathBuf, dir: PathBuf },
+    #[error("{}: not a file path", file.display())]
+    NotAFile { file: PathBuf },
+    #[error("{}: cannot start a rerun recording", file.display())]
+    Start { file: PathBuf, source: rerun::RecordingStreamError },
+    #[error(transparent)]
+    Log(#[from] rerun::RecordingStreamError),
+    #[error("{}: flushing the recording", file.display())]
+    Flush { file: PathBuf, source: rerun::sink::SinkFlushError },
+    #[error("{}: cannot move the recording into place", file.display())]
+    Move { file: PathBuf, source: std::io::Error },
+}
+
+pub type Result<T, E = RecordError> = std::result::Result<T, E>;
 
 /// The hand bones of the 21-keypoint hand: each finger chains from the wrist.
 const HAND_BONES: [(usize, usize); 20] = [
@@ -50,13 +69,13 @@ impl EpisodeRecording {
     pub fn create(path: &Path, application: &'static str) -> Result<EpisodeRecording> {
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
-            return Err(anyhow!("{}: the folder {} does not exist", path.display(), dir.display()));
+            return Err(RecordError::NoFolder { file: path.to_path_buf(), dir: dir.to_path_buf() });
         }
-        let name = path.file_name().ok_or_else(|| anyhow!("{}: not a file path", path.display()))?;
+        let name = path.file_name().ok_or_else(|| RecordError::NotAFile { file: path.to_path_buf() })?;
         let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
         let rec = rerun::RecordingStreamBuilder::new(application)
             .save(&tmp)
-            .with_context(|| format!("{}: cannot start a rerun recording", path.display()))?;
+            .map_err(|source| RecordError::Start { file: path.to_path_buf(), source })?;
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         Ok(EpisodeRecording { rec, tmp, path: path.to_path_buf(), links: Vec::new(), frames: 0 })
     }
@@ -129,10 +148,10 @@ impl EpisodeRecording {
 
     /// Flushes the recording and moves it to its final path.
     pub fn finish(mut self) -> Result<PathBuf> {
-        self.rec.flush_blocking().with_context(|| format!("{}: flushing the recording", self.path.display()))?;
+        self.rec.flush_blocking().map_err(|source| RecordError::Flush { file: self.path.clone(), source })?;
         // Closing the stream closes its file sink before the rename.
         self.rec = rerun::RecordingStream::disabled();
-        std::fs::rename(&self.tmp, &self.path).with_context(|| format!("{}: cannot move the recording into place", self.path.display()))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|source| RecordError::Move { file: self.path.clone(), source })?;
         Ok(self.path.clone())
     }
 }

@@ -14,7 +14,15 @@ use bodyhand_calibrate::{CalibratedTargets, EffectorTarget, Mode};
 use bodyhand_fileio::npz::{NpzIn, NpzOut};
 use bodyhand_motion::canonical::{ClipFlags, HandFrame, HumanClip, HumanFrame};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A retargeted clip file that cannot be read: the file and the problem, on one line.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct ClipError {
+    pub file: PathBuf,
+    pub message: String,
+}
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RetargetMeta {
@@ -78,16 +86,16 @@ impl RetargetedClip {
         out.write_atomic(path)
     }
 
-    pub fn load(path: &Path) -> Result<RetargetedClip, String> {
-        let p = path.display();
-        let mut z = NpzIn::open(path).map_err(|e| format!("{p}: cannot open retargeted clip: {e}"))?;
-        let io = |e: std::io::Error| format!("{p}: {e}");
-        let meta: RetargetMeta = serde_json::from_slice(&z.bytes("meta").map_err(io)?.ok_or(format!("{p}: no 'meta' array"))?)
-            .map_err(|e| format!("{p}: bad meta: {e}"))?;
-        let mut get = |name: &str, shape_tail: &[usize]| -> Result<(usize, Vec<f64>), String> {
-            let (shape, v) = z.f64(name).map_err(io)?.ok_or(format!("{p}: no '{name}' array"))?;
+    pub fn load(path: &Path) -> Result<RetargetedClip, ClipError> {
+        let bad = |message: String| ClipError { file: path.to_path_buf(), message };
+        let mut z = NpzIn::open(path).map_err(|e| bad(format!("cannot open retargeted clip: {e}")))?;
+        let io = |e: std::io::Error| bad(e.to_string());
+        let meta: RetargetMeta = serde_json::from_slice(&z.bytes("meta").map_err(io)?.ok_or_else(|| bad("no 'meta' array".into()))?)
+            .map_err(|e| bad(format!("bad meta: {e}")))?;
+        let mut get = |name: &str, shape_tail: &[usize]| -> Result<(usize, Vec<f64>), ClipError> {
+            let (shape, v) = z.f64(name).map_err(io)?.ok_or_else(|| bad(format!("no '{name}' array")))?;
             if shape.len() != shape_tail.len() + 1 || shape[1..] != *shape_tail {
-                return Err(format!("{p}: array '{name}' has shape {shape:?}, expected [T, {shape_tail:?}]"));
+                return Err(bad(format!("array '{name}' has shape {shape:?}, expected [T, {shape_tail:?}]")));
             }
             Ok((shape[0], v))
         };
@@ -104,7 +112,7 @@ impl RetargetedClip {
         let (_, hwq) = get("human_wrist_quat", &[2, 4])?;
         for (name, len) in [("target_pos", tp.len() / (e * 3)), ("pos_err", pe.len() / e), ("human_body_pos", hbp.len() / 66)] {
             if len != t {
-                return Err(format!("{p}: array '{name}' has {len} frames, qpos has {t}"));
+                return Err(bad(format!("array '{name}' has {len} frames, qpos has {t}")));
             }
         }
         let a3 = |v: &[f64], i: usize| [v[3 * i], v[3 * i + 1], v[3 * i + 2]];

@@ -17,6 +17,14 @@ pub const MAC_BYTES: usize = 32;
 pub const MIN_KEY_BYTES: usize = 16;
 
 /// A pre-shared link key, keyed once so that tagging a packet allocates nothing.
+/// A link key file that cannot be used: the file and the problem, on one line.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct LinkKeyError {
+    pub file: std::path::PathBuf,
+    pub message: String,
+}
+
 #[derive(Clone)]
 pub struct LinkKey {
     mac: HmacSha256,
@@ -53,9 +61,10 @@ impl LinkKey {
     }
 
     /// Reads a key file; errors name the file.
-    pub fn load(path: &Path) -> Result<LinkKey, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read the link key: {e}", path.display()))?;
-        LinkKey::parse_file_contents(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn load(path: &Path) -> Result<LinkKey, LinkKeyError> {
+        let bad = |message: String| LinkKeyError { file: path.to_path_buf(), message };
+        let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read the link key: {e}")))?;
+        LinkKey::parse_file_contents(&bytes).map_err(bad)
     }
 
     /// The tag of `bytes`.

@@ -348,16 +348,28 @@ pub struct Runtime {
     last_tick: f64,
 }
 
+/// Why [`Runtime::bind`] could not start a runtime.
+#[derive(Debug, thiserror::Error)]
+pub enum BindError {
+    /// The teleop config does not hold together (the message says which setting).
+    #[error("{0}")]
+    Config(String),
+    #[error("cannot listen on udp://{listen}: {error}")]
+    Listen { listen: SocketAddr, error: std::io::Error },
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+}
+
 impl Runtime {
     /// Binds `listen` (non-blocking); operator packets are believed as `auth` says.
     /// `template` only initializes frame storage.
-    pub fn bind(listen: SocketAddr, cfg: TeleopConfig, safety: SafetyFilter, template: &HumanFrame, auth: Authentication) -> anyhow::Result<Runtime> {
-        cfg.validate().map_err(anyhow::Error::msg)?;
-        let socket = UdpSocket::bind(listen).map_err(|e| anyhow::anyhow!("cannot listen on udp://{listen}: {e}"))?;
+    pub fn bind(listen: SocketAddr, cfg: TeleopConfig, safety: SafetyFilter, template: &HumanFrame, auth: Authentication) -> Result<Runtime, BindError> {
+        cfg.validate().map_err(BindError::Config)?;
+        let socket = UdpSocket::bind(listen).map_err(|error| BindError::Listen { listen, error })?;
         socket.set_nonblocking(true)?;
-        let buffer = ReceiveBuffer::new(cfg.buffer.clone(), template).map_err(anyhow::Error::msg)?;
-        let link = LinkMonitor::new(cfg.link.clone()).map_err(anyhow::Error::msg)?;
-        let state_link = LinkMonitor::new(cfg.link.clone()).map_err(anyhow::Error::msg)?;
+        let buffer = ReceiveBuffer::new(cfg.buffer.clone(), template).map_err(BindError::Config)?;
+        let link = LinkMonitor::new(cfg.link.clone()).map_err(BindError::Config)?;
+        let state_link = LinkMonitor::new(cfg.link.clone()).map_err(BindError::Config)?;
         let n = safety.len();
         let hold = safety.hold_pose().to_vec();
         Ok(Runtime {
