@@ -307,3 +307,85 @@ pub fn mat_to_quat(mat: &[f64; 9]) -> [f64; 4] {
     unsafe { mju_mat2Quat(&mut quat, mat) };
     quat
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Robot;
+
+    fn robot() -> Robot {
+        Robot::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/robots/ao29/ao29.toml")).expect("ao29 loads")
+    }
+
+    /// A posture away from the default: every body joint a fifth of its range off centre.
+    fn posture(robot: &Robot) -> Vec<f64> {
+        let mut q = robot.default_qpos.clone();
+        for j in &robot.body_joints {
+            q[j.qpos_adr] = 0.5 * (j.range[0] + j.range[1]) + 0.2 * (j.range[1] - j.range[0]);
+        }
+        q
+    }
+
+    #[test]
+    fn slices_and_jacobians_agree_with_mujoco_rs() {
+        let robot = robot();
+        let q = posture(&robot);
+        let mut p = Physics::new(&robot.model);
+        p.qpos_mut().copy_from_slice(&q);
+        p.forward();
+        let mut d = robot.make_data();
+        d.qpos_mut().copy_from_slice(&q);
+        d.forward();
+        assert_eq!(p.qpos(), d.qpos());
+        assert_eq!(p.site_xpos(), d.site_xpos().as_flattened());
+        assert_eq!(p.site_xmat(), d.site_xmat().as_flattened());
+        assert_eq!(p.xpos(), d.xpos().as_flattened());
+        assert_eq!(p.contacts().len(), d.contact().len());
+
+        let nv = p.nv();
+        let site = robot.effectors[1].site_id;
+        let (mut jacp, mut jacr) = (vec![f64::NAN; 3 * nv], vec![f64::NAN; 3 * nv]);
+        jac_site_into(&d, site, &mut jacp, &mut jacr);
+        let (ep, er) = d.jac_site(true, true, site);
+        assert_eq!((jacp, jacr), (ep, er));
+        assert!(d.jac_site(true, false, site).0.iter().any(|v| *v != 0.0), "the site moves with some joint");
+    }
+
+    #[test]
+    fn parameters_belong_to_the_private_copy() {
+        let robot = robot();
+        let mut p = Physics::new(&robot.model);
+        let nominal = robot.model.body_mass()[1];
+        let (mass, inertia) = p.body_mass_inertia_mut();
+        mass[1] *= 2.0;
+        inertia[3] *= 2.0;
+        assert_eq!(p.body_mass()[1], 2.0 * nominal);
+        assert_eq!(robot.model.body_mass()[1], nominal, "the robot's model is untouched");
+        assert_eq!(p.body_inertia()[3], 2.0 * robot.model.body_inertia()[1][0]);
+    }
+
+    #[test]
+    fn stepping_advances_time_and_clearing_warnings_resets_them() {
+        let robot = robot();
+        let mut p = Physics::new(&robot.model);
+        p.qpos_mut().copy_from_slice(&robot.default_qpos);
+        p.step();
+        assert!((p.time() - p.timestep()).abs() < 1e-15);
+        p.set_time(0.0);
+        assert_eq!(p.time(), 0.0);
+        p.qvel_mut().fill(f64::NAN);
+        p.step();
+        assert!(p.warning_count(mjtWarning::mjWARN_BADQVEL) > 0, "MuJoCo flags a NaN velocity");
+        p.clear_warnings();
+        assert_eq!(p.warning_count(mjtWarning::mjWARN_BADQVEL), 0);
+    }
+
+    #[test]
+    fn matrix_to_quaternion() {
+        assert_eq!(mat_to_quat(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]), [1.0, 0.0, 0.0, 0.0]);
+        // A quarter turn about z (row-major [[0, -1, 0], [1, 0, 0], [0, 0, 1]]).
+        let q = mat_to_quat(&[0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let h = 0.5f64.sqrt();
+        assert!((q[0] - h).abs() < 1e-12 && q[1].abs() < 1e-12 && q[2].abs() < 1e-12 && (q[3] - h).abs() < 1e-12, "{q:?}");
+    }
+}
