@@ -2,9 +2,35 @@
 //! state, runner state, config) in one file, written atomically so a killed run leaves
 //! either the previous checkpoint or the new one.
 
-use anyhow::{bail, Context, Result};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a checkpoint could not be written or read; each names the file, and keeps the
+/// underlying error as its source.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("writing checkpoint {}", file.display())]
+    Write { file: PathBuf, source: std::io::Error },
+    #[error("reading checkpoint {}", file.display())]
+    Read { file: PathBuf, source: std::io::Error },
+    #[error("{}: not a valid checkpoint", file.display())]
+    Invalid { file: PathBuf, source: FormatError },
+    #[error("{file}: checkpoint has no '{section}' section")]
+    MissingSection { file: String, section: String },
+}
+
+/// What is wrong with the bytes of a checkpoint file.
+#[derive(Debug, thiserror::Error)]
+pub enum FormatError {
+    #[error("file is truncated")]
+    Truncated,
+    #[error("wrong magic number")]
+    WrongMagic,
+    #[error("section name is not UTF-8")]
+    SectionName(#[source] std::string::FromUtf8Error),
+}
+
+type Result<T, E = CheckpointError> = std::result::Result<T, E>;
 
 const MAGIC: &[u8; 8] = b"BHCKPT01";
 
@@ -22,7 +48,7 @@ pub fn write(path: &Path, sections: &[(&str, &[u8])]) -> Result<()> {
         }
         w.flush()
     })
-    .with_context(|| format!("writing checkpoint {}", path.display()))
+    .map_err(|source| CheckpointError::Write { file: path.to_path_buf(), source })
 }
 
 pub struct Sections {
@@ -33,8 +59,8 @@ pub struct Sections {
 impl Sections {
     pub fn read(path: &Path) -> Result<Self> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).with_context(|| format!("reading checkpoint {p}"))?;
-        let items = parse(&bytes).with_context(|| format!("{p}: not a valid checkpoint"))?;
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { file: path.to_path_buf(), source })?;
+        let items = parse(&bytes).map_err(|source| CheckpointError::Invalid { file: path.to_path_buf(), source })?;
         Ok(Self { path: p, items })
     }
 
@@ -43,7 +69,7 @@ impl Sections {
             .iter()
             .find(|(n, _)| n == name)
             .map(|(_, d)| d.as_slice())
-            .with_context(|| format!("{}: checkpoint has no '{name}' section", self.path))
+            .ok_or_else(|| CheckpointError::MissingSection { file: self.path.clone(), section: name.to_string() })
     }
 
     pub fn path(&self) -> &str {
@@ -51,25 +77,27 @@ impl Sections {
     }
 }
 
-fn parse(bytes: &[u8]) -> Result<Vec<(String, Vec<u8>)>> {
+fn parse(bytes: &[u8]) -> Result<Vec<(String, Vec<u8>)>, FormatError> {
     let mut r = bytes;
-    let mut take = |n: usize| -> Result<&[u8]> {
+    let mut take = |n: usize| -> Result<&[u8], FormatError> {
         if r.len() < n {
-            bail!("file is truncated");
+            return Err(FormatError::Truncated);
         }
         let (h, t) = r.split_at(n);
         r = t;
         Ok(h)
     };
+    let u32_le = |b: &[u8]| u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
     if take(8)? != MAGIC {
-        bail!("wrong magic number");
+        return Err(FormatError::WrongMagic);
     }
-    let count = u32::from_le_bytes(take(4)?.try_into()?) as usize;
+    let count = u32_le(take(4)?) as usize;
     let mut items = Vec::with_capacity(count.min(64));
     for _ in 0..count {
-        let name_len = u32::from_le_bytes(take(4)?.try_into()?) as usize;
-        let name = String::from_utf8(take(name_len)?.to_vec()).context("section name is not UTF-8")?;
-        let len = u64::from_le_bytes(take(8)?.try_into()?) as usize;
+        let name_len = u32_le(take(4)?) as usize;
+        let name = String::from_utf8(take(name_len)?.to_vec()).map_err(FormatError::SectionName)?;
+        let b = take(8)?;
+        let len = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as usize;
         items.push((name, take(len)?.to_vec()));
     }
     Ok(items)
@@ -91,6 +119,8 @@ mod tests {
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
         let err = Sections::read(&p).err().unwrap();
-        assert!(format!("{err:#}").contains("truncated"), "{err:#}");
+        assert!(err.to_string().ends_with("not a valid checkpoint"), "{err}");
+        let cause = std::error::Error::source(&err).map(|c| c.to_string());
+        assert_eq!(cause.as_deref(), Some("file is truncated"));
     }
 }

@@ -2,7 +2,26 @@
 //! (return and episode length over environment steps, KL and learning rate, losses,
 //! entropy and action std).
 
-use anyhow::{Context, Result};
+use std::path::PathBuf;
+
+/// Why a training log or curve picture could not be written: the file and what was being
+/// done, with the underlying error as source.
+#[derive(Debug, thiserror::Error)]
+pub enum CurvesError {
+    #[error("writing {}", file.display())]
+    Write { file: PathBuf, source: std::io::Error },
+    #[error("creating {}", dir.display())]
+    CreateDir { dir: PathBuf, source: std::io::Error },
+    #[error("drawing {}", file.display())]
+    Draw { file: PathBuf, source: DrawError },
+}
+
+/// A plotting backend failure.
+#[derive(Debug, thiserror::Error)]
+#[error("drawing curves: {0}")]
+pub struct DrawError(String);
+
+type Result<T, E = CurvesError> = std::result::Result<T, E>;
 use plotters::prelude::*;
 pub use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
@@ -102,7 +121,7 @@ pub fn write_csv(path: &Path, rows: &[IterationLog]) -> Result<()> {
             s.push('\n');
         }
     }
-    bodyhand_fileio::write_atomic(path, s.as_bytes()).with_context(|| format!("writing {}", path.display()))
+    bodyhand_fileio::write_atomic(path, s.as_bytes()).map_err(|source| CurvesError::Write { file: path.to_path_buf(), source })
 }
 
 /// One named series of (x, y) points.
@@ -207,10 +226,10 @@ pub fn plot(path: &Path, title: &str, panels: &[Panel]) -> Result<()> {
     let rows = panels.len().div_ceil(cols);
     let (w, h) = (640 * cols as u32, 420 * rows as u32 + 40);
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|source| CurvesError::CreateDir { dir: dir.to_path_buf(), source })?;
     }
     let tmp = path.with_extension("tmp.png");
-    let drawn = (|| -> Result<()> {
+    let drawn = (|| -> Result<(), DrawError> {
         let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(draw_err)?;
         let root = root.titled(title, ("sans-serif", 24)).map_err(draw_err)?;
@@ -223,12 +242,12 @@ pub fn plot(path: &Path, title: &str, panels: &[Panel]) -> Result<()> {
     })();
     if let Err(e) = drawn {
         let _ = std::fs::remove_file(&tmp);
-        return Err(e.context(format!("drawing {}", path.display())));
+        return Err(CurvesError::Draw { file: path.to_path_buf(), source: e });
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    std::fs::rename(&tmp, path).map_err(|source| CurvesError::Write { file: path.to_path_buf(), source })
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel) -> Result<()>
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
@@ -284,8 +303,8 @@ where
     Ok(())
 }
 
-fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("drawing curves: {e:?}")
+fn draw_err<E: std::fmt::Debug>(e: E) -> DrawError {
+    DrawError(format!("{e:?}"))
 }
 
 #[cfg(test)]

@@ -19,7 +19,30 @@
 //! naming the node and operator (tract is the general-purpose path).
 
 use crate::onnx::{DimValue, ModelProto, NodeProto, TensorProto, ValueInfoProto};
-use anyhow::{anyhow, bail, Context, Result};
+use std::path::PathBuf;
+
+/// Why an ONNX graph cannot be deployed: one line naming the node and the problem.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct OnnxError(pub String);
+
+/// Why [`DeployedActor::load`] refused a file: the file and the problem, on one line.
+#[derive(Debug, thiserror::Error)]
+pub enum ActorLoadError {
+    #[error("{}: cannot read: {error}", file.display())]
+    Read { file: PathBuf, error: std::io::Error },
+    #[error("{}: {problem}", file.display())]
+    Invalid { file: PathBuf, problem: OnnxError },
+}
+
+type Result<T, E = OnnxError> = std::result::Result<T, E>;
+
+macro_rules! invalid {
+    ($($arg:tt)*) => { OnnxError(format!($($arg)*)) };
+}
+macro_rules! bail {
+    ($($arg:tt)*) => { return Err(invalid!($($arg)*)) };
+}
 use prost::Message;
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -192,14 +215,14 @@ fn broadcast_len(a: usize, b: usize) -> Option<usize> {
 }
 
 impl DeployedActor {
-    pub fn load(path: &Path) -> Result<DeployedActor> {
-        let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-        Self::from_bytes(&bytes).with_context(|| format!("{}", path.display()))
+    pub fn load(path: &Path) -> Result<DeployedActor, ActorLoadError> {
+        let bytes = std::fs::read(path).map_err(|error| ActorLoadError::Read { file: path.to_path_buf(), error })?;
+        Self::from_bytes(&bytes).map_err(|problem| ActorLoadError::Invalid { file: path.to_path_buf(), problem })
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<DeployedActor> {
-        let model = ModelProto::decode(bytes).map_err(|e| anyhow!("not an ONNX model: {e}"))?;
-        let graph = model.graph.ok_or_else(|| anyhow!("ONNX model has no graph"))?;
+        let model = ModelProto::decode(bytes).map_err(|e| invalid!("not an ONNX model: {e}"))?;
+        let graph = model.graph.ok_or_else(|| invalid!("ONNX model has no graph"))?;
         let metadata_props: Vec<(String, String)> = model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
         let metadata = metadata_props.iter().find(|p| p.0 == "bodyhand").and_then(|p| serde_json::from_str(&p.1).ok()).unwrap_or(serde_json::Value::Null);
 
@@ -213,9 +236,9 @@ impl DeployedActor {
         }
         // Older exporters list initializers among the graph inputs too.
         let real_inputs: Vec<&ValueInfoProto> = graph.input.iter().filter(|vi| !values.contains_key(&vi.name)).collect();
-        let input_vi = real_inputs.iter().find(|vi| vi.name == "obs").or_else(|| real_inputs.first()).copied().ok_or_else(|| anyhow!("graph has no input"))?;
-        let output_vi = graph.output.iter().find(|vi| vi.name == "actions").or_else(|| graph.output.first()).ok_or_else(|| anyhow!("graph has no output"))?;
-        let obs_dim = feature_width(input_vi)?.ok_or_else(|| anyhow!("input '{}' has no fixed feature dimension", input_vi.name))?;
+        let input_vi = real_inputs.iter().find(|vi| vi.name == "obs").or_else(|| real_inputs.first()).copied().ok_or_else(|| invalid!("graph has no input"))?;
+        let output_vi = graph.output.iter().find(|vi| vi.name == "actions").or_else(|| graph.output.first()).ok_or_else(|| invalid!("graph has no output"))?;
+        let obs_dim = feature_width(input_vi)?.ok_or_else(|| invalid!("input '{}' has no fixed feature dimension", input_vi.name))?;
         let declared_actions = feature_width(output_vi)?;
         let input_rank = input_vi.r#type.as_ref().and_then(|t| t.tensor_type.as_ref()).and_then(|t| t.shape.as_ref()).map(|s| s.dim.len()).unwrap_or(2) as i64;
         let other_inputs: HashSet<&str> = real_inputs.iter().filter(|vi| vi.name != input_vi.name).map(|vi| vi.name.as_str()).collect();
@@ -235,9 +258,9 @@ impl DeployedActor {
         let mut ops = Vec::new();
         for (k, n) in graph.node.iter().enumerate().filter(|(k, _)| compile[*k]) {
             let label = node_label(k, n);
-            let out_name = n.output.first().filter(|o| !o.is_empty()).ok_or_else(|| anyhow!("{label} has no output"))?;
+            let out_name = n.output.first().filter(|o| !o.is_empty()).ok_or_else(|| invalid!("{label} has no output"))?;
             let arg = |i: usize| -> Result<&Value> {
-                let name = n.input.get(i).filter(|s| !s.is_empty()).ok_or_else(|| anyhow!("{label} lacks input {i}"))?;
+                let name = n.input.get(i).filter(|s| !s.is_empty()).ok_or_else(|| invalid!("{label} lacks input {i}"))?;
                 match values.get(name) {
                     Some(Value::Unusable(why)) => bail!("{label} reads {why}"),
                     Some(v) => Ok(v),
@@ -337,7 +360,7 @@ impl DeployedActor {
                                 Operand::Slot { len, .. } => *len,
                                 Operand::Const(v) => v.len(),
                             };
-                            let len = broadcast_len(width(&oa), width(&ob)).ok_or_else(|| anyhow!("{label}: operands of {} and {} features do not broadcast", width(&oa), width(&ob)))?;
+                            let len = broadcast_len(width(&oa), width(&ob)).ok_or_else(|| invalid!("{label}: operands of {} and {} features do not broadcast", width(&oa), width(&ob)))?;
                             let y = alloc(len);
                             ops.push(Op::Binary { f, a: oa, b: ob, y, len });
                             Value::Slot { at: y, len }
@@ -368,7 +391,7 @@ impl DeployedActor {
                 }
                 "Concat" => {
                     only_attrs(&["axis"])?;
-                    let axis = n.attribute.iter().find(|a| a.name == "axis").map(|a| a.i).ok_or_else(|| anyhow!("{label}: no axis attribute"))?;
+                    let axis = n.attribute.iter().find(|a| a.name == "axis").map(|a| a.i).ok_or_else(|| invalid!("{label}: no axis attribute"))?;
                     if axis != -1 && axis != input_rank - 1 {
                         bail!("{label}: axis {axis} is not the feature axis");
                     }
@@ -385,10 +408,10 @@ impl DeployedActor {
                     Value::Slot { at: y, len }
                 }
                 "Constant" => {
-                    let a = n.attribute.first().filter(|_| n.attribute.len() == 1).ok_or_else(|| anyhow!("{label}: expected exactly one value attribute"))?;
+                    let a = n.attribute.first().filter(|_| n.attribute.len() == 1).ok_or_else(|| invalid!("{label}: expected exactly one value attribute"))?;
                     match a.name.as_str() {
                         "value" => {
-                            let t = a.t.as_ref().ok_or_else(|| anyhow!("{label}: 'value' holds no tensor"))?;
+                            let t = a.t.as_ref().ok_or_else(|| invalid!("{label}: 'value' holds no tensor"))?;
                             match tensor_values(t) {
                                 Ok(data) => Value::Const { dims: t.dims.clone(), data },
                                 Err(why) => Value::Unusable(format!("Constant {label}: {why}")),
