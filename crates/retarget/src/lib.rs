@@ -19,7 +19,8 @@ mod linalg;
 mod pipeline;
 
 pub use batch::{retarget_batch, ClipEntry, ErrorSums, Export, Manifest};
-pub use clip::{ClipError, RetargetMeta, RetargetedClip};
+pub use clip::{RetargetMeta, RetargetedClip};
 pub use export::{export_beyondmimic, export_soma_csv};
 pub use ik::{BodyIk, IkConfig, IkStats};
 pub use pipeline::{resample_qpos, Retargeter};
+pub use clip::ClipError;
