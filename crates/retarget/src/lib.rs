@@ -23,3 +23,4 @@ pub use clip::{RetargetMeta, RetargetedClip};
 pub use export::{export_beyondmimic, export_soma_csv};
 pub use ik::{BodyIk, IkConfig, IkStats};
 pub use pipeline::{resample_qpos, Retargeter};
+pub use clip::ClipError;
