@@ -1,8 +1,12 @@
-//! Project tasks: `cargo xtask setup | demo | test | bench [ARGS]`.
+//! Project tasks: `cargo xtask setup | demo | test | python-test | bench [ARGS]`.
 //!
 //! `setup` installs MuJoCo's shared library from the PyPI wheel `mujoco==3.17.0` into
 //! `third_party/mujoco` (lib/ and include/), which `.cargo/config.toml` points the
 //! build at. Every other task runs `setup` first, so a fresh clone needs nothing else.
+//!
+//! `python-test` installs the Python package the way a user does (`pip install ./python`
+//! into a virtual environment under target/, maturin fetched by pip) and runs its pytest
+//! suite, which compares with the `bodyhand` command `test` has built.
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -39,6 +43,10 @@ fn main() -> Result<()> {
             a.extend(rest.iter().map(String::as_str));
             cargo(&root, &a)
         }
+        "python-test" => {
+            setup(&root)?;
+            python_test(&root, &rest)
+        }
         "bench" => {
             setup(&root)?;
             let mut a = vec!["run", "--release", "-p", "bodyhand-cli", "--", "bench"];
@@ -46,7 +54,7 @@ fn main() -> Result<()> {
             cargo(&root, &a)
         }
         _ => {
-            eprintln!("usage: cargo xtask <setup|demo|test|bench|gen-ao29> [ARGS...]");
+            eprintln!("usage: cargo xtask <setup|demo|test|python-test|bench|gen-ao29> [ARGS...]");
             if task == "help" {
                 Ok(())
             } else {
@@ -118,6 +126,33 @@ fn setup(root: &Path) -> Result<()> {
     std::fs::write(&stamp, MUJOCO_VERSION)?;
     let _ = std::fs::remove_dir_all(&work);
     eprintln!("xtask: MuJoCo {MUJOCO_VERSION} ready");
+    Ok(())
+}
+
+/// A virtual environment in target/python-venv with the package installed from
+/// ./python (rebuilt every time), then pytest over python/tests with `extra` arguments.
+fn python_test(root: &Path, extra: &[String]) -> Result<()> {
+    let venv = root.join("target/python-venv");
+    let py = venv.join("bin/python");
+    if !py.exists() {
+        run(Command::new(find_python()?).args(["-m", "venv"]).arg(&venv), "creating target/python-venv")?;
+    }
+    let cli = root.join("target/release/bodyhand");
+    if !cli.exists() {
+        // The tests compare with the command; `cargo xtask test` builds it as well.
+        cargo(root, &["build", "--release", "--workspace", "--exclude", "xtask"])?;
+    }
+    let started = std::time::Instant::now();
+    run(Command::new(&py).args(["-m", "pip", "install", "--quiet", "./python[test]"]).current_dir(root), "pip install ./python[test]")?;
+    eprintln!("xtask: pip install ./python took {:.1} s", started.elapsed().as_secs_f64());
+    run(Command::new(&py).args(["-m", "pytest", "-q", "python/tests"]).args(extra).current_dir(root).env("BODYHAND_CLI", &cli), "pytest python/tests")
+}
+
+fn run(cmd: &mut Command, what: &str) -> Result<()> {
+    let status = cmd.status().with_context(|| what.to_string())?;
+    if !status.success() {
+        bail!("{what} failed ({status})");
+    }
     Ok(())
 }
 
