@@ -119,7 +119,7 @@ impl Manifest {
     }
 }
 
-fn out_name(input: &Path) -> String {
+pub(crate) fn out_name(input: &Path) -> String {
     let stem = input.file_name().and_then(|s| s.to_str()).unwrap_or("clip");
     let stem = stem.split('.').next().unwrap_or(stem);
     format!("{stem}.retarget.npz")
@@ -163,10 +163,39 @@ where
     L: Fn(&Path) -> Result<HumanClip, String> + Sync,
     T: Fn() + Sync,
 {
+    retarget_batch_shard(retargeter, inputs, out_dir, exports, None, load, tick)
+}
+
+/// [`retarget_batch`] over the inputs `shard` owns, writing that shard's manifest
+/// ([`crate::shard`]); other shards may be writing into `out_dir` at the same time, so
+/// stale temporaries are left to [`crate::shard::merge_manifests`].
+pub fn retarget_batch_shard<L, T>(
+    retargeter: &Retargeter,
+    inputs: &[PathBuf],
+    out_dir: &Path,
+    exports: &[Export],
+    shard: Option<crate::shard::Shard>,
+    load: L,
+    tick: T,
+) -> std::io::Result<Manifest>
+where
+    L: Fn(&Path) -> Result<HumanClip, String> + Sync,
+    T: Fn() + Sync,
+{
     std::fs::create_dir_all(out_dir)?;
-    // A run killed mid-write leaves temporaries; clips are written atomically, so a clip
-    // is either whole (and resumed) or absent (and redone).
-    bodyhand_fileio::remove_stale_temporaries(out_dir)?;
+    let owned;
+    let (inputs, manifest_file) = match shard {
+        Some(s) => {
+            owned = s.select(inputs);
+            (owned.as_slice(), s.manifest_file())
+        }
+        None => {
+            // A run killed mid-write leaves temporaries; clips are written atomically, so a
+            // clip is either whole (and resumed) or absent (and redone).
+            bodyhand_fileio::remove_stale_temporaries(out_dir)?;
+            (inputs, "manifest.json".to_string())
+        }
+    };
     bodyhand_fileio::claim_folder(
         out_dir,
         FINGERPRINT_FILE,
@@ -228,6 +257,6 @@ where
         }
     }
     let manifest = Manifest { robot: retargeter.robot.name.clone(), calibration_mode: retargeter.calibration.mode, clips, failed };
-    bodyhand_fileio::write_json_atomic(&out_dir.join("manifest.json"), &manifest)?;
+    bodyhand_fileio::write_json_atomic(&out_dir.join(&manifest_file), &manifest)?;
     Ok(manifest)
 }

@@ -17,8 +17,9 @@ mod export;
 mod ik;
 mod linalg;
 mod pipeline;
+pub mod shard;
 
-pub use batch::{retarget_batch, ClipEntry, ErrorSums, Export, Manifest, FINGERPRINT_FILE};
+pub use batch::{retarget_batch, retarget_batch_shard, ClipEntry, ErrorSums, Export, Manifest, FINGERPRINT_FILE};
 pub use clip::{RetargetMeta, RetargetedClip};
 pub use export::{export_beyondmimic, export_soma_csv};
 pub use ik::{BodyIk, IkConfig, IkStats};

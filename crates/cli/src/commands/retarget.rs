@@ -5,7 +5,8 @@ use crate::inputs::{corpus_labels, motion_files, MotionSource};
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_calibrate::{calibrate, Calibration, Mode, PairSet};
-use bodyhand_retarget::{retarget_batch, Export, IkConfig, Manifest, Retargeter};
+use bodyhand_retarget::shard::{merge_manifests, Shard};
+use bodyhand_retarget::{retarget_batch_shard, Export, IkConfig, Manifest, Retargeter};
 use bodyhand_robot::Robot;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -31,20 +32,37 @@ pub struct Args {
     /// Paired poses, used with --compare to calibrate each mode.
     #[arg(long, default_value = "assets/calibration/ao29_pairs.json")]
     pairs: PathBuf,
+    /// Retarget only shard I of N (0-based; clips assigned by name), writing
+    /// manifest.shard-I-of-N.json into --out; every shard may run at once, on any machine
+    /// sharing --out. Join them with --merge-shards N.
+    #[arg(long, conflicts_with_all = ["compare", "merge_shards"])]
+    shard: Option<Shard>,
+    /// Join the N shard manifests in --out into manifest.json (after every shard of
+    /// --input has finished; refuses while one is missing).
+    #[arg(long, value_name = "N", conflicts_with = "compare")]
+    merge_shards: Option<usize>,
     #[command(flatten)]
     source: MotionSource,
 }
 
 /// Retargets `files` with `cal` into `out`, with a progress bar.
 pub fn run_batch(ctx: &Ctx, robot: &Robot, cal: &Calibration, files: &[PathBuf], input_dir: &Path, source: &MotionSource, out: &Path, exports: &[Export], label: &str) -> Result<Manifest> {
+    run_batch_shard(ctx, robot, cal, files, input_dir, source, out, exports, None, label)
+}
+
+/// [`run_batch`] over the files `shard` owns.
+#[allow(clippy::too_many_arguments)]
+pub fn run_batch_shard(ctx: &Ctx, robot: &Robot, cal: &Calibration, files: &[PathBuf], input_dir: &Path, source: &MotionSource, out: &Path, exports: &[Export], shard: Option<Shard>, label: &str) -> Result<Manifest> {
     let retargeter = Retargeter::new(robot, cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
     let labels = corpus_labels(input_dir);
-    let pb = ctx.progress(files.len() as u64, label);
-    let manifest = retarget_batch(
+    let count = shard.map(|s| s.select(files).len()).unwrap_or(files.len());
+    let pb = ctx.progress(count as u64, label);
+    let manifest = retarget_batch_shard(
         &retargeter,
         files,
         out,
         exports,
+        shard,
         |p| {
             let mut clip = source.load(p).map_err(|e| format!("{e:#}"))?;
             if clip.regime.is_none() {
@@ -79,6 +97,14 @@ fn summary(m: &Manifest) -> serde_json::Value {
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    if let Some(n) = a.merge_shards {
+        let files = motion_files(&a.input)?;
+        let m = merge_manifests(&a.out, n, &files).map_err(anyhow::Error::msg)?;
+        let frames: usize = m.clips.iter().map(|c| c.frames).sum();
+        let v = json!({ "shards": n, "clips": m.clips.len(), "failed": m.failed.len(), "frames": frames, "manifest": a.out.join("manifest.json").display().to_string() });
+        ctx.emit(&v, || format!("merged {n} shards: {} clips ({} failed), {frames} frames; manifest {}", m.clips.len(), m.failed.len(), a.out.join("manifest.json").display()));
+        return Ok(());
+    }
     let robot = Robot::load(&a.robot)?;
     let calibration = match (&a.calib, a.compare.is_empty()) {
         (Some(calib), true) => {
@@ -118,16 +144,21 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         return Ok(());
     }
     let cal = calibration.expect("loaded above when not comparing");
-    let m = run_batch(ctx, &robot, &cal, &files, &input_dir, &a.source, &a.out, &a.export, "retarget")?;
-    let v = summary(&m);
+    let m = run_batch_shard(ctx, &robot, &cal, &files, &input_dir, &a.source, &a.out, &a.export, a.shard, "retarget")?;
+    let mut v = summary(&m);
+    let manifest = a.out.join(a.shard.map(|s| s.manifest_file()).unwrap_or_else(|| "manifest.json".into()));
+    if let Some(s) = a.shard {
+        v["shard"] = json!(s.to_string());
+        v["manifest"] = json!(manifest.display().to_string());
+    }
     ctx.emit(&v, || {
         format!(
             "retargeted {} clips ({} resumed, {} failed), {} frames: post-IK root {:.2} mm, wrist {:.2} mm, ankle {:.2} mm; manifest {}",
             v["clips"], v["resumed"], v["failed"], v["frames"], v["root_mm"].as_f64().unwrap_or(0.0), v["wrist_mm"].as_f64().unwrap_or(0.0),
-            v["ankle_mm"].as_f64().unwrap_or(0.0), a.out.join("manifest.json").display()
+            v["ankle_mm"].as_f64().unwrap_or(0.0), manifest.display()
         )
     });
-    if m.clips.is_empty() {
+    if m.clips.is_empty() && (a.shard.is_none() || !m.failed.is_empty()) {
         bail!("no clip could be retargeted");
     }
     Ok(())
