@@ -20,6 +20,7 @@ use std::sync::{Arc, Mutex};
 #[allow(dead_code)]
 mod inputs;
 
+mod corpus;
 
 
 use bodyhand_motion::canonical::{HandFrame, HumanClip};
@@ -36,7 +37,7 @@ pub(crate) fn to_py<T, E: Into<anyhow::Error>>(r: Result<T, E>) -> PyResult<T> {
     r.map_err(|e| err_line(&e.into()))
 }
 
-fn msg_err(m: impl Into<String>) -> PyErr {
+pub(crate) fn msg_err(m: impl Into<String>) -> PyErr {
     BodyhandError::new_err(m.into())
 }
 
@@ -774,6 +775,7 @@ fn _bodyhand(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_motion, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(decode_packet, m)?)?;
+    corpus::register(m)?;
 
     Ok(())
 }
