@@ -22,7 +22,6 @@ mod inputs;
 
 mod corpus;
 
-
 use bodyhand_motion::canonical::{HandFrame, HumanClip};
 
 create_exception!(_bodyhand, BodyhandError, PyException, "A bodyhand input or pipeline error (the CLI's one-line message).");
@@ -144,7 +143,8 @@ impl PyClip {
     /// (T, 2, 21, 3) hand keypoints, left hand first (MANO order).
     #[getter]
     fn hand_keypoints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let v: Vec<f64> = self.clip.frames.iter().flat_map(|f| f.hands.iter().flat_map(|h| h.keypoints.iter().flatten().copied())).collect();
+        let v: Vec<f64> =
+            self.clip.frames.iter().flat_map(|f| f.hands.iter().flat_map(|h| h.keypoints.iter().flatten().copied())).collect();
         shaped(py, v, &[self.clip.frames.len(), 2, 21, 3])
     }
     /// (T, 2, 4) wrist orientations, left hand first.
@@ -401,7 +401,12 @@ impl PyHandRetargeter {
         let cfg = to_py(bodyhand_hands::HandsConfig::for_robot(rb, config.as_deref()))?;
         let r = to_py(bodyhand_hands::HandRetargeter::new(rb, index, &cfg))?;
         let joint_names = rb.hands[index].joints.clone().map(|k| rb.hand_joints[k].name.clone()).collect();
-        Ok(PyHandRetargeter { r, joint_names, frame: HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }, last_held: None })
+        Ok(PyHandRetargeter {
+            r,
+            joint_names,
+            frame: HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] },
+            last_held: None,
+        })
     }
 
     /// One frame `(21, 3)` -> `(n,)`, or a sequence `(T, 21, 3)` -> `(T, n)`, frame by frame.
@@ -518,12 +523,22 @@ impl PyVecEnv {
         });
         let env = env.map_err(|e| err_line(&e))?;
         let spec = env.spec().clone();
-        Ok(PyVecEnv { buffers: bodyhand_learn::StepBuffers::new(&spec), actions: vec![0.0; spec.num_envs * spec.action_dim], spec, env: Mutex::new(env) })
+        Ok(PyVecEnv {
+            buffers: bodyhand_learn::StepBuffers::new(&spec),
+            actions: vec![0.0; spec.num_envs * spec.action_dim],
+            spec,
+            env: Mutex::new(env),
+        })
     }
 
     /// Starts every environment from `seed`; returns (obs, critic_obs).
     #[pyo3(signature = (seed, random_episode_start=false))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: u64, random_episode_start: bool) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: u64,
+        random_episode_start: bool,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
         let env = self.env.get_mut().map_err(|_| msg_err("environment poisoned by an earlier panic"))?;
         let buffers = &mut self.buffers;
         py.detach(|| env.reset(seed, random_episode_start, buffers));
@@ -537,7 +552,13 @@ impl PyVecEnv {
         &mut self,
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>)> {
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<f32>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
         let a = f32_array(actions)?;
         let want = [self.spec.num_envs, self.spec.action_dim];
         if a.shape() != want {
@@ -629,7 +650,10 @@ pub struct PySender {
 
 fn parse_mode_name(mode: &str) -> PyResult<bodyhand_teleop::OperatorMode> {
     use bodyhand_teleop::OperatorMode as M;
-    [M::Disengaged, M::Engaged, M::EStop].into_iter().find(|m| m.name() == mode).ok_or_else(|| msg_err(format!("operator mode {mode:?}: expected disengaged, engaged or estop")))
+    [M::Disengaged, M::Engaged, M::EStop]
+        .into_iter()
+        .find(|m| m.name() == mode)
+        .ok_or_else(|| msg_err(format!("operator mode {mode:?}: expected disengaged, engaged or estop")))
 }
 
 #[pymethods]
@@ -678,9 +702,20 @@ impl PySender {
     /// wrist_quat (2, 4), canonical frame (Z up). `time` (s) defaults to the time since the
     /// sender was made. Returns the sequence number sent.
     #[pyo3(signature = (body_pos, body_quat, hand_keypoints, wrist_quat, time=None))]
-    fn send(&mut self, body_pos: &Bound<'_, PyAny>, body_quat: &Bound<'_, PyAny>, hand_keypoints: &Bound<'_, PyAny>, wrist_quat: &Bound<'_, PyAny>, time: Option<f64>) -> PyResult<u32> {
-        let parts: [(&Bound<'_, PyAny>, &[usize], &str); 4] =
-            [(body_pos, &[22, 3], "body_pos"), (body_quat, &[22, 4], "body_quat"), (hand_keypoints, &[2, 21, 3], "hand_keypoints"), (wrist_quat, &[2, 4], "wrist_quat")];
+    fn send(
+        &mut self,
+        body_pos: &Bound<'_, PyAny>,
+        body_quat: &Bound<'_, PyAny>,
+        hand_keypoints: &Bound<'_, PyAny>,
+        wrist_quat: &Bound<'_, PyAny>,
+        time: Option<f64>,
+    ) -> PyResult<u32> {
+        let parts: [(&Bound<'_, PyAny>, &[usize], &str); 4] = [
+            (body_pos, &[22, 3], "body_pos"),
+            (body_quat, &[22, 4], "body_quat"),
+            (hand_keypoints, &[2, 21, 3], "hand_keypoints"),
+            (wrist_quat, &[2, 4], "wrist_quat"),
+        ];
         let mut arrays = Vec::with_capacity(4);
         for (obj, shape, name) in parts {
             let a = f64_array(obj)?;
@@ -705,7 +740,11 @@ impl PySender {
     /// Sends frame `index` of a clip.
     #[pyo3(signature = (clip, index, time=None))]
     fn send_clip_frame(&mut self, clip: &PyClip, index: usize, time: Option<f64>) -> PyResult<u32> {
-        let f = clip.clip.frames.get(index).ok_or_else(|| msg_err(format!("clip {:?} has {} frames, no frame {index}", clip.clip.name, clip.clip.frames.len())))?;
+        let f = clip
+            .clip
+            .frames
+            .get(index)
+            .ok_or_else(|| msg_err(format!("clip {:?} has {} frames, no frame {index}", clip.clip.name, clip.clip.frames.len())))?;
         self.frame = f.clone();
         self.transmit(time)
     }
@@ -757,7 +796,10 @@ fn decode_packet<'py>(py: Python<'py>, datagram: &[u8]) -> PyResult<Bound<'py, p
     d.set_item("mode", p.mode.name())?;
     d.set_item("tagged", p.tagged())?;
     d.set_item("body_pos", shaped(py, frame.body_pos.iter().flatten().copied().collect(), &[22, 3])?)?;
-    d.set_item("hand_keypoints", shaped(py, frame.hands.iter().flat_map(|h| h.keypoints.iter().flatten().copied()).collect(), &[2, 21, 3])?)?;
+    d.set_item(
+        "hand_keypoints",
+        shaped(py, frame.hands.iter().flat_map(|h| h.keypoints.iter().flatten().copied()).collect(), &[2, 21, 3])?,
+    )?;
     Ok(d)
 }
 

@@ -30,7 +30,11 @@ struct Gen {
 fn f(v: f64) -> String {
     let s = format!("{v:.5}");
     let s = s.trim_end_matches('0').trim_end_matches('.').to_string();
-    if s == "-0" { "0".into() } else { s }
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
 }
 fn v3(v: [f64; 3]) -> String {
     format!("{} {} {}", f(v[0]), f(v[1]), f(v[2]))
@@ -60,21 +64,33 @@ impl Gen {
         // 106), which made the constraint solver the largest part of every mj_step.
         self.line(&format!(
             "<joint name=\"{name}\" axis=\"{}\" range=\"{} {}\" armature=\"{}\" damping=\"{}\" frictionloss=\"{}\"/>",
-            v3(axis), f(range[0]), f(range[1]), f(armature), f(damping), f(if effort > 5.0 { 0.1 } else { 0.0 })
+            v3(axis),
+            f(range[0]),
+            f(range[1]),
+            f(armature),
+            f(damping),
+            f(if effort > 5.0 { 0.1 } else { 0.0 })
         ));
         self.joints.push(Joint { name: name.into(), range, armature, effort, home, actuated });
     }
     fn capsule(&mut self, from: [f64; 3], to: [f64; 3], r: f64, mass: f64, class: &str) {
         self.line(&format!(
             "<geom class=\"{class}\" type=\"capsule\" fromto=\"{} {}\" size=\"{}\" mass=\"{}\"/>",
-            v3(from), v3(to), f(r), f(mass)
+            v3(from),
+            v3(to),
+            f(r),
+            f(mass)
         ));
     }
     fn site(&mut self, name: &str, pos: [f64; 3], quat: Option<[f64; 4]>) {
         match quat {
             Some(q) => self.line(&format!(
                 "<site name=\"{name}\" pos=\"{}\" quat=\"{} {} {} {}\" size=\"0.008\"/>",
-                v3(pos), f(q[0]), f(q[1]), f(q[2]), f(q[3])
+                v3(pos),
+                f(q[0]),
+                f(q[1]),
+                f(q[2]),
+                f(q[3])
             )),
             None => self.line(&format!("<site name=\"{name}\" pos=\"{}\" size=\"0.008\"/>", v3(pos))),
         }
@@ -157,7 +173,11 @@ impl Gen {
         ];
         self.open(&format!(
             "<body name=\"{p}thumb_meta\" pos=\"0.015 {} 0.035\" quat=\"{} {} {} {}\">",
-            f(0.020 * s), f(q[0]), f(q[1]), f(q[2]), f(q[3])
+            f(0.020 * s),
+            f(q[0]),
+            f(q[1]),
+            f(q[2]),
+            f(q[3])
         ));
         self.joint(&format!("{p}thumb_cmc_abd"), abd_axis, [0.0, 1.8], arm_f, eff_f, 0.35, true);
         self.joint(&format!("{p}thumb_cmc_flex"), [1., 0., 0.], [-0.3, 1.2], arm_f, eff_f, 0.1, true);
@@ -203,7 +223,15 @@ impl Gen {
     fn arm(&mut self, p: &str, s: f64) {
         self.open(&format!("<body name=\"{p}upper_arm\" pos=\"0 {} 0.40\">", f(0.175 * s)));
         self.joint(&format!("{p}shoulder_pitch"), [0., 1., 0.], [-3.1, 2.6], 0.012, 25.0, 0.0, true);
-        self.joint(&format!("{p}shoulder_roll"), [1., 0., 0.], if s > 0.0 { [-0.3, 2.8] } else { [-2.8, 0.3] }, 0.012, 25.0, 0.12 * s, true);
+        self.joint(
+            &format!("{p}shoulder_roll"),
+            [1., 0., 0.],
+            if s > 0.0 { [-0.3, 2.8] } else { [-2.8, 0.3] },
+            0.012,
+            25.0,
+            0.12 * s,
+            true,
+        );
         self.joint(&format!("{p}shoulder_yaw"), [0., 0., 1.], [-2.6, 2.6], 0.01, 25.0, 0.0, true);
         self.capsule([0., 0., -0.02], [0., 0., -0.22], 0.038, 1.4, "body");
         self.open(&format!("<body name=\"{p}forearm\" pos=\"0 0 -0.25\">"));
@@ -212,10 +240,7 @@ impl Gen {
         // Hand body frame = palm frame (x palm normal, z toward the fingers) with the
         // arm hanging and the palm facing the thigh.
         let q = if s > 0.0 { [0.0, 0.70711, -0.70711, 0.0] } else { [0.0, 0.70711, 0.70711, 0.0] };
-        self.open(&format!(
-            "<body name=\"{p}hand\" pos=\"0 0 -0.22\" quat=\"{} {} {} {}\">",
-            f(q[0]), f(q[1]), f(q[2]), f(q[3])
-        ));
+        self.open(&format!("<body name=\"{p}hand\" pos=\"0 0 -0.22\" quat=\"{} {} {} {}\">", f(q[0]), f(q[1]), f(q[2]), f(q[3])));
         self.joint(&format!("{p}wrist_yaw"), [0., 0., 1.], [-2.6, 2.6], 0.004, 5.0, 0.0, true);
         self.joint(&format!("{p}wrist_pitch"), [0., 1., 0.], [-1.4, 1.4], 0.004, 5.0, 0.0, true);
         self.joint(&format!("{p}wrist_roll"), [1., 0., 0.], [-0.6, 0.6], 0.004, 5.0, 0.0, true);
@@ -286,14 +311,26 @@ pub fn generate() -> String {
     g.close("equality");
 
     g.open("<actuator>");
-    let acts: Vec<_> = g.joints.iter().filter(|j| j.actuated).map(|j| {
-        let kp = j.armature * OMEGA * OMEGA;
-        let kd = 2.0 * ZETA * j.armature * OMEGA;
-        format!(
-            "<position name=\"{}\" joint=\"{}\" kp=\"{}\" kv=\"{}\" ctrlrange=\"{} {}\" forcerange=\"{} {}\"/>",
-            j.name, j.name, f(kp), f(kd), f(j.range[0]), f(j.range[1]), f(-j.effort), f(j.effort)
-        )
-    }).collect();
+    let acts: Vec<_> = g
+        .joints
+        .iter()
+        .filter(|j| j.actuated)
+        .map(|j| {
+            let kp = j.armature * OMEGA * OMEGA;
+            let kd = 2.0 * ZETA * j.armature * OMEGA;
+            format!(
+                "<position name=\"{}\" joint=\"{}\" kp=\"{}\" kv=\"{}\" ctrlrange=\"{} {}\" forcerange=\"{} {}\"/>",
+                j.name,
+                j.name,
+                f(kp),
+                f(kd),
+                f(j.range[0]),
+                f(j.range[1]),
+                f(-j.effort),
+                f(j.effort)
+            )
+        })
+        .collect();
     for a in acts {
         g.line(&a);
     }

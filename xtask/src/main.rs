@@ -86,9 +86,7 @@ fn cargo(root: &Path, args: &[&str]) -> Result<()> {
 fn setup(root: &Path) -> Result<()> {
     let dest = root.join("third_party/mujoco");
     let stamp = dest.join("VERSION");
-    if std::fs::read_to_string(&stamp).map(|s| s.trim() == MUJOCO_VERSION).unwrap_or(false)
-        && dest.join("lib/libmujoco.so").exists()
-    {
+    if std::fs::read_to_string(&stamp).map(|s| s.trim() == MUJOCO_VERSION).unwrap_or(false) && dest.join("lib/libmujoco.so").exists() {
         return Ok(());
     }
     eprintln!("xtask: installing MuJoCo {MUJOCO_VERSION} from the PyPI wheel into {}", dest.display());
@@ -124,8 +122,7 @@ fn setup(root: &Path) -> Result<()> {
     let _ = std::fs::remove_dir_all(&dest);
     std::fs::create_dir_all(dest.join("lib"))?;
     let soname = format!("libmujoco.so.{MUJOCO_VERSION}");
-    std::fs::rename(unpack.join("mujoco").join(&soname), dest.join("lib").join(&soname))
-        .context("the wheel has no libmujoco.so")?;
+    std::fs::rename(unpack.join("mujoco").join(&soname), dest.join("lib").join(&soname)).context("the wheel has no libmujoco.so")?;
     std::fs::rename(unpack.join("mujoco/include"), dest.join("include"))?;
     std::os::unix::fs::symlink(&soname, dest.join("lib/libmujoco.so"))?;
     std::fs::write(&stamp, MUJOCO_VERSION)?;
@@ -150,7 +147,10 @@ fn python_test(root: &Path, extra: &[String]) -> Result<()> {
     let started = std::time::Instant::now();
     run(Command::new(&py).args(["-m", "pip", "install", "--quiet", "./python[test]"]).current_dir(root), "pip install ./python[test]")?;
     eprintln!("xtask: pip install ./python took {:.1} s", started.elapsed().as_secs_f64());
-    run(Command::new(&py).args(["-m", "pytest", "-q", "python/tests"]).args(extra).current_dir(root).env("BODYHAND_CLI", &cli), "pytest python/tests")
+    run(
+        Command::new(&py).args(["-m", "pytest", "-q", "python/tests"]).args(extra).current_dir(root).env("BODYHAND_CLI", &cli),
+        "pytest python/tests",
+    )
 }
 
 fn run(cmd: &mut Command, what: &str) -> Result<()> {

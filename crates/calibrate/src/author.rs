@@ -206,9 +206,10 @@ impl<'a> Fitter<'a> {
                     return Err(format!("effector '{}' has fewer than two bodies below where the limbs meet", robot.effectors[e].name));
                 }
                 // the middle joint: the hinge that changes the limb's length the most
-                let length = |d: &bodyhand_robot::mujoco_rs::prelude::MjData<std::sync::Arc<bodyhand_robot::mujoco_rs::prelude::MjModel>>| {
-                    (Vector3::from(d.site_xpos()[robot.effectors[e].site_id]) - Vector3::from(d.xpos()[c[0]])).norm()
-                };
+                let length =
+                    |d: &bodyhand_robot::mujoco_rs::prelude::MjData<std::sync::Arc<bodyhand_robot::mujoco_rs::prelude::MjModel>>| {
+                        (Vector3::from(d.site_xpos()[robot.effectors[e].site_id]) - Vector3::from(d.xpos()[c[0]])).norm()
+                    };
                 let l0 = length(&data);
                 let mut best = (0.0, None);
                 for &b in &c[1..] {
@@ -230,7 +231,10 @@ impl<'a> Fitter<'a> {
                     }
                 }
                 let Some(mid) = best.1 else {
-                    return Err(format!("effector '{}': no joint below where the limbs meet changes the limb's length", robot.effectors[e].name));
+                    return Err(format!(
+                        "effector '{}': no joint below where the limbs meet changes the limb's length",
+                        robot.effectors[e].name
+                    ));
                 };
                 limbs.push(Limb { effector: e, root_body: c[0], mid_joint: mid, human: names.map(human) });
             }
@@ -421,7 +425,8 @@ pub fn author_pairs(robot: &Robot) -> Result<(PairSet, Vec<PoseFit>), String> {
         for &(e, hj, r_t) in &fit.oriented {
             let want = quat_to_mat(human.body_quat[hj]) * r_t;
             let got = mat_from_mj(&fit.data.site_xmat()[robot.effectors[e].site_id]);
-            orientation_err_deg.insert(robot.effectors[e].name.clone(), crate::rotation::rotation_angle(&(want.transpose() * got)).to_degrees());
+            orientation_err_deg
+                .insert(robot.effectors[e].name.clone(), crate::rotation::rotation_angle(&(want.transpose() * got)).to_degrees());
         }
         let at_limits = robot
             .body_joints

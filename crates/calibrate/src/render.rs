@@ -47,13 +47,16 @@ pub fn render_pairs(robot: &Robot, pairs: &PairSet, dir: &Path) -> Result<Vec<Pa
     let mut files = Vec::new();
     for p in &pairs.poses {
         let q = p.robot.qpos(robot)?;
-        let views = [("human", human_segments(&p.human), RGBColor(200, 60, 40)), ("robot", robot_segments(robot, &q), RGBColor(40, 90, 200))];
+        let views =
+            [("human", human_segments(&p.human), RGBColor(200, 60, 40)), ("robot", robot_segments(robot, &q), RGBColor(40, 90, 200))];
         let path = dir.join(format!("{}.png", p.name.replace(['/', ' '], "_")));
         let tmp = dir.join(format!(".tmp-{}.png", p.name.replace(['/', ' '], "_")));
         {
             let root = BitMapBackend::new(&tmp, (1200, 640)).into_drawing_area();
             root.fill(&WHITE).map_err(|e| e.to_string())?;
-            let root = root.titled(&format!("pair '{}': human (red) and robot (blue), front and side views", p.name), ("sans-serif", 22)).map_err(|e| e.to_string())?;
+            let root = root
+                .titled(&format!("pair '{}': human (red) and robot (blue), front and side views", p.name), ("sans-serif", 22))
+                .map_err(|e| e.to_string())?;
             let panels = root.split_evenly((1, 4));
             for (k, area) in panels.iter().enumerate() {
                 let (who, segs, color) = &views[k / 2];

@@ -278,7 +278,11 @@ pub fn fit_scalar(members: &[Vec<EffectorSample>], s: f64, t: usize) -> GroupFit
 }
 
 fn rms(v: &[f64]) -> f64 {
-    if v.is_empty() { 0.0 } else { (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt() }
+    if v.is_empty() {
+        0.0
+    } else {
+        (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+    }
 }
 
 /// Calibrates `robot` from `pairs` (read from `path`, named in errors).
@@ -332,9 +336,8 @@ pub fn calibrate(robot: &Robot, pairs: &PairSet, mode: Mode, path: &Path) -> Res
         if i == root_idx || groups.iter().flatten().any(|&g| g == i) {
             continue;
         }
-        let partner = eff.name.strip_prefix("left_").and_then(|rest| {
-            robot.effectors.iter().position(|o| o.name == format!("right_{rest}"))
-        });
+        let partner =
+            eff.name.strip_prefix("left_").and_then(|rest| robot.effectors.iter().position(|o| o.name == format!("right_{rest}")));
         groups.push(match partner {
             Some(p) => vec![i, p],
             None => vec![i],

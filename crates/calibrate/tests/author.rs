@@ -23,7 +23,12 @@ fn authored_ao29_pairs_calibrate_within_5_percent_of_the_bundled_ones() {
     }
     let authored = calibrate(&robot, &pairs, Mode::Triaxial, Path::new("authored")).unwrap();
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
-    assert!(rel(authored.root.height_ratio, bundled.root.height_ratio) < 0.05, "{} vs {}", authored.root.height_ratio, bundled.root.height_ratio);
+    assert!(
+        rel(authored.root.height_ratio, bundled.root.height_ratio) < 0.05,
+        "{} vs {}",
+        authored.root.height_ratio,
+        bundled.root.height_ratio
+    );
     for (a, b) in authored.effectors.iter().zip(&bundled.effectors) {
         assert_eq!(a.name, b.name);
         eprintln!("{} authored {:?} bundled {:?}", a.name, a.scale, b.scale);

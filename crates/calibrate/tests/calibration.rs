@@ -118,8 +118,30 @@ fn triaxial_calibration_of_robot_derived_pairs_has_small_residuals() {
         ("arms-up", vec![("l_shoulder_pitch", -3.0), ("r_shoulder_pitch", -3.0)]),
         ("a-pose", vec![("l_shoulder_roll", 0.7), ("r_shoulder_roll", -0.7)]),
         ("reach", vec![("l_shoulder_pitch", -1.0), ("l_shoulder_roll", 0.9), ("l_elbow", 0.4), ("waist_yaw", 0.4)]),
-        ("together", vec![("l_shoulder_pitch", -1.0), ("r_shoulder_pitch", -1.0), ("l_elbow", 1.2), ("r_elbow", 1.2), ("l_shoulder_yaw", 0.6), ("r_shoulder_yaw", -0.6)]),
-        ("squat", vec![("l_hip_roll", 0.25), ("r_hip_roll", -0.25), ("l_hip_pitch", -1.0), ("r_hip_pitch", -1.0), ("l_knee", 1.8), ("r_knee", 1.8), ("l_ankle_pitch", -0.8), ("r_ankle_pitch", -0.8)]),
+        (
+            "together",
+            vec![
+                ("l_shoulder_pitch", -1.0),
+                ("r_shoulder_pitch", -1.0),
+                ("l_elbow", 1.2),
+                ("r_elbow", 1.2),
+                ("l_shoulder_yaw", 0.6),
+                ("r_shoulder_yaw", -0.6),
+            ],
+        ),
+        (
+            "squat",
+            vec![
+                ("l_hip_roll", 0.25),
+                ("r_hip_roll", -0.25),
+                ("l_hip_pitch", -1.0),
+                ("r_hip_pitch", -1.0),
+                ("l_knee", 1.8),
+                ("r_knee", 1.8),
+                ("l_ankle_pitch", -0.8),
+                ("r_ankle_pitch", -0.8),
+            ],
+        ),
     ];
     let scale = Vector3::new(1.1, 1.2, 1.05);
     let mut set = PairSet { robot: "ao29".into(), subject_height: 1.75, poses: vec![] };

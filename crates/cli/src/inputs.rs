@@ -41,7 +41,15 @@ pub struct MotionSource {
 
 impl Default for MotionSource {
     fn default() -> MotionSource {
-        MotionSource { mapping: None, rigs: PathBuf::from("assets/rigs"), body_model: None, unit: None, up: None, forward: None, subject_height: None }
+        MotionSource {
+            mapping: None,
+            rigs: PathBuf::from("assets/rigs"),
+            body_model: None,
+            unit: None,
+            up: None,
+            forward: None,
+            subject_height: None,
+        }
     }
 }
 
@@ -71,11 +79,19 @@ impl MotionSource {
         if let Some(m) = &self.mapping {
             let mapping = RigMapping::load(m)?;
             let family = mapping.name.clone();
-            return Ok(MappingChoice { mapping, family, confidence: 1.0, how: "given", explain: vec![format!("mapping given: {}", m.display())] });
+            return Ok(MappingChoice {
+                mapping,
+                family,
+                confidence: 1.0,
+                how: "given",
+                explain: vec![format!("mapping given: {}", m.display())],
+            });
         }
         let detection = detect_mapping(bvh, &path.display().to_string());
         match detection {
-            Ok(d) => Ok(MappingChoice { mapping: d.mapping, family: d.family, confidence: d.confidence, how: "detected", explain: d.explain }),
+            Ok(d) => {
+                Ok(MappingChoice { mapping: d.mapping, family: d.family, confidence: d.confidence, how: "detected", explain: d.explain })
+            }
             Err(e) => {
                 let all = load_rig_dir(&self.rigs).with_context(|| format!("loading rig mappings from {}", self.rigs.display()))?;
                 let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
@@ -85,7 +101,10 @@ impl MotionSource {
                         family: m.name.clone(),
                         confidence: 1.0,
                         how: "shipped",
-                        explain: vec![format!("names and tree gave no mapping ({e}); shipped mapping {} names every joint", m.path.display())],
+                        explain: vec![format!(
+                            "names and tree gave no mapping ({e}); shipped mapping {} names every joint",
+                            m.path.display()
+                        )],
                     }),
                     None => bail!("{}: {e}", path.display()),
                 }
@@ -112,7 +131,8 @@ impl MotionSource {
         match ext.as_str() {
             "bvh" => Ok(self.convert_bvh(path)?.2.clip),
             "npz" => {
-                let model = self.body_model.as_ref().with_context(|| format!("{}: SMPL parameter files need --body-model", path.display()))?;
+                let model =
+                    self.body_model.as_ref().with_context(|| format!("{}: SMPL parameter files need --body-model", path.display()))?;
                 Ok(bodyhand_motion::smpl::load_smpl_clip(path, model)?.clip)
             }
             _ => bail!("{}: unknown motion format (expected .bvh, a canonical clip, or an SMPL .npz)", path.display()),

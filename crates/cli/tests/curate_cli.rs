@@ -24,7 +24,12 @@ fn bench_then_curate_then_descriptors_on_a_synthesized_corpus() {
     let dir = tempfile::tempdir().unwrap();
     let work = dir.path().join("bench");
     let w = work.to_str().unwrap();
-    let v = json(&bodyhand().args(["bench", "curate", "--work", w, "--per-regime", "1", "--seconds", "12", "--seed", "3", "--json"]).output().unwrap());
+    let v = json(
+        &bodyhand()
+            .args(["bench", "curate", "--work", w, "--per-regime", "1", "--seconds", "12", "--seed", "3", "--json"])
+            .output()
+            .unwrap(),
+    );
     assert_eq!(v["clips"], 5, "{v:#}");
     assert!(v["frames"].as_u64().unwrap() >= 5 * 1400, "{v:#}");
     assert!(v["threads"].as_u64().unwrap() >= 1);
@@ -52,7 +57,10 @@ fn bench_then_curate_then_descriptors_on_a_synthesized_corpus() {
     assert!(out.join("decisions.jsonl").is_file());
 
     // Other curation settings into the same folder are refused in one line.
-    let other = bodyhand().args(["curate", "--input", clips.to_str().unwrap(), "--out", out.to_str().unwrap(), "--self-collision-depth", "0.5"]).output().unwrap();
+    let other = bodyhand()
+        .args(["curate", "--input", clips.to_str().unwrap(), "--out", out.to_str().unwrap(), "--self-collision-depth", "0.5"])
+        .output()
+        .unwrap();
     assert!(!other.status.success());
     let err = String::from_utf8_lossy(&other.stderr);
     assert!(err.contains("another robot, curation configuration or retarget") && err.lines().count() == 1, "{err}");
@@ -61,7 +69,11 @@ fn bench_then_curate_then_descriptors_on_a_synthesized_corpus() {
     // decisions as the uninterrupted run, and no temporaries.
     let killed = dir.path().join("killed");
     let kargs: Vec<&str> = args.iter().map(|a| if *a == out.to_str().unwrap() { killed.to_str().unwrap() } else { a }).collect();
-    let records_in = |d: &Path| std::fs::read_dir(d.join("records")).map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".json")).count()).unwrap_or(0);
+    let records_in = |d: &Path| {
+        std::fs::read_dir(d.join("records"))
+            .map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".json")).count())
+            .unwrap_or(0)
+    };
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(21);
     let mut interrupted = 0;
     for _ in 0..3 {
@@ -106,7 +118,9 @@ fn bench_then_curate_then_descriptors_on_a_synthesized_corpus() {
     for g in groups {
         assert!(desc.iter().any(|x| x["group"] == g), "no {g} descriptor");
     }
-    assert!(desc.iter().all(|x| x["name"].is_string() && groups.contains(&x["group"].as_str().unwrap()) && x["value"].as_f64().is_some_and(f64::is_finite)));
+    assert!(desc.iter().all(|x| x["name"].is_string()
+        && groups.contains(&x["group"].as_str().unwrap())
+        && x["value"].as_f64().is_some_and(f64::is_finite)));
     let speed = desc.iter().find(|x| x["name"] == "root_speed_mean").unwrap()["value"].as_f64().unwrap();
     assert!(speed > 0.05, "a locomotion clip moves: root speed {speed} m/s");
     assert_eq!(d["align"]["stage"], "align");
@@ -131,7 +145,10 @@ fn descriptors_of_a_missing_or_broken_clip_fail_naming_the_file() {
 #[test]
 fn curate_still_takes_its_flat_arguments() {
     let dir = tempfile::tempdir().unwrap();
-    let out = bodyhand().args(["curate", "--input", dir.path().to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]).output().unwrap();
+    let out = bodyhand()
+        .args(["curate", "--input", dir.path().to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("no *.retarget.npz clips"), "{err}");

@@ -51,7 +51,11 @@ fn gate_summarizes_a_corpus_clip_and_plots_it() {
     assert_eq!(frames["frames"].as_array().unwrap().len(), 601);
     assert!(frames["frames"][300]["features"]["raw"]["workspace"].is_number());
     // No temporary files left beside the outputs.
-    let stray: Vec<_> = std::fs::read_dir(dir.path().join("plots")).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with(".tmp")).collect();
+    let stray: Vec<_> = std::fs::read_dir(dir.path().join("plots"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".tmp"))
+        .collect();
     assert!(stray.is_empty());
 
     let walk = dir.path().join("locomotion-000.bvh");

@@ -40,7 +40,8 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
 
     // A rerun recording of one episode: written whole, or not at all.
     let rrd = dir.path().join("episode.rrd");
-    let r = json(&bodyhand().args(["eval", "--suite", s, "--replicas", "1", "--record", rrd.to_str().unwrap(), "--json"]).output().unwrap());
+    let r =
+        json(&bodyhand().args(["eval", "--suite", s, "--replicas", "1", "--record", rrd.to_str().unwrap(), "--json"]).output().unwrap());
     let frames = r["recording"]["frames"].as_u64().unwrap();
     assert!(frames > 100, "{r:#}");
     let bytes = std::fs::read(&rrd).unwrap();
@@ -65,7 +66,24 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let train = dir.path().join("train");
     let t = train.to_str().unwrap();
     let train_args = |out: &str| -> Vec<String> {
-        ["suite", "build", "--out", out, "--per-regime", "1", "--seed", "1234", "--regimes", "manipulation,close-bimanual", "--mirror", "--spare", "2", "--json"].map(String::from).to_vec()
+        [
+            "suite",
+            "build",
+            "--out",
+            out,
+            "--per-regime",
+            "1",
+            "--seed",
+            "1234",
+            "--regimes",
+            "manipulation,close-bimanual",
+            "--mirror",
+            "--spare",
+            "2",
+            "--json",
+        ]
+        .map(String::from)
+        .to_vec()
     };
     let started = std::time::Instant::now();
     json(&bodyhand().args(train_args(t)).output().unwrap());
@@ -75,7 +93,24 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     assert!(a.is_disjoint(&b), "suite and training corpus share seeds: {:?}", a.intersection(&b).collect::<Vec<_>>());
 
     // The same folder with another seed is refused in one line.
-    let other = bodyhand().args(["suite", "build", "--out", t, "--per-regime", "1", "--seed", "77", "--regimes", "manipulation,close-bimanual", "--mirror", "--spare", "2"]).output().unwrap();
+    let other = bodyhand()
+        .args([
+            "suite",
+            "build",
+            "--out",
+            t,
+            "--per-regime",
+            "1",
+            "--seed",
+            "77",
+            "--regimes",
+            "manipulation,close-bimanual",
+            "--mirror",
+            "--spare",
+            "2",
+        ])
+        .output()
+        .unwrap();
     assert!(!other.status.success());
     let err = String::from_utf8_lossy(&other.stderr);
     assert!(err.contains("another seed") && err.lines().count() == 1, "{err}");
@@ -90,7 +125,8 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let mut interrupted = 0;
     for _ in 0..2 {
         use rand::Rng;
-        let mut child = bodyhand().args(train_args(k)).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let mut child =
+            bodyhand().args(train_args(k)).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
         std::thread::sleep(uninterrupted.mul_f64(rng.gen_range(0.1..0.9)));
         interrupted += child.try_wait().unwrap().is_none() as usize;
         let _ = child.kill();
@@ -103,7 +139,8 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let manifest: serde_json::Value = serde_json::from_slice(&read(&train, "suite.json")).unwrap();
     for m in manifest["motions"].as_array().unwrap() {
         let f = m["file"].as_str().unwrap();
-        let (mut a, mut b) = (bodyhand_fileio::npz::NpzIn::open(&killed.join(f)).unwrap(), bodyhand_fileio::npz::NpzIn::open(&train.join(f)).unwrap());
+        let (mut a, mut b) =
+            (bodyhand_fileio::npz::NpzIn::open(&killed.join(f)).unwrap(), bodyhand_fileio::npz::NpzIn::open(&train.join(f)).unwrap());
         let sorted = |z: &bodyhand_fileio::npz::NpzIn<_>| {
             let mut n = z.names();
             n.sort();
@@ -112,11 +149,16 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
         assert_eq!(sorted(&a), sorted(&b), "{f}");
         for n in sorted(&a) {
             if n == "meta" {
-                let meta = |z: &mut bodyhand_fileio::npz::NpzIn<std::io::BufReader<std::fs::File>>, d: &Path| String::from_utf8(z.bytes("meta").unwrap().unwrap()).unwrap().replace(d.to_str().unwrap(), "OUT");
+                let meta = |z: &mut bodyhand_fileio::npz::NpzIn<std::io::BufReader<std::fs::File>>, d: &Path| {
+                    String::from_utf8(z.bytes("meta").unwrap().unwrap()).unwrap().replace(d.to_str().unwrap(), "OUT")
+                };
                 assert_eq!(meta(&mut a, &killed), meta(&mut b, &train), "{f}");
             } else {
                 let (x, y) = (a.f64(&n).unwrap().unwrap(), b.f64(&n).unwrap().unwrap());
-                assert!(x.0 == y.0 && x.1.iter().zip(&y.1).all(|(p, q)| p.to_bits() == q.to_bits()), "{f}: array {n} differs from the uninterrupted build's");
+                assert!(
+                    x.0 == y.0 && x.1.iter().zip(&y.1).all(|(p, q)| p.to_bits() == q.to_bits()),
+                    "{f}: array {n} differs from the uninterrupted build's"
+                );
             }
         }
     }

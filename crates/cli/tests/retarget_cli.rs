@@ -31,7 +31,8 @@ fn calibrate_reports_rank_and_condition_number() {
 fn calibrate_refuses_a_rank_deficient_pose_set() {
     let dir = tempfile::tempdir().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let mut pairs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.join("assets/calibration/ao29_pairs.json")).unwrap()).unwrap();
+    let mut pairs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("assets/calibration/ao29_pairs.json")).unwrap()).unwrap();
     let first = pairs["poses"][0].clone();
     pairs["poses"] = serde_json::Value::Array(vec![first; 7]);
     let p = dir.path().join("copies.json");
@@ -52,7 +53,16 @@ fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
     let out = dir.path().join("cmp");
     let v = json(
         &bodyhand()
-            .args(["retarget", "--compare", "scalar,triaxial", "--input", corpus.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"])
+            .args([
+                "retarget",
+                "--compare",
+                "scalar,triaxial",
+                "--input",
+                corpus.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--json",
+            ])
             .output()
             .unwrap(),
     );
@@ -66,7 +76,18 @@ fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
     // a plain retarget with exports, then a re-run that resumes every clip
     let calib = out.join("triaxial/calibration.json");
     let rt = dir.path().join("rt");
-    let args = ["retarget", "--calib", calib.to_str().unwrap(), "--input", corpus.to_str().unwrap(), "--out", rt.to_str().unwrap(), "--export", "beyondmimic,soma-csv", "--json"];
+    let args = [
+        "retarget",
+        "--calib",
+        calib.to_str().unwrap(),
+        "--input",
+        corpus.to_str().unwrap(),
+        "--out",
+        rt.to_str().unwrap(),
+        "--export",
+        "beyondmimic,soma-csv",
+        "--json",
+    ];
     let v = json(&bodyhand().args(args).output().unwrap());
     assert_eq!(v["clips"], 5);
     assert_eq!(v["resumed"], 0);
@@ -84,7 +105,10 @@ fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
 
     // Another calibration into the same folder is refused in one line, nothing touched.
     let scalar = out.join("scalar/calibration.json");
-    let other = bodyhand().args(["retarget", "--calib", scalar.to_str().unwrap(), "--input", corpus.to_str().unwrap(), "--out", rt.to_str().unwrap()]).output().unwrap();
+    let other = bodyhand()
+        .args(["retarget", "--calib", scalar.to_str().unwrap(), "--input", corpus.to_str().unwrap(), "--out", rt.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!other.status.success());
     let err = String::from_utf8_lossy(&other.stderr);
     assert!(err.contains("another robot, calibration or IK configuration") && err.contains("rt") && err.lines().count() == 1, "{err}");
@@ -92,8 +116,13 @@ fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
     // SIGKILL at seeded random points, then reruns: the same clips and exports, byte
     // for byte, as the uninterrupted run, and no temporaries.
     let killed = dir.path().join("killed");
-    let kargs: Vec<String> = args.iter().map(|a| if *a == rt.to_str().unwrap() { killed.to_str().unwrap().to_string() } else { a.to_string() }).collect();
-    let clips_in = |d: &Path| std::fs::read_dir(d).map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".retarget.npz")).count()).unwrap_or(0);
+    let kargs: Vec<String> =
+        args.iter().map(|a| if *a == rt.to_str().unwrap() { killed.to_str().unwrap().to_string() } else { a.to_string() }).collect();
+    let clips_in = |d: &Path| {
+        std::fs::read_dir(d)
+            .map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".retarget.npz")).count())
+            .unwrap_or(0)
+    };
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(16);
     let mut interrupted = 0;
     for _ in 0..2 {
@@ -127,7 +156,18 @@ fn retarget_with_a_broken_calibration_file_fails_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let calib = dir.path().join("calib.json");
     std::fs::write(&calib, "{ not json").unwrap();
-    let out = bodyhand().args(["retarget", "--calib", calib.to_str().unwrap(), "--input", "assets/calibration", "--out", dir.path().join("o").to_str().unwrap()]).output().unwrap();
+    let out = bodyhand()
+        .args([
+            "retarget",
+            "--calib",
+            calib.to_str().unwrap(),
+            "--input",
+            "assets/calibration",
+            "--out",
+            dir.path().join("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");

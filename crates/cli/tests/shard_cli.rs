@@ -64,7 +64,9 @@ fn four_shards_merged_equal_one_process() {
     }
     assert_eq!(counts.iter().sum::<u64>(), total, "every clip in exactly one shard: {counts:?}");
     assert!(counts.iter().filter(|&&c| c > 0).count() >= 2, "the clips spread over shards: {counts:?}");
-    let v = json(&bodyhand().args(["retarget", "--json", "--input", s(&corpus), "--out", s(&sharded), "--merge-shards", "4"]).output().unwrap());
+    let v = json(
+        &bodyhand().args(["retarget", "--json", "--input", s(&corpus), "--out", s(&sharded), "--merge-shards", "4"]).output().unwrap(),
+    );
     assert_eq!(v["clips"].as_u64().unwrap(), total);
 
     let (a, b) = (files(&single), files(&sharded));
@@ -81,7 +83,8 @@ fn four_shards_merged_equal_one_process() {
 
 #[test]
 fn bad_shard_arguments_are_one_error_line() {
-    let out = bodyhand().args(["retarget", "--calib", "x.json", "--input", "crates", "--out", "/tmp/none", "--shard", "4/4"]).output().unwrap();
+    let out =
+        bodyhand().args(["retarget", "--calib", "x.json", "--input", "crates", "--out", "/tmp/none", "--shard", "4/4"]).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("expected I/N with 0 <= I < N"), "{err}");

@@ -119,7 +119,14 @@ struct Teleop {
 
 impl Teleop {
     fn spawn(args: &[&str]) -> Teleop {
-        let mut child = bodyhand().arg("teleop").args(args).args(["--listen", "udp://127.0.0.1:0", "--json"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+        let mut child = bodyhand()
+            .arg("teleop")
+            .args(args)
+            .args(["--listen", "udp://127.0.0.1:0", "--json"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
         let stderr = Arc::new(Mutex::new(String::new()));
         let (tx, rx) = mpsc::channel();
         let (line_tx, lines) = mpsc::channel();
@@ -185,7 +192,13 @@ fn ao29() -> bodyhand_robot::Robot {
 /// reaches each command at once; before the first target it stands at `start`), checks
 /// every command's tag and order, and calls `on_command` (a sender clocked by the loop's
 /// ticks). Runs until `done` is set and the socket is empty.
-fn fake_robot(sock: UdpSocket, key: LinkKey, start: Vec<f64>, done: Arc<AtomicBool>, mut on_command: impl FnMut(usize, &CommandPacket) + Send + 'static) -> std::thread::JoinHandle<Vec<CommandPacket>> {
+fn fake_robot(
+    sock: UdpSocket,
+    key: LinkKey,
+    start: Vec<f64>,
+    done: Arc<AtomicBool>,
+    mut on_command: impl FnMut(usize, &CommandPacket) + Send + 'static,
+) -> std::thread::JoinHandle<Vec<CommandPacket>> {
     let robot = ao29();
     let names: Vec<String> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.name.clone()).collect();
     let hash = names_hash(&names);
@@ -263,7 +276,12 @@ fn check_rates(cmds: &[CommandPacket], start: &[f64], limits: &[f64]) -> (usize,
         for i in 0..c.targets.len() {
             let step = (c.targets[i] - prev.1[i]).abs();
             worst = worst.max(step / (ticks * limits[i]));
-            assert!(step <= ticks * limits[i] + 1e-9, "command {} joint {i}: step {step} rad over {ticks} ticks, limit {} per tick", c.seq, limits[i]);
+            assert!(
+                step <= ticks * limits[i] + 1e-9,
+                "command {} joint {i}: step {step} rad over {ticks} ticks, limit {} per tick",
+                c.seq,
+                limits[i]
+            );
         }
         prev = (c.seq, &c.targets);
         first = false;
@@ -276,7 +294,26 @@ fn replay_into_socket(clip: &Path, seed: &str, key: &Path) -> (serde_json::Value
     let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
     let to = format!("udp://{}", rx.local_addr().unwrap());
     let child = bodyhand()
-        .args(["teleop", "replay", clip.to_str().unwrap(), "--to", &to, "--drop", "0.2", "--jitter", "30", "--seed", seed, "--speed", "4", "--stream-id", "5", "--link-key", key.to_str().unwrap(), "--json"])
+        .args([
+            "teleop",
+            "replay",
+            clip.to_str().unwrap(),
+            "--to",
+            &to,
+            "--drop",
+            "0.2",
+            "--jitter",
+            "30",
+            "--seed",
+            seed,
+            "--speed",
+            "4",
+            "--stream-id",
+            "5",
+            "--link-key",
+            key.to_str().unwrap(),
+            "--json",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -301,7 +338,11 @@ fn replay_into_socket(clip: &Path, seed: &str, key: &Path) -> (serde_json::Value
 fn replay_into_sim(clip: &Path, args: &[&str], replay_args: &[&str]) -> (serde_json::Value, String) {
     let args: Vec<&str> = args.iter().copied().chain(["--sim"]).collect();
     let teleop = Teleop::spawn(&args);
-    let replay = bodyhand().args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{}", teleop.addr)]).args(replay_args).output().unwrap();
+    let replay = bodyhand()
+        .args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{}", teleop.addr)])
+        .args(replay_args)
+        .output()
+        .unwrap();
     assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
     teleop.finish()
 }
@@ -344,10 +385,35 @@ fn bad_input_gives_one_line_errors() {
     let send = ["teleop", "--listen", "udp://127.0.0.1:0", "--send", "udp://127.0.0.1:9"];
     let with = |extra: &[&'static str]| -> Vec<String> { send.iter().chain(extra).map(|s| s.to_string()).collect() };
     for (args, needle) in [
-        (vec!["teleop", "replay", "missing.hclip", "--to", "udp://127.0.0.1:9"].into_iter().map(String::from).collect::<Vec<_>>(), "missing.hclip".to_string()),
+        (
+            vec!["teleop", "replay", "missing.hclip", "--to", "udp://127.0.0.1:9"].into_iter().map(String::from).collect::<Vec<_>>(),
+            "missing.hclip".to_string(),
+        ),
         (vec!["teleop".into(), "replay".into(), clip.to_str().unwrap().into(), "--to".into(), "tcp://127.0.0.1:9".into()], "--to".into()),
-        (vec!["teleop".into(), "replay".into(), clip.to_str().unwrap().into(), "--to".into(), "udp://127.0.0.1:9".into(), "--drop".into(), "1.5".into()], "drop".into()),
-        (vec!["teleop".into(), "replay".into(), clip.to_str().unwrap().into(), "--to".into(), "udp://127.0.0.1:9".into(), "--link-key".into(), short.into()], "short.key".into()),
+        (
+            vec![
+                "teleop".into(),
+                "replay".into(),
+                clip.to_str().unwrap().into(),
+                "--to".into(),
+                "udp://127.0.0.1:9".into(),
+                "--drop".into(),
+                "1.5".into(),
+            ],
+            "drop".into(),
+        ),
+        (
+            vec![
+                "teleop".into(),
+                "replay".into(),
+                clip.to_str().unwrap().into(),
+                "--to".into(),
+                "udp://127.0.0.1:9".into(),
+                "--link-key".into(),
+                short.into(),
+            ],
+            "short.key".into(),
+        ),
         (vec!["teleop".into(), "--listen".into(), "nonsense".into(), "--send".into(), "udp://127.0.0.1:9".into()], "--listen".into()),
         (with(&["--config", "missing.toml"]), "missing.toml".into()),
         // No key and no explicit keyless mode: refused, saying why.
@@ -379,9 +445,34 @@ fn live_teleop_sends_safe_signed_commands_for_a_replayed_stream() {
     let start = start_pose();
     let done = Arc::new(AtomicBool::new(false));
     let robot = fake_robot(robot_sock, key, start.clone(), done.clone(), |_, _| {});
-    let teleop = Teleop::spawn(&["--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--link-key", key_file.to_str().unwrap(), "--send", &format!("udp://{robot_addr}"), "--duration", "60"]);
+    let teleop = Teleop::spawn(&[
+        "--calib",
+        calib.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--link-key",
+        key_file.to_str().unwrap(),
+        "--send",
+        &format!("udp://{robot_addr}"),
+        "--duration",
+        "60",
+    ]);
     let replay = bodyhand()
-        .args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{}", teleop.addr), "--drop", "0.1", "--jitter", "20", "--seed", "2", "--link-key", key_file.to_str().unwrap()])
+        .args([
+            "teleop",
+            "replay",
+            clip.to_str().unwrap(),
+            "--to",
+            &format!("udp://{}", teleop.addr),
+            "--drop",
+            "0.1",
+            "--jitter",
+            "20",
+            "--seed",
+            "2",
+            "--link-key",
+            key_file.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
@@ -413,7 +504,11 @@ fn live_teleop_sends_safe_signed_commands_for_a_replayed_stream() {
     let (pairs, worst) = check_rates(&cmds, &start, &rate_limits_per_tick());
     assert!(pairs > 100);
     assert_eq!(v["commands_out_of_rate"], 0);
-    eprintln!("--send with a replayed stream: {} commands, {pairs} pairs checked, worst step {worst:.3} of the limit, rejected {}", cmds.len(), v["rejected"]);
+    eprintln!(
+        "--send with a replayed stream: {} commands, {pairs} pairs checked, worst step {worst:.3} of the limit, rejected {}",
+        cmds.len(),
+        v["rejected"]
+    );
 }
 
 /// Every command on the `--send` stream, the first included, checked against each
@@ -430,7 +525,18 @@ fn send_stream_obeys_the_rate_limits_across_a_restart_and_a_clock_step() {
 
     let robot_sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     let robot_addr = robot_sock.local_addr().unwrap();
-    let teleop = Teleop::spawn(&["--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--link-key", key_file.to_str().unwrap(), "--send", &format!("udp://{robot_addr}"), "--duration", "60"]);
+    let teleop = Teleop::spawn(&[
+        "--calib",
+        calib.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--link-key",
+        key_file.to_str().unwrap(),
+        "--send",
+        &format!("udp://{robot_addr}"),
+        "--duration",
+        "60",
+    ]);
     let to = teleop.addr;
     let xr = UdpSocket::bind("127.0.0.1:0").unwrap();
     let (phase, packets) = (150usize, 450usize);
@@ -502,8 +608,23 @@ fn signals_estop_and_reengage_the_live_loop() {
     let cfg = short_stream_end_config(dir.path());
     let (key_file, _) = write_key(dir.path());
     let key = key_file.to_str().unwrap();
-    let teleop = Teleop::spawn(&["--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--link-key", key, "--sim", "--duration", "30"]);
-    let replay = bodyhand().args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{}", teleop.addr), "--link-key", key]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let teleop = Teleop::spawn(&[
+        "--calib",
+        calib.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--link-key",
+        key,
+        "--sim",
+        "--duration",
+        "30",
+    ]);
+    let replay = bodyhand()
+        .args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{}", teleop.addr), "--link-key", key])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     teleop.wait_for("idle -> engaged (operator packet)");
     teleop.signal("-QUIT");
     teleop.wait_for("engaged -> estopped (local request)");
@@ -514,8 +635,18 @@ fn signals_estop_and_reengage_the_live_loop() {
     teleop.wait_for("engaged -> disengaged (local request)");
     assert!(replay.wait_with_output().unwrap().status.success());
     let (v, _) = teleop.finish();
-    let steps: Vec<(String, String, String)> = v["transitions"].as_array().unwrap().iter().map(|t| (t["from"].as_str().unwrap().into(), t["to"].as_str().unwrap().into(), t["by"].as_str().unwrap().into())).collect();
-    let want = [("idle", "engaged", "operator"), ("engaged", "estopped", "local"), ("estopped", "engaged", "local"), ("engaged", "disengaged", "local")];
+    let steps: Vec<(String, String, String)> = v["transitions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| (t["from"].as_str().unwrap().into(), t["to"].as_str().unwrap().into(), t["by"].as_str().unwrap().into()))
+        .collect();
+    let want = [
+        ("idle", "engaged", "operator"),
+        ("engaged", "estopped", "local"),
+        ("estopped", "engaged", "local"),
+        ("engaged", "disengaged", "local"),
+    ];
     assert_eq!(steps, want.map(|(a, b, c)| (a.to_string(), b.to_string(), c.to_string())), "the disengage during the e-stop was ignored");
     assert_eq!(v["engagement"], "disengaged");
     assert!(v["estop_ticks"].as_u64().unwrap() >= 1);
@@ -531,7 +662,17 @@ fn live_teleop_steps_the_plant_with_sim() {
     let cfg = short_stream_end_config(dir.path());
     let rrd = dir.path().join("run.rrd");
     // Keyless, explicitly: warned, and the first sender is the only one believed.
-    let args = ["--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--duration", "20", "--record", rrd.to_str().unwrap(), "--allow-unauthenticated"];
+    let args = [
+        "--calib",
+        calib.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "20",
+        "--record",
+        rrd.to_str().unwrap(),
+        "--allow-unauthenticated",
+    ];
     let (v, err) = replay_into_sim(&clip, &args, &[]);
     assert!(err.contains("warning: --allow-unauthenticated"), "{err}");
     assert_eq!(v["authenticated"], false);
@@ -555,7 +696,21 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let dir = tempfile::tempdir().unwrap();
     let suite = dir.path().join("suite");
     let out = bodyhand()
-        .args(["suite", "build", "--out", suite.to_str().unwrap(), "--per-regime", "1", "--regimes", "close-bimanual", "--spare", "3", "--seed", "9001", "--json"])
+        .args([
+            "suite",
+            "build",
+            "--out",
+            suite.to_str().unwrap(),
+            "--per-regime",
+            "1",
+            "--regimes",
+            "close-bimanual",
+            "--spare",
+            "3",
+            "--seed",
+            "9001",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -574,13 +729,30 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     assert!(cfg_text.contains("max_iterations = 0") && cfg_text.contains("zero_init_actor_output = false"));
     let train_cfg = dir.path().join("full.toml");
     std::fs::write(&train_cfg, cfg_text).unwrap();
-    let out = bodyhand().args(["train", "--config", train_cfg.to_str().unwrap(), "--out", runs.join("full").to_str().unwrap(), "--json"]).output().unwrap();
+    let out = bodyhand()
+        .args(["train", "--config", train_cfg.to_str().unwrap(), "--out", runs.join("full").to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(runs.join("full/plant.toml").is_file() && runs.join("full/gate.toml").is_file(), "the run keeps its configurations");
 
     let tracker = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/tests/data/tracker_ao29.onnx");
     let eval = |extra: &[&str]| -> serde_json::Value {
-        let out = bodyhand().args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--no-randomize", "--runs", runs.to_str().unwrap(), "--json"]).args(extra).output().unwrap();
+        let out = bodyhand()
+            .args([
+                "eval",
+                "--suite",
+                suite.to_str().unwrap(),
+                "--replicas",
+                "1",
+                "--no-randomize",
+                "--runs",
+                runs.to_str().unwrap(),
+                "--json",
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         serde_json::from_slice(&out.stdout).unwrap()
     };
@@ -602,7 +774,18 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let calib = suite.join("calibration.json");
     let (key, _) = write_key(dir.path());
     let key = key.to_str().unwrap();
-    let common = ["--calib", calib.to_str().unwrap(), "--subject-height", &height, "--config", cfg.to_str().unwrap(), "--duration", "40", "--link-key", key];
+    let common = [
+        "--calib",
+        calib.to_str().unwrap(),
+        "--subject-height",
+        &height,
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "40",
+        "--link-key",
+        key,
+    ];
     let full_dir = runs.join("full");
     let cases: [(&str, &serde_json::Value, Vec<&str>); 3] = [
         ("residual-off", &off, vec![]),
@@ -613,13 +796,23 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
         let args: Vec<&str> = common.iter().copied().chain(extra).collect();
         let (v, _) = replay_into_sim(&bvh, &args, &["--link-key", key]);
         let live = &v["sim"]["metrics"];
-        eprintln!("{label}: offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}", v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]);
+        eprintln!(
+            "{label}: offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}",
+            v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]
+        );
         assert_eq!(live["success_rate"], offline["success_rate"], "{label}");
         assert!(v["sim"]["measured_ticks"].as_u64().unwrap() > 500, "12 s at 50 Hz, less the buffer: {}", v["sim"]);
         assert_eq!(v["harness_strength"], 1.0);
         // Relative 10%; the root errors of a standing motion are a millimetre and a few
         // tenths of a degree, so they may also agree to within 2 mm / 0.25 deg.
-        for (key, floor) in [("wrist_dist_cm", 0.0), ("wrist_rot_deg", 0.0), ("interhand_tips_cm", 0.0), ("thumb_tips_cm", 0.0), ("root_xy_m", 0.002), ("root_ori_deg", 0.25)] {
+        for (key, floor) in [
+            ("wrist_dist_cm", 0.0),
+            ("wrist_rot_deg", 0.0),
+            ("interhand_tips_cm", 0.0),
+            ("thumb_tips_cm", 0.0),
+            ("root_xy_m", 0.002),
+            ("root_ori_deg", 0.25),
+        ] {
             let (a, b) = (live[key].as_f64().unwrap(), offline[key].as_f64().unwrap());
             assert!((a - b).abs() <= (0.10 * b.abs()).max(floor), "{label}: {key}: live {a} vs offline {b}");
         }
@@ -627,7 +820,10 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
 
     // A tracker made for another robot is refused with one line naming a joint it lacks.
     let other = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/tests/data/tracker_other_robot.onnx");
-    let out = bodyhand().args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--tracker", other.to_str().unwrap()]).output().unwrap();
+    let out = bodyhand()
+        .args(["eval", "--suite", suite.to_str().unwrap(), "--replicas", "1", "--tracker", other.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");

@@ -17,7 +17,10 @@ fn bodyhand() -> Command {
 fn config(dir: &Path) -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let text = std::fs::read_to_string(root.join("configs/cartpole.toml")).unwrap();
-    let text = text.replace("max_iterations = 600", "max_iterations = 40").replace("save_interval = 50", "save_interval = 1").replace("num_envs = 64", "num_envs = 16");
+    let text = text
+        .replace("max_iterations = 600", "max_iterations = 40")
+        .replace("save_interval = 50", "save_interval = 1")
+        .replace("num_envs = 64", "num_envs = 16");
     let mjcf = root.join("assets/tasks/cartpole/cartpole.xml");
     let text = text.replace("mjcf = \"assets/tasks/cartpole/cartpole.xml\"", &format!("mjcf = \"{}\"", mjcf.display()));
     let p = dir.join("cartpole.toml");
@@ -56,7 +59,11 @@ fn train_killed_at_random_points_resumes_to_the_uninterrupted_result() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
     let (mut kills, mut interrupted) = (0, 0);
     loop {
-        let mut cmd = if out.join("checkpoint.ckpt").is_file() { train(&["--resume", out_s, "--out", out_s]) } else { train(&["--config", cfg_s, "--out", out_s]) };
+        let mut cmd = if out.join("checkpoint.ckpt").is_file() {
+            train(&["--resume", out_s, "--out", out_s])
+        } else {
+            train(&["--config", cfg_s, "--out", out_s])
+        };
         if kills == 3 {
             assert!(cmd.status().unwrap().success(), "the last rerun finishes");
             break;
@@ -74,7 +81,11 @@ fn train_killed_at_random_points_resumes_to_the_uninterrupted_result() {
         let _ = child.kill();
         let _ = child.wait();
         interrupted += running as usize;
-        eprintln!("kill {kills}: after {} checkpointed iterations + {extra_ms} ms, {}", logged(&out), if running { "killed mid-run" } else { "had already finished" });
+        eprintln!(
+            "kill {kills}: after {} checkpointed iterations + {extra_ms} ms, {}",
+            logged(&out),
+            if running { "killed mid-run" } else { "had already finished" }
+        );
         kills += 1;
     }
     // The kill points are early in a 40-iteration run: at least one must have hit a live run.

@@ -88,7 +88,9 @@ impl ActionGate {
             + m.finger_activity.weight * normalized.finger_activity
             + m.bimanual_proximity.weight * normalized.bimanual_proximity)
             / (m.workspace.weight + m.wrist_activity.weight + m.finger_activity.weight + m.bimanual_proximity.weight);
-        let loco = (l.leg_range.weight * normalized.leg_range + l.foot_swing.weight * normalized.foot_swing + l.alternation.weight * normalized.alternation)
+        let loco = (l.leg_range.weight * normalized.leg_range
+            + l.foot_swing.weight * normalized.foot_swing
+            + l.alternation.weight * normalized.alternation)
             / (l.leg_range.weight + l.foot_swing.weight + l.alternation.weight);
         let s = &self.cfg.score;
         let (g_manip, g_loco) = (smoothstep(s.smoothstep_edge, manip), smoothstep(s.smoothstep_edge, loco));
@@ -128,7 +130,5 @@ pub fn gate_clip(cfg: &GateConfig, frames: &[HumanFrame]) -> Vec<GateOutput> {
     }
     let mut gate = ActionGate::new(cfg);
     let last = frames.len() as isize - 1;
-    (0..frames.len() as isize)
-        .map(|t| gate.step_with(|k| &frames[(t + k as isize - PAST as isize).clamp(0, last) as usize]))
-        .collect()
+    (0..frames.len() as isize).map(|t| gate.step_with(|k| &frames[(t + k as isize - PAST as isize).clamp(0, last) as usize])).collect()
 }

@@ -198,7 +198,10 @@ impl GateConfig {
         band("manipulation.finger_activity", &m.finger_activity)?;
         let p = &m.bimanual_proximity;
         if !(p.near_m.is_finite() && p.far_m.is_finite() && p.near_m >= 0.0 && p.far_m > p.near_m) {
-            return Err(format!("manipulation.bimanual_proximity: needs 0 <= near_m < far_m (got near_m = {}, far_m = {})", p.near_m, p.far_m));
+            return Err(format!(
+                "manipulation.bimanual_proximity: needs 0 <= near_m < far_m (got near_m = {}, far_m = {})",
+                p.near_m, p.far_m
+            ));
         }
         if !(p.weight.is_finite() && p.weight >= 0.0) {
             return Err(format!("manipulation.bimanual_proximity.weight must be finite and >= 0 (got {})", p.weight));

@@ -110,7 +110,11 @@ fn percentile_sorted(v: &[f64], q: f64) -> f64 {
     let pos = q * (v.len() - 1) as f64;
     let i = pos.floor() as usize;
     let a = pos - i as f64;
-    if i + 1 >= v.len() { v[v.len() - 1] } else { v[i] + a * (v[i + 1] - v[i]) }
+    if i + 1 >= v.len() {
+        v[v.len() - 1]
+    } else {
+        v[i] + a * (v[i + 1] - v[i])
+    }
 }
 
 /// Preallocated buffers for one window; computing features allocates nothing.

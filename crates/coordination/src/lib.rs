@@ -16,5 +16,5 @@ pub mod timeline_plot;
 pub use action_gate::{gate_clip, smoothstep, ActionGate, GateOutput, FUTURE, GATE_FPS, PAST, WINDOW};
 pub use config::{GateConfig, GateConfigError, RewardGateConfig};
 pub use features::{FeatureValues, GateFeatures};
-pub use reward_gates::{reward_gates, RewardGates};
 pub use merge::{merge_commands, GateChannel, GateMultipliers, MergeLayout};
+pub use reward_gates::{reward_gates, RewardGates};

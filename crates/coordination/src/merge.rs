@@ -101,7 +101,17 @@ mod tests {
         let q = [-0.7, 0.2];
         let (mut ob, mut oh) = ([9.0; 3], [9.0; 2]);
         // Even non-finite heads cannot leak through a zero scale.
-        merge_commands(&l, GateMultipliers { manip: 1.0, loco: 1.0 }, 1.0, &a, &q, &[f64::NAN, 5.0, 1e9], &[f64::INFINITY, -3.0], &mut ob, &mut oh);
+        merge_commands(
+            &l,
+            GateMultipliers { manip: 1.0, loco: 1.0 },
+            1.0,
+            &a,
+            &q,
+            &[f64::NAN, 5.0, 1e9],
+            &[f64::INFINITY, -3.0],
+            &mut ob,
+            &mut oh,
+        );
         for (x, y) in ob.iter().zip(&a) {
             assert_eq!(x.to_bits(), y.to_bits());
         }

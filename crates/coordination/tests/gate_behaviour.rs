@@ -120,7 +120,8 @@ fn gate_is_deterministic_and_reset_forgets_the_state() {
     assert_same(&a, &b, 0.0, "second run");
     // Streaming through step() on padded windows equals gate_clip, before and after reset.
     let n = clip.frames.len();
-    let window = |t: usize| -> Vec<HumanFrame> { (0..WINDOW).map(|k| clip.frames[(t + k).saturating_sub(PAST).min(n - 1)].clone()).collect() };
+    let window =
+        |t: usize| -> Vec<HumanFrame> { (0..WINDOW).map(|k| clip.frames[(t + k).saturating_sub(PAST).min(n - 1)].clone()).collect() };
     let mut gate = ActionGate::new(&cfg);
     for pass in 0..2 {
         let streamed: Vec<GateOutput> = (0..n).map(|t| gate.step(&window(t))).collect();

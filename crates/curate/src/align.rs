@@ -19,8 +19,10 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 pub fn align(trace: &FootTrace, fps: f64, cfg: &AlignConfig) -> (Decision, f64) {
     let feet = trace.low.len();
     let frames = trace.low.first().map_or(0, Vec::len);
-    let slow: &Vec<Vec<bool>> = &(0..feet).map(|k| (0..frames).map(|f| trace.speed(k, f, fps, false) < cfg.support_speed_mps).collect()).collect();
-    let mut slow_heights: Vec<f64> = (0..feet).flat_map(|k| (0..frames).filter(move |&f| slow[k][f]).map(move |f| trace.low[k][f])).collect();
+    let slow: &Vec<Vec<bool>> =
+        &(0..feet).map(|k| (0..frames).map(|f| trace.speed(k, f, fps, false) < cfg.support_speed_mps).collect()).collect();
+    let mut slow_heights: Vec<f64> =
+        (0..feet).flat_map(|k| (0..frames).filter(move |&f| slow[k][f]).map(move |f| trace.low[k][f])).collect();
     if slow_heights.is_empty() {
         return (Decision::new(STAGE, Verdict::Rejected, "no_reliable_support", &[("support_frames", 0.0)]), 0.0);
     }

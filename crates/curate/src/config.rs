@@ -94,7 +94,16 @@ pub struct RepairConfig {
 
 impl Default for RepairConfig {
     fn default() -> Self {
-        RepairConfig { step_deg: 3.0, reference_fps: 120.0, merge_gap_s: 0.1, max_window_s: 0.3, max_joints: 2, pad_frames: 1, spike_ratio: 3.0, spike_window_s: 0.05 }
+        RepairConfig {
+            step_deg: 3.0,
+            reference_fps: 120.0,
+            merge_gap_s: 0.1,
+            max_window_s: 0.3,
+            max_joints: 2,
+            pad_frames: 1,
+            spike_ratio: 3.0,
+            spike_window_s: 0.05,
+        }
     }
 }
 

@@ -47,9 +47,18 @@ fn yaw(q: &[f64], a: usize) -> f64 {
 }
 
 /// Computes every descriptor; `trace` is the clip's aligned foot trace.
-pub fn describe(robot: &Robot, replay: &mut Replay, qpos: &[Vec<f64>], fps: f64, trace: &FootTrace, contact_height: f64) -> Vec<Descriptor> {
+pub fn describe(
+    robot: &Robot,
+    replay: &mut Replay,
+    qpos: &[Vec<f64>],
+    fps: f64,
+    trace: &FootTrace,
+    contact_height: f64,
+) -> Vec<Descriptor> {
     let mut out = Vec::with_capacity(130);
-    let mut put = |group: &str, name: String, value: f64| out.push(Descriptor { name, group: group.into(), value: if value.is_finite() { value } else { 0.0 } });
+    let mut put = |group: &str, name: String, value: f64| {
+        out.push(Descriptor { name, group: group.into(), value: if value.is_finite() { value } else { 0.0 } })
+    };
     let t = qpos.len();
     let dur = (t as f64 / fps).max(1e-9);
     let a = robot.root_qpos_adr;
@@ -148,7 +157,11 @@ pub fn describe(robot: &Robot, replay: &mut Replay, qpos: &[Vec<f64>], fps: f64,
     put("symmetry", "joint_angle_asymmetry".into(), mean(&ang));
     put("symmetry", "joint_speed_left_minus_right".into(), mean(&spd));
     if rel.len() >= 2 {
-        put("symmetry", "wrist_height_left_minus_right".into(), mean(&rel[0].iter().zip(&rel[1]).map(|(p, q)| p[2] - q[2]).collect::<Vec<_>>()));
+        put(
+            "symmetry",
+            "wrist_height_left_minus_right".into(),
+            mean(&rel[0].iter().zip(&rel[1]).map(|(p, q)| p[2] - q[2]).collect::<Vec<_>>()),
+        );
     }
     if nf >= 2 {
         put("symmetry", "foot_lift_left_minus_right".into(), mean(&trace.low[0]) - mean(&trace.low[1]));

@@ -43,7 +43,12 @@ pub fn validate(clip: &RetargetedClip, cfg: &GeometricConfig) -> Decision {
     }
     let fraction = bad_frames as f64 / t as f64;
     let worst = (0..names.len()).max_by_key(|&k| bad_per_effector[k]).unwrap_or(0);
-    let figures = [("bad_frame_fraction", fraction), ("max_pos_err_m", max_pos), ("max_ori_err_rad", max_ori), ("worst_effector_bad_fraction", bad_per_effector.get(worst).copied().unwrap_or(0) as f64 / t as f64)];
+    let figures = [
+        ("bad_frame_fraction", fraction),
+        ("max_pos_err_m", max_pos),
+        ("max_ori_err_rad", max_ori),
+        ("worst_effector_bad_fraction", bad_per_effector.get(worst).copied().unwrap_or(0) as f64 / t as f64),
+    ];
     if fraction > cfg.max_bad_fraction {
         Decision::new(STAGE, Verdict::Rejected, format!("target_error:{}", names.get(worst).map(String::as_str).unwrap_or("?")), &figures)
     } else {

@@ -26,6 +26,9 @@ pub mod replay;
 pub mod select;
 
 pub use config::{CurateConfig, CurateConfigError};
-pub use pipeline::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, worker_threads, write_decisions, ClipResult, Curator, FunnelRow, SELECTION, STAGES};
-pub use select::Target;
+pub use pipeline::{
+    curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, worker_threads, write_decisions, ClipResult,
+    Curator, FunnelRow, SELECTION, STAGES,
+};
 pub use record::{Decision, Verdict};
+pub use select::Target;

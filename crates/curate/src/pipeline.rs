@@ -5,14 +5,14 @@
 //! joint-speed violation and contact detection sees the aligned floor.
 
 use crate::align;
-use crate::descriptors::{self, Descriptor, GROUPS};
-use crate::select::{self, Candidate, Target};
 use crate::config::CurateConfig;
+use crate::descriptors::{self, Descriptor, GROUPS};
 use crate::geometric;
 use crate::quality;
 use crate::record::{Decision, Verdict};
 use crate::repair::{self, Chains};
 use crate::replay::Replay;
+use crate::select::{self, Candidate, Target};
 use bodyhand_retarget::{resample_qpos, RetargetedClip};
 use bodyhand_robot::Robot;
 use rayon::prelude::*;
@@ -68,7 +68,12 @@ impl<'a> Curator<'a> {
         clip.meta
             .effectors
             .iter()
-            .map(|n| self.robot.effector(n).map(|e| e.site_id).ok_or(format!("clip '{}' names effector '{n}', unknown to robot '{}'", clip.meta.name, self.robot.name)))
+            .map(|n| {
+                self.robot
+                    .effector(n)
+                    .map(|e| e.site_id)
+                    .ok_or(format!("clip '{}' names effector '{n}', unknown to robot '{}'", clip.meta.name, self.robot.name))
+            })
             .collect()
     }
 
@@ -123,7 +128,11 @@ impl<'a> Curator<'a> {
 
     /// Runs the per-clip stages; returns every stage's decision (up to the first
     /// rejection) and the curated clip when it passed all of them.
-    pub fn curate(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Decision>, Option<(RetargetedClip, Vec<Descriptor>)>), String> {
+    pub fn curate(
+        &self,
+        replay: &mut Replay,
+        mut clip: RetargetedClip,
+    ) -> Result<(Vec<Decision>, Option<(RetargetedClip, Vec<Descriptor>)>), String> {
         let sites = self.check(&clip)?;
         let name = clip.meta.name.clone();
         let fps = clip.meta.fps;
@@ -285,7 +294,17 @@ pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn
                     None => (None, Vec::new()),
                 };
                 let clip = decisions.first().map_or(stem.clone(), |d| d.clip.clone());
-                let r = ClipResult { clip, file: path.display().to_string(), frames, hours, decisions, output, resumed: false, mirrored, descriptors };
+                let r = ClipResult {
+                    clip,
+                    file: path.display().to_string(),
+                    frames,
+                    hours,
+                    decisions,
+                    output,
+                    resumed: false,
+                    mirrored,
+                    descriptors,
+                };
                 bodyhand_fileio::write_json_atomic(&rec_path, &r).map_err(|e| format!("{}: {e}", rec_path.display()))?;
                 tick();
                 Ok(r)
@@ -316,7 +335,12 @@ pub fn select_corpus(results: &mut [ClipResult], cfg: &select::SelectConfig, tar
         .iter()
         .map(|&i| {
             let r = &results[i];
-            Candidate { hours: r.hours, mirrored: r.mirrored, dynamic: descriptors::dynamic_level(&r.descriptors), values: r.descriptors.iter().map(|d| d.value).collect() }
+            Candidate {
+                hours: r.hours,
+                mirrored: r.mirrored,
+                dynamic: descriptors::dynamic_level(&r.descriptors),
+                values: r.descriptors.iter().map(|d| d.value).collect(),
+            }
         })
         .collect();
     let sel = select::select(&cands, &groups, cfg, target);
@@ -325,7 +349,9 @@ pub fn select_corpus(results: &mut [ClipResult], cfg: &select::SelectConfig, tar
         r.decisions.retain(|d| d.stage != SELECTION);
         let mut d = match sel.removed[k] {
             None => Decision::new(SELECTION, Verdict::Kept, "ok", &[("descriptors", groups.len() as f64)]),
-            Some((why, dist)) => Decision::new(SELECTION, Verdict::Rejected, why, &[("nearest_distance", dist), ("descriptors", groups.len() as f64)]),
+            Some((why, dist)) => {
+                Decision::new(SELECTION, Verdict::Rejected, why, &[("nearest_distance", dist), ("descriptors", groups.len() as f64)])
+            }
         };
         d.clip = r.clip.clone();
         r.decisions.push(d);

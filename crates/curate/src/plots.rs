@@ -61,7 +61,9 @@ fn coverage_plot(results: &[ClipResult], path: &Path) -> Result<PathBuf, String>
     let kept: Vec<&[f64]> = cands.iter().zip(&input).filter(|(r, _)| r.passed(SELECTION)).map(|(_, v)| v.as_slice()).collect();
     let rows: Vec<&[f64]> = input.iter().map(Vec::as_slice).collect();
     let cov = coverage(&rows, &kept);
-    let groups: Vec<usize> = cands.first().map_or(Vec::new(), |r| r.descriptors.iter().map(|d| GROUPS.iter().position(|g| *g == d.group).unwrap_or(0)).collect());
+    let groups: Vec<usize> = cands
+        .first()
+        .map_or(Vec::new(), |r| r.descriptors.iter().map(|d| GROUPS.iter().position(|g| *g == d.group).unwrap_or(0)).collect());
     let mut ratios: Vec<f64> = cov.iter().filter_map(|c| c.ratio()).collect();
     ratios.sort_by(f64::total_cmp);
     let median = ratios.get(ratios.len() / 2).copied();
@@ -83,10 +85,18 @@ fn coverage_plot(results: &[ClipResult], path: &Path) -> Result<PathBuf, String>
             .y_label_area_size(50)
             .build_cartesian_2d(-0.5f64..d - 0.5, 0.0f64..y_max)
             .map_err(draw_err)?;
-        chart.configure_mesh().disable_x_mesh().x_desc("descriptor").x_label_formatter(&|v| format!("{v:.0}")).y_desc("range ratio").draw().map_err(draw_err)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_desc("descriptor")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_desc("range ratio")
+            .draw()
+            .map_err(draw_err)?;
         for (g, name) in GROUPS.iter().enumerate() {
             let color = GROUP_COLORS[g];
-            let bars = cov.iter().enumerate().filter(|(k, _)| groups.get(*k) == Some(&g)).filter_map(|(k, c)| c.ratio().map(|r| (k as f64, r)));
+            let bars =
+                cov.iter().enumerate().filter(|(k, _)| groups.get(*k) == Some(&g)).filter_map(|(k, c)| c.ratio().map(|r| (k as f64, r)));
             chart
                 .draw_series(bars.map(|(x, r)| Rectangle::new([(x - 0.4, 0.0), (x + 0.4, r)], color.filled())))
                 .map_err(draw_err)?
@@ -96,16 +106,32 @@ fn coverage_plot(results: &[ClipResult], path: &Path) -> Result<PathBuf, String>
         if let Some(m) = median {
             chart.draw_series(LineSeries::new([(-0.5, m), (d - 0.5, m)], BLACK.stroke_width(2))).map_err(draw_err)?;
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(draw_err)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(draw_err)?;
 
         let mut chart = ChartBuilder::on(&bottom)
-            .caption("values scaled to the input's min..max: grey = input 5-95 %, colour = retained 5-95 %, thin = input min..max", ("sans-serif", 16))
+            .caption(
+                "values scaled to the input's min..max: grey = input 5-95 %, colour = retained 5-95 %, thin = input min..max",
+                ("sans-serif", 16),
+            )
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(50)
             .build_cartesian_2d(-0.5f64..d - 0.5, -0.02f64..1.02)
             .map_err(draw_err)?;
-        chart.configure_mesh().disable_x_mesh().x_desc("descriptor").x_label_formatter(&|v| format!("{v:.0}")).y_desc("scaled value").draw().map_err(draw_err)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_desc("descriptor")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_desc("scaled value")
+            .draw()
+            .map_err(draw_err)?;
         for (k, c) in cov.iter().enumerate() {
             let [lo, hi] = c.input_min_max;
             let span = hi - lo;
@@ -116,9 +142,13 @@ fn coverage_plot(results: &[ClipResult], path: &Path) -> Result<PathBuf, String>
             let x = k as f64;
             let color = GROUP_COLORS[groups.get(k).copied().unwrap_or(0)];
             chart.draw_series(LineSeries::new([(x, 0.0), (x, 1.0)], RGBColor(190, 190, 190).stroke_width(1))).map_err(draw_err)?;
-            chart.draw_series([Rectangle::new([(x - 0.4, s(c.input[0])), (x + 0.4, s(c.input[1]))], RGBColor(200, 200, 200).filled())]).map_err(draw_err)?;
+            chart
+                .draw_series([Rectangle::new([(x - 0.4, s(c.input[0])), (x + 0.4, s(c.input[1]))], RGBColor(200, 200, 200).filled())])
+                .map_err(draw_err)?;
             if !kept.is_empty() {
-                chart.draw_series([Rectangle::new([(x - 0.2, s(c.retained[0])), (x + 0.2, s(c.retained[1]))], color.filled())]).map_err(draw_err)?;
+                chart
+                    .draw_series([Rectangle::new([(x - 0.2, s(c.retained[0])), (x + 0.2, s(c.retained[1]))], color.filled())])
+                    .map_err(draw_err)?;
             }
         }
         Ok(())
@@ -151,7 +181,12 @@ fn scores_plot(results: &[ClipResult], cfg: &CurateConfig, path: &Path) -> Resul
         .filter_map(|d| Some((d.figures.get("max_step_rad")? / d.figures.get("threshold_rad")?.max(1e-12), d.rejected())))
         .collect();
     let panels = [
-        Histogram { title: "quality: clip score".into(), x_label: "weighted RMS of metric / limit", values: stage_figure(results, crate::quality::STAGE, "score", 1.0), limit: Some(cfg.quality.max_score) },
+        Histogram {
+            title: "quality: clip score".into(),
+            x_label: "weighted RMS of metric / limit",
+            values: stage_figure(results, crate::quality::STAGE, "score", 1.0),
+            limit: Some(cfg.quality.max_score),
+        },
         Histogram {
             title: "repair: largest joint change per frame".into(),
             x_label: "max step / event threshold",
@@ -227,12 +262,16 @@ fn histogram(area: &Area, h: &Histogram) -> Result<(), String> {
         .x_desc(h.x_label)
         .y_desc("clips")
         .y_labels((top as usize + 1).min(10))
-        .y_label_formatter(&|v| format!("{v:.0}")).draw().map_err(draw_err)?;
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .draw()
+        .map_err(draw_err)?;
     let bar = |b: usize, y0: f64, y1: f64, color: RGBColor| {
         let x = lo + b as f64 * width;
         Rectangle::new([(x + width * 0.05, y0), (x + width * 0.95, y1)], color.filled())
     };
-    chart.draw_series(counts.iter().enumerate().filter(|(_, c)| c[0] > 0).map(|(b, c)| bar(b, 0.0, c[0] as f64, PASSED))).map_err(draw_err)?;
+    chart
+        .draw_series(counts.iter().enumerate().filter(|(_, c)| c[0] > 0).map(|(b, c)| bar(b, 0.0, c[0] as f64, PASSED)))
+        .map_err(draw_err)?;
     chart
         .draw_series(counts.iter().enumerate().filter(|(_, c)| c[1] > 0).map(|(b, c)| bar(b, c[0] as f64, (c[0] + c[1]) as f64, REJECTED)))
         .map_err(draw_err)?;

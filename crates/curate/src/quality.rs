@@ -29,7 +29,14 @@ pub struct Diagnostics {
 }
 
 /// `trace` must describe `qpos` already height-aligned (soles at the floor when in support).
-pub fn diagnose(qpos: &[Vec<f64>], fps: f64, joint_adrs: &[usize], trace: &FootTrace, replay: &mut Replay, cfg: &QualityConfig) -> Diagnostics {
+pub fn diagnose(
+    qpos: &[Vec<f64>],
+    fps: f64,
+    joint_adrs: &[usize],
+    trace: &FootTrace,
+    replay: &mut Replay,
+    cfg: &QualityConfig,
+) -> Diagnostics {
     let t = qpos.len();
     let mut slide = Vec::with_capacity(t * trace.low.len());
     for k in 0..trace.low.len() {

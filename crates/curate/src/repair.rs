@@ -154,7 +154,11 @@ fn extrapolate(qpos: &mut [Vec<f64>], adr: usize, range: [f64; 2], anchor: usize
     let n = qpos.len();
     let p = qpos[anchor][adr];
     let v = if anchor < from {
-        if anchor > 0 { p - qpos[anchor - 1][adr] } else { 0.0 }
+        if anchor > 0 {
+            p - qpos[anchor - 1][adr]
+        } else {
+            0.0
+        }
     } else if anchor + 1 < n {
         qpos[anchor][adr] - qpos[anchor + 1][adr]
     } else {
@@ -170,7 +174,12 @@ pub fn repair(qpos: &mut [Vec<f64>], fps: f64, chains: &Chains, cfg: &RepairConf
     let thr = step_threshold(cfg, fps);
     let half_window = ((cfg.spike_window_s * fps).round() as usize).max(1);
     let ev = events(qpos, chains, thr, half_window, cfg.spike_ratio);
-    let mut figures = vec![("threshold_rad", thr), ("max_step_rad", ev.max_step), ("events", ev.list.len() as f64), ("sustained_fast_steps", ev.sustained as f64)];
+    let mut figures = vec![
+        ("threshold_rad", thr),
+        ("max_step_rad", ev.max_step),
+        ("events", ev.list.len() as f64),
+        ("sustained_fast_steps", ev.sustained as f64),
+    ];
     if ev.list.is_empty() {
         return (Decision::new(STAGE, Verdict::Kept, "ok", &figures), Vec::new());
     }
@@ -215,7 +224,13 @@ pub fn repair(qpos: &mut [Vec<f64>], fps: f64, chains: &Chains, cfg: &RepairConf
                 interpolate(qpos, adr, range, a, b);
             }
         }
-        changed.extend(if start_edge { 0..b } else if end_edge { a + 1..n } else { a + 1..b });
+        changed.extend(if start_edge {
+            0..b
+        } else if end_edge {
+            a + 1..n
+        } else {
+            a + 1..b
+        });
     }
     if edge_windows > 0 {
         figures.push(("edge_windows", edge_windows as f64));

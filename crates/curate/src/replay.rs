@@ -4,10 +4,10 @@
 //! and effector errors.
 
 use crate::config::RobotParts;
-use bodyhand_robot::mujoco_rs::prelude::*;
 use bodyhand_robot::geometry::{geom_lowest_z, subtree_collision_geoms};
-use bodyhand_robot::physics::mat_to_quat;
+use bodyhand_robot::mujoco_rs::prelude::*;
 use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+use bodyhand_robot::physics::mat_to_quat;
 use bodyhand_robot::Robot;
 use std::sync::Arc;
 
@@ -48,7 +48,9 @@ impl Replay {
     pub fn new(robot: &Robot, parts: &RobotParts) -> Result<Replay, String> {
         let model = robot.model.clone();
         let body = |name: &str| {
-            model.name_to_id(MjtObjBase::mjOBJ_BODY, name).ok_or_else(|| format!("body '{name}' (curation config) does not exist in robot '{}'", robot.name))
+            model
+                .name_to_id(MjtObjBase::mjOBJ_BODY, name)
+                .ok_or_else(|| format!("body '{name}' (curation config) does not exist in robot '{}'", robot.name))
         };
         let feet: Vec<usize> = if parts.foot_bodies.is_empty() {
             robot.foot_bodies()
@@ -123,7 +125,15 @@ impl Replay {
 
     /// Position (m) and orientation (rad) errors of `sites` against one frame's targets
     /// (`target_pos[k]`, `target_quat[k]` for site k), written into `pe` and `oe`.
-    pub fn effector_errors(&mut self, q: &[f64], sites: &[usize], target_pos: &[[f64; 3]], target_quat: &[[f64; 4]], pe: &mut [f64], oe: &mut [f64]) {
+    pub fn effector_errors(
+        &mut self,
+        q: &[f64],
+        sites: &[usize],
+        target_pos: &[[f64; 3]],
+        target_quat: &[[f64; 4]],
+        pe: &mut [f64],
+        oe: &mut [f64],
+    ) {
         self.set(q);
         for (k, &s) in sites.iter().enumerate() {
             let p = self.data.site_xpos()[s];

@@ -106,7 +106,11 @@ pub fn select(cands: &[Candidate], groups: &[usize], cfg: &SelectConfig, target:
     let mut alive = vec![true; n];
     let mut removed: Vec<Option<(&'static str, f64)>> = vec![None; n];
     let nearest = |i: usize, alive: &[bool]| -> (usize, f64) {
-        (0..n).filter(|&j| j != i && alive[j]).map(|j| (j, metric.dist(&p[i], &p[j]))).min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((i, f64::INFINITY))
+        (0..n)
+            .filter(|&j| j != i && alive[j])
+            .map(|j| (j, metric.dist(&p[i], &p[j])))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((i, f64::INFINITY))
     };
     let mut nn: Vec<(usize, f64)> = (0..n).map(|i| nearest(i, &alive)).collect();
     let (mut count, mut hours) = (n, cands.iter().map(|c| c.hours).sum::<f64>());
@@ -119,7 +123,8 @@ pub fn select(cands: &[Candidate], groups: &[usize], cfg: &SelectConfig, target:
     // descriptor is as close as two clips can be in a small corpus.
     let dup = cfg.near_duplicate_distance.max(1.5 / (n.max(2) - 1) as f64);
     while count > 1 && over(count, hours) {
-        let densest = |filter: &dyn Fn(usize) -> bool| (0..n).filter(|&i| alive[i] && filter(i)).min_by(|&a, &b| nn[a].1.total_cmp(&nn[b].1));
+        let densest =
+            |filter: &dyn Fn(usize) -> bool| (0..n).filter(|&i| alive[i] && filter(i)).min_by(|&a, &b| nn[a].1.total_cmp(&nn[b].1));
         let (victim, why) = match densest(&|i| cands[i].mirrored) {
             Some(m) => (m, "mirror"),
             None => {

@@ -23,7 +23,11 @@ fn with_defect(robot: &bodyhand_robot::Robot, fps: f64, defect: &str) -> Retarge
     match defect {
         "clean" => {}
         "flip-one-joint" | "flip-four-joints" => {
-            let joints: &[&str] = if defect == "flip-one-joint" { &["l_elbow"] } else { &["l_shoulder_pitch", "l_shoulder_roll", "l_shoulder_yaw", "l_elbow"] };
+            let joints: &[&str] = if defect == "flip-one-joint" {
+                &["l_elbow"]
+            } else {
+                &["l_shoulder_pitch", "l_shoulder_roll", "l_shoulder_yaw", "l_elbow"]
+            };
             for j in joints {
                 let a = adr(robot, j);
                 for &f in &window {

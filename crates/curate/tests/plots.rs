@@ -35,6 +35,7 @@ fn coverage_and_scores_plots_are_pngs() {
         let (w, h) = png_size(&std::fs::read(p).unwrap());
         assert!(w >= 800 && h >= 600, "{}: {w}x{h}", p.display());
     }
-    let leftovers: Vec<_> = std::fs::read_dir(&out).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains("tmp")).collect();
+    let leftovers: Vec<_> =
+        std::fs::read_dir(&out).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains("tmp")).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }

@@ -118,7 +118,10 @@ fn check_npy_header(r: &mut impl Read) -> std::io::Result<()> {
 }
 
 /// `archive.by_name(name)`, with the entry's header checked first ([`check_npy_header`]).
-pub fn checked_by_name<'a, R: Read + Seek>(archive: &'a mut npyz::npz::NpzArchive<R>, name: &str) -> std::io::Result<Option<npyz::NpyFile<zip::read::ZipFile<'a>>>> {
+pub fn checked_by_name<'a, R: Read + Seek>(
+    archive: &'a mut npyz::npz::NpzArchive<R>,
+    name: &str,
+) -> std::io::Result<Option<npyz::NpyFile<zip::read::ZipFile<'a>>>> {
     match archive.zip_archive().by_name(&npyz::npz::file_name_from_array_name(name)) {
         Ok(mut entry) => check_npy_header(&mut entry).map_err(|e| std::io::Error::new(e.kind(), format!("array {name:?}: {e}")))?,
         Err(zip::result::ZipError::FileNotFound) => return Ok(None),

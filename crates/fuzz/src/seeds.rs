@@ -102,7 +102,14 @@ fn retarget_seed(clip: &HumanClip) -> Seed {
 fn packet_seeds() -> Vec<Seed> {
     use bodyhand_teleop::protocol::{encode, OperatorMode, XrPacket, FLAG_BODY, FLAG_LEFT_HAND, FLAG_RIGHT_HAND};
     let key = super::fuzz_key();
-    let mut xr = XrPacket { seq: 7, time: 1.25, flags: FLAG_BODY | FLAG_LEFT_HAND | FLAG_RIGHT_HAND, stream_id: 3, mode: OperatorMode::default(), ..Default::default() };
+    let mut xr = XrPacket {
+        seq: 7,
+        time: 1.25,
+        flags: FLAG_BODY | FLAG_LEFT_HAND | FLAG_RIGHT_HAND,
+        stream_id: 3,
+        mode: OperatorMode::default(),
+        ..Default::default()
+    };
     xr.body[0].pos = [0.0, 0.0, 0.95];
     let body_only = XrPacket { flags: FLAG_BODY, ..xr };
     let mut v: Vec<Seed> = vec![
@@ -111,7 +118,16 @@ fn packet_seeds() -> Vec<Seed> {
         ("xr_packet", "seed-signed.bin".into(), encode(&xr, Some(&key))),
     ];
     let targets: Vec<f64> = (0..61).map(|i| 0.01 * i as f64).collect();
-    let cmd = bodyhand_teleop::CommandOut { seq: 9, time: 0.5, state: 0, tracking: true, engaged: true, estop: false, authority: 1.0, targets: &targets };
+    let cmd = bodyhand_teleop::CommandOut {
+        seq: 9,
+        time: 0.5,
+        state: 0,
+        tracking: true,
+        engaged: true,
+        estop: false,
+        authority: 1.0,
+        targets: &targets,
+    };
     for (name, k) in [("seed-unsigned.bin", None), ("seed-signed.bin", Some(&key))] {
         let mut out = Vec::new();
         bodyhand_teleop::command_stream::encode_into(&cmd, 0, 1, k, &mut out);
@@ -141,7 +157,11 @@ pub fn all() -> Vec<Seed> {
     }
     v.push(smpl_seed());
     let clip = short_clip(2);
-    v.push(("hclip", "seed-2frames.hclip".into(), bytes_of("seed.hclip", |p| bodyhand_motion::clipfile::save_clip(&clip, p).expect("saved"))));
+    v.push((
+        "hclip",
+        "seed-2frames.hclip".into(),
+        bytes_of("seed.hclip", |p| bodyhand_motion::clipfile::save_clip(&clip, p).expect("saved")),
+    ));
     v.push(retarget_seed(&clip));
     v.push(("robot_profile", "seed-ao29.toml".into(), read("assets/robots/ao29/ao29.toml")));
     for c in ["residual", "tracker", "cartpole"] {

@@ -9,7 +9,8 @@ fn every_corpus_input_passes_its_target() {
     let mut total = 0;
     for t in TARGETS {
         let dir = corpus_dir(t.name);
-        let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())).map(|e| e.unwrap().path()).collect();
+        let mut files: Vec<_> =
+            std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())).map(|e| e.unwrap().path()).collect();
         files.sort();
         assert!(!files.is_empty(), "{}: no corpus", dir.display());
         for f in &files {

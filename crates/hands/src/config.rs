@@ -167,8 +167,10 @@ impl HandsConfig {
         if count == 0 || count > crate::objective::MAX_VECTORS {
             return Err(format!("vectors: {count} vectors configured; 1..={} are supported", crate::objective::MAX_VECTORS));
         }
-        let positive = |v: f64, key: &str| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be positive and finite, got {v}")) };
-        let non_negative = |v: f64, key: &str| if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be >= 0 and finite, got {v}")) };
+        let positive =
+            |v: f64, key: &str| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be positive and finite, got {v}")) };
+        let non_negative =
+            |v: f64, key: &str| if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be >= 0 and finite, got {v}")) };
         for c in &self.couplings {
             if !(c.ratio.is_finite() && c.offset.is_finite()) || c.joint == c.source {
                 return Err(format!("coupling of '{}': ratio and offset must be finite and the source another joint", c.joint));

@@ -24,11 +24,17 @@ pub struct HumanHandPose {
 impl HumanHandPose {
     /// Fingers straight, thumb relaxed beside the palm.
     pub fn open() -> HumanHandPose {
-        HumanHandPose { thumb: [0.15, 0.05, 0.1, 0.1], fingers: [[0.08, 0.05, 0.05, 0.03], [0.0, 0.05, 0.05, 0.03], [-0.06, 0.05, 0.05, 0.03], [-0.12, 0.05, 0.05, 0.03]] }
+        HumanHandPose {
+            thumb: [0.15, 0.05, 0.1, 0.1],
+            fingers: [[0.08, 0.05, 0.05, 0.03], [0.0, 0.05, 0.05, 0.03], [-0.06, 0.05, 0.05, 0.03], [-0.12, 0.05, 0.05, 0.03]],
+        }
     }
     /// Fingers curled into the palm, thumb across them.
     pub fn fist() -> HumanHandPose {
-        HumanHandPose { thumb: [0.9, 0.6, 0.6, 0.5], fingers: [[0.0, 1.4, 1.6, 0.9], [0.0, 1.45, 1.6, 0.9], [0.0, 1.5, 1.6, 0.9], [0.0, 1.5, 1.5, 0.9]] }
+        HumanHandPose {
+            thumb: [0.9, 0.6, 0.6, 0.5],
+            fingers: [[0.0, 1.4, 1.6, 0.9], [0.0, 1.45, 1.6, 0.9], [0.0, 1.5, 1.6, 0.9], [0.0, 1.5, 1.5, 0.9]],
+        }
     }
     fn lerp(&self, other: &HumanHandPose, t: f64) -> HumanHandPose {
         let mut p = *self;

@@ -357,9 +357,8 @@ impl HandKinematics {
                         let (x0, y0) = (qpos0_all[active[k].qpos_adr], qpos0_all[qadr]);
                         (Some(k), [c.offset + c.ratio * x0 - y0, c.ratio, 0.0, 0.0, 0.0])
                     } else {
-                        let eq = (0..m.ffi().neq as usize).find(|&e| {
-                            m.eq_type()[e] == MjtEq::mjEQ_JOINT && m.eq_active0()[e] && m.eq_obj1id()[e] as usize == jid
-                        });
+                        let eq = (0..m.ffi().neq as usize)
+                            .find(|&e| m.eq_type()[e] == MjtEq::mjEQ_JOINT && m.eq_active0()[e] && m.eq_obj1id()[e] as usize == jid);
                         let Some(e) = eq else {
                             return Err(KinematicsError(format!(
                                 "joint '{jname}' on the chain to '{site_name}' is neither a '{}' hand joint nor coupled to one by a joint equality or a [[coupling]] of the hand config",
@@ -384,7 +383,9 @@ impl HandKinematics {
                     };
                     let axis = m.jnt_axis()[jid];
                     let anchor = m.jnt_pos()[jid];
-                    let principal = (0..3).find(|&k| (axis[k].abs() - 1.0).abs() < 1e-15 && (0..3).all(|i| i == k || axis[i] == 0.0)).map(|k| (k, axis[k].signum()));
+                    let principal = (0..3)
+                        .find(|&k| (axis[k].abs() - 1.0).abs() < 1e-15 && (0..3).all(|i| i == k || axis[i] == 0.0))
+                        .map(|k| (k, axis[k].signum()));
                     chain.joints[chain.njoints] = ChainJoint {
                         axis,
                         anchor,
@@ -427,11 +428,7 @@ impl HandKinematics {
             for body in &chain.bodies[..chain.nbodies] {
                 pos = add(pos, mat_vec(&rot, body.pos));
                 rot = mat_mul(&rot, &body.rot);
-                let anchor = if body.joints.1 > body.joints.0 {
-                    add(pos, mat_vec(&rot, chain.joints[body.joints.0].anchor))
-                } else {
-                    pos
-                };
+                let anchor = if body.joints.1 > body.joints.0 { add(pos, mat_vec(&rot, chain.joints[body.joints.0].anchor)) } else { pos };
                 length += norm(sub(anchor, prev));
                 prev = anchor;
             }

@@ -77,13 +77,7 @@ impl Objective {
 
     /// C(q); with `derivs`, also writes ∇C and the Gauss–Newton matrix (first
     /// `kin.ndof()` entries / rows and columns).
-    pub fn evaluate(
-        &self,
-        kin: &HandKinematics,
-        q: &[f64],
-        fk: &mut HandFk,
-        derivs: Option<(&mut Gradient, &mut GaussNewton)>,
-    ) -> f64 {
+    pub fn evaluate(&self, kin: &HandKinematics, q: &[f64], fk: &mut HandFk, derivs: Option<(&mut Gradient, &mut GaussNewton)>) -> f64 {
         let n = kin.ndof();
         let want = derivs.is_some();
         kin.forward(q, fk, want);

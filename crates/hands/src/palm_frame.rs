@@ -82,11 +82,7 @@ pub fn human_palm_frame(keypoints: &[[f64; 3]; 21], right: bool) -> Result<PalmF
         return Err(Degenerate::CollapsedPalm);
     }
     let z = [along[0] / length, along[1] / length, along[2] / length];
-    let knuckles = if right {
-        sub(keypoints[INDEX_MCP], keypoints[LITTLE_MCP])
-    } else {
-        sub(keypoints[LITTLE_MCP], keypoints[INDEX_MCP])
-    };
+    let knuckles = if right { sub(keypoints[INDEX_MCP], keypoints[LITTLE_MCP]) } else { sub(keypoints[LITTLE_MCP], keypoints[INDEX_MCP]) };
     let k = dot(knuckles, z);
     let across = [knuckles[0] - k * z[0], knuckles[1] - k * z[1], knuckles[2] - k * z[2]];
     let width = norm(across);

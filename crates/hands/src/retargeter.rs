@@ -88,7 +88,10 @@ impl HandRetargeter {
             }
         }
         if specs.is_empty() {
-            return Err(KinematicsError(format!("hand '{}': none of the hand config's vectors names only fingers this hand has", hand.side)));
+            return Err(KinematicsError(format!(
+                "hand '{}': none of the hand config's vectors names only fingers this hand has",
+                hand.side
+            )));
         }
         let mut obj = Objective::new(&specs, cfg.regularization.gamma, cfg.regularization.rest);
         let n = kin.ndof();
@@ -204,7 +207,8 @@ impl HandRetargeter {
     /// [`step`](Self::step), also returning the solver's statistics (cost trace) when a
     /// solve ran.
     pub fn step_with_stats(&mut self, hand: &HandFrame) -> (StepReport, Option<SolveStats>) {
-        let held = |why, close| StepReport { held: Some(why), iterations: 0, accepted: 0, initial_cost: f64::NAN, final_cost: f64::NAN, close };
+        let held =
+            |why, close| StepReport { held: Some(why), iterations: 0, accepted: 0, initial_cost: f64::NAN, final_cost: f64::NAN, close };
         let palm = match human_palm_frame(&hand.keypoints, self.right) {
             Ok(p) => p,
             Err(why) => return (held(why, self.close), None),

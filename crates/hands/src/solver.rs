@@ -83,13 +83,7 @@ fn cholesky_solve(a: &mut GaussNewton, b: &mut Gradient, m: usize) -> bool {
 /// Minimizes `obj` over the box [lower, upper], starting from `q` (clamped into the box
 /// first) and leaving the result in `q`. `fk` is scratch space (it ends holding the
 /// last trial point, not necessarily the result).
-pub fn solve_bounded(
-    obj: &Objective,
-    kin: &HandKinematics,
-    q: &mut [f64],
-    settings: &SolverSettings,
-    fk: &mut HandFk,
-) -> SolveStats {
+pub fn solve_bounded(obj: &Objective, kin: &HandKinematics, q: &mut [f64], settings: &SolverSettings, fk: &mut HandFk) -> SolveStats {
     let n = kin.ndof();
     let (lower, upper) = (kin.lower(), kin.upper());
     for k in 0..n {

@@ -37,11 +37,7 @@ fn fingertips_match_mujoco_site_positions() {
             let r = data.site_xmat()[hand.palm_site]; // row-major
             let local = |p: [f64; 3]| -> [f64; 3] {
                 let d = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
-                [
-                    r[0] * d[0] + r[3] * d[1] + r[6] * d[2],
-                    r[1] * d[0] + r[4] * d[1] + r[7] * d[2],
-                    r[2] * d[0] + r[5] * d[1] + r[8] * d[2],
-                ]
+                [r[0] * d[0] + r[3] * d[1] + r[6] * d[2], r[1] * d[0] + r[4] * d[1] + r[7] * d[2], r[2] * d[0] + r[5] * d[1] + r[8] * d[2]]
             };
             for (f, &site) in hand.tip_sites.iter().enumerate() {
                 let want = local(data.site_xpos()[site]);
@@ -113,7 +109,9 @@ fn chains_cover_all_sixteen_joints_and_couple_the_dips() {
         q[pip] = 1.0;
         kin.write_qpos(&q, &mut qpos);
         let m = &robot.model;
-        let dip = m.name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, &format!("{}_index_dip", &hand.side[..1])).unwrap();
+        let dip = m
+            .name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, &format!("{}_index_dip", &hand.side[..1]))
+            .unwrap();
         assert!((qpos[m.jnt_qposadr()[dip] as usize] - 0.7).abs() < 1e-12, "dip = 0.7 pip");
     }
 }

@@ -163,7 +163,11 @@ fn write_robot(dir: &Path) -> PathBuf {
     let tail = PROFILE_TAIL
         .replace("[0.7071068, 0.0, 0.0, 0.7071068]", &fmt(palm_quat(true)))
         .replace("[0.7071068, 0.0, 0.0, -0.7071068]", &fmt(palm_quat(false)));
-    let profile = format!("{}\n{tail}", mini.replace("site = \"lhand_site\"", "site = { body = \"lhand\" }").replace("site = \"rhand_site\"", "site = { body = \"rhand\" }"));
+    let profile = format!(
+        "{}\n{tail}",
+        mini.replace("site = \"lhand_site\"", "site = { body = \"lhand\" }")
+            .replace("site = \"rhand_site\"", "site = { body = \"rhand\" }")
+    );
     let p = dir.join("three.toml");
     std::fs::write(&p, profile).unwrap();
     std::fs::write(dir.join("three_hands.toml"), hands_config_text()).unwrap();
@@ -215,13 +219,17 @@ fn three_finger_kinematics_match_mujoco_with_both_kinds_of_coupling() {
         for &f in &h.fingers {
             let p = data.site_xpos()[h.tip_sites[f]];
             let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-            let local = [m[0] * v[0] + m[3] * v[1] + m[6] * v[2], m[1] * v[0] + m[4] * v[1] + m[7] * v[2], m[2] * v[0] + m[5] * v[1] + m[8] * v[2]];
+            let local =
+                [m[0] * v[0] + m[3] * v[1] + m[6] * v[2], m[1] * v[0] + m[4] * v[1] + m[7] * v[2], m[2] * v[0] + m[5] * v[1] + m[8] * v[2]];
             for a in 0..3 {
                 assert!((local[a] - fk.fingers[f].tip[a]).abs() < 1e-9, "{} finger {f}: {local:?} vs {:?}", h.side, fk.fingers[f].tip);
             }
         }
         // the coupled distal joints follow their sources
-        let jid = |n: &str| r.model.jnt_qposadr()[r.model.name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, n).unwrap()] as usize;
+        let jid = |n: &str| {
+            r.model.jnt_qposadr()[r.model.name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, n).unwrap()]
+                as usize
+        };
         let s = &h.side[..1];
         assert!((qpos[jid(&format!("{s}index_dip"))] - 0.8 * q[3]).abs() < 1e-12);
         assert!((qpos[jid(&format!("{s}middle_dip"))] - q[5]).abs() < 1e-12);
@@ -263,7 +271,10 @@ fn three_finger_hands_retarget_with_their_own_vector_set() {
     // both hands through the bimanual retargeter fill the 12 hand joints
     let mut bi = BimanualRetargeter::new(&r, &cfg).unwrap();
     assert_eq!(bi.ndof(), 12);
-    let frames = [HumanHandModel::adult(false, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY), HumanHandModel::adult(true, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY)];
+    let frames = [
+        HumanHandModel::adult(false, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY),
+        HumanHandModel::adult(true, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY),
+    ];
     let mut out = vec![0.0; 12];
     let mut reports = vec![bi.hands[0].step(&frames[0]); 2];
     bi.step(&frames, &mut out, &mut reports);

@@ -29,9 +29,8 @@ impl Mlp {
                 let (din, dout) = (dims[i], dims[i + 1]);
                 let bound = 1.0 / (din as f64).sqrt();
                 let zero = zero_last && i == n - 1;
-                let mut draw = |len: usize| -> Vec<f64> {
-                    (0..len).map(|_| if zero { 0.0 } else { rng.gen_range(-bound..bound) }).collect()
-                };
+                let mut draw =
+                    |len: usize| -> Vec<f64> { (0..len).map(|_| if zero { 0.0 } else { rng.gen_range(-bound..bound) }).collect() };
                 let w = draw(din * dout);
                 let b = draw(dout);
                 Linear {
@@ -44,10 +43,13 @@ impl Mlp {
     }
 
     pub fn parameter_count(&self) -> usize {
-        self.layers.iter().map(|l| {
-            let [i, o] = l.weight.val().dims();
-            i * o + o
-        }).sum()
+        self.layers
+            .iter()
+            .map(|l| {
+                let [i, o] = l.weight.val().dims();
+                i * o + o
+            })
+            .sum()
     }
 
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
@@ -109,7 +111,11 @@ impl ActorCritic {
             trunk.extend_from_slice(&cfg.actor_hidden_dims);
             let width = *trunk.last().unwrap();
             let trunk = Mlp::new(&trunk, false, rng, device, dtype);
-            let heads = cfg.actor_heads.iter().map(|h| Mlp::new(&dims(width, &h.hidden_dims, h.size), cfg.zero_init_actor_output, rng, device, dtype)).collect();
+            let heads = cfg
+                .actor_heads
+                .iter()
+                .map(|h| Mlp::new(&dims(width, &h.hidden_dims, h.size), cfg.zero_init_actor_output, rng, device, dtype))
+                .collect();
             (trunk, heads)
         };
         let critic = Mlp::new(&dims(critic_obs_dim, &cfg.critic_hidden_dims, 1), false, rng, device, dtype);

@@ -189,7 +189,9 @@ fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
     let mut table: toml::Table = toml::from_str(&text).map_err(|source| ConfigError::Parse { path: p.clone(), source })?;
     let Some(base) = table.remove("base") else { return Ok(table) };
-    let base = base.as_str().ok_or_else(|| ConfigError::Invalid { path: p.clone(), msg: "base must be the path of another config file".into() })?;
+    let base = base
+        .as_str()
+        .ok_or_else(|| ConfigError::Invalid { path: p.clone(), msg: "base must be the path of another config file".into() })?;
     if depth >= 8 {
         return Err(ConfigError::Invalid { path: p, msg: "base files nest more than 8 deep (a cycle?)".into() });
     }
@@ -220,8 +222,7 @@ impl TrainConfig {
 
     /// Parses and validates; `origin` names the source in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: TrainConfig =
-            toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
+        let cfg: TrainConfig = toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
         cfg.validate().map_err(|msg| ConfigError::Invalid { path: origin.to_string(), msg })?;
         Ok(cfg)
     }
@@ -281,12 +282,13 @@ impl TrainConfig {
         if !(p.log_std_min < p.log_std_max && log_std0 >= p.log_std_min && log_std0 <= p.log_std_max) {
             return Err(format!(
                 "policy: log(init_noise_std) = {:.3} must lie inside [log_std_min, log_std_max] = [{}, {}]",
-                log_std0,
-                p.log_std_min,
-                p.log_std_max
+                log_std0, p.log_std_min, p.log_std_max
             ));
         }
-        if p.actor_hidden_dims.contains(&0) || p.critic_hidden_dims.contains(&0) || p.actor_heads.iter().any(|h| h.size == 0 || h.hidden_dims.contains(&0)) {
+        if p.actor_hidden_dims.contains(&0)
+            || p.critic_hidden_dims.contains(&0)
+            || p.actor_heads.iter().any(|h| h.size == 0 || h.hidden_dims.contains(&0))
+        {
             return Err("policy hidden layer and head sizes must be positive".into());
         }
         if !p.actor_heads.is_empty() && p.actor_hidden_dims.is_empty() {

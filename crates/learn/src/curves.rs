@@ -172,10 +172,7 @@ pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
         Panel {
             title: "KL and learning rate".into(),
             x_label: "env steps".into(),
-            series: vec![
-                Series::new("kl", pts(&|r| r.kl), RED),
-                Series::new("learning rate", pts(&|r| r.learning_rate), BLUE),
-            ],
+            series: vec![Series::new("kl", pts(&|r| r.kl), RED), Series::new("learning rate", pts(&|r| r.learning_rate), BLUE)],
             hline: None,
             log_y: true,
         },
@@ -217,7 +214,6 @@ pub fn run_panels(rows: &[IterationLog], success_return: f64) -> Vec<Panel> {
     }
     panels
 }
-
 
 /// Draws panels in a grid (two per row) into a PNG. The picture is rendered to a temporary
 /// file beside `path` and renamed over it, so a reader never sees half a file.
@@ -269,7 +265,15 @@ where
     }
     let mut b = ChartBuilder::on(area);
     b.caption(&p.title, ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(60);
-    let x_fmt = |v: &f64| if v.abs() >= 1e6 { format!("{:.1}M", v / 1e6) } else if v.abs() >= 1e3 { format!("{:.0}k", v / 1e3) } else { format!("{v:.0}") };
+    let x_fmt = |v: &f64| {
+        if v.abs() >= 1e6 {
+            format!("{:.1}M", v / 1e6)
+        } else if v.abs() >= 1e3 {
+            format!("{:.0}k", v / 1e3)
+        } else {
+            format!("{v:.0}")
+        }
+    };
     macro_rules! body {
         ($chart:expr) => {{
             let mut chart = $chart;
@@ -349,7 +353,14 @@ mod tests {
         assert_eq!(labels(&panels[5]), ["residual"]);
         assert!(run_panels(&rows, 20.0)[0].hline.is_some());
         // Without environment figures only the four standard panels remain.
-        let bare: Vec<_> = rows.iter().cloned().map(|mut r| { r.env.clear(); r }).collect();
+        let bare: Vec<_> = rows
+            .iter()
+            .cloned()
+            .map(|mut r| {
+                r.env.clear();
+                r
+            })
+            .collect();
         assert_eq!(run_panels(&bare, f64::INFINITY).len(), 4);
     }
 }

@@ -104,17 +104,44 @@ enum Operand {
 
 enum Op {
     /// y = x W + b, W row-major din x dout (transB, alpha and beta applied at load).
-    Dense { x: usize, y: usize, w: Vec<f32>, b: Vec<f32>, din: usize, dout: usize },
-    Unary { f: Unary, x: usize, y: usize, len: usize },
-    Binary { f: Binary, a: Operand, b: Operand, y: usize, len: usize },
+    Dense {
+        x: usize,
+        y: usize,
+        w: Vec<f32>,
+        b: Vec<f32>,
+        din: usize,
+        dout: usize,
+    },
+    Unary {
+        f: Unary,
+        x: usize,
+        y: usize,
+        len: usize,
+    },
+    Binary {
+        f: Binary,
+        a: Operand,
+        b: Operand,
+        y: usize,
+        len: usize,
+    },
     /// Feature-axis concatenation of computed values (offset, length) into y.
-    Concat { parts: Vec<(usize, usize)>, y: usize },
+    Concat {
+        parts: Vec<(usize, usize)>,
+        y: usize,
+    },
 }
 
 /// A named value while compiling: computed per forward call, or known at load time.
 enum Value {
-    Slot { at: usize, len: usize },
-    Const { dims: Vec<i64>, data: Vec<f32> },
+    Slot {
+        at: usize,
+        len: usize,
+    },
+    Const {
+        dims: Vec<i64>,
+        data: Vec<f32>,
+    },
     /// A tensor the evaluator cannot use (why), reported only if a compiled node reads it.
     Unusable(String),
 }
@@ -195,7 +222,11 @@ fn feature_width(vi: &ValueInfoProto) -> Result<Option<usize>> {
         [f] => Ok(fixed(f)),
         [b, f] => {
             if matches!(fixed(b), Some(n) if n != 1) {
-                bail!("'{}' has a fixed batch dimension {}; one observation per call needs a dynamic (or 1) batch", vi.name, fixed(b).unwrap());
+                bail!(
+                    "'{}' has a fixed batch dimension {}; one observation per call needs a dynamic (or 1) batch",
+                    vi.name,
+                    fixed(b).unwrap()
+                );
             }
             Ok(fixed(f))
         }
@@ -224,7 +255,11 @@ impl DeployedActor {
         let model = ModelProto::decode(bytes).map_err(|e| invalid!("not an ONNX model: {e}"))?;
         let graph = model.graph.ok_or_else(|| invalid!("ONNX model has no graph"))?;
         let metadata_props: Vec<(String, String)> = model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
-        let metadata = metadata_props.iter().find(|p| p.0 == "bodyhand").and_then(|p| serde_json::from_str(&p.1).ok()).unwrap_or(serde_json::Value::Null);
+        let metadata = metadata_props
+            .iter()
+            .find(|p| p.0 == "bodyhand")
+            .and_then(|p| serde_json::from_str(&p.1).ok())
+            .unwrap_or(serde_json::Value::Null);
 
         let mut values: HashMap<String, Value> = HashMap::new();
         for t in &graph.initializer {
@@ -236,11 +271,23 @@ impl DeployedActor {
         }
         // Older exporters list initializers among the graph inputs too.
         let real_inputs: Vec<&ValueInfoProto> = graph.input.iter().filter(|vi| !values.contains_key(&vi.name)).collect();
-        let input_vi = real_inputs.iter().find(|vi| vi.name == "obs").or_else(|| real_inputs.first()).copied().ok_or_else(|| invalid!("graph has no input"))?;
-        let output_vi = graph.output.iter().find(|vi| vi.name == "actions").or_else(|| graph.output.first()).ok_or_else(|| invalid!("graph has no output"))?;
+        let input_vi = real_inputs
+            .iter()
+            .find(|vi| vi.name == "obs")
+            .or_else(|| real_inputs.first())
+            .copied()
+            .ok_or_else(|| invalid!("graph has no input"))?;
+        let output_vi = graph
+            .output
+            .iter()
+            .find(|vi| vi.name == "actions")
+            .or_else(|| graph.output.first())
+            .ok_or_else(|| invalid!("graph has no output"))?;
         let obs_dim = feature_width(input_vi)?.ok_or_else(|| invalid!("input '{}' has no fixed feature dimension", input_vi.name))?;
         let declared_actions = feature_width(output_vi)?;
-        let input_rank = input_vi.r#type.as_ref().and_then(|t| t.tensor_type.as_ref()).and_then(|t| t.shape.as_ref()).map(|s| s.dim.len()).unwrap_or(2) as i64;
+        let input_rank =
+            input_vi.r#type.as_ref().and_then(|t| t.tensor_type.as_ref()).and_then(|t| t.shape.as_ref()).map(|s| s.dim.len()).unwrap_or(2)
+                as i64;
         let other_inputs: HashSet<&str> = real_inputs.iter().filter(|vi| vi.name != input_vi.name).map(|vi| vi.name.as_str()).collect();
 
         // Only the nodes the chosen output depends on (nodes are topologically sorted).
@@ -264,7 +311,9 @@ impl DeployedActor {
                 match values.get(name) {
                     Some(Value::Unusable(why)) => bail!("{label} reads {why}"),
                     Some(v) => Ok(v),
-                    None if other_inputs.contains(name.as_str()) => bail!("{label} reads graph input '{name}'; only one observation input ('{}') is supported", input_vi.name),
+                    None if other_inputs.contains(name.as_str()) => {
+                        bail!("{label} reads graph input '{name}'; only one observation input ('{}') is supported", input_vi.name)
+                    }
                     None => bail!("{label} reads '{name}', which no earlier node, initializer or graph input produces"),
                 }
             };

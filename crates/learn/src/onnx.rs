@@ -162,15 +162,11 @@ pub enum DimValue {
 }
 
 fn value_info(name: &str, width: usize) -> ValueInfoProto {
-    let dim = vec![
-        Dimension { value: Some(DimValue::DimParam("batch".into())) },
-        Dimension { value: Some(DimValue::DimValue(width as i64)) },
-    ];
+    let dim =
+        vec![Dimension { value: Some(DimValue::DimParam("batch".into())) }, Dimension { value: Some(DimValue::DimValue(width as i64)) }];
     ValueInfoProto {
         name: name.into(),
-        r#type: Some(TypeProto {
-            tensor_type: Some(TensorTypeProto { elem_type: FLOAT, shape: Some(TensorShapeProto { dim }) }),
-        }),
+        r#type: Some(TypeProto { tensor_type: Some(TensorTypeProto { elem_type: FLOAT, shape: Some(TensorShapeProto { dim }) }) }),
     }
 }
 
@@ -202,7 +198,15 @@ pub fn folded_layers(net: &ActorCritic, obs_norm: &Normalizer) -> Vec<(usize, us
 
 /// Appends Gemm (+ Elu between layers, and after the last with `elu_last`) nodes for a
 /// layer chain reading `input`; returns the name of its output.
-fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &str, output: Option<&str>, elu_last: bool, nodes: &mut Vec<NodeProto>, inits: &mut Vec<TensorProto>) -> String {
+fn chain(
+    prefix: &str,
+    layers: &[(usize, usize, Vec<f64>, Vec<f64>)],
+    input: &str,
+    output: Option<&str>,
+    elu_last: bool,
+    nodes: &mut Vec<NodeProto>,
+    inits: &mut Vec<TensorProto>,
+) -> String {
     let mut x = input.to_string();
     let last = layers.len() - 1;
     for (k, (din, dout, w, b)) in layers.iter().enumerate() {
@@ -213,7 +217,13 @@ fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &st
             Some(o) if k == last && !elu_last => o.to_string(),
             _ => format!("{prefix}.{k}.linear"),
         };
-        nodes.push(NodeProto { input: vec![x.clone(), wn, bn], output: vec![y.clone()], name: format!("{prefix}_gemm_{k}"), op_type: "Gemm".into(), ..Default::default() });
+        nodes.push(NodeProto {
+            input: vec![x.clone(), wn, bn],
+            output: vec![y.clone()],
+            name: format!("{prefix}_gemm_{k}"),
+            op_type: "Gemm".into(),
+            ..Default::default()
+        });
         x = y;
         if k != last || elu_last {
             let z = format!("{prefix}.{k}.elu");
@@ -233,7 +243,13 @@ fn chain(prefix: &str, layers: &[(usize, usize, Vec<f64>, Vec<f64>)], input: &st
 
 /// Serialized ONNX model of the deterministic actor (a single chain, or a trunk whose
 /// heads are concatenated into `actions`).
-pub fn export_actor(net: &ActorCritic, obs_norm: &Normalizer, spec: &EnvSpec, metadata_json: &str, extra_props: &[(String, String)]) -> Vec<u8> {
+pub fn export_actor(
+    net: &ActorCritic,
+    obs_norm: &Normalizer,
+    spec: &EnvSpec,
+    metadata_json: &str,
+    extra_props: &[(String, String)],
+) -> Vec<u8> {
     let layers = folded_layers(net, obs_norm);
     let mut nodes = Vec::new();
     let mut inits = Vec::new();

@@ -42,11 +42,7 @@ pub struct UpdateStats {
 pub const MAX_LOG_RATIO: f64 = 20.0;
 
 pub fn adam(cfg: &PpoConfig) -> ModuleOptimizer {
-    AdamConfig::new()
-        .with_beta_1(cfg.adam_beta1 as f32)
-        .with_beta_2(cfg.adam_beta2 as f32)
-        .with_epsilon(cfg.adam_eps as f32)
-        .init()
+    AdamConfig::new().with_beta_1(cfg.adam_beta1 as f32).with_beta_2(cfg.adam_beta2 as f32).with_epsilon(cfg.adam_eps as f32).init()
 }
 
 impl Ppo {
@@ -105,8 +101,7 @@ impl Ppo {
                 // inf·0 = NaN; the clipped surrogate ignores such ratios anyway.
                 let ratio = (log_probs - old_log_probs).clamp(-MAX_LOG_RATIO, MAX_LOG_RATIO).exp();
                 let surrogate = advantages.clone().neg().mul(ratio.clone());
-                let surrogate_clipped =
-                    advantages.neg().mul(ratio.clamp(1.0 - c.clip_param, 1.0 + c.clip_param));
+                let surrogate_clipped = advantages.neg().mul(ratio.clamp(1.0 - c.clip_param, 1.0 + c.clip_param));
                 let surrogate_loss = surrogate.max_pair(surrogate_clipped).mean();
 
                 let values = self.net.value(critic_obs).reshape([-1]);
@@ -120,9 +115,8 @@ impl Ppo {
                 };
                 let entropy = ActorCritic::entropy(log_std);
 
-                let loss = surrogate_loss.clone()
-                    + value_loss.clone().mul_scalar(c.value_loss_coef)
-                    - entropy.clone().mul_scalar(c.entropy_coef);
+                let loss =
+                    surrogate_loss.clone() + value_loss.clone().mul_scalar(c.value_loss_coef) - entropy.clone().mul_scalar(c.entropy_coef);
                 let loss_value = scalar(loss.clone());
                 let grads = loss.backward();
                 let mut grads = GradientsParams::from_grads(grads, &self.net);

@@ -407,7 +407,11 @@ impl Runner {
     }
 
     /// [`Runner::resume`] for an environment built by the caller from the run's config.
-    pub fn resume_with(dir: &Path, config: Option<TrainConfig>, make_env: impl FnOnce(&TrainConfig) -> Result<Box<dyn Env>>) -> Result<Self> {
+    pub fn resume_with(
+        dir: &Path,
+        config: Option<TrainConfig>,
+        make_env: impl FnOnce(&TrainConfig) -> Result<Box<dyn Env>>,
+    ) -> Result<Self> {
         let path = dir.join(CHECKPOINT_FILE);
         let s = checkpoint::Sections::read(&path)?;
         let p = s.path().to_string();
@@ -436,7 +440,10 @@ impl Runner {
             .map_err(|e| anyhow::anyhow!("{p}: optimizer record: {e}"))?;
         r.env.load_state(s.get("env.bin")?).with_context(|| format!("{p}: environment state"))?;
         let st: RunnerState = serde_json::from_slice(s.get("runner.json")?).with_context(|| format!("{p}: runner state"))?;
-        if st.norm_obs.len() != r.norm_obs.len() || st.norm_critic_obs.len() != r.norm_critic_obs.len() || st.ep_return.len() != r.ep_return.len() {
+        if st.norm_obs.len() != r.norm_obs.len()
+            || st.norm_critic_obs.len() != r.norm_critic_obs.len()
+            || st.ep_return.len() != r.ep_return.len()
+        {
             bail!("{p}: runner state does not match {} environments of this task", r.spec.num_envs);
         }
         r.iteration = st.iteration;

@@ -119,7 +119,13 @@ fn actor_critic_gradients_match_finite_differences() {
     // Move the log std off its initial value so both components differ.
     weights.log_std = vec![-0.4, 0.25];
     let mut u = |n: usize, s: f64| (0..n).map(|_| rng.gen_range(-s..s)).collect::<Vec<f64>>();
-    let batch = Batch { obs: u(ROWS * OD, 1.5), critic_obs: u(ROWS * CD, 1.5), actions: u(ROWS * AD, 1.0), w_logp: u(ROWS, 1.0), w_value: u(ROWS, 1.0) };
+    let batch = Batch {
+        obs: u(ROWS * OD, 1.5),
+        critic_obs: u(ROWS * CD, 1.5),
+        actions: u(ROWS * AD, 1.0),
+        w_logp: u(ROWS, 1.0),
+        w_value: u(ROWS, 1.0),
+    };
 
     let net = weights.build(&device);
     let grads = objective(&net, &batch, &device).backward();

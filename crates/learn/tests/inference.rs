@@ -111,12 +111,14 @@ fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
     assert_eq!(actor.metadata["task"], "two_head_test");
     let deployed = deployed_run(&actor, &obs);
 
-    let (d_tract, d_deployed, d_both) = (max_abs_diff(&trained, &tract), max_abs_diff(&trained, &deployed), max_abs_diff(&tract, &deployed));
+    let (d_tract, d_deployed, d_both) =
+        (max_abs_diff(&trained, &tract), max_abs_diff(&trained, &deployed), max_abs_diff(&tract, &deployed));
     eprintln!("two-head actor, {rows} observations: |training - tract| {d_tract:.2e}, |training - deployed| {d_deployed:.2e}, |tract - deployed| {d_both:.2e}");
     assert!(d_tract <= 1e-5 && d_deployed <= 1e-5 && d_both <= 1e-5, "differences {d_tract:e} {d_deployed:e} {d_both:e}");
 
     // The comparison is not vacuous: both heads produce actions of real size ...
-    let head_peak = |lo: usize, hi: usize| trained.chunks_exact(BODY + HAND).flat_map(|r| r[lo..hi].iter()).fold(0.0f32, |m, a| m.max(a.abs()));
+    let head_peak =
+        |lo: usize, hi: usize| trained.chunks_exact(BODY + HAND).flat_map(|r| r[lo..hi].iter()).fold(0.0f32, |m, a| m.max(a.abs()));
     let (body_peak, hand_peak) = (head_peak(0, BODY), head_peak(BODY, BODY + HAND));
     assert!(body_peak > 0.1 && hand_peak > 0.1, "head outputs too small: body {body_peak}, hand {hand_peak}");
     // ... the normalizer matters: without it the same network acts very differently,
@@ -127,9 +129,14 @@ fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
     // ... and so would an export that lost the hand head's contribution.
     let mut handless = net.clone();
     zero_last_layer(&mut handless, 1, &device);
-    let d_head = max_abs_diff(&trained, &deployed_run(&DeployedActor::from_bytes(&export_actor(&handless, &norm, &spec(), "{}", &[])).unwrap(), &obs));
+    let d_head = max_abs_diff(
+        &trained,
+        &deployed_run(&DeployedActor::from_bytes(&export_actor(&handless, &norm, &spec(), "{}", &[])).unwrap(), &obs),
+    );
     assert!(d_head > 1e-2, "zeroing the hand head changes the actions by only {d_head:e}");
-    eprintln!("sensitivity: without normalizer {d_norm:.3}, without hand head {d_head:.3} (body peak {body_peak:.3}, hand peak {hand_peak:.3})");
+    eprintln!(
+        "sensitivity: without normalizer {d_norm:.3}, without hand head {d_head:.3} (body peak {body_peak:.3}, hand peak {hand_peak:.3})"
+    );
 }
 
 // ---------------------------------------------------------------- generic graphs
@@ -162,13 +169,30 @@ fn gemm_attributes_normalization_and_activations_match_hand_computation_and_trac
         node("Sub", "norm_sub", &["obs", "obs_mean"], &["centered"], vec![]),
         node("Constant", "std_const", &[], &["obs_std"], vec![attr_t("value", raw_tensor("", &[1, d0 as i64], &std))]),
         node("Div", "norm_div", &["centered", "obs_std"], &["normalized"], vec![]),
-        node("Gemm", "fc1", &["normalized", "w1", "b1"], &["h1"], vec![attr_i("transB", 1), attr_f("alpha", alpha), attr_f("beta", beta), attr_i("transA", 0)]),
+        node(
+            "Gemm",
+            "fc1",
+            &["normalized", "w1", "b1"],
+            &["h1"],
+            vec![attr_i("transB", 1), attr_f("alpha", alpha), attr_f("beta", beta), attr_i("transA", 0)],
+        ),
         node("Elu", "act1", &["h1"], &["e1"], vec![attr_f("alpha", elu_alpha)]),
         node("Gemm", "fc2", &["e1", "w2"], &["h2"], vec![attr_i("transB", 0)]),
         node("Tanh", "squash", &["h2"], &["actions"], vec![]),
     ];
-    let inits = vec![float_tensor("obs_mean", &[d0 as i64], &mean), raw_tensor("w1", &[d1 as i64, d0 as i64], &w1), float_tensor("b1", &[d1 as i64], &b1), raw_tensor("w2", &[d1 as i64, d2 as i64], &w2)];
-    let bytes = model(nodes, inits, vec![value_info("obs", &[Dim::Param("batch"), Dim::Value(d0 as i64)])], vec![value_info("actions", &[Dim::Param("batch"), Dim::Value(d2 as i64)])], &[]);
+    let inits = vec![
+        float_tensor("obs_mean", &[d0 as i64], &mean),
+        raw_tensor("w1", &[d1 as i64, d0 as i64], &w1),
+        float_tensor("b1", &[d1 as i64], &b1),
+        raw_tensor("w2", &[d1 as i64, d2 as i64], &w2),
+    ];
+    let bytes = model(
+        nodes,
+        inits,
+        vec![value_info("obs", &[Dim::Param("batch"), Dim::Value(d0 as i64)])],
+        vec![value_info("actions", &[Dim::Param("batch"), Dim::Value(d2 as i64)])],
+        &[],
+    );
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     assert_eq!((actor.obs_dim, actor.action_dim, actor.input_name(), actor.output_name()), (d0, d2, "obs", "actions"));
 
@@ -179,7 +203,14 @@ fn gemm_attributes_normalization_and_activations_match_hand_computation_and_trac
         .chunks_exact(d0)
         .flat_map(|x| {
             let n: Vec<f64> = (0..d0).map(|i| (x[i] as f64 - mean[i] as f64) / std[i] as f64).collect();
-            let e1: Vec<f64> = (0..d1).map(|j| elu(alpha as f64 * (0..d0).map(|i| n[i] * w1[j * d0 + i] as f64).sum::<f64>() + beta as f64 * b1[j] as f64, elu_alpha as f64)).collect();
+            let e1: Vec<f64> = (0..d1)
+                .map(|j| {
+                    elu(
+                        alpha as f64 * (0..d0).map(|i| n[i] * w1[j * d0 + i] as f64).sum::<f64>() + beta as f64 * b1[j] as f64,
+                        elu_alpha as f64,
+                    )
+                })
+                .collect();
             (0..d2).map(move |k| (0..d1).map(|j| e1[j] * w2[j * d2 + k] as f64).sum::<f64>().tanh() as f32).collect::<Vec<_>>()
         })
         .collect();
@@ -220,9 +251,19 @@ fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tra
         node("MatMul", "value_head", &["r", "wv"], &["value"], vec![]),
         node("Softmax", "debug_softmax", &["r"], &["debug"], vec![attr_i("axis", -1)]),
     ];
-    let inits = vec![float_tensor("w", &[d0 as i64, d1 as i64], &w), raw_tensor("b", &[d1 as i64], &b), raw_tensor("c", &[1, d1 as i64], &c), float_tensor("k", &[d1 as i64], &k), raw_tensor("wv", &[d1 as i64, 1], &wv)];
+    let inits = vec![
+        float_tensor("w", &[d0 as i64, d1 as i64], &w),
+        raw_tensor("b", &[d1 as i64], &b),
+        raw_tensor("c", &[1, d1 as i64], &c),
+        float_tensor("k", &[d1 as i64], &k),
+        raw_tensor("wv", &[d1 as i64, 1], &wv),
+    ];
     let batch = || Dim::Value(-1);
-    let outputs = vec![value_info("value", &[batch(), Dim::Value(1)]), value_info("actions", &[batch(), Dim::Value(2 * d1 as i64)]), value_info("debug", &[batch(), Dim::Value(d1 as i64)])];
+    let outputs = vec![
+        value_info("value", &[batch(), Dim::Value(1)]),
+        value_info("actions", &[batch(), Dim::Value(2 * d1 as i64)]),
+        value_info("debug", &[batch(), Dim::Value(d1 as i64)]),
+    ];
     let bytes = model(nodes, inits, vec![value_info("obs", &[batch(), Dim::Value(d0 as i64)])], outputs, &[]);
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     assert_eq!((actor.obs_dim, actor.action_dim, actor.output_name()), (d0, 2 * d1, "actions"));
@@ -232,7 +273,9 @@ fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tra
     let hand: Vec<f32> = obs
         .chunks_exact(d0)
         .flat_map(|x| {
-            let r: Vec<f64> = (0..d1).map(|j| (b[j] as f64 + (0..d0).map(|i| gain as f64 * x[i] as f64 * w[i * d1 + j] as f64).sum::<f64>()).max(0.0)).collect();
+            let r: Vec<f64> = (0..d1)
+                .map(|j| (b[j] as f64 + (0..d0).map(|i| gain as f64 * x[i] as f64 * w[i * d1 + j] as f64).sum::<f64>()).max(0.0))
+                .collect();
             let s: Vec<f64> = r.iter().map(|v| 1.0 / (1.0 + (-v).exp())).collect();
             let q: Vec<f64> = (0..d1).map(|j| s[j] * (c[j] as f64 - r[j]) / k[j] as f64).collect();
             s.into_iter().chain(q).map(|v| v as f32).collect::<Vec<_>>()
@@ -244,16 +287,29 @@ fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tra
     eprintln!("matmul graph: |hand - deployed| {dh:.2e}, |tract - deployed| {dt:.2e}");
     assert!(dh <= 1e-5 && dt <= 1e-5, "{dh:e} {dt:e}");
     // Relu clipped some units and passed others.
-    assert!(hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s == 0.5)) && hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s > 0.6)));
+    assert!(
+        hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s == 0.5))
+            && hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s > 0.6))
+    );
 
     // Without an "actions" output the first output is used.
     let nodes = vec![node("MatMul", "mm", &["obs", "w"], &["y"], vec![]), node("Tanh", "t", &["y"], &["policy_out"], vec![])];
-    let bytes = model(nodes, vec![float_tensor("w", &[d0 as i64, d1 as i64], &w)], vec![value_info("obs", &[Dim::Param("N"), Dim::Value(d0 as i64)])], vec![value_info("policy_out", &[Dim::Param("N"), Dim::Value(d1 as i64)]), value_info("y", &[Dim::Param("N"), Dim::Value(d1 as i64)])], &[]);
+    let bytes = model(
+        nodes,
+        vec![float_tensor("w", &[d0 as i64, d1 as i64], &w)],
+        vec![value_info("obs", &[Dim::Param("N"), Dim::Value(d0 as i64)])],
+        vec![
+            value_info("policy_out", &[Dim::Param("N"), Dim::Value(d1 as i64)]),
+            value_info("y", &[Dim::Param("N"), Dim::Value(d1 as i64)]),
+        ],
+        &[],
+    );
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     assert_eq!(actor.output_name(), "policy_out");
     let deployed = deployed_run(&actor, &obs);
     let w = &w;
-    let hand: Vec<f32> = obs.chunks_exact(d0).flat_map(|x| (0..d1).map(move |j| ((0..d0).map(|i| x[i] * w[i * d1 + j]).sum::<f32>()).tanh())).collect();
+    let hand: Vec<f32> =
+        obs.chunks_exact(d0).flat_map(|x| (0..d1).map(move |j| ((0..d0).map(|i| x[i] * w[i * d1 + j]).sum::<f32>()).tanh())).collect();
     assert!(max_abs_diff(&hand, &deployed) <= 1e-5);
 }
 
@@ -281,7 +337,13 @@ fn unbatched_graph_and_unused_extra_input_are_accepted() {
 fn metadata_props_and_names_are_kept_in_file_order() {
     let nodes = vec![node("Relu", "r", &["state"], &["act"], vec![])];
     let props = [("joint_names", "b_joint,a_joint"), ("bodyhand", "{\"obs_dim\": 2}"), ("action_scale", "0.5,0.25")];
-    let bytes = model(nodes, vec![], vec![value_info("state", &[Dim::Param("b"), Dim::Value(2)])], vec![value_info("act", &[Dim::Param("b"), Dim::Value(2)])], &props);
+    let bytes = model(
+        nodes,
+        vec![],
+        vec![value_info("state", &[Dim::Param("b"), Dim::Value(2)])],
+        vec![value_info("act", &[Dim::Param("b"), Dim::Value(2)])],
+        &props,
+    );
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     let got: Vec<(&str, &str)> = actor.metadata_props().iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
     assert_eq!(got, props);
@@ -294,7 +356,11 @@ fn metadata_props_and_names_are_kept_in_file_order() {
 
 // ---------------------------------------------------------------- refusals
 
-fn one_node_error(n: bodyhand_learn::onnx::NodeProto, inits: Vec<bodyhand_learn::onnx::TensorProto>, inputs: Vec<bodyhand_learn::onnx::ValueInfoProto>) -> String {
+fn one_node_error(
+    n: bodyhand_learn::onnx::NodeProto,
+    inits: Vec<bodyhand_learn::onnx::TensorProto>,
+    inputs: Vec<bodyhand_learn::onnx::ValueInfoProto>,
+) -> String {
     let bytes = model(vec![n], inits, inputs, vec![value_info("actions", &[Dim::Param("b"), Dim::Value(2)])], &[]);
     format!("{:#}", DeployedActor::from_bytes(&bytes).err().expect("the graph must be refused"))
 }
@@ -323,7 +389,11 @@ fn unsupported_graphs_are_refused_naming_node_and_operator() {
     let e = one_node_error(node("Gemm", "fc", &["obs", "w"], &["actions"], vec![attr_i("transA", 1)]), vec![w.clone()], obs2());
     assert!(e.contains("'fc' (Gemm)") && e.contains("transA"), "{e}");
 
-    let e = one_node_error(node("Gemm", "fc", &["obs", "w"], &["actions"], vec![AttributeProto { name: "gamma".into(), ..Default::default() }]), vec![w.clone()], obs2());
+    let e = one_node_error(
+        node("Gemm", "fc", &["obs", "w"], &["actions"], vec![AttributeProto { name: "gamma".into(), ..Default::default() }]),
+        vec![w.clone()],
+        obs2(),
+    );
     assert!(e.contains("'fc' (Gemm)") && e.contains("'gamma'"), "{e}");
 
     let e = one_node_error(node("MatMul", "mm", &["w", "obs"], &["actions"], vec![]), vec![w.clone()], obs2());
@@ -332,11 +402,18 @@ fn unsupported_graphs_are_refused_naming_node_and_operator() {
     let e = one_node_error(node("MatMul", "mm", &["obs", "w"], &["actions"], vec![]), vec![raw_tensor("w", &[3, 2], &[0.0; 6])], obs2());
     assert!(e.contains("'mm' (MatMul)") && e.contains("[3, 2]"), "{e}");
 
-    let ints = bodyhand_learn::onnx::TensorProto { dims: vec![2], data_type: 7, name: "offset".into(), raw_data: vec![0; 16], ..Default::default() };
+    let ints = bodyhand_learn::onnx::TensorProto {
+        dims: vec![2],
+        data_type: 7,
+        name: "offset".into(),
+        raw_data: vec![0; 16],
+        ..Default::default()
+    };
     let e = one_node_error(node("Add", "shift", &["obs", "offset"], &["actions"], vec![]), vec![ints], obs2());
     assert!(e.contains("'shift' (Add)") && e.contains("'offset'") && e.contains("data type 7"), "{e}");
 
-    let e = one_node_error(node("Add", "shift", &["obs", "bias3"], &["actions"], vec![]), vec![raw_tensor("bias3", &[3], &[1.0; 3])], obs2());
+    let e =
+        one_node_error(node("Add", "shift", &["obs", "bias3"], &["actions"], vec![]), vec![raw_tensor("bias3", &[3], &[1.0; 3])], obs2());
     assert!(e.contains("'shift' (Add)") && e.contains("broadcast"), "{e}");
 
     let e = one_node_error(node("Concat", "cat", &["obs"], &["actions"], vec![attr_i("axis", 0)]), vec![], obs2());
@@ -346,7 +423,8 @@ fn unsupported_graphs_are_refused_naming_node_and_operator() {
     let e = one_node_error(node("Add", "phase", &["obs", "time_step"], &["actions"], vec![]), vec![], inputs);
     assert!(e.contains("'phase' (Add)") && e.contains("'time_step'"), "{e}");
 
-    let e = one_node_error(node("Relu", "r", &["obs"], &["actions"], vec![]), vec![], vec![value_info("obs", &[Dim::Value(8), Dim::Value(2)])]);
+    let e =
+        one_node_error(node("Relu", "r", &["obs"], &["actions"], vec![]), vec![], vec![value_info("obs", &[Dim::Value(8), Dim::Value(2)])]);
     assert!(e.contains("fixed batch dimension 8"), "{e}");
 
     let e = format!("{:#}", DeployedActor::from_bytes(b"definitely not protobuf").err().unwrap());

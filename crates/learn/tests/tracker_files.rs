@@ -20,7 +20,17 @@ fn data(name: &str) -> PathBuf {
     repo().join("crates/plant/tests/data").join(name)
 }
 
-const KEYS: [&str; 9] = ["joint_names", "default_joint_pos", "action_scale", "joint_stiffness", "joint_damping", "observation_names", "anchor_body_name", "action_offset", "future_offsets"];
+const KEYS: [&str; 9] = [
+    "joint_names",
+    "default_joint_pos",
+    "action_scale",
+    "joint_stiffness",
+    "joint_damping",
+    "observation_names",
+    "anchor_body_name",
+    "action_offset",
+    "future_offsets",
+];
 
 fn prop<'a>(actor: &'a DeployedActor, key: &str) -> &'a str {
     actor.metadata_props().iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str()).unwrap_or_else(|| panic!("no metadata '{key}'"))
@@ -57,7 +67,10 @@ fn check_common(actor: &DeployedActor) -> Vec<String> {
     for key in ["default_joint_pos", "action_scale", "joint_stiffness", "joint_damping"] {
         assert_eq!(floats(actor, key).len(), n, "{key}");
     }
-    assert_eq!(prop(actor, "observation_names"), "command,motion_anchor_pos_b,motion_anchor_ori_b,base_ang_vel,projected_gravity,joint_pos,joint_vel,actions,future_command");
+    assert_eq!(
+        prop(actor, "observation_names"),
+        "command,motion_anchor_pos_b,motion_anchor_ori_b,base_ang_vel,projected_gravity,joint_pos,joint_vel,actions,future_command"
+    );
     assert_eq!(prop(actor, "future_offsets"), "3,6,9");
     assert_eq!((prop(actor, "anchor_body_name"), prop(actor, "action_offset")), ("pelvis", "reference"));
     assert_eq!(actor.obs_dim, observation_width(actor, n));

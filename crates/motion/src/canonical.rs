@@ -11,24 +11,61 @@ use serde::{Deserialize, Serialize};
 
 /// The 22 SMPL body joints, in SMPL order.
 pub const BODY_JOINTS: [&str; 22] = [
-    "pelvis", "l_hip", "r_hip", "spine1", "l_knee", "r_knee", "spine2", "l_ankle", "r_ankle", "spine3",
-    "l_foot", "r_foot", "neck", "l_collar", "r_collar", "head", "l_shoulder", "r_shoulder", "l_elbow",
-    "r_elbow", "l_wrist", "r_wrist",
+    "pelvis",
+    "l_hip",
+    "r_hip",
+    "spine1",
+    "l_knee",
+    "r_knee",
+    "spine2",
+    "l_ankle",
+    "r_ankle",
+    "spine3",
+    "l_foot",
+    "r_foot",
+    "neck",
+    "l_collar",
+    "r_collar",
+    "head",
+    "l_shoulder",
+    "r_shoulder",
+    "l_elbow",
+    "r_elbow",
+    "l_wrist",
+    "r_wrist",
 ];
 /// Parent of each body joint (SMPL kinematic tree); the pelvis has none.
 pub const BODY_PARENTS: [Option<usize>; 22] = [
-    None, Some(0), Some(0), Some(0), Some(1), Some(2), Some(3), Some(4), Some(5), Some(6),
-    Some(7), Some(8), Some(9), Some(9), Some(9), Some(12), Some(13), Some(14), Some(16),
-    Some(17), Some(18), Some(19),
+    None,
+    Some(0),
+    Some(0),
+    Some(0),
+    Some(1),
+    Some(2),
+    Some(3),
+    Some(4),
+    Some(5),
+    Some(6),
+    Some(7),
+    Some(8),
+    Some(9),
+    Some(9),
+    Some(9),
+    Some(12),
+    Some(13),
+    Some(14),
+    Some(16),
+    Some(17),
+    Some(18),
+    Some(19),
 ];
 /// Bilateral counterpart of each body joint (for mirroring).
 pub const BODY_MIRROR: [usize; 22] = [0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20];
 
 /// The 21 hand keypoints in MANO/MediaPipe order; the 4th of each finger is the tip.
 pub const HAND_KEYPOINTS: [&str; 21] = [
-    "wrist", "thumb1", "thumb2", "thumb3", "thumb4", "index1", "index2", "index3", "index4", "middle1",
-    "middle2", "middle3", "middle4", "ring1", "ring2", "ring3", "ring4", "little1", "little2", "little3",
-    "little4",
+    "wrist", "thumb1", "thumb2", "thumb3", "thumb4", "index1", "index2", "index3", "index4", "middle1", "middle2", "middle3", "middle4",
+    "ring1", "ring2", "ring3", "ring4", "little1", "little2", "little3", "little4",
 ];
 /// Keypoint indices of the five fingertips: thumb, index, middle, ring, little.
 pub const FINGERTIPS: [usize; 5] = [4, 8, 12, 16, 20];
@@ -100,6 +137,10 @@ pub struct HumanClip {
 
 impl HumanClip {
     pub fn duration(&self) -> f64 {
-        if self.frames.is_empty() { 0.0 } else { (self.frames.len() - 1) as f64 / self.fps }
+        if self.frames.is_empty() {
+            0.0
+        } else {
+            (self.frames.len() - 1) as f64 / self.fps
+        }
     }
 }

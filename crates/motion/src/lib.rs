@@ -6,11 +6,11 @@
 
 pub mod bvh;
 pub mod canonical;
+pub mod clipfile;
 pub mod error;
+pub mod ops;
 pub mod rig;
 pub mod smpl;
-pub mod ops;
-pub mod clipfile;
 pub mod synth;
 pub mod timing;
 

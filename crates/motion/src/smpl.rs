@@ -53,7 +53,10 @@ pub struct BodyModel {
     shapedirs: Vec<f64>,
 }
 
-fn read_array(arch: &mut npyz::npz::NpzArchive<std::io::BufReader<std::fs::File>>, name: &str) -> std::io::Result<Option<(Vec<f64>, Vec<u64>)>> {
+fn read_array(
+    arch: &mut npyz::npz::NpzArchive<std::io::BufReader<std::fs::File>>,
+    name: &str,
+) -> std::io::Result<Option<(Vec<f64>, Vec<u64>)>> {
     use npyz::{DType, TypeChar};
     let Some(f) = bodyhand_fileio::npz::checked_by_name(arch, name)? else { return Ok(None) };
     let shape = f.shape().to_vec();
@@ -259,11 +262,8 @@ impl SmplParams {
             let betas = grab("betas")?.map(|b| b.0).unwrap_or_default();
             let fps = grab("framerate")?;
             let Some((trans, ts)) = trans else {
-                let hint = if has("body") {
-                    " (its `body` entry is a pickled dict; flatten it as the smpl module's doc shows)"
-                } else {
-                    ""
-                };
+                let hint =
+                    if has("body") { " (its `body` entry is a pickled dict; flatten it as the smpl module's doc shows)" } else { "" };
                 return Err(z.err(format!("neither AMASS (poses, trans) nor flattened GRAB (transl, fullpose) parameters{hint}")));
             };
             let fps = match fps {
@@ -276,7 +276,8 @@ impl SmplParams {
                     let n = ts.first().copied().unwrap_or(0) as usize;
                     let widths = [3usize, 63, 45, 45];
                     let mut out = vec![0.0; n * 165];
-                    for ((p, w), name) in parts.iter().zip(widths).zip(["global_orient", "body_pose", "left_hand_pose", "right_hand_pose"]) {
+                    for ((p, w), name) in parts.iter().zip(widths).zip(["global_orient", "body_pose", "left_hand_pose", "right_hand_pose"])
+                    {
                         let Some((v, s)) = p else { return Err(z.err(format!("GRAB layout without fullpose needs {name}"))) };
                         if s.len() != 2 || s[0] as usize != n || s[1] as usize != w {
                             return Err(z.err(format!("{name} has shape {s:?}, expected ({n}, {w})")));
@@ -332,7 +333,14 @@ fn exp_map(v: &[f64]) -> UnitQuaternion<f64> {
 }
 
 /// World joint positions and rotations of one frame (model units, file world frame).
-fn fk_frame(model: &BodyModel, rest: &[Vector3<f64>], pose: &[f64], trans: &[f64], pos: &mut [Vector3<f64>], rot: &mut [UnitQuaternion<f64>]) {
+fn fk_frame(
+    model: &BodyModel,
+    rest: &[Vector3<f64>],
+    pose: &[f64],
+    trans: &[f64],
+    pos: &mut [Vector3<f64>],
+    rot: &mut [UnitQuaternion<f64>],
+) {
     for j in 0..model.num_joints() {
         let r = exp_map(&pose[j * 3..j * 3 + 3]);
         match model.parents[j] {

@@ -47,7 +47,11 @@ fn rot(axis: V3, deg: f64) -> M3 {
     let (s, c) = deg.to_radians().sin_cos();
     let [x, y, z] = axis;
     let t = 1.0 - c;
-    [[t * x * x + c, t * x * y - s * z, t * x * z + s * y], [t * x * y + s * z, t * y * y + c, t * y * z - s * x], [t * x * z - s * y, t * y * z + s * x, t * z * z + c]]
+    [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
 }
 /// The rotation taking +X onto `d` by the shortest arc.
 fn x_onto(d: V3) -> M3 {
@@ -98,7 +102,8 @@ fn reference() -> Vec<(String, Option<String>, V3)> {
         j.push((k("elbow"), pk("shoulder"), [0.0, 0.46 * y, 1.42]));
         j.push((k("wrist"), pk("elbow"), [0.0, 0.71 * y, 1.42]));
         // Thumb: CMC, MCP, IP, tip; other fingers MCP, PIP, DIP, tip (palm down, thumb forward).
-        let fingers: [(&str, f64, f64); 5] = [("thumb", 0.025, 0.02), ("index", 0.025, 0.09), ("middle", 0.005, 0.095), ("ring", -0.015, 0.09), ("pinky", -0.033, 0.08)];
+        let fingers: [(&str, f64, f64); 5] =
+            [("thumb", 0.025, 0.02), ("index", 0.025, 0.09), ("middle", 0.005, 0.095), ("ring", -0.015, 0.09), ("pinky", -0.033, 0.08)];
         for (f, x, reach) in fingers {
             let mut prev = k("wrist");
             let lens = if f == "thumb" { [0.0, 0.03, 0.03, 0.025] } else { [0.0, 0.045, 0.027, 0.022] };
@@ -210,7 +215,8 @@ fn write_bvh(fam: &Family, nframes: usize) -> (String, Vec<HashMap<String, (V3, 
         }
         None
     };
-    let children_of = |k: &str| -> Vec<String> { present.iter().filter(|s| parent_of(&s.0).as_deref() == Some(k)).map(|s| s.0.clone()).collect() };
+    let children_of =
+        |k: &str| -> Vec<String> { present.iter().filter(|s| parent_of(&s.0).as_deref() == Some(k)).map(|s| s.0.clone()).collect() };
     // The leaf beyond a present leaf joint, for End Sites: its first reference child.
     let end_of = |k: &str| -> Option<V3> {
         let c = skel.iter().find(|s| s.1.as_deref() == Some(k))?;
@@ -222,7 +228,11 @@ fn write_bvh(fam: &Family, nframes: usize) -> (String, Vec<HashMap<String, (V3, 
             return I3;
         }
         let ch = children_of(k);
-        let target = ch.iter().max_by(|a, b| norm(sub(tpos(a), tpos(k))).total_cmp(&norm(sub(tpos(b), tpos(k))))).map(|c| tpos(c)).or_else(|| end_of(k));
+        let target = ch
+            .iter()
+            .max_by(|a, b| norm(sub(tpos(a), tpos(k))).total_cmp(&norm(sub(tpos(b), tpos(k)))))
+            .map(|c| tpos(c))
+            .or_else(|| end_of(k));
         match target {
             Some(t) if norm(sub(t, tpos(k))) > 1e-9 => x_onto(sub(t, tpos(k))),
             _ => I3,
@@ -304,7 +314,15 @@ fn body_names(style: &str) -> Vec<(&'static str, String)> {
     let keys_r: [&'static str; 9] = ["r_hip", "r_knee", "r_ankle", "r_toe", "r_collar", "r_shoulder", "r_elbow", "r_wrist", "r_toetip"];
     match style {
         "mixamo" => {
-            v.extend(names(&[("pelvis", "mixamorig:Hips"), ("spine1", "mixamorig:Spine"), ("spine2", "mixamorig:Spine1"), ("chest", "mixamorig:Spine2"), ("neck", "mixamorig:Neck"), ("head", "mixamorig:Head"), ("headtop", "mixamorig:HeadTop_End")]));
+            v.extend(names(&[
+                ("pelvis", "mixamorig:Hips"),
+                ("spine1", "mixamorig:Spine"),
+                ("spine2", "mixamorig:Spine1"),
+                ("chest", "mixamorig:Spine2"),
+                ("neck", "mixamorig:Neck"),
+                ("head", "mixamorig:Head"),
+                ("headtop", "mixamorig:HeadTop_End"),
+            ]));
             for (s, keys) in [("l", keys_l), ("r", keys_r)] {
                 let sd = side(s, "Left", "Right");
                 let n = ["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand", "Toe_End"];
@@ -327,7 +345,14 @@ fn body_names(style: &str) -> Vec<(&'static str, String)> {
             }
         }
         "cmu" => {
-            v.extend(names(&[("pelvis", "Hips"), ("x_lowerback", "LowerBack"), ("spine1", "Spine"), ("chest", "Spine1"), ("neck", "Neck1"), ("head", "Head")]));
+            v.extend(names(&[
+                ("pelvis", "Hips"),
+                ("x_lowerback", "LowerBack"),
+                ("spine1", "Spine"),
+                ("chest", "Spine1"),
+                ("neck", "Neck1"),
+                ("head", "Head"),
+            ]));
             for (s, keys) in [("l", keys_l), ("r", keys_r)] {
                 let sd = side(s, "Left", "Right");
                 for (k, nn) in keys.iter().zip(["UpLeg", "Leg", "Foot", "ToeBase", "Shoulder", "Arm", "ForeArm", "Hand", ""]) {
@@ -338,7 +363,13 @@ fn body_names(style: &str) -> Vec<(&'static str, String)> {
             }
         }
         "optitrack" => {
-            v.extend(names(&[("pelvis", "Skel_Hip"), ("spine1", "Skel_Ab"), ("chest", "Skel_Chest"), ("neck", "Skel_Neck"), ("head", "Skel_Head")]));
+            v.extend(names(&[
+                ("pelvis", "Skel_Hip"),
+                ("spine1", "Skel_Ab"),
+                ("chest", "Skel_Chest"),
+                ("neck", "Skel_Neck"),
+                ("head", "Skel_Head"),
+            ]));
             for (s, keys) in [("l", keys_l), ("r", keys_r)] {
                 let sd = side(s, "L", "R");
                 for (k, nn) in keys.iter().zip(["Thigh", "Shin", "Foot", "Toe", "Shoulder", "UArm", "FArm", "Hand", ""]) {
@@ -360,7 +391,14 @@ fn body_names(style: &str) -> Vec<(&'static str, String)> {
             }
         }
         "rigify" => {
-            v.extend(names(&[("pelvis", "DEF-spine"), ("spine1", "DEF-spine.001"), ("spine2", "DEF-spine.002"), ("chest", "DEF-spine.003"), ("neck", "DEF-spine.004"), ("head", "DEF-spine.006")]));
+            v.extend(names(&[
+                ("pelvis", "DEF-spine"),
+                ("spine1", "DEF-spine.001"),
+                ("spine2", "DEF-spine.002"),
+                ("chest", "DEF-spine.003"),
+                ("neck", "DEF-spine.004"),
+                ("head", "DEF-spine.006"),
+            ]));
             for (s, keys) in [("l", keys_l), ("r", keys_r)] {
                 let sd = side(s, "L", "R");
                 for (k, nn) in keys.iter().zip(["thigh", "shin", "foot", "toe", "shoulder", "upper_arm", "forearm", "hand", ""]) {
@@ -465,43 +503,82 @@ fn check_family(label: &str, fam: &Family, expect_rest: RestKind, expect_fingers
 fn mixamo_prefixed_cm_y_up_with_four_joint_fingers() {
     let mut n = body_names("mixamo");
     n.extend(finger_names("mixamorig:", &["thumb", "index", "middle", "ring", "pinky"], 4));
-    check_family("mixamo", &Family { names: n, units_per_m: 100.0, axes: Y_UP, local_x_rest: false, end_sites: false }, RestKind::TPose, [true; 5]);
+    check_family(
+        "mixamo",
+        &Family { names: n, units_per_m: 100.0, axes: Y_UP, local_x_rest: false, end_sites: false },
+        RestKind::TPose,
+        [true; 5],
+    );
 }
 
 #[test]
 fn rokoko_style_three_segment_fingers_with_end_sites_and_a_local_x_rest() {
     // Mixamo names without the prefix, fingers of three joints whose End Sites are the tips,
     // every bone along its parent's local X: the rest pose is not a T-pose at all.
-    let mut n = body_names("mixamo").into_iter().map(|(k, v)| (k, v.replace("mixamorig:", ""))).filter(|(k, _)| *k != "headtop" && !k.ends_with("toetip")).collect::<Vec<_>>();
+    let mut n = body_names("mixamo")
+        .into_iter()
+        .map(|(k, v)| (k, v.replace("mixamorig:", "")))
+        .filter(|(k, _)| *k != "headtop" && !k.ends_with("toetip"))
+        .collect::<Vec<_>>();
     n.extend(finger_names("", &["thumb", "index", "middle", "ring", "pinky"], 3));
-    check_family("rokoko", &Family { names: n, units_per_m: 100.0, axes: Y_UP, local_x_rest: true, end_sites: true }, RestKind::Other, [true; 5]);
+    check_family(
+        "rokoko",
+        &Family { names: n, units_per_m: 100.0, axes: Y_UP, local_x_rest: true, end_sites: true },
+        RestKind::Other,
+        [true; 5],
+    );
 }
 
 #[test]
 fn cmu_naming_in_metres_z_up_without_fingers() {
-    check_family("cmu", &Family { names: body_names("cmu"), units_per_m: 1.0, axes: Z_UP, local_x_rest: false, end_sites: true }, RestKind::TPose, [false; 5]);
+    check_family(
+        "cmu",
+        &Family { names: body_names("cmu"), units_per_m: 1.0, axes: Z_UP, local_x_rest: false, end_sites: true },
+        RestKind::TPose,
+        [false; 5],
+    );
 }
 
 #[test]
 fn biovision_naming_in_inches_with_a_thumb_only() {
     let mut n = body_names("biovision");
     n.extend(finger_names("", &["thumb"], 3));
-    check_family("biovision", &Family { names: n, units_per_m: 1.0 / 0.0254, axes: Y_UP, local_x_rest: false, end_sites: true }, RestKind::TPose, [true, false, false, false, false]);
+    check_family(
+        "biovision",
+        &Family { names: n, units_per_m: 1.0 / 0.0254, axes: Y_UP, local_x_rest: false, end_sites: true },
+        RestKind::TPose,
+        [true, false, false, false, false],
+    );
 }
 
 #[test]
 fn optitrack_prefixed_names_z_up_mm() {
-    check_family("optitrack", &Family { names: body_names("optitrack"), units_per_m: 1000.0, axes: Z_UP, local_x_rest: false, end_sites: true }, RestKind::TPose, [false; 5]);
+    check_family(
+        "optitrack",
+        &Family { names: body_names("optitrack"), units_per_m: 1000.0, axes: Z_UP, local_x_rest: false, end_sites: true },
+        RestKind::TPose,
+        [false; 5],
+    );
 }
 
 #[test]
 fn bandai_namco_suffixes_and_local_x_bones_in_cm() {
-    check_family("bandai", &Family { names: body_names("bandai"), units_per_m: 100.0, axes: Y_UP, local_x_rest: true, end_sites: true }, RestKind::Other, [false; 5]);
+    check_family(
+        "bandai",
+        &Family { names: body_names("bandai"), units_per_m: 100.0, axes: Y_UP, local_x_rest: true, end_sites: true },
+        RestKind::Other,
+        [false; 5],
+    );
 }
 
 #[test]
 fn rigify_dot_l_names_z_up_metres() {
-    check_family("rigify", &Family { names: body_names("rigify"), units_per_m: 1.0, axes: Z_UP, local_x_rest: false, end_sites: true }, RestKind::TPose, [false; 5]);
+    check_family(
+        "rigify",
+        &Family { names: body_names("rigify"), units_per_m: 1.0, axes: Z_UP, local_x_rest: false, end_sites: true },
+        RestKind::TPose,
+        [false; 5],
+    );
 }
 
 #[test]
@@ -541,7 +618,14 @@ fn implausible_height_is_one_line_naming_the_value_and_the_overrides() {
     let bvh = Bvh::parse(write_bvh(&fam, 10).0.as_bytes()).unwrap();
     let m = detect_mapping(&bvh, "odd.bvh").unwrap().mapping;
     let e = convert(&bvh, &m, "odd.bvh").unwrap_err().to_string();
-    assert!(e.starts_with("odd.bvh: implausible subject height") && e.contains("5.25") && e.contains("--unit") && e.contains("--subject-height") && !e.contains('\n'), "{e}");
+    assert!(
+        e.starts_with("odd.bvh: implausible subject height")
+            && e.contains("5.25")
+            && e.contains("--unit")
+            && e.contains("--subject-height")
+            && !e.contains('\n'),
+        "{e}"
+    );
     // The overrides load it.
     let c = convert_with(&bvh, &m, "odd.bvh", &ConvertOptions { metres_per_unit: Some(1.0 / 3.0), ..Default::default() }).unwrap();
     assert!((c.clip.subject_height - 1.75).abs() < 1e-6);
@@ -577,4 +661,3 @@ fn map_rig_output_reads_back_to_the_same_mapping() {
     let (a, b) = (convert(&bvh, &d.mapping, "x").unwrap().clip, convert(&bvh, &back, "x").unwrap().clip);
     assert_eq!(a.frames, b.frames);
 }
-

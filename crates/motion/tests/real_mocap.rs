@@ -63,12 +63,26 @@ fn check(e: &Expect) {
 
 #[test]
 fn optitrack_arena_export() {
-    check(&Expect { file: "optitrack_arena_louise.bvh", family: "biovision", unit: "cm", up: "+y", rest: RestKind::TPose, fingers: [false; 5] });
+    check(&Expect {
+        file: "optitrack_arena_louise.bvh",
+        family: "biovision",
+        unit: "cm",
+        up: "+y",
+        rest: RestKind::TPose,
+        fingers: [false; 5],
+    });
 }
 
 #[test]
 fn perception_neuron_with_in_hand_metacarpals() {
-    check(&Expect { file: "perception_neuron_milad.bvh", family: "perception-neuron", unit: "cm", up: "+y", rest: RestKind::TPose, fingers: [true; 5] });
+    check(&Expect {
+        file: "perception_neuron_milad.bvh",
+        family: "perception-neuron",
+        unit: "cm",
+        up: "+y",
+        rest: RestKind::TPose,
+        fingers: [true; 5],
+    });
 }
 
 #[test]
@@ -88,5 +102,12 @@ fn mixamo_prefixed_three_joint_fingers() {
 
 #[test]
 fn biovision_naming_without_toes_or_fingers() {
-    check(&Expect { file: "biovision_mocapbank.bvh", family: "biovision", unit: "cm", up: "+y", rest: RestKind::Other, fingers: [false; 5] });
+    check(&Expect {
+        file: "biovision_mocapbank.bvh",
+        family: "biovision",
+        unit: "cm",
+        up: "+y",
+        rest: RestKind::Other,
+        fingers: [false; 5],
+    });
 }

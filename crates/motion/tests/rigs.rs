@@ -211,7 +211,9 @@ fn from_geometry_rest_pose_turns_an_a_pose_arm_into_the_canonical_frame() {
             bvh.joints[j].end_site = bvh.joints[j].end_site.map(rot);
         }
     }
-    let text = std::fs::read_to_string(root().join("assets/rigs/soma.toml")).unwrap().replace("rest_pose = \"t-pose\"", "rest_pose = \"from-geometry\"");
+    let text = std::fs::read_to_string(root().join("assets/rigs/soma.toml"))
+        .unwrap()
+        .replace("rest_pose = \"t-pose\"", "rest_pose = \"from-geometry\"");
     let m = RigMapping::parse(&text, Path::new("soma_a_pose.toml")).unwrap();
     let clip = to_canonical(&bvh, &m, "a_pose.bvh").unwrap();
     let f0 = &clip.frames[0];

@@ -187,7 +187,10 @@ impl PlantConfig {
         if self.harness.frequency_hz <= 0.0 || self.harness.rotational_frequency_hz <= 0.0 {
             return Err("harness frequencies must be positive".into());
         }
-        for (n, x) in [("root_error_per_height", self.termination.root_error_per_height), ("distal_height_error_per_height", self.termination.distal_height_error_per_height)] {
+        for (n, x) in [
+            ("root_error_per_height", self.termination.root_error_per_height),
+            ("distal_height_error_per_height", self.termination.distal_height_error_per_height),
+        ] {
             if !(x > 0.0) {
                 return Err(format!("termination.{n} must be positive, got {x}"));
             }
@@ -199,7 +202,14 @@ impl PlantConfig {
             }
         }
         let w = &self.reward;
-        for (n, x) in [("l_joint_motion", w.l_joint_motion), ("l_soft_limit", w.l_soft_limit), ("l_self_collision", w.l_self_collision), ("l_residual", w.l_residual), ("l_lower_body", w.l_lower_body), ("l_temporal", w.l_temporal)] {
+        for (n, x) in [
+            ("l_joint_motion", w.l_joint_motion),
+            ("l_soft_limit", w.l_soft_limit),
+            ("l_self_collision", w.l_self_collision),
+            ("l_residual", w.l_residual),
+            ("l_lower_body", w.l_lower_body),
+            ("l_temporal", w.l_temporal),
+        ] {
             if x > 0.0 {
                 return Err(format!("reward.{n} is a cost weight and must be <= 0, got {x}"));
             }

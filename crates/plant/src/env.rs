@@ -86,7 +86,12 @@ impl PlantModel {
         let hand_kinematics = BimanualRetargeter::new(&robot, hands_cfg)?.hands.iter().map(|h| h.kinematics().clone()).collect();
         let layout = merge_layout(&robot);
         let height = bodyhand_robot::standing_height(&robot);
-        let leg_channels = layout.body_gate.iter().map(|g| *g == GateChannel::Locomotion).chain(std::iter::repeat(false).take(robot.hand_joints.len())).collect();
+        let leg_channels = layout
+            .body_gate
+            .iter()
+            .map(|g| *g == GateChannel::Locomotion)
+            .chain(std::iter::repeat(false).take(robot.hand_joints.len()))
+            .collect();
         let mass = Sim::new(&robot).body_mass_total();
         let tracker = Box::new(ReferenceTracker::new(&robot));
         Ok(PlantModel { robot, sites, hand_kinematics, layout, cfg, height, mass, leg_channels, tracker })
@@ -422,7 +427,11 @@ impl PlantEnv {
         self.set_harness_strength(st.harness);
         self.reset_with(reference, e.frame, e.seed, e.randomization_scale, e.default_pose);
         let s = &st.sim;
-        if s.qpos.len() != self.sim.nq() || s.qvel.len() != self.sim.nv() || s.ctrl.len() != self.sim.nu() || s.warmstart.len() != self.sim.nv() {
+        if s.qpos.len() != self.sim.nq()
+            || s.qvel.len() != self.sim.nv()
+            || s.ctrl.len() != self.sim.nu()
+            || s.warmstart.len() != self.sim.nv()
+        {
             anyhow::bail!("environment state does not match this robot");
         }
         self.sim.restore(s);

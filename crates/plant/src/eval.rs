@@ -24,7 +24,12 @@ pub struct Condition<'a> {
 impl<'a> Condition<'a> {
     /// Direct composition: every residual scale 0, the same inference path.
     pub fn residual_off(model: &PlantModel) -> Condition<'a> {
-        Condition { name: crate::training::RESIDUAL_OFF.into(), layout: model.layout.zeroed(), overrides: GateOverrides::default(), policy: None }
+        Condition {
+            name: crate::training::RESIDUAL_OFF.into(),
+            layout: model.layout.zeroed(),
+            overrides: GateOverrides::default(),
+            policy: None,
+        }
     }
 }
 
@@ -101,7 +106,13 @@ pub fn run_episode(
 }
 
 /// Evaluates one condition on every reference × replica, on all cores.
-pub fn evaluate(base: &PlantModel, references: &[Arc<PlantReference>], cond: &Condition, opt: &EvalOptions, tick: impl Fn() + Sync) -> ConditionReport {
+pub fn evaluate(
+    base: &PlantModel,
+    references: &[Arc<PlantReference>],
+    cond: &Condition,
+    opt: &EvalOptions,
+    tick: impl Fn() + Sync,
+) -> ConditionReport {
     let mut m = base.clone();
     m.layout = cond.layout.clone();
     m.cfg.max_episode_steps = usize::MAX;
@@ -113,12 +124,20 @@ pub fn evaluate(base: &PlantModel, references: &[Arc<PlantReference>], cond: &Co
     let results: Vec<(usize, EpisodeMetrics, usize)> = jobs
         .par_iter()
         .map_init(
-            || (PlantEnv::new(model.clone(), references[0].clone()), vec![0f32; obs_dim], vec![0f32; residual_dim], cond.policy.map(|p| p.scratch())),
+            || {
+                (
+                    PlantEnv::new(model.clone(), references[0].clone()),
+                    vec![0f32; obs_dim],
+                    vec![0f32; residual_dim],
+                    cond.policy.map(|p| p.scratch()),
+                )
+            },
             |(env, obs, u, scratch), &(i, r)| {
                 env.set_overrides(cond.overrides);
                 env.corrupt_observations = opt.randomize;
                 let policy = cond.policy.zip(scratch.as_mut());
-                let (metrics, steps) = run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.randomize, policy, obs, u, |_| {});
+                let (metrics, steps) =
+                    run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.randomize, policy, obs, u, |_| {});
                 tick();
                 (i, metrics, steps)
             },
@@ -136,7 +155,12 @@ pub fn evaluate(base: &PlantModel, references: &[Arc<PlantReference>], cond: &Co
         .zip(per_motion)
         .map(|(r, reps)| {
             let aggs: Vec<AggregateMetrics> = reps.iter().map(EpisodeMetrics::to_aggregate).collect();
-            MotionResult { name: r.name.clone(), regime: r.regime.clone().unwrap_or_else(|| "unlabelled".into()), metrics: mean_aggregates(&aggs), replicas: reps }
+            MotionResult {
+                name: r.name.clone(),
+                regime: r.regime.clone().unwrap_or_else(|| "unlabelled".into()),
+                metrics: mean_aggregates(&aggs),
+                replicas: reps,
+            }
         })
         .collect();
     let mut by_regime: BTreeMap<String, Vec<AggregateMetrics>> = BTreeMap::new();

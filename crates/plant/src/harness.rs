@@ -33,7 +33,13 @@ impl Harness {
         let inertia = mass * height * height / 12.0;
         let w = 2.0 * std::f64::consts::PI * cfg.frequency_hz;
         let wr = 2.0 * std::f64::consts::PI * cfg.rotational_frequency_hz;
-        Harness { k: mass * w * w, c: 2.0 * cfg.damping_ratio * mass * w, kr: inertia * wr * wr, cr: 2.0 * cfg.damping_ratio * inertia * wr, strength: cfg.strength }
+        Harness {
+            k: mass * w * w,
+            c: 2.0 * cfg.damping_ratio * mass * w,
+            kr: inertia * wr * wr,
+            cr: 2.0 * cfg.damping_ratio * inertia * wr,
+            strength: cfg.strength,
+        }
     }
 
     /// Writes the root DoFs' damping for the current strength.

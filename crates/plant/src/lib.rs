@@ -35,10 +35,10 @@ pub mod training;
 pub mod vec_env;
 
 pub use config::{PlantConfig, PlantConfigError};
+pub use control::{BodyTracker, ClipWindow, Controller, ReferenceTracker, ReferenceWindow, ResidualPolicy, RobotState};
 pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome};
+pub use live::LivePlant;
+pub use live_reference::LiveReference;
 pub use metrics::{AggregateMetrics, EpisodeMetrics};
 pub use reference::{PlantReference, PlantSites};
 pub use setup::{load_setup, PlantSetup};
-pub use live::LivePlant;
-pub use live_reference::LiveReference;
-pub use control::{BodyTracker, ClipWindow, Controller, ReferenceTracker, ReferenceWindow, ResidualPolicy, RobotState};

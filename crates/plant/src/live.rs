@@ -38,7 +38,18 @@ impl LivePlant {
         let harness = Harness::new(&cfg.harness, sim.body_mass_total(), height);
         let sites = PlantSites::new(&robot)?;
         let state = RobotState::new(&robot);
-        let mut p = LivePlant { robot, sim, harness, substeps: cfg.substeps, sites, cfg: cfg.clone(), height, metrics: MetricAccumulator::default(), failed: false, state };
+        let mut p = LivePlant {
+            robot,
+            sim,
+            harness,
+            substeps: cfg.substeps,
+            sites,
+            cfg: cfg.clone(),
+            height,
+            metrics: MetricAccumulator::default(),
+            failed: false,
+            state,
+        };
         p.harness.set_damping(&mut p.sim, p.robot.root_dof_adr);
         p.hold_current();
         p.sim.forward();

@@ -77,7 +77,9 @@ impl LiveReference {
             let s = robot.model.site_quat()[root.site_id];
             UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(s[0], s[1], s[2], s[3]))
         });
-        let wrist = |name: &str| calibration.effectors.iter().position(|e| e.name == name).ok_or_else(|| anyhow!("the calibration has no '{name}' effector"));
+        let wrist = |name: &str| {
+            calibration.effectors.iter().position(|e| e.name == name).ok_or_else(|| anyhow!("the calibration has no '{name}' effector"))
+        };
         let wrist_targets = [wrist("left_wrist")?, wrist("right_wrist")?];
         let beta = hands.hands.iter().map(|h| h.beta()).sum::<f64>() / hands.hands.len().max(1) as f64;
         let sites = PlantSites::new(&robot)?;
@@ -92,7 +94,15 @@ impl LiveReference {
             let hand0 = vec![0.0; robot.hand_joints.len()];
             kinematics.frame(&q0, &hand0, [&t.effectors[wrist_targets[0]], &t.effectors[wrist_targets[1]]], &template, beta)
         };
-        let ring = (0..HORIZON).map(|_| LiveFrame { human: template.clone(), q_ref: q0.clone(), qvel_ref: vec![0.0; nv], geometry: rest_geometry.0, thumb: rest_geometry.1 }).collect();
+        let ring = (0..HORIZON)
+            .map(|_| LiveFrame {
+                human: template.clone(),
+                q_ref: q0.clone(),
+                qvel_ref: vec![0.0; nv],
+                geometry: rest_geometry.0,
+                thumb: rest_geometry.1,
+            })
+            .collect();
         debug_assert_eq!(q0.len(), nq);
         Ok(LiveReference {
             reports: vec![idle; hands.hands.len()],
@@ -177,7 +187,13 @@ impl LiveReference {
             self.prev.copy_from_slice(if k == 0 { &self.before } else { &self.ring[k - 1].q_ref });
             let steps = if k + 1 < HORIZON { 2.0 } else { 1.0 };
             self.q.copy_from_slice(&self.ring[(k + 1).min(HORIZON - 1)].q_ref);
-            crate::reference::differentiate(&self.robot, &self.prev, &self.q, steps * crate::reward::CONTROL_DT, &mut self.ring[k].qvel_ref);
+            crate::reference::differentiate(
+                &self.robot,
+                &self.prev,
+                &self.q,
+                steps * crate::reward::CONTROL_DT,
+                &mut self.ring[k].qvel_ref,
+            );
         }
         self.hands.step(&window[PAST].hands, &mut self.q_hand, &mut self.reports);
         let g = self.gate.step(window);
@@ -190,7 +206,8 @@ impl LiveReference {
         self.generator.targets_into(frame, &mut self.targets);
         let stats = if cold {
             let r = &self.targets.root;
-            let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.quat[0], r.quat[1], r.quat[2], r.quat[3])) * self.site_in_root.1.inverse();
+            let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.quat[0], r.quat[1], r.quat[2], r.quat[3]))
+                * self.site_in_root.1.inverse();
             let pos = Vector3::from(r.pos) - rot * self.site_in_root.0;
             let a = self.robot.root_qpos_adr;
             self.q.copy_from_slice(&self.robot.default_qpos);
@@ -218,7 +235,15 @@ impl ReferenceWindow for LiveReference {
     /// Future frames carry the current hand command and gate (only frame 0's are read).
     fn frame(&self, k: usize) -> ReferenceFrame<'_> {
         let f = &self.ring[k.min(HORIZON - 1)];
-        ReferenceFrame { human: &f.human, q_ref: &f.q_ref, qvel_ref: &f.qvel_ref, q_hand: &self.q_hand, gate: self.gate_now, geometry: &f.geometry, human_thumb_dist: &f.thumb }
+        ReferenceFrame {
+            human: &f.human,
+            q_ref: &f.q_ref,
+            qvel_ref: &f.qvel_ref,
+            q_hand: &self.q_hand,
+            gate: self.gate_now,
+            geometry: &f.geometry,
+            human_thumb_dist: &f.thumb,
+        }
     }
 }
 
@@ -234,5 +259,9 @@ fn continues_from(a: &HumanFrame, b: &HumanFrame) -> bool {
 
 fn zero_frame() -> HumanFrame {
     use bodyhand_motion::canonical::HandFrame;
-    HumanFrame { body_pos: [[0.0; 3]; 22], body_quat: [[1.0, 0.0, 0.0, 0.0]; 22], hands: [HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2] }
+    HumanFrame {
+        body_pos: [[0.0; 3]; 22],
+        body_quat: [[1.0, 0.0, 0.0, 0.0]; 22],
+        hands: [HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2],
+    }
 }

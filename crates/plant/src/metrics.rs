@@ -66,7 +66,8 @@ pub struct FrameErrors {
 
 impl FrameErrors {
     pub fn of(robot: &RobotGeometry, reference: &FrameGeometry, human_thumb_dist: &[[f64; 4]; 2]) -> FrameErrors {
-        let (wrist_dist_m, wrist_rot_deg) = inter_wrist_errors(&robot.wrist_pos, &robot.wrist_rot, &reference.wrist_pos, &reference.wrist_rot);
+        let (wrist_dist_m, wrist_rot_deg) =
+            inter_wrist_errors(&robot.wrist_pos, &robot.wrist_rot, &reference.wrist_pos, &reference.wrist_rot);
         FrameErrors {
             root_xy_m: root_xy_error(robot.root_pos, reference.root_pos),
             root_ori_rad: geodesic(&robot.root_rot, &reference.root_rot),
@@ -145,7 +146,8 @@ impl MetricAccumulator {
         self.body_pos += (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>() / 5.0 / height;
         let rel = |p: V3, root: V3| [p[0] - root[0], p[1] - root[1], p[2] - root[2]];
         let global = dist(robot.root_pos, reference.root_pos) + (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>();
-        let local = (0..5).map(|i| dist(rel(robot.distal[i], robot.root_pos), rel(reference.ref_distal[i], reference.root_pos))).sum::<f64>();
+        let local =
+            (0..5).map(|i| dist(rel(robot.distal[i], robot.root_pos), rel(reference.ref_distal[i], reference.root_pos))).sum::<f64>();
         self.mpjpe_global += global / 6.0;
         // The root itself is at zero in the root-relative frame: it counts, with no error.
         self.mpjpe_local += local / 6.0;
@@ -196,7 +198,11 @@ impl EpisodeMetrics {
             mpjpe_local_mm: self.mpjpe_local_mm,
             falls: self.fell as usize,
             minutes: self.frames as f64 * crate::reward::CONTROL_DT / 60.0,
-            falls_per_min: if self.frames > 0 { self.fell as usize as f64 / (self.frames as f64 * crate::reward::CONTROL_DT / 60.0) } else { 0.0 },
+            falls_per_min: if self.frames > 0 {
+                self.fell as usize as f64 / (self.frames as f64 * crate::reward::CONTROL_DT / 60.0)
+            } else {
+                0.0
+            },
             episodes: 1,
         }
     }
@@ -256,4 +262,3 @@ pub struct AggregateMetrics {
     pub falls_per_min: f64,
     pub episodes: usize,
 }
-

@@ -21,7 +21,12 @@ const HAND_GEOMETRY: usize = 2 * 9 + 5 * 2 + 2 * 4 * 2;
 pub fn critic_layout(nb: usize, nh: usize) -> Vec<Segment> {
     let mut out = actor_layout(nb, nh);
     let mut offset = dim(&out);
-    for (name, len) in [("future_body_reference", BODY_REFERENCE_PER_FRAME * CRITIC_FUTURE.len()), ("hand_geometry", HAND_GEOMETRY), ("root_lin_vel", 3), ("reward_gates", 3)] {
+    for (name, len) in [
+        ("future_body_reference", BODY_REFERENCE_PER_FRAME * CRITIC_FUTURE.len()),
+        ("hand_geometry", HAND_GEOMETRY),
+        ("root_lin_vel", 3),
+        ("reward_gates", 3),
+    ] {
         out.push(Segment { name: name.to_string(), offset, len });
         offset += len;
     }

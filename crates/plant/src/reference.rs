@@ -17,6 +17,7 @@
 
 use crate::geometry::{dist, quat_to_mat, Mat3, V3};
 use anyhow::{anyhow, Result};
+use bodyhand_calibrate::EffectorTarget;
 use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, GateMultipliers, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
 use bodyhand_motion::canonical::{HandFrame, HumanFrame, FINGERTIPS};
@@ -25,7 +26,6 @@ use bodyhand_motion::timing::{CONTROL_DT, CONTROL_HZ};
 use bodyhand_retarget::RetargetedClip;
 use bodyhand_robot::mujoco_rs::prelude::{MjData, MjModel};
 use bodyhand_robot::Robot;
-use bodyhand_calibrate::EffectorTarget;
 use std::sync::Arc;
 
 /// The robot sites the plant reads every step, resolved once from the profile.
@@ -43,10 +43,20 @@ pub struct PlantSites {
 impl PlantSites {
     pub fn new(robot: &Robot) -> Result<PlantSites> {
         let eff = |name: &str| {
-            robot.effectors.iter().find(|e| e.name == name).map(|e| e.site_id).ok_or_else(|| anyhow!("{}: the plant needs an effector named '{name}'", robot.profile_path.display()))
+            robot
+                .effectors
+                .iter()
+                .find(|e| e.name == name)
+                .map(|e| e.site_id)
+                .ok_or_else(|| anyhow!("{}: the plant needs an effector named '{name}'", robot.profile_path.display()))
         };
         let hand = |side: &str| {
-            robot.hands.iter().find(|h| h.side == side).map(|h| h.tip_sites).ok_or_else(|| anyhow!("{}: the plant needs a {side} hand", robot.profile_path.display()))
+            robot
+                .hands
+                .iter()
+                .find(|h| h.side == side)
+                .map(|h| h.tip_sites)
+                .ok_or_else(|| anyhow!("{}: the plant needs a {side} hand", robot.profile_path.display()))
         };
         Ok(PlantSites {
             head: eff("head")?,
@@ -103,7 +113,13 @@ impl PlantReference {
         self.q_ref.len()
     }
 
-    pub fn build(robot: &Robot, sites: &PlantSites, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, clip: &RetargetedClip) -> Result<PlantReference> {
+    pub fn build(
+        robot: &Robot,
+        sites: &PlantSites,
+        hands_cfg: &HandsConfig,
+        gate_cfg: &GateConfig,
+        clip: &RetargetedClip,
+    ) -> Result<PlantReference> {
         let human50 = ops::resample(&clip.human, CONTROL_HZ).map_err(|e| anyhow!("{}: {e}", clip.meta.name))?;
         let t = clip.qpos_50hz.len().min(human50.frames.len());
         if t < 30 {
@@ -120,7 +136,12 @@ impl PlantReference {
         // `meta.effectors` names the root row too; `CalibratedTargets::effectors` does not.
         let skip = clip.meta.effectors.len() - clip.targets.first().map(|t| t.effectors.len()).unwrap_or(0);
         let wi = |name: &str| {
-            clip.meta.effectors.iter().position(|e| e == name).and_then(|i| i.checked_sub(skip)).ok_or_else(|| anyhow!("{}: no '{name}' effector targets", clip.meta.name))
+            clip.meta
+                .effectors
+                .iter()
+                .position(|e| e == name)
+                .and_then(|i| i.checked_sub(skip))
+                .ok_or_else(|| anyhow!("{}: no '{name}' effector targets", clip.meta.name))
         };
         let (lw, rw) = (wi("left_wrist")?, wi("right_wrist")?);
         let beta = {
@@ -179,7 +200,14 @@ impl ReferenceKinematics {
     /// The reference of a frame from the retargeted posture `q_ref`, the hand command
     /// `q_hand`, the calibrated wrist targets (left, right), the human frame and the
     /// hand-size ratio β; also the β-scaled human thumb-to-finger distances.
-    pub fn frame(&mut self, q_ref: &[f64], q_hand: &[f64], wrists: [&EffectorTarget; 2], human: &HumanFrame, beta: f64) -> (FrameGeometry, [[f64; 4]; 2]) {
+    pub fn frame(
+        &mut self,
+        q_ref: &[f64],
+        q_hand: &[f64],
+        wrists: [&EffectorTarget; 2],
+        human: &HumanFrame,
+        beta: f64,
+    ) -> (FrameGeometry, [[f64; 4]; 2]) {
         self.qfull.copy_from_slice(q_ref);
         for (&a, v) in self.hand_adr.iter().zip(q_hand) {
             self.qfull[a] = *v;

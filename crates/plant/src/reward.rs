@@ -147,7 +147,8 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
         }
     }
     let thumb_tips = w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m);
-    let e_tips = (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.tip_targets[0][f], g.tip_targets[1][f])).powi(2)).sum::<f64>() / 5.0;
+    let e_tips =
+        (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.tip_targets[0][f], g.tip_targets[1][f])).powi(2)).sum::<f64>() / 5.0;
     let interhand_tips = w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m);
     let (pr, rr) = inter_wrist(&r.wrist_pos, &r.wrist_rot);
     let (pg, rg) = inter_wrist(&g.wrist_pos, &g.wrist_rot);
@@ -174,7 +175,9 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
     let resid = c.u.iter().zip(c.active).filter(|(_, a)| **a).map(|(u, _)| u.tanh().powi(2)).sum::<f64>() / active;
     let residual = w.l_residual * resid;
     let legs = c.leg_channels.iter().filter(|a| **a).count().max(1) as f64;
-    let lower = c.u.iter().zip(c.leg_channels).zip(c.active).filter(|((_, l), a)| **l && **a).map(|((u, _), _)| u.tanh().powi(2)).sum::<f64>() / legs;
+    let lower =
+        c.u.iter().zip(c.leg_channels).zip(c.active).filter(|((_, l), a)| **l && **a).map(|((u, _), _)| u.tanh().powi(2)).sum::<f64>()
+            / legs;
     let lower_body = w.l_lower_body * lower;
     let temporal = c.applied.iter().zip(c.prev_applied).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / active * 100.0;
     let temporal_cost = w.l_temporal * temporal;

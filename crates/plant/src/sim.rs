@@ -209,7 +209,11 @@ impl Sim {
     /// Contacts whose two geoms both belong to the robot (not the world body).
     pub fn self_contacts(&self) -> usize {
         let geom_body = self.physics.geom_bodyid();
-        self.physics.contacts().iter().filter(|c| c.dist < 0.0 && geom_body[c.geom[0] as usize] != 0 && geom_body[c.geom[1] as usize] != 0).count()
+        self.physics
+            .contacts()
+            .iter()
+            .filter(|c| c.dist < 0.0 && geom_body[c.geom[0] as usize] != 0 && geom_body[c.geom[1] as usize] != 0)
+            .count()
     }
 
     /// Clears velocities, actuator state and applied forces; positions are set by the caller.
@@ -265,7 +269,9 @@ impl Sim {
     /// velocity or acceleration since the last `clear_dynamics` (it then resets the data
     /// to the model's qpos0 by itself, which would otherwise pass for a finite state).
     pub fn diverged(&self) -> bool {
-        let bad = [mjtWarning::mjWARN_BADQPOS, mjtWarning::mjWARN_BADQVEL, mjtWarning::mjWARN_BADQACC].iter().any(|k| self.physics.warning_count(*k) > 0);
+        let bad = [mjtWarning::mjWARN_BADQPOS, mjtWarning::mjWARN_BADQVEL, mjtWarning::mjWARN_BADQACC]
+            .iter()
+            .any(|k| self.physics.warning_count(*k) > 0);
         bad || self.qpos().iter().chain(self.qvel()).any(|x| !x.is_finite())
     }
 }

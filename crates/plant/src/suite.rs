@@ -64,7 +64,12 @@ impl SuiteManifest {
         for p in files {
             let clip = RetargetedClip::load(&p).map_err(anyhow::Error::msg)?;
             let regime = clip.meta.regime.clone().ok_or_else(|| anyhow!("{}: clip has no regime label", p.display()))?;
-            motions.push(SuiteMotion { name: clip.meta.name.clone(), regime, file: p.file_name().unwrap().to_string_lossy().into_owned(), seed: None });
+            motions.push(SuiteMotion {
+                name: clip.meta.name.clone(),
+                regime,
+                file: p.file_name().unwrap().to_string_lossy().into_owned(),
+                seed: None,
+            });
         }
         if motions.is_empty() {
             return Err(anyhow!("{}: no *.retarget.npz clips", dir.display()));
@@ -78,14 +83,21 @@ impl SuiteManifest {
 }
 
 /// Builds the plant references of every suite motion, in parallel.
-pub fn load_references(model: &PlantModel, hands_cfg: &HandsConfig, gate_cfg: &GateConfig, dir: &Path, suite: &SuiteManifest) -> Result<Vec<PlantReference>> {
+pub fn load_references(
+    model: &PlantModel,
+    hands_cfg: &HandsConfig,
+    gate_cfg: &GateConfig,
+    dir: &Path,
+    suite: &SuiteManifest,
+) -> Result<Vec<PlantReference>> {
     suite
         .motions
         .par_iter()
         .map(|m| {
             let path = dir.join(&m.file);
             let clip = RetargetedClip::load(&path).map_err(anyhow::Error::msg)?;
-            let mut r = PlantReference::build(&model.robot, &model.sites, hands_cfg, gate_cfg, &clip).with_context(|| format!("{}", path.display()))?;
+            let mut r = PlantReference::build(&model.robot, &model.sites, hands_cfg, gate_cfg, &clip)
+                .with_context(|| format!("{}", path.display()))?;
             r.regime = Some(m.regime.clone());
             Ok(r)
         })

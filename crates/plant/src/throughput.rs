@@ -116,7 +116,13 @@ pub fn measure(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num
 /// physics step of `num_envs` environments driven like [`measure`]'s for about
 /// `seconds`, as means per `mj_step` (µs), with the mean solver iterations, contacts and
 /// constraint rows per control step.
-pub fn profile(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num_envs: usize, seconds: f64, seed: u64) -> crate::sim::StageTimes {
+pub fn profile(
+    model: Arc<PlantModel>,
+    references: Vec<Arc<PlantReference>>,
+    num_envs: usize,
+    seconds: f64,
+    seed: u64,
+) -> crate::sim::StageTimes {
     crate::sim::enable_stage_timers();
     let residual_dim = model.residual_dim();
     let substeps = model.cfg.substeps;

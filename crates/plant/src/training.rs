@@ -29,7 +29,8 @@ pub enum Variant {
 
 impl Variant {
     /// Every trained variant, in Table III's order.
-    pub const ALL: [Variant; 5] = [Variant::Full, Variant::ConstRewardGate, Variant::ConstActionGate, Variant::SingleHead, Variant::UpperBodyOnly];
+    pub const ALL: [Variant; 5] =
+        [Variant::Full, Variant::ConstRewardGate, Variant::ConstActionGate, Variant::SingleHead, Variant::UpperBodyOnly];
 
     /// The variant's name in configs, run folders and reports (serde writes the same
     /// kebab-case names).
@@ -52,14 +53,8 @@ impl Variant {
 pub const RESIDUAL_OFF: &str = "residual-off";
 
 /// Table III's rows (design.md §12.2): residual-off, then every trained variant.
-pub const CONDITIONS: [&str; 6] = [
-    RESIDUAL_OFF,
-    Variant::ALL[0].name(),
-    Variant::ALL[1].name(),
-    Variant::ALL[2].name(),
-    Variant::ALL[3].name(),
-    Variant::ALL[4].name(),
-];
+pub const CONDITIONS: [&str; 6] =
+    [RESIDUAL_OFF, Variant::ALL[0].name(), Variant::ALL[1].name(), Variant::ALL[2].name(), Variant::ALL[3].name(), Variant::ALL[4].name()];
 
 pub(crate) fn default_robot() -> PathBuf {
     PathBuf::from("assets/robots/ao29/ao29.toml")
@@ -101,7 +96,8 @@ pub struct ConstantGates {
 
 impl ConstantGates {
     pub fn of(refs: &[Arc<PlantReference>]) -> ConstantGates {
-        let mut sum = ConstantGates { action_manip: 0.0, action_loco: 0.0, interhand_tips: 0.0, inter_wrist: 0.0, wrist_dir_far: 0.0, frames: 0 };
+        let mut sum =
+            ConstantGates { action_manip: 0.0, action_loco: 0.0, interhand_tips: 0.0, inter_wrist: 0.0, wrist_dir_far: 0.0, frames: 0 };
         for r in refs {
             for (g, rg) in r.gate.iter().zip(&r.reward_gates) {
                 sum.action_manip += g.manip;
@@ -125,10 +121,17 @@ impl ConstantGates {
 
     pub fn overrides(&self, variant: Variant) -> GateOverrides {
         match variant {
-            Variant::ConstActionGate => GateOverrides { action: Some(GateMultipliers { manip: self.action_manip, loco: self.action_loco }), reward: None },
-            Variant::ConstRewardGate => {
-                GateOverrides { action: None, reward: Some(RewardGates { interhand_tips: self.interhand_tips, inter_wrist: self.inter_wrist, wrist_dir_far: self.wrist_dir_far }) }
+            Variant::ConstActionGate => {
+                GateOverrides { action: Some(GateMultipliers { manip: self.action_manip, loco: self.action_loco }), reward: None }
             }
+            Variant::ConstRewardGate => GateOverrides {
+                action: None,
+                reward: Some(RewardGates {
+                    interhand_tips: self.interhand_tips,
+                    inter_wrist: self.inter_wrist,
+                    wrist_dir_far: self.wrist_dir_far,
+                }),
+            },
             _ => GateOverrides::default(),
         }
     }
@@ -178,7 +181,13 @@ pub fn parse_task(task: &TaskConfig) -> Result<ResidualTaskConfig> {
 
 /// The plant a training task runs on and its training corpus (a `suite build` folder),
 /// made ready as plant references; `task` names the task in errors.
-pub(crate) fn load_training_corpus(robot: &Path, plant_config: Option<&Path>, gate_config: Option<&Path>, corpus: &Path, task: &str) -> Result<(PlantSetup, Vec<Arc<PlantReference>>)> {
+pub(crate) fn load_training_corpus(
+    robot: &Path,
+    plant_config: Option<&Path>,
+    gate_config: Option<&Path>,
+    corpus: &Path,
+    task: &str,
+) -> Result<(PlantSetup, Vec<Arc<PlantReference>>)> {
     let setup = load_setup(robot, plant_config, gate_config)?;
     let suite = SuiteManifest::load(corpus).with_context(|| format!("the {task} task's training corpus"))?;
     let refs = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, corpus, &suite)?.into_iter().map(Arc::new).collect();
@@ -224,7 +233,14 @@ impl TrainedRun {
         let variant = parse_task(&cfg.task).with_context(|| format!("{}", dir.display()))?.variant;
         let gates = ConstantGates::load(dir)?;
         let file = |name: &str| Some(dir.join(name)).filter(|p| p.is_file());
-        Ok(TrainedRun { dir: dir.to_path_buf(), actor: Arc::new(actor), variant, gates, plant_config: file(RUN_PLANT_CONFIG), gate_config: file(RUN_GATE_CONFIG) })
+        Ok(TrainedRun {
+            dir: dir.to_path_buf(),
+            actor: Arc::new(actor),
+            variant,
+            gates,
+            plant_config: file(RUN_PLANT_CONFIG),
+            gate_config: file(RUN_GATE_CONFIG),
+        })
     }
 
     /// The merge layout this run's variant applies on `layout`.

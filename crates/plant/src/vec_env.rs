@@ -4,9 +4,9 @@
 //! last two are timeouts the runner bootstraps through).
 
 use crate::env::{EpisodeStart, GateOverrides, PlantEnv, PlantEnvState, PlantModel};
-use crate::rng_state::RngState;
 use crate::observation::{actor_layout, critic_layout, dim};
 use crate::reference::PlantReference;
+use crate::rng_state::RngState;
 use bodyhand_learn::{Env, EnvSpec, StepBuffers};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,7 +31,12 @@ pub struct Curriculum {
 
 impl Default for Curriculum {
     fn default() -> Self {
-        Curriculum { first_frame_prob: [0.1, 0.1], default_pose_prob: [0.0, 0.2], randomization_scale: [0.3, 1.0], regularization_scale: [0.3, 1.0] }
+        Curriculum {
+            first_frame_prob: [0.1, 0.1],
+            default_pose_prob: [0.0, 0.2],
+            randomization_scale: [0.3, 1.0],
+            regularization_scale: [0.3, 1.0],
+        }
     }
 }
 
@@ -48,7 +53,12 @@ impl Curriculum {
     pub fn at(&self, progress: f64) -> ResetSchedule {
         let p = progress.clamp(0.0, 1.0);
         let l = |v: [f64; 2]| v[0] + (v[1] - v[0]) * p;
-        ResetSchedule { first_frame_prob: l(self.first_frame_prob), default_pose_prob: l(self.default_pose_prob), randomization_scale: l(self.randomization_scale), cost_scale: l(self.regularization_scale) }
+        ResetSchedule {
+            first_frame_prob: l(self.first_frame_prob),
+            default_pose_prob: l(self.default_pose_prob),
+            randomization_scale: l(self.randomization_scale),
+            cost_scale: l(self.regularization_scale),
+        }
     }
 }
 
@@ -145,7 +155,18 @@ impl PlantVecEnv {
             })
             .collect();
         let curriculum = Curriculum::default();
-        PlantVecEnv { spec, model, references, cumulative, slots, schedule: curriculum.at(0.0), curriculum, overrides, seed: 0, episodes: 0 }
+        PlantVecEnv {
+            spec,
+            model,
+            references,
+            cumulative,
+            slots,
+            schedule: curriculum.at(0.0),
+            curriculum,
+            overrides,
+            seed: 0,
+            episodes: 0,
+        }
     }
 
     pub fn model(&self) -> &Arc<PlantModel> {
@@ -165,7 +186,14 @@ impl PlantVecEnv {
     }
 }
 
-fn reset_slot(slot: &mut Slot, refs: &[Arc<PlantReference>], cumulative: &[f64], schedule: ResetSchedule, overrides: GateOverrides, random_progress: bool) {
+fn reset_slot(
+    slot: &mut Slot,
+    refs: &[Arc<PlantReference>],
+    cumulative: &[f64],
+    schedule: ResetSchedule,
+    overrides: GateOverrides,
+    random_progress: bool,
+) {
     let total = *cumulative.last().unwrap();
     let x = slot.rng.gen_range(0.0..total);
     let i = cumulative.partition_point(|c| *c <= x).min(refs.len() - 1);
@@ -193,17 +221,14 @@ impl Env for PlantVecEnv {
         self.seed = seed;
         let (od, cd) = (self.spec.obs_dim, self.spec.critic_obs_dim);
         let (refs, cum, sched, ov) = (&self.references, &self.cumulative, self.schedule, self.overrides);
-        self.slots
-            .par_iter_mut()
-            .zip(out.obs.par_chunks_mut(od))
-            .zip(out.critic_obs.par_chunks_mut(cd))
-            .enumerate()
-            .for_each(|(i, ((slot, obs), cobs))| {
+        self.slots.par_iter_mut().zip(out.obs.par_chunks_mut(od)).zip(out.critic_obs.par_chunks_mut(cd)).enumerate().for_each(
+            |(i, ((slot, obs), cobs))| {
                 slot.rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i as u64);
                 reset_slot(slot, refs, cum, sched, ov, random_episode_start);
                 slot.env.write_actor_obs(obs);
                 slot.env.write_critic_obs(cobs);
-            });
+            },
+        );
         out.rewards.fill(0.0);
         out.dones.fill(false);
         out.timeouts.fill(false);
@@ -264,7 +289,8 @@ impl Env for PlantVecEnv {
             s.ended = 0;
             s.failed = 0;
         }
-        let mut out: Vec<(String, f64)> = crate::reward::TERM_NAMES.iter().zip(sums).map(|(n, v)| (format!("reward_{n}"), v / steps.max(1) as f64)).collect();
+        let mut out: Vec<(String, f64)> =
+            crate::reward::TERM_NAMES.iter().zip(sums).map(|(n, v)| (format!("reward_{n}"), v / steps.max(1) as f64)).collect();
         out.push(("termination_rate".into(), if ended > 0 { failed as f64 / ended as f64 } else { 0.0 }));
         out.push(("curriculum_randomization".into(), self.schedule.randomization_scale));
         out
@@ -323,7 +349,11 @@ impl Env for PlantVecEnv {
 /// Restores every environment of a checkpoint in parallel, `restore` once a slot with
 /// its saved state; refuses a checkpoint of another environment count. Shared by the
 /// residual and the tracker task.
-pub(crate) fn restore_slots<Slot: Send, Saved: Sync>(slots: &mut [Slot], saved: &[Saved], restore: impl Fn(&mut Slot, &Saved) -> anyhow::Result<()> + Sync + Send) -> anyhow::Result<()> {
+pub(crate) fn restore_slots<Slot: Send, Saved: Sync>(
+    slots: &mut [Slot],
+    saved: &[Saved],
+    restore: impl Fn(&mut Slot, &Saved) -> anyhow::Result<()> + Sync + Send,
+) -> anyhow::Result<()> {
     if saved.len() != slots.len() {
         anyhow::bail!("{} environments saved, {} configured", saved.len(), slots.len());
     }

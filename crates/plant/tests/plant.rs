@@ -79,7 +79,10 @@ fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
     let opt = EvalOptions { replicas: 2, seed: 3, randomize: true };
     let off = Condition::residual_off(&setup.model);
     let on = evaluate(&setup.model, &refs, &off, &opt, || {});
-    eprintln!("harness 1: success {:.2}, root xy {:.3} m, wrist dist {:.2} cm, inter-hand tips {:.2} cm", on.overall.success_rate, on.overall.root_xy_m, on.overall.wrist_dist_cm, on.overall.interhand_tips_cm);
+    eprintln!(
+        "harness 1: success {:.2}, root xy {:.3} m, wrist dist {:.2} cm, inter-hand tips {:.2} cm",
+        on.overall.success_rate, on.overall.root_xy_m, on.overall.wrist_dist_cm, on.overall.interhand_tips_cm
+    );
     assert_eq!(on.overall.success_rate, 1.0);
     assert!(on.overall.raw_sat_pct.is_none(), "Residual Off has no saturation");
     // Direct composition is not perfect where the method says it fails (design.md §1).

@@ -26,7 +26,16 @@ fn config(name: &str) -> TrainConfig {
 
 fn actor_params(cfg: &TrainConfig) -> usize {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    ActorCritic::new(dim(&actor_layout(BODY_DOF, HAND_DOF)), dim(&critic_layout(BODY_DOF, HAND_DOF)), RESIDUAL_DIM, &cfg.policy, &mut rng, &Device::flex(), DType::F32).actor_parameter_count()
+    ActorCritic::new(
+        dim(&actor_layout(BODY_DOF, HAND_DOF)),
+        dim(&critic_layout(BODY_DOF, HAND_DOF)),
+        RESIDUAL_DIM,
+        &cfg.policy,
+        &mut rng,
+        &Device::flex(),
+        DType::F32,
+    )
+    .actor_parameter_count()
 }
 
 #[test]
@@ -123,7 +132,9 @@ fn resumed_residual_training_continues_bit_for_bit() {
     for h in &mut cfg.policy.actor_heads {
         h.hidden_dims = vec![16];
     }
-    let env = |c: &TrainConfig| -> Box<dyn bodyhand_learn::Env> { Box::new(PlantVecEnv::new(setup.model.clone(), refs.clone(), c.task.num_envs, GateOverrides::default())) };
+    let env = |c: &TrainConfig| -> Box<dyn bodyhand_learn::Env> {
+        Box::new(PlantVecEnv::new(setup.model.clone(), refs.clone(), c.task.num_envs, GateOverrides::default()))
+    };
     let dir = tempfile::tempdir().unwrap();
     let stop = AtomicBool::new(false);
     let mut whole = Runner::with_env(cfg.clone(), env(&cfg)).unwrap();
@@ -145,6 +156,11 @@ fn resumed_residual_training_continues_bit_for_bit() {
     assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "parameters differ after resume");
     for (x, y) in whole.log.iter().zip(&resumed.log) {
         assert_eq!(x.mean_return.to_bits(), y.mean_return.to_bits(), "iteration {}", x.iteration);
-        assert_eq!(x.env.get("reward_total").map(|v| v.to_bits()), y.env.get("reward_total").map(|v| v.to_bits()), "iteration {}", x.iteration);
+        assert_eq!(
+            x.env.get("reward_total").map(|v| v.to_bits()),
+            y.env.get("reward_total").map(|v| v.to_bits()),
+            "iteration {}",
+            x.iteration
+        );
     }
 }

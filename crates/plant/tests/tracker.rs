@@ -132,6 +132,11 @@ fn resumed_tracker_training_continues_bit_for_bit() {
     for (x, y) in whole.log.iter().zip(&resumed.log) {
         assert_eq!(x.mean_return.to_bits(), y.mean_return.to_bits(), "iteration {}", x.iteration);
         assert_eq!(x.env.get("harness_max"), y.env.get("harness_max"));
-        assert_eq!(x.env.get("reward_total").map(|v| v.to_bits()), y.env.get("reward_total").map(|v| v.to_bits()), "iteration {}", x.iteration);
+        assert_eq!(
+            x.env.get("reward_total").map(|v| v.to_bits()),
+            y.env.get("reward_total").map(|v| v.to_bits()),
+            "iteration {}",
+            x.iteration
+        );
     }
 }

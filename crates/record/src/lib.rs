@@ -39,11 +39,26 @@ pub type Result<T, E = RecordError> = std::result::Result<T, E>;
 
 /// The hand bones of the 21-keypoint hand: each finger chains from the wrist.
 const HAND_BONES: [(usize, usize); 20] = [
-    (0, 1), (1, 2), (2, 3), (3, 4),
-    (0, 5), (5, 6), (6, 7), (7, 8),
-    (0, 9), (9, 10), (10, 11), (11, 12),
-    (0, 13), (13, 14), (14, 15), (15, 16),
-    (0, 17), (17, 18), (18, 19), (19, 20),
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (0, 5),
+    (5, 6),
+    (6, 7),
+    (7, 8),
+    (0, 9),
+    (9, 10),
+    (10, 11),
+    (11, 12),
+    (0, 13),
+    (13, 14),
+    (14, 15),
+    (15, 16),
+    (0, 17),
+    (17, 18),
+    (18, 19),
+    (19, 20),
 ];
 
 const HUMAN_RGB: [u8; 3] = [80, 160, 255];
@@ -97,12 +112,18 @@ impl EpisodeRecording {
     pub fn log_human(&mut self, human: &HumanFrame) -> Result<()> {
         let joints: Vec<[f32; 3]> = human.body_pos.iter().map(|p| f32x3(*p)).collect();
         let bones: Vec<[[f32; 3]; 2]> = BODY_PARENTS.iter().enumerate().filter_map(|(j, p)| p.map(|p| [joints[j], joints[p]])).collect();
-        self.rec.log("world/human/body/joints", &rerun::Points3D::new(joints.iter().copied()).with_radii([0.02]).with_colors([color(HUMAN_RGB)]))?;
+        self.rec.log(
+            "world/human/body/joints",
+            &rerun::Points3D::new(joints.iter().copied()).with_radii([0.02]).with_colors([color(HUMAN_RGB)]),
+        )?;
         self.rec.log("world/human/body/bones", &rerun::LineStrips3D::new(bones).with_colors([color(HUMAN_RGB)]))?;
         for (side, hand) in ["left", "right"].iter().zip(&human.hands) {
             let kp: Vec<[f32; 3]> = hand.keypoints.iter().map(|p| f32x3(*p)).collect();
             let bones: Vec<[[f32; 3]; 2]> = HAND_BONES.iter().map(|&(a, b)| [kp[a], kp[b]]).collect();
-            self.rec.log(format!("world/human/hands/{side}/keypoints"), &rerun::Points3D::new(kp.iter().copied()).with_radii([0.005]).with_colors([color(HUMAN_RGB)]))?;
+            self.rec.log(
+                format!("world/human/hands/{side}/keypoints"),
+                &rerun::Points3D::new(kp.iter().copied()).with_radii([0.005]).with_colors([color(HUMAN_RGB)]),
+            )?;
             self.rec.log(format!("world/human/hands/{side}/bones"), &rerun::LineStrips3D::new(bones).with_colors([color(HUMAN_RGB)]))?;
         }
         Ok(())
@@ -111,8 +132,12 @@ impl EpisodeRecording {
     /// Robot `robot`'s body origins (world, one per body of the tree given to `robot_tree`).
     pub fn log_robot(&mut self, robot: &str, body_pos: &[[f64; 3]]) -> Result<()> {
         let pts: Vec<[f32; 3]> = body_pos.iter().map(|p| f32x3(*p)).collect();
-        let links: Vec<[[f32; 3]; 2]> = self.links.iter().filter(|(b, p)| *b < pts.len() && *p < pts.len()).map(|&(b, p)| [pts[b], pts[p]]).collect();
-        self.rec.log(format!("world/{robot}/bodies/origins"), &rerun::Points3D::new(pts.iter().copied()).with_radii([0.015]).with_colors([color(ROBOT_RGB)]))?;
+        let links: Vec<[[f32; 3]; 2]> =
+            self.links.iter().filter(|(b, p)| *b < pts.len() && *p < pts.len()).map(|&(b, p)| [pts[b], pts[p]]).collect();
+        self.rec.log(
+            format!("world/{robot}/bodies/origins"),
+            &rerun::Points3D::new(pts.iter().copied()).with_radii([0.015]).with_colors([color(ROBOT_RGB)]),
+        )?;
         self.rec.log(format!("world/{robot}/bodies/links"), &rerun::LineStrips3D::new(links).with_colors([color(ROBOT_RGB)]))?;
         Ok(())
     }
@@ -120,7 +145,8 @@ impl EpisodeRecording {
     /// A named set of robot `robot`'s points (e.g. `fingertips`), drawn as small spheres.
     pub fn log_robot_points(&mut self, robot: &str, name: &str, points: &[[f64; 3]]) -> Result<()> {
         let pts: Vec<[f32; 3]> = points.iter().map(|p| f32x3(*p)).collect();
-        self.rec.log(format!("world/{robot}/sites/{name}"), &rerun::Points3D::new(pts).with_radii([0.008]).with_colors([color(ROBOT_RGB)]))?;
+        self.rec
+            .log(format!("world/{robot}/sites/{name}"), &rerun::Points3D::new(pts).with_radii([0.008]).with_colors([color(ROBOT_RGB)]))?;
         Ok(())
     }
 

@@ -81,7 +81,11 @@ impl RetargetedClip {
         let h = &self.human.frames;
         out.f64("human_body_pos", &[t, 22, 3], flat(h.iter().flat_map(|f| f.body_pos)));
         out.f64("human_body_quat", &[t, 22, 4], flat(h.iter().flat_map(|f| f.body_quat)));
-        out.f64("human_hand_kp", &[t, 2, 21, 3], flat(h.iter().flat_map(|f| f.hands.iter().flat_map(|hd| hd.keypoints).collect::<Vec<_>>())));
+        out.f64(
+            "human_hand_kp",
+            &[t, 2, 21, 3],
+            flat(h.iter().flat_map(|f| f.hands.iter().flat_map(|hd| hd.keypoints).collect::<Vec<_>>())),
+        );
         out.f64("human_wrist_quat", &[t, 2, 4], flat(h.iter().flat_map(|f| [f.hands[0].wrist_quat, f.hands[1].wrist_quat])));
         out.write_atomic(path)
     }

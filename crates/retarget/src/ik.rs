@@ -111,9 +111,15 @@ fn quat_to_rowmajor(q: [f64; 4]) -> [f64; 9] {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     let (w, x, y, z) = (q[0] / n, q[1] / n, q[2] / n, q[3] / n);
     [
-        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
     ]
 }
 
@@ -146,12 +152,20 @@ impl BodyIk {
     pub fn new(robot: &Robot, calibration: &Calibration, cfg: IkConfig) -> Result<BodyIk, String> {
         let mut effectors = Vec::new();
         let root = robot.effector("root").ok_or("robot profile has no 'root' effector")?;
-        effectors.push(IkEffector { site: root.site_id as i32, position_weight: root.position_weight, orientation_weight: root.orientation_weight });
+        effectors.push(IkEffector {
+            site: root.site_id as i32,
+            position_weight: root.position_weight,
+            orientation_weight: root.orientation_weight,
+        });
         for e in &calibration.effectors {
             let r = robot
                 .effector(&e.name)
                 .ok_or_else(|| format!("calibration effector '{}' is not an effector of robot '{}'", e.name, robot.name))?;
-            effectors.push(IkEffector { site: r.site_id as i32, position_weight: r.position_weight, orientation_weight: r.orientation_weight });
+            effectors.push(IkEffector {
+                site: r.site_id as i32,
+                position_weight: r.position_weight,
+                orientation_weight: r.orientation_weight,
+            });
         }
         let joints: Vec<JointVar> = robot
             .body_joints
@@ -236,16 +250,31 @@ impl BodyIk {
     /// `smoothness_weight × fps / smoothness_reference_fps`.
     pub fn set_frame_rate(&mut self, fps: f64) {
         let r = self.cfg.smoothness_reference_fps;
-        self.frame_smoothness = if fps.is_finite() && fps > 0.0 && r > 0.0 { self.cfg.smoothness_weight * fps / r } else { self.cfg.smoothness_weight };
+        self.frame_smoothness =
+            if fps.is_finite() && fps > 0.0 && r > 0.0 { self.cfg.smoothness_weight * fps / r } else { self.cfg.smoothness_weight };
     }
 
-    pub fn solve(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], prev: &[f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
+    pub fn solve(
+        &mut self,
+        targets: &CalibratedTargets,
+        qpos: &mut [f64],
+        prev: &[f64],
+        pos_err: &mut [f64],
+        ori_err: &mut [f64],
+    ) -> IkStats {
         self.solve_with(targets, qpos, prev, pos_err, ori_err, self.frame_smoothness, self.cfg.max_iterations, 0.0)
     }
 
     /// [`Self::solve`] for a frame of an offline clip: also stops on
     /// `relative_cost_tolerance`.
-    pub fn solve_clip_frame(&mut self, targets: &CalibratedTargets, qpos: &mut [f64], prev: &[f64], pos_err: &mut [f64], ori_err: &mut [f64]) -> IkStats {
+    pub fn solve_clip_frame(
+        &mut self,
+        targets: &CalibratedTargets,
+        qpos: &mut [f64],
+        prev: &[f64],
+        pos_err: &mut [f64],
+        ori_err: &mut [f64],
+    ) -> IkStats {
         let tol = self.cfg.relative_cost_tolerance;
         self.solve_with(targets, qpos, prev, pos_err, ori_err, self.frame_smoothness, self.cfg.max_iterations, tol)
     }

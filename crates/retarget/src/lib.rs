@@ -20,8 +20,8 @@ mod pipeline;
 pub mod shard;
 
 pub use batch::{retarget_batch, retarget_batch_shard, ClipEntry, ErrorSums, Export, Manifest, FINGERPRINT_FILE};
+pub use clip::ClipError;
 pub use clip::{RetargetMeta, RetargetedClip};
 pub use export::{export_beyondmimic, export_soma_csv};
 pub use ik::{BodyIk, IkConfig, IkStats};
 pub use pipeline::{resample_qpos, Retargeter};
-pub use clip::ClipError;

@@ -28,11 +28,7 @@ impl<'a> Retargeter<'a> {
     /// calibration, IK settings — as a SHA-256 hex digest. A batch folder records it, so a
     /// rerun never mixes clips made another way.
     pub fn fingerprint(&self) -> String {
-        bodyhand_fileio::Fingerprint::new()
-            .part(self.robot.signature())
-            .json(self.calibration)
-            .json(&self.cfg)
-            .hex()
+        bodyhand_fileio::Fingerprint::new().part(self.robot.signature()).json(self.calibration).json(&self.cfg).hex()
     }
 
     pub fn new(robot: &'a Robot, calibration: &'a Calibration, cfg: IkConfig) -> Result<Self, String> {

@@ -99,28 +99,38 @@ pub fn merge_manifests(out_dir: &Path, count: usize, inputs: &[PathBuf]) -> Resu
     let mut m = merged.expect("count > 0");
     // A single run lists entries in input order: clips by their output file, failures by
     // the input path they name.
-    let by_file: std::collections::HashMap<String, usize> = inputs.iter().enumerate().map(|(i, p)| (crate::batch::out_name(p), i)).collect();
-    let by_source: std::collections::HashMap<String, usize> = inputs.iter().enumerate().map(|(i, p)| (p.display().to_string(), i)).collect();
+    let by_file: std::collections::HashMap<String, usize> =
+        inputs.iter().enumerate().map(|(i, p)| (crate::batch::out_name(p), i)).collect();
+    let by_source: std::collections::HashMap<String, usize> =
+        inputs.iter().enumerate().map(|(i, p)| (p.display().to_string(), i)).collect();
     let mut clips = Vec::with_capacity(m.clips.len());
     for c in m.clips.drain(..) {
-        let i = *by_file.get(&c.file).ok_or_else(|| format!("{}: clip {} of a shard manifest is not one of the inputs", out_dir.display(), c.file))?;
+        let i = *by_file
+            .get(&c.file)
+            .ok_or_else(|| format!("{}: clip {} of a shard manifest is not one of the inputs", out_dir.display(), c.file))?;
         clips.push((i, c));
     }
     clips.sort_by_key(|(i, _)| *i);
-    m.clips = clips.into_iter().map(|(_, mut c)| {
-        c.resumed = false;
-        c
-    }).collect();
+    m.clips = clips
+        .into_iter()
+        .map(|(_, mut c)| {
+            c.resumed = false;
+            c
+        })
+        .collect();
     let mut failed = Vec::with_capacity(m.failed.len());
     for f in m.failed.drain(..) {
-        let i = *by_source.get(&f.0).ok_or_else(|| format!("{}: failed input {} of a shard manifest is not one of the inputs", out_dir.display(), f.0))?;
+        let i = *by_source
+            .get(&f.0)
+            .ok_or_else(|| format!("{}: failed input {} of a shard manifest is not one of the inputs", out_dir.display(), f.0))?;
         failed.push((i, f));
     }
     failed.sort_by_key(|(i, _)| *i);
     m.failed = failed.into_iter().map(|(_, f)| f).collect();
     // Every shard has finished: what a killed one left half-written can go.
     bodyhand_fileio::remove_stale_temporaries(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
-    bodyhand_fileio::write_json_atomic(&out_dir.join("manifest.json"), &m).map_err(|e| format!("{}: {e}", out_dir.join("manifest.json").display()))?;
+    bodyhand_fileio::write_json_atomic(&out_dir.join("manifest.json"), &m)
+        .map_err(|e| format!("{}: {e}", out_dir.join("manifest.json").display()))?;
     Ok(m)
 }
 

@@ -32,17 +32,16 @@ fn first_frame_is_converged_so_a_static_clip_does_not_drift() {
         };
         let out = rt.retarget(&mut ik, &clip);
         for f in 1..out.frames() {
-            let worst = robot
-                .body_joints
-                .iter()
-                .map(|j| (out.qpos[f][j.qpos_adr] - out.qpos[f - 1][j.qpos_adr]).abs())
-                .fold(0.0f64, f64::max);
+            let worst =
+                robot.body_joints.iter().map(|j| (out.qpos[f][j.qpos_adr] - out.qpos[f - 1][j.qpos_adr]).abs()).fold(0.0f64, f64::max);
             assert!(worst.to_degrees() < 0.05, "{pose}: a body joint moved {:.3} deg on frame {f}", worst.to_degrees());
             let base = (0..3).map(|a| (out.qpos[f][a] - out.qpos[f - 1][a]).abs()).fold(0.0f64, f64::max);
             assert!(base < 1e-4, "{pose}: the base moved {:.3} mm on frame {f}", base * 1e3);
         }
         // and a longer solve from frame 0's answer finds nothing better
-        let mut long = Retargeter::new(&robot, &cal, IkConfig { smoothness_weight: 0.0, max_iterations: 2000, ..Default::default() }).unwrap().solver();
+        let mut long = Retargeter::new(&robot, &cal, IkConfig { smoothness_weight: 0.0, max_iterations: 2000, ..Default::default() })
+            .unwrap()
+            .solver();
         let mut q = out.qpos[0].clone();
         let prev = q.clone();
         let ne = out.meta.effectors.len();

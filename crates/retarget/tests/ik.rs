@@ -16,7 +16,12 @@ fn identity_calibration(robot: &Robot) -> Calibration {
         mode: Mode::Triaxial,
         poses: vec![],
         subject_height: 1.6,
-        root: RootCalibration { height_ratio: 1.0, horizontal_scale: 1.0, orientation_offset: [1.0, 0.0, 0.0, 0.0], height_residual_mm: 0.0 },
+        root: RootCalibration {
+            height_ratio: 1.0,
+            horizontal_scale: 1.0,
+            orientation_offset: [1.0, 0.0, 0.0, 0.0],
+            height_residual_mm: 0.0,
+        },
         effectors: robot
             .effectors
             .iter()
@@ -89,13 +94,8 @@ fn reaches_reachable_targets_within_5mm_and_holds_limits() {
             let v = q[j.qpos_adr];
             assert!(v >= j.range[0] && v <= j.range[1], "{} = {v} outside {:?}", j.name, j.range);
         }
-        let wrists: Vec<f64> = cal
-            .effectors
-            .iter()
-            .enumerate()
-            .filter(|(_, e)| e.name.ends_with("wrist"))
-            .map(|(k, _)| pe[k + 1])
-            .collect();
+        let wrists: Vec<f64> =
+            cal.effectors.iter().enumerate().filter(|(_, e)| e.name.ends_with("wrist")).map(|(k, _)| pe[k + 1]).collect();
         worst_wrist = wrists.into_iter().fold(worst_wrist, f64::max);
     }
     assert!(worst_wrist < 0.005, "worst wrist error {worst_wrist} m");

@@ -16,7 +16,11 @@ fn mini(dir: &Path) -> Robot {
 }
 
 fn pose(root_z: f64, joints: &[(&str, f64)]) -> RobotPose {
-    RobotPose { root_pos: [0.0, 0.0, root_z], root_quat: [1.0, 0.0, 0.0, 0.0], joints: joints.iter().map(|(k, v)| (k.to_string(), *v)).collect() }
+    RobotPose {
+        root_pos: [0.0, 0.0, root_z],
+        root_quat: [1.0, 0.0, 0.0, 0.0],
+        joints: joints.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+    }
 }
 
 #[test]
@@ -31,7 +35,20 @@ fn mini_robot_is_calibrated_and_retargeted_through_its_profile() {
         ("forward", pose(0.62, &[("lshoulder", -1.5), ("rshoulder", -1.5), ("lelbow", 0.0), ("relbow", 0.0)])),
         ("up", pose(0.62, &[("lshoulder", -2.9), ("rshoulder", -2.9)])),
         ("squat", pose(0.45, &[("lhip", -1.2), ("rhip", -1.2), ("lknee", 2.0), ("rknee", 2.0), ("lshoulder", -1.0), ("rshoulder", -0.5)])),
-        ("together", pose(0.62, &[("lshoulder", -1.2), ("rshoulder", -1.2), ("lelbow", -1.0), ("relbow", -1.0), ("lshoulder_roll", 0.3), ("rshoulder_roll", -0.3)])),
+        (
+            "together",
+            pose(
+                0.62,
+                &[
+                    ("lshoulder", -1.2),
+                    ("rshoulder", -1.2),
+                    ("lelbow", -1.0),
+                    ("relbow", -1.0),
+                    ("lshoulder_roll", 0.3),
+                    ("rshoulder_roll", -0.3),
+                ],
+            ),
+        ),
         ("reach", pose(0.62, &[("lshoulder_roll", 2.0), ("lshoulder", -0.5), ("relbow", -1.5)])),
     ];
     let pairs = PairSet {
@@ -39,7 +56,11 @@ fn mini_robot_is_calibrated_and_retargeted_through_its_profile() {
         subject_height: 1.7,
         poses: poses
             .iter()
-            .map(|(n, p)| PosePair { name: n.to_string(), human: p.forward(&robot).unwrap().as_stretched_human(&robot, stretch, height_ratio), robot: p.clone() })
+            .map(|(n, p)| PosePair {
+                name: n.to_string(),
+                human: p.forward(&robot).unwrap().as_stretched_human(&robot, stretch, height_ratio),
+                robot: p.clone(),
+            })
             .collect(),
     };
     let cal = calibrate(&robot, &pairs, Mode::Triaxial, Path::new("mini_pairs.json")).unwrap();
@@ -54,7 +75,10 @@ fn mini_robot_is_calibrated_and_retargeted_through_its_profile() {
     let frames: Vec<_> = (0..=100)
         .map(|k| {
             let s = k as f64 / 100.0;
-            let p = pose(0.62, &[("lshoulder", -1.4 * s), ("lelbow", -0.8 * s), ("rshoulder_roll", -1.2 * s), ("lhip", -0.3 * s), ("lknee", 0.5 * s)]);
+            let p = pose(
+                0.62,
+                &[("lshoulder", -1.4 * s), ("lelbow", -0.8 * s), ("rshoulder_roll", -1.2 * s), ("lhip", -0.3 * s), ("lknee", 0.5 * s)],
+            );
             p.forward(&robot).unwrap().as_stretched_human(&robot, stretch, height_ratio)
         })
         .collect();

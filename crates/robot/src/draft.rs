@@ -207,14 +207,14 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
     let file = |m: String| format!("{}: {m}", mjcf.display());
     let mut model = MjModel::from_xml(mjcf).map_err(|e| file(format!("MuJoCo cannot load the MJCF: {e}")))?;
     let mut scene = mjcf.to_path_buf();
-    let has_floor = |m: &MjModel| (0..m.ffi().ngeom as usize).any(|g| m.geom_bodyid()[g] == 0 && m.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE);
+    let has_floor =
+        |m: &MjModel| (0..m.ffi().ngeom as usize).any(|g| m.geom_bodyid()[g] == 0 && m.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE);
     if !has_floor(&model) {
         // The robot file of a scene/robot pair: use the scene that includes it.
         let dir = mjcf.parent().unwrap_or(Path::new("."));
         let fname = mjcf.file_name().and_then(|f| f.to_str()).unwrap_or("");
-        let mut candidates: Vec<PathBuf> = std::fs::read_dir(dir)
-            .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
-            .unwrap_or_default();
+        let mut candidates: Vec<PathBuf> =
+            std::fs::read_dir(dir).map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect()).unwrap_or_default();
         candidates.retain(|p| {
             p.extension().is_some_and(|e| e == "xml")
                 && std::fs::read_to_string(p).is_ok_and(|t| t.contains(&format!("file=\"{fname}\"")) && t.contains("<include"))
@@ -231,7 +231,8 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
                     confirm.push("the MJCF has no floor plane: the plant and `robot lint` need one (point mjcf at a scene)".into());
                 }
             }
-            None => confirm.push("the MJCF has no floor plane and no scene in its folder includes it: point mjcf at a scene with a floor".into()),
+            None => confirm
+                .push("the MJCF has no floor plane and no scene in its folder includes it: point mjcf at a scene with a floor".into()),
         }
     }
     let m = &model;
@@ -247,10 +248,11 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
     let nkey = m.ffi().nkey as usize;
     let nq = m.ffi().nq as usize;
     let key_names: Vec<String> = (0..nkey).map(|k| tree.name(MjtObjBase::mjOBJ_KEY, k)).collect();
-    let key = ["home", "stand", "standing", "default", "init"]
-        .iter()
-        .find_map(|n| key_names.iter().position(|k| k == n))
-        .or(if nkey > 0 { Some(0) } else { None });
+    let key = ["home", "stand", "standing", "default", "init"].iter().find_map(|n| key_names.iter().position(|k| k == n)).or(if nkey > 0 {
+        Some(0)
+    } else {
+        None
+    });
     let mut q = match key {
         Some(k) => m.key_qpos()[k * nq..(k + 1) * nq].to_vec(),
         None => m.qpos0().to_vec(),
@@ -293,7 +295,10 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
         if gain > 0.0 && (bias[1] + gain).abs() < 1e-9 * gain.max(1.0) {
             commanded[j] = true;
         } else {
-            confirm.push(format!("joint '{}' has an actuator that is not a position actuator; it is left out of the profile", tree.name(MjtObjBase::mjOBJ_JOINT, j)));
+            confirm.push(format!(
+                "joint '{}' has an actuator that is not a position actuator; it is left out of the profile",
+                tree.name(MjtObjBase::mjOBJ_JOINT, j)
+            ));
         }
     }
     let robot_bodies = subtree_bodies(m, root);
@@ -404,15 +409,17 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
             continue;
         }
         if fingers.len() > 5 {
-            confirm.push(format!("'{}' carries {} finger chains; bodyhand hands have 3 to 5, so no hand is drafted", tree.body(h), fingers.len()));
+            confirm.push(format!(
+                "'{}' carries {} finger chains; bodyhand hands have 3 to 5, so no hand is drafted",
+                tree.body(h),
+                fingers.len()
+            ));
             continue;
         }
         // which finger each chain is
         let base: Vec<V3> = fingers.iter().map(|&f| tree.xpos(f)).collect();
-        let by_name: Vec<Option<usize>> = fingers
-            .iter()
-            .map(|&f| subtree_bodies(m, f).iter().find_map(|&b| finger_of_name(&tree.body(b))))
-            .collect();
+        let by_name: Vec<Option<usize>> =
+            fingers.iter().map(|&f| subtree_bodies(m, f).iter().find_map(|&b| finger_of_name(&tree.body(b)))).collect();
         let mut slots: Vec<usize>;
         let named = by_name.iter().all(|x| x.is_some()) && {
             let mut v: Vec<usize> = by_name.iter().map(|x| x.expect("checked")).collect();
@@ -468,7 +475,8 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
                     if commanded[j] {
                         group_joints.push(j);
                     } else if m.jnt_type()[j] == MjtJoint::mjJNT_HINGE {
-                        let coupled = (0..m.ffi().neq as usize).any(|e| m.eq_type()[e] == MjtEq::mjEQ_JOINT && m.eq_obj1id()[e] as usize == j);
+                        let coupled =
+                            (0..m.ffi().neq as usize).any(|e| m.eq_type()[e] == MjtEq::mjEQ_JOINT && m.eq_obj1id()[e] as usize == j);
                         if !coupled {
                             let src = group_joints.last().map(|&a| jname(a)).unwrap_or_default();
                             passive.push((jname(j), src));
@@ -520,13 +528,16 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
         let curl = before.iter().zip(&after).fold([0.0; 3], |a, (b, c)| add(a, sub(*c, *b)));
         let curl_perp = sub(curl, scale(z, dot(curl, z)));
         if norm(curl_perp) < 1e-6 {
-            confirm.push(format!("{} hand: flexing the fingers does not move their tips; the palm normal is a guess", ["left", "right"][s]));
+            confirm
+                .push(format!("{} hand: flexing the fingers does not move their tips; the palm normal is a guess", ["left", "right"][s]));
         }
         let x = unit(if norm(curl_perp) < 1e-6 { cross(z, [0.0, 0.0, 1.0]) } else { curl_perp });
         let y = cross(z, x);
         let r = tree.d.xmat()[h];
         // palm axes in the hand-root body frame (columns x, y, z)
-        let local = |v: V3| [r[0] * v[0] + r[3] * v[1] + r[6] * v[2], r[1] * v[0] + r[4] * v[1] + r[7] * v[2], r[2] * v[0] + r[5] * v[1] + r[8] * v[2]];
+        let local = |v: V3| {
+            [r[0] * v[0] + r[3] * v[1] + r[6] * v[2], r[1] * v[0] + r[4] * v[1] + r[7] * v[2], r[2] * v[0] + r[5] * v[1] + r[8] * v[2]]
+        };
         let (lx, ly, lz) = (local(x), local(y), local(z));
         let rot = [[lx[0], ly[0], lz[0]], [lx[1], ly[1], lz[1]], [lx[2], ly[2], lz[2]]];
         let palm_world = add(wrist, scale(sub(mean_base, wrist), 0.5));
@@ -562,7 +573,8 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
             head.push(j);
         }
     }
-    let unplaced: Vec<String> = head.iter().filter(|&&j| body_side(&tree, m.jnt_bodyid()[j] as usize).is_some()).map(|&j| jname(j)).collect();
+    let unplaced: Vec<String> =
+        head.iter().filter(|&&j| body_side(&tree, m.jnt_bodyid()[j] as usize).is_some()).map(|&j| jname(j)).collect();
     if !unplaced.is_empty() {
         confirm.push(format!("joints {} sit off the centre line but in no limb; they were put in the head group", unplaced.join(", ")));
     }
@@ -652,7 +664,11 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
     let name = out.file_stem().and_then(|s| s.to_str()).unwrap_or("robot").to_string();
     let mut t = String::new();
     let _ = writeln!(t, "# Robot profile drafted by `bodyhand robot init {}`.", mjcf.display());
-    let _ = writeln!(t, "# Check every line marked in the command's \"confirm\" list, then run `bodyhand robot lint --robot {}`.\n", out.display());
+    let _ = writeln!(
+        t,
+        "# Check every line marked in the command's \"confirm\" list, then run `bodyhand robot lint --robot {}`.\n",
+        out.display()
+    );
     let _ = writeln!(t, "[robot]\nname = \"{name}\"\nmjcf = \"{}\"\nroot_body = \"{}\"", mjcf_rel.display(), tree.body(root));
     if let Some(k) = key {
         let _ = writeln!(t, "default_keyframe = \"{}\"", key_names[k]);
@@ -742,7 +758,8 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
         }
         let _ = writeln!(t, "]");
     }
-    confirm.push("residual bounds are the reference robot's (legs 0.3, waist 0.8, head 0, arms 0.8 in action units; hands 0.15 rad)".into());
+    confirm
+        .push("residual bounds are the reference robot's (legs 0.3, waist 0.8, head 0, arms 0.8 in action units; hands 0.15 rad)".into());
     let hand_dofs = hands.iter().flatten().map(|h| h.group_joints.len()).sum();
     Ok(Draft {
         profile_toml: t,

@@ -5,13 +5,13 @@
 //! truth every later stage (retargeting, hands, plant, policy) reads joint order,
 //! limits, gains, action scales and site ids from. Nothing robot-specific lives in code.
 
+pub mod draft;
+pub mod geometry;
+pub mod lint;
+pub mod physics;
 mod profile;
 mod robot;
 mod stats;
-pub mod geometry;
-pub mod draft;
-pub mod lint;
-pub mod physics;
 
 pub use profile::{ContactsSpec, EffectorSpec, FrameSpec, GainPolicy, GroupKind, GroupSpec, HandSpec, PdSpec, RobotProfile};
 pub use robot::{Contacts, Effector, Group, Hand, JointInfo, Robot, RobotError, FINGER_NAMES, NO_SITE};

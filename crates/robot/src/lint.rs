@@ -23,7 +23,11 @@ fn check(name: impl Into<String>, ok: bool, message: impl Into<String>) -> LintC
 }
 
 /// Point of site `s` in the frame of site `frame` (data's current kinematics).
-fn in_site_frame<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(d: &mujoco_rs::prelude::MjData<M>, frame: usize, p: [f64; 3]) -> [f64; 3] {
+fn in_site_frame<M: mujoco_rs::wrappers::mj_model::traits::ModelType>(
+    d: &mujoco_rs::prelude::MjData<M>,
+    frame: usize,
+    p: [f64; 3],
+) -> [f64; 3] {
     let o = d.site_xpos()[frame];
     let r = d.site_xmat()[frame];
     let v = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
@@ -130,7 +134,10 @@ pub fn lint(robot: &Robot) -> Vec<LintCheck> {
         out.push(check(
             format!("palm_z:{side}"),
             mean_z > 0.0,
-            format!("the {side} fingertips lie {:+.1} mm from the wrist along the palm z axis (z points wrist -> middle finger)", mean_z * 1e3),
+            format!(
+                "the {side} fingertips lie {:+.1} mm from the wrist along the palm z axis (z points wrist -> middle finger)",
+                mean_z * 1e3
+            ),
         ));
         // the knuckle line: y runs little -> index on a right hand, index -> little on a left one
         if let (Some(i), Some(o)) = (h.fingers.iter().position(|&f| f == 1), h.fingers.iter().rposition(|&f| f > 1)) {

@@ -9,8 +9,8 @@
 //! `unsafe`.
 
 use mujoco_rs::mujoco_c::{
-    mjContact, mjData, mjModel, mjcb_time, mjtNum, mjtTimer, mjtWarning, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_jacSite, mj_makeData, mj_step, mj_step1,
-    mj_step2, mju_mat2Quat,
+    mjContact, mjData, mjModel, mj_copyModel, mj_deleteData, mj_deleteModel, mj_forward, mj_jacSite, mj_makeData, mj_step, mj_step1,
+    mj_step2, mjcb_time, mjtNum, mjtTimer, mjtWarning, mju_mat2Quat,
 };
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::traits::ModelType;

@@ -199,4 +199,3 @@ pub struct HandSpec {
     #[serde(default)]
     pub fingers: Option<Vec<String>>,
 }
-

@@ -149,9 +149,8 @@ impl Robot {
     pub fn load(profile_path: impl AsRef<Path>) -> Result<Robot, RobotError> {
         let path = profile_path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read profile: {e}")))?;
-        let profile: RobotProfile = toml::from_str(&text).map_err(|e| {
-            err(path, format!("invalid profile TOML: {}", e.message().trim()))
-        })?;
+        let profile: RobotProfile =
+            toml::from_str(&text).map_err(|e| err(path, format!("invalid profile TOML: {}", e.message().trim())))?;
         let base = path.parent().unwrap_or(Path::new("."));
         let mjcf_path = base.join(&profile.robot.mjcf);
         if !mjcf_path.is_file() {
@@ -170,9 +169,7 @@ impl Robot {
     ) -> Result<Robot, RobotError> {
         let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let find = |model: &MjModel, ty: MjtObjBase, what: &str, name: &str| -> Result<usize, RobotError> {
-            model
-                .name_to_id(ty, name)
-                .ok_or_else(|| err(path, format!("{what} '{name}' does not exist in {}", mjcf_path.display())))
+            model.name_to_id(ty, name).ok_or_else(|| err(path, format!("{what} '{name}' does not exist in {}", mjcf_path.display())))
         };
         let root_body = find(&model, MjtObjBase::mjOBJ_BODY, "root body", &profile.robot.root_body)?;
         let root_jnt = (0..model.ffi().njnt as usize)

@@ -51,7 +51,11 @@ fn actuatorfrcrange_only_effort_limits_load() {
 
 #[test]
 fn a_joint_without_any_effort_limit_is_named() {
-    let xml = MINI_MJCF.replacen("<position joint=\"lknee\" kp=\"50\" kv=\"2\" forcerange=\"-60 60\"/>", "<position joint=\"lknee\" kp=\"50\" kv=\"2\"/>", 1);
+    let xml = MINI_MJCF.replacen(
+        "<position joint=\"lknee\" kp=\"50\" kv=\"2\" forcerange=\"-60 60\"/>",
+        "<position joint=\"lknee\" kp=\"50\" kv=\"2\"/>",
+        1,
+    );
     let e = one_line(load(&xml, MINI_PROFILE).unwrap_err());
     assert!(e.contains("'lknee'") && e.contains("actuatorfrcrange"), "{e}");
 }
@@ -63,7 +67,8 @@ fn out_of_range_keyframe_is_refused_with_one_line_naming_the_joint() {
     let e = one_line(load(&xml, MINI_PROFILE).unwrap_err());
     assert!(e.contains("'lelbow'") && e.contains("outside its range") && e.contains("keyframe 'stand'"), "{e}");
     // a default pose in the profile repairs it without touching the MJCF
-    let fixed = MINI_PROFILE.replace("default_keyframe = \"stand\"\n", "default_keyframe = \"stand\"\n\n[robot.default_pose]\nlelbow = -0.3\n");
+    let fixed =
+        MINI_PROFILE.replace("default_keyframe = \"stand\"\n", "default_keyframe = \"stand\"\n\n[robot.default_pose]\nlelbow = -0.3\n");
     let r = load(&xml, &fixed).unwrap();
     let elbow = r.body_joints.iter().find(|j| j.name == "lelbow").unwrap();
     assert_eq!(elbow.default_pos, -0.3);
@@ -136,7 +141,10 @@ fn body_plus_offset_effectors_become_sites_at_that_point() {
         }
     }
     // a frame on a body that does not exist is named
-    let e = one_line(load(MINI_MJCF, &MINI_PROFILE.replace("site = \"lhand_site\"", "site = { body = \"lpaw\", offset = [0.0, 0.0, -0.2] }")).unwrap_err());
+    let e = one_line(
+        load(MINI_MJCF, &MINI_PROFILE.replace("site = \"lhand_site\"", "site = { body = \"lpaw\", offset = [0.0, 0.0, -0.2] }"))
+            .unwrap_err(),
+    );
     assert!(e.contains("body 'lpaw'"), "{e}");
 }
 

@@ -52,7 +52,8 @@ impl LinkKey {
         let text = std::str::from_utf8(bytes).ok().map(str::trim);
         match text {
             Some(t) if !t.is_empty() && t.len() % 2 == 0 && t.bytes().all(|b| b.is_ascii_hexdigit()) => {
-                let key: Vec<u8> = (0..t.len()).step_by(2).map(|i| u8::from_str_radix(&t[i..i + 2], 16).expect("checked hex digits")).collect();
+                let key: Vec<u8> =
+                    (0..t.len()).step_by(2).map(|i| u8::from_str_radix(&t[i..i + 2], 16).expect("checked hex digits")).collect();
                 LinkKey::from_bytes(&key)
             }
             Some("") => Err("the link key file is empty".into()),

@@ -256,4 +256,3 @@ impl ReceiveBuffer {
         bodyhand_motion::ops::interpolate_into(&self.frames[pa], &self.frames[pb], alpha, out);
     }
 }
-

@@ -73,7 +73,9 @@ pub fn encode_into(cmd: &CommandOut<'_>, names_hash: u64, stream_id: u32, key: O
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.push(cmd.state);
-    let flags = [(cmd.tracking, FLAG_TRACKING), (cmd.engaged, FLAG_ENGAGED), (cmd.estop, FLAG_ESTOP), (key.is_some(), FLAG_MAC)].iter().fold(0, |f, (on, bit)| if *on { f | bit } else { f });
+    let flags = [(cmd.tracking, FLAG_TRACKING), (cmd.engaged, FLAG_ENGAGED), (cmd.estop, FLAG_ESTOP), (key.is_some(), FLAG_MAC)]
+        .iter()
+        .fold(0, |f, (on, bit)| if *on { f | bit } else { f });
     out.push(flags);
     out.extend_from_slice(&cmd.seq.to_le_bytes());
     out.extend_from_slice(&stream_id.to_le_bytes());

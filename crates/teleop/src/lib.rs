@@ -27,15 +27,15 @@ pub mod runtime;
 pub mod safety;
 pub mod state_stream;
 
+pub use auth::{Authentication, LinkKey, LinkKeyError};
 pub use buffer::{BufferConfig, ReceiveBuffer, CONTROL_DT, WINDOW_FUTURE, WINDOW_LEN, WINDOW_PAST};
 pub use command_stream::{CommandOut, CommandSender};
 pub use config::TeleopConfig;
 pub use convert::{CanonicalToXr, XrToCanonical};
 pub use link::{LinkConfig, LinkMonitor, LinkState};
-pub use auth::{Authentication, LinkKey, LinkKeyError};
+pub use live_control::{ControlledSource, SimSink};
 pub use protocol::{decode, encode, DecodeError, OperatorMode, XrPacket};
 pub use replay::{replay, ReplayControl, ReplayOptions, ReplayPlan, ReplayReport};
 pub use runtime::{BindError, CommandSink, CommandSource, EngageRequest, Engagement, LocalControl, Runtime, RuntimeReport};
 pub use safety::{SafetyConfig, SafetyFilter};
-pub use live_control::{ControlledSource, SimSink};
 pub use state_stream::RobotLink;

@@ -26,17 +26,18 @@ impl Default for LinkConfig {
 impl LinkConfig {
     pub fn validate(&self) -> Result<(), String> {
         let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("link.{name} = {v} must be a positive number of seconds")) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("link.{name} = {v} must be a positive number of seconds"))
+            }
         };
         pos("stale_after_s", self.stale_after_s)?;
         pos("fade_s", self.fade_s)?;
         pos("lost_after_s", self.lost_after_s)?;
         pos("ramp_up_s", self.ramp_up_s)?;
         if self.lost_after_s <= self.stale_after_s {
-            return Err(format!(
-                "link.lost_after_s = {} must exceed link.stale_after_s = {}",
-                self.lost_after_s, self.stale_after_s
-            ));
+            return Err(format!("link.lost_after_s = {} must exceed link.stale_after_s = {}", self.lost_after_s, self.stale_after_s));
         }
         if self.resume_frames == 0 {
             return Err("link.resume_frames must be at least 1".into());
@@ -98,7 +99,15 @@ pub struct LinkMonitor {
 impl LinkMonitor {
     pub fn new(cfg: LinkConfig) -> Result<LinkMonitor, String> {
         cfg.validate()?;
-        Ok(LinkMonitor { cfg, state: LinkState::Lost, authority: 0.0, last_frame: None, last_update: None, run: 0, counters: LinkCounters::default() })
+        Ok(LinkMonitor {
+            cfg,
+            state: LinkState::Lost,
+            authority: 0.0,
+            last_frame: None,
+            last_update: None,
+            run: 0,
+            counters: LinkCounters::default(),
+        })
     }
 
     pub fn state(&self) -> LinkState {

@@ -86,18 +86,60 @@ pub const QUAT_NORM_TOLERANCE: f32 = 1e-2;
 
 /// OpenXR hand joint names in XR_HAND_JOINT order.
 pub const XR_HAND_JOINT_NAMES: [&str; HAND_JOINTS] = [
-    "palm", "wrist", "thumb_metacarpal", "thumb_proximal", "thumb_distal", "thumb_tip", "index_metacarpal",
-    "index_proximal", "index_intermediate", "index_distal", "index_tip", "middle_metacarpal", "middle_proximal",
-    "middle_intermediate", "middle_distal", "middle_tip", "ring_metacarpal", "ring_proximal", "ring_intermediate",
-    "ring_distal", "ring_tip", "little_metacarpal", "little_proximal", "little_intermediate", "little_distal",
+    "palm",
+    "wrist",
+    "thumb_metacarpal",
+    "thumb_proximal",
+    "thumb_distal",
+    "thumb_tip",
+    "index_metacarpal",
+    "index_proximal",
+    "index_intermediate",
+    "index_distal",
+    "index_tip",
+    "middle_metacarpal",
+    "middle_proximal",
+    "middle_intermediate",
+    "middle_distal",
+    "middle_tip",
+    "ring_metacarpal",
+    "ring_proximal",
+    "ring_intermediate",
+    "ring_distal",
+    "ring_tip",
+    "little_metacarpal",
+    "little_proximal",
+    "little_intermediate",
+    "little_distal",
     "little_tip",
 ];
 
 /// SMPL-24 joint names: the canonical 22, then the two hand joints.
 pub const SMPL24_NAMES: [&str; BODY_JOINTS] = [
-    "pelvis", "l_hip", "r_hip", "spine1", "l_knee", "r_knee", "spine2", "l_ankle", "r_ankle", "spine3", "l_foot",
-    "r_foot", "neck", "l_collar", "r_collar", "head", "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist",
-    "r_wrist", "l_hand", "r_hand",
+    "pelvis",
+    "l_hip",
+    "r_hip",
+    "spine1",
+    "l_knee",
+    "r_knee",
+    "spine2",
+    "l_ankle",
+    "r_ankle",
+    "spine3",
+    "l_foot",
+    "r_foot",
+    "neck",
+    "l_collar",
+    "r_collar",
+    "head",
+    "l_shoulder",
+    "r_shoulder",
+    "l_elbow",
+    "r_elbow",
+    "l_wrist",
+    "r_wrist",
+    "l_hand",
+    "r_hand",
 ];
 
 /// One pose: position (m) and orientation (w, x, y, z), XR world frame.
@@ -388,7 +430,11 @@ impl Default for PlausibleBody {
 
 impl PlausibleBody {
     pub fn validate(&self) -> Result<(), String> {
-        for (name, v) in [("max_position_m", self.max_position_m), ("max_body_extent_m", self.max_body_extent_m), ("max_hand_extent_m", self.max_hand_extent_m)] {
+        for (name, v) in [
+            ("max_position_m", self.max_position_m),
+            ("max_body_extent_m", self.max_body_extent_m),
+            ("max_hand_extent_m", self.max_hand_extent_m),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("input.{name} = {v} must be a positive distance (m)"));
             }

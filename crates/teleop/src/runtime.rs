@@ -112,7 +112,15 @@ pub struct ReceiveCounters {
 impl ReceiveCounters {
     /// Datagrams that arrived but did not become frames.
     pub fn dropped(&self) -> u64 {
-        self.malformed + self.bad_mac + self.wrong_peer + self.duplicates + self.out_of_order + self.old_stream + self.implausible + self.no_body + self.flood_overflow
+        self.malformed
+            + self.bad_mac
+            + self.wrong_peer
+            + self.duplicates
+            + self.out_of_order
+            + self.old_stream
+            + self.implausible
+            + self.no_body
+            + self.flood_overflow
     }
 
     /// The rejections by reason (the `--json` `rejected` object).
@@ -363,7 +371,13 @@ pub enum BindError {
 impl Runtime {
     /// Binds `listen` (non-blocking); operator packets are believed as `auth` says.
     /// `template` only initializes frame storage.
-    pub fn bind(listen: SocketAddr, cfg: TeleopConfig, safety: SafetyFilter, template: &HumanFrame, auth: Authentication) -> Result<Runtime, BindError> {
+    pub fn bind(
+        listen: SocketAddr,
+        cfg: TeleopConfig,
+        safety: SafetyFilter,
+        template: &HumanFrame,
+        auth: Authentication,
+    ) -> Result<Runtime, BindError> {
         cfg.validate().map_err(BindError::Config)?;
         let socket = UdpSocket::bind(listen).map_err(|error| BindError::Listen { listen, error })?;
         socket.set_nonblocking(true)?;
@@ -623,7 +637,11 @@ impl Runtime {
         let now = at.saturating_duration_since(self.start).as_secs_f64();
         self.last_tick = now;
         self.estop_this_tick = false;
-        for (flag, r) in [(self.local.estop.clone(), EngageRequest::EStop), (self.local.disengage.clone(), EngageRequest::Disengage), (self.local.engage.clone(), EngageRequest::Engage)] {
+        for (flag, r) in [
+            (self.local.estop.clone(), EngageRequest::EStop),
+            (self.local.disengage.clone(), EngageRequest::Disengage),
+            (self.local.engage.clone(), EngageRequest::Engage),
+        ] {
             if flag.swap(false, Ordering::SeqCst) {
                 self.request(r, RequestSource::Local);
             }
@@ -659,7 +677,11 @@ impl Runtime {
             }
             None => self.link.authority(),
         };
-        self.engage_authority = if self.engagement == Engagement::Engaged { (self.engage_authority + CONTROL_DT / self.cfg.link.ramp_up_s).min(1.0) } else { 0.0 };
+        self.engage_authority = if self.engagement == Engagement::Engaged {
+            (self.engage_authority + CONTROL_DT / self.cfg.link.ramp_up_s).min(1.0)
+        } else {
+            0.0
+        };
         let authority = link_authority.min(self.engage_authority);
         // Start from where the robot stands: its measured pose once it reports one; a
         // sink with no state channel is assumed at the hold pose once engaged.
@@ -754,7 +776,13 @@ impl Runtime {
 
     /// Runs ticks on the 50 Hz grid until `stop` is set, `duration_s` has passed, or
     /// the stream has ended.
-    pub fn run(&mut self, source: &mut dyn CommandSource, sink: &mut dyn CommandSink, stop: &AtomicBool, duration_s: Option<f64>) -> RuntimeReport {
+    pub fn run(
+        &mut self,
+        source: &mut dyn CommandSource,
+        sink: &mut dyn CommandSink,
+        stop: &AtomicBool,
+        duration_s: Option<f64>,
+    ) -> RuntimeReport {
         let period = Duration::from_secs_f64(CONTROL_DT);
         let begin = Instant::now();
         let mut next = begin;

@@ -38,7 +38,11 @@ impl Default for SafetyConfig {
 impl SafetyConfig {
     pub fn validate(&self) -> Result<(), String> {
         let rate = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("safety.{name} = {v} must be a positive rate (rad/s)")) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("safety.{name} = {v} must be a positive rate (rad/s)"))
+            }
         };
         rate("default_rate_rad_per_s", self.default_rate_rad_per_s)?;
         for (g, v) in &self.group_rate_rad_per_s {
@@ -120,11 +124,23 @@ enum Join {
 impl SafetyFilter {
     /// From explicit per-joint limits, per-tick steps (rad) and hold pose. The output
     /// starts at the hold pose: the robot is assumed to stand there when the loop starts.
-    pub fn new(lo: Vec<f64>, hi: Vec<f64>, max_step: Vec<f64>, hold_pose: Vec<f64>, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, String> {
+    pub fn new(
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        max_step: Vec<f64>,
+        hold_pose: Vec<f64>,
+        dt: f64,
+        cfg: &SafetyConfig,
+    ) -> Result<SafetyFilter, String> {
         cfg.validate()?;
         let n = lo.len();
         if hi.len() != n || max_step.len() != n || hold_pose.len() != n {
-            return Err(format!("safety: {n} lower limits but {} upper, {} rates, {} hold positions", hi.len(), max_step.len(), hold_pose.len()));
+            return Err(format!(
+                "safety: {n} lower limits but {} upper, {} rates, {} hold positions",
+                hi.len(),
+                max_step.len(),
+                hold_pose.len()
+            ));
         }
         for i in 0..n {
             if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {
@@ -134,7 +150,8 @@ impl SafetyFilter {
                 return Err(format!("safety: joint {i} has rate limit {} rad/tick", max_step[i]));
             }
         }
-        let hold: Vec<f64> = (0..n).map(|i| if hold_pose[i].is_finite() { hold_pose[i].clamp(lo[i], hi[i]) } else { 0.5 * (lo[i] + hi[i]) }).collect();
+        let hold: Vec<f64> =
+            (0..n).map(|i| if hold_pose[i].is_finite() { hold_pose[i].clamp(lo[i], hi[i]) } else { 0.5 * (lo[i] + hi[i]) }).collect();
         Ok(SafetyFilter {
             last: hold.clone(),
             last_safe_in: hold.clone(),

@@ -59,7 +59,8 @@ pub fn encode(p: &StatePacket, key: Option<&LinkKey>) -> Vec<u8> {
     out.extend_from_slice(&p.time.to_le_bytes());
     out.extend_from_slice(&p.names_hash.to_le_bytes());
     out.extend_from_slice(&(n as u16).to_le_bytes());
-    let f32s = p.base_quat.iter().chain(&p.base_ang_vel).chain(p.base_pos.as_ref().unwrap_or(&[0.0; 3])).chain(&p.joint_pos).chain(&p.joint_vel);
+    let f32s =
+        p.base_quat.iter().chain(&p.base_ang_vel).chain(p.base_pos.as_ref().unwrap_or(&[0.0; 3])).chain(&p.joint_pos).chain(&p.joint_vel);
     for x in f32s {
         out.extend_from_slice(&x.to_le_bytes());
     }

@@ -28,7 +28,22 @@ fn commands_round_trip_over_udp() {
     assert_eq!(n, encoded_len(61));
     let p = decode(&buf[..n]).unwrap();
     let stream_id = tx.stream_id();
-    assert_eq!(p, CommandPacket { seq: 42, stream_id, time: 1.25, state: 1, tracking: true, engaged: true, estop: false, tagged: false, authority: 0.5, names_hash: names_hash(&names), targets });
+    assert_eq!(
+        p,
+        CommandPacket {
+            seq: 42,
+            stream_id,
+            time: 1.25,
+            state: 1,
+            tracking: true,
+            engaged: true,
+            estop: false,
+            tagged: false,
+            authority: 0.5,
+            names_hash: names_hash(&names),
+            targets
+        }
+    );
     assert!(matches!(decode(&buf[..n - 1]), Err(CommandDecodeError::Length { .. })));
     assert!(matches!(decode(&buf[..10]), Err(CommandDecodeError::Length { .. })));
     let mut bad = buf[..n].to_vec();
@@ -48,7 +63,22 @@ fn signed_commands_are_checked_by_tag_and_order() {
     let targets = [0.1, 0.2, 0.3, 0.4, 0.5];
     let packet = |seq: u32, stream: u32, k: Option<&LinkKey>| {
         let mut v = Vec::new();
-        encode_into(&CommandOut { seq, time: seq as f64 * 0.02, state: 0, tracking: true, engaged: true, estop: false, authority: 1.0, targets: &targets }, hash, stream, k, &mut v);
+        encode_into(
+            &CommandOut {
+                seq,
+                time: seq as f64 * 0.02,
+                state: 0,
+                tracking: true,
+                engaged: true,
+                estop: false,
+                authority: 1.0,
+                targets: &targets,
+            },
+            hash,
+            stream,
+            k,
+            &mut v,
+        );
         v
     };
     let mut check = CommandCheck::new(Some(key.clone()), hash);
@@ -67,6 +97,12 @@ fn signed_commands_are_checked_by_tag_and_order() {
     assert_eq!(check.accept(&packet(5, 10, Some(&key))), Err(CommandRejection::Order(Order::OldStream)));
     // No targets: nothing to command yet, still a valid datagram.
     let mut v = Vec::new();
-    encode_into(&CommandOut { seq: 1, time: 0.0, state: 2, tracking: false, engaged: false, estop: false, authority: 0.0, targets: &[] }, hash, 12, Some(&key), &mut v);
+    encode_into(
+        &CommandOut { seq: 1, time: 0.0, state: 2, tracking: false, engaged: false, estop: false, authority: 0.0, targets: &[] },
+        hash,
+        12,
+        Some(&key),
+        &mut v,
+    );
     assert!(check.accept(&v).unwrap().targets.is_empty());
 }

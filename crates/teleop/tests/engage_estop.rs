@@ -101,7 +101,8 @@ fn engage_disengage_estop_reengage_stay_within_rate_and_the_estop_holds() {
         state.qpos[j.qpos_adr] = hold[i] + 0.3 * (hi[i] - hold[i]);
     }
     let start: Vec<f64> = joints.iter().map(|j| state.qpos[j.qpos_adr]).collect();
-    let mut sink = LaggingRobot { state, qpos_adr: joints.iter().map(|j| j.qpos_adr).collect(), sent: Vec::new(), engagement: Engagement::Idle };
+    let mut sink =
+        LaggingRobot { state, qpos_adr: joints.iter().map(|j| j.qpos_adr).collect(), sent: Vec::new(), engagement: Engagement::Idle };
     let mut source = Follow { hold: hold.clone(), lo, hi, ticks: Vec::new(), now: 0 };
     let mut rt = Runtime::bind("127.0.0.1:0".parse().unwrap(), cfg, safety, &clip.frames[0], Authentication::Key(key.clone())).unwrap();
     let local = rt.local_control();
@@ -113,7 +114,7 @@ fn engage_disengage_estop_reengage_stay_within_rate_and_the_estop_holds() {
     // (tick, the operator's mode from then on, a local request at that tick)
     let script: [(u32, Option<OperatorMode>, Option<EngageRequest>); 9] = [
         (0, Some(OperatorMode::Disengaged), None),
-        (80, Some(OperatorMode::Engaged), None),    // engage mid-motion (operator)
+        (80, Some(OperatorMode::Engaged), None),     // engage mid-motion (operator)
         (200, None, Some(EngageRequest::Disengage)), // disengage (local)
         (330, None, Some(EngageRequest::Engage)),    // re-engage (local)
         (420, Some(OperatorMode::EStop), None),      // e-stop (operator)

@@ -115,7 +115,13 @@ impl Operator {
 }
 
 /// Drives one tick at `k` control periods after `t0`, after loopback delivery.
-fn tick(rt: &mut Runtime, t0: Instant, k: u32, source: &mut dyn CommandSource, sink: &mut dyn CommandSink) -> bodyhand_teleop::runtime::TickReport {
+fn tick(
+    rt: &mut Runtime,
+    t0: Instant,
+    k: u32,
+    source: &mut dyn CommandSource,
+    sink: &mut dyn CommandSink,
+) -> bodyhand_teleop::runtime::TickReport {
     std::thread::sleep(Duration::from_micros(300));
     rt.tick_at(t0 + Duration::from_secs_f64(k as f64 * CONTROL_DT), source, sink)
 }
@@ -321,7 +327,12 @@ fn clock_steps_and_sender_restarts_are_rejoined_with_a_blend() {
         reports.push(r);
     }
     let report = rt.report();
-    eprintln!("restart/clock step: {:?}, commands out of rate {}, hold ticks {}", rt.receive_counters(), report.commands_out_of_rate, report.hold_ticks);
+    eprintln!(
+        "restart/clock step: {:?}, commands out of rate {}, hold ticks {}",
+        rt.receive_counters(),
+        report.commands_out_of_rate,
+        report.hold_ticks
+    );
     assert_eq!((report.clock_steps, report.stream_restarts), (1, 1));
     let live_from = reports.iter().position(|r| r.state == LinkState::Live).unwrap();
     assert!(reports[live_from..].iter().all(|r| r.state == LinkState::Live && r.tracking), "never held, never lost");

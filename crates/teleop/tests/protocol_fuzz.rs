@@ -165,7 +165,9 @@ fn signed_packets_verify_only_unchanged_and_with_their_key() {
     let bytes = encode(&p, Some(&key));
     assert_eq!(bytes.len(), encoded_len(FLAG_BODY | FLAG_LEFT_HAND) + 32);
     let q = decode(&bytes).unwrap();
-    assert!(q.tagged() && same_valid(&p, &XrPacket { flags: q.flags & !FLAG_MAC, ..q }) && q.stream_id == 99 && q.mode == OperatorMode::EStop);
+    assert!(
+        q.tagged() && same_valid(&p, &XrPacket { flags: q.flags & !FLAG_MAC, ..q }) && q.stream_id == 99 && q.mode == OperatorMode::EStop
+    );
     assert!(key.verify_datagram(&bytes));
     assert!(!other.verify_datagram(&bytes));
     for at in [8, 12, 20, 24, HEADER_BYTES + 5, bytes.len() - 1] {

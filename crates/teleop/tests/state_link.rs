@@ -39,7 +39,10 @@ fn state_packets_become_the_robot_state_and_bad_ones_are_counted() {
     let mut link = RobotLink::new(&robot, peer.local_addr().unwrap(), &Authentication::FirstSenderOnly).unwrap();
     assert!(link.state().is_none(), "no state before the robot reports one");
     let targets = vec![0.0; n];
-    link.send(&CommandOut { seq: 0, time: 0.0, state: 0, tracking: true, engaged: true, estop: false, authority: 1.0, targets: &targets }, None);
+    link.send(
+        &CommandOut { seq: 0, time: 0.0, state: 0, tracking: true, engaged: true, estop: false, authority: 1.0, targets: &targets },
+        None,
+    );
     let mut buf = [0u8; 4096];
     let (_, link_addr) = peer.recv_from(&mut buf).unwrap();
 

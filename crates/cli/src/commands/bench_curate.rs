@@ -45,7 +45,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         Some(dir) => dir.clone(),
         None => {
             let corpus = a.work.join("corpus");
-            ctx.info(format!("bench curate: synthesizing {} clips per regime ({} s, seed {}) into {}", a.per_regime, a.seconds, a.seed, corpus.display()));
+            ctx.info(format!(
+                "bench curate: synthesizing {} clips per regime ({} s, seed {}) into {}",
+                a.per_regime,
+                a.seconds,
+                a.seed,
+                corpus.display()
+            ));
             bodyhand_motion::synth::synth_corpus(&corpus, a.per_regime, a.seed, a.seconds, |_| {})?;
             let pairs = PairSet::load(&a.pairs)?;
             let cal = calibrate(&robot, &pairs, Mode::Triaxial, &a.pairs)?;

@@ -77,7 +77,11 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let pairs = PairSet::load(&a.pairs)?;
     let cal = calibrate(&robot, &pairs, Mode::Triaxial, &a.pairs)?;
     let defaults = IkConfig::default();
-    let cfg = IkConfig { predict_warm_start: a.predict, relative_cost_tolerance: a.relative_cost_tolerance.unwrap_or(defaults.relative_cost_tolerance), ..defaults };
+    let cfg = IkConfig {
+        predict_warm_start: a.predict,
+        relative_cost_tolerance: a.relative_cost_tolerance.unwrap_or(defaults.relative_cost_tolerance),
+        ..defaults
+    };
     let cfg_tol = cfg.relative_cost_tolerance;
     let retargeter = Retargeter::new(&robot, &cal, cfg).map_err(anyhow::Error::msg)?;
     let mut ik = retargeter.solver();

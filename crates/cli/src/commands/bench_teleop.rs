@@ -6,11 +6,11 @@
 use crate::commands::teleop::{live_setup, load_calibration, load_config, report_human, robot_safety, run_loop};
 use crate::report::Ctx;
 use anyhow::{bail, Result};
+use bodyhand_calibrate::{calibrate, Mode, PairSet};
 use bodyhand_motion::canonical::{ClipFlags, HumanClip};
 use bodyhand_motion::synth::{synthesize_clip, Regime, SYNTH_FPS};
-use bodyhand_calibrate::{calibrate, Mode, PairSet};
-use bodyhand_robot::Robot;
 use bodyhand_plant::control::{ReferenceWindow, RobotState};
+use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::CommandOut;
 use bodyhand_teleop::runtime::CommandSink;
 use bodyhand_teleop::{replay, Authentication, CommandSender, LinkKey, ReplayControl, ReplayOptions};
@@ -80,25 +80,49 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let mut key = [0u8; 32];
     rand_chacha::ChaCha8Rng::seed_from_u64(a.seed).fill_bytes(&mut key);
     let key = LinkKey::from_bytes(&key).map_err(anyhow::Error::msg)?;
-    let opts = ReplayOptions { rate_hz: 60.0, drop: a.drop, jitter_s: a.jitter / 1000.0, seed: a.seed, speed: 1.0, stream_id: 1, key: Some(key.clone()), ..ReplayOptions::default() };
+    let opts = ReplayOptions {
+        rate_hz: 60.0,
+        drop: a.drop,
+        jitter_s: a.jitter / 1000.0,
+        seed: a.seed,
+        speed: 1.0,
+        stream_id: 1,
+        key: Some(key.clone()),
+        ..ReplayOptions::default()
+    };
     opts.validate().map_err(anyhow::Error::msg)?;
     // The command stream goes to a local socket nobody reads (the kernel discards it);
     // the robot's state is the command itself, reached at once (no physics), so the
     // residual runs with its full authority.
     let sink_rx = UdpSocket::bind("127.0.0.1:0")?;
     let names: Vec<&str> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.name.as_str()).collect();
-    let mut sink = EchoState { sender: CommandSender::new(sink_rx.local_addr()?, &names, Some(key.clone()))?, state: RobotState::new(&robot), robot: robot.clone(), residual_ticks: 0 };
+    let mut sink = EchoState {
+        sender: CommandSender::new(sink_rx.local_addr()?, &names, Some(key.clone()))?,
+        state: RobotState::new(&robot),
+        robot: robot.clone(),
+        residual_ticks: 0,
+    };
     let control = Arc::new(ReplayControl::default());
     let stop = AtomicBool::new(false);
     let mut sender = None;
     ctx.info(format!("[bench teleop] streaming {:.0} s of motion at 60 Hz into the 50 Hz loop", a.seconds));
     let safety = robot_safety(&robot, &cfg)?;
-    let report = run_loop(cfg, "127.0.0.1:0".parse()?, safety, Authentication::Key(key), &mut source, &mut sink, &stop, Some(a.seconds + 5.0), |rt| {
-        let addr = rt.local_addr()?;
-        let (clip, control, opts) = (clip.clone(), control.clone(), opts.clone());
-        sender = Some(std::thread::spawn(move || replay(&clip, addr, &opts, &control)));
-        Ok(())
-    })?;
+    let report = run_loop(
+        cfg,
+        "127.0.0.1:0".parse()?,
+        safety,
+        Authentication::Key(key),
+        &mut source,
+        &mut sink,
+        &stop,
+        Some(a.seconds + 5.0),
+        |rt| {
+            let addr = rt.local_addr()?;
+            let (clip, control, opts) = (clip.clone(), control.clone(), opts.clone());
+            sender = Some(std::thread::spawn(move || replay(&clip, addr, &opts, &control)));
+            Ok(())
+        },
+    )?;
     control.stop.store(true, Ordering::Relaxed);
     if let Some(s) = sender {
         s.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))??;

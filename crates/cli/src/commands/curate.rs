@@ -8,7 +8,10 @@
 use crate::report::Ctx;
 use anyhow::{Context, Result};
 use bodyhand_curate::plots::write_plots;
-use bodyhand_curate::{curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, CurateConfig, Curator, FunnelRow, Target};
+use bodyhand_curate::{
+    curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, CurateConfig, Curator,
+    FunnelRow, Target,
+};
 use bodyhand_retarget::RetargetedClip;
 use bodyhand_robot::Robot;
 use serde_json::json;
@@ -119,7 +122,15 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
 
 /// Curates every clip of `input` into `out` (clips, records, decisions.jsonl,
 /// report.json, plots) and returns the run's summary.
-pub fn curate_dir(ctx: &Ctx, robot: &Robot, robot_path: &Path, cfg: CurateConfig, input: &Path, out: &Path, target: Option<Target>) -> Result<serde_json::Value> {
+pub fn curate_dir(
+    ctx: &Ctx,
+    robot: &Robot,
+    robot_path: &Path,
+    cfg: CurateConfig,
+    input: &Path,
+    out: &Path,
+    target: Option<Target>,
+) -> Result<serde_json::Value> {
     let curator = Curator::new(robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", robot_path.display()))?;
     let files = list_clips(input).map_err(anyhow::Error::msg)?;
     let pb = ctx.progress(files.len() as u64, "curate");
@@ -144,7 +155,8 @@ pub fn curate_dir(ctx: &Ctx, robot: &Robot, robot_path: &Path, cfg: CurateConfig
         "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "resumed": results.iter().filter(|r| r.resumed).count(),
     });
-    bodyhand_fileio::write_json_atomic(&out.join("report.json"), &summary).with_context(|| format!("writing {}", out.join("report.json").display()))?;
+    bodyhand_fileio::write_json_atomic(&out.join("report.json"), &summary)
+        .with_context(|| format!("writing {}", out.join("report.json").display()))?;
     Ok(summary)
 }
 
@@ -185,7 +197,13 @@ fn descriptors(ctx: &Ctx, a: DescriptorArgs) -> Result<()> {
         "descriptors": desc,
     });
     ctx.emit(&v, || {
-        let mut s = format!("{}: {} descriptors (align: {} {})\n", a.clip.display(), desc.len(), serde_json::to_value(align.verdict).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(), align.reason);
+        let mut s = format!(
+            "{}: {} descriptors (align: {} {})\n",
+            a.clip.display(),
+            desc.len(),
+            serde_json::to_value(align.verdict).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(),
+            align.reason
+        );
         for d in &desc {
             s += &format!("  {:<12} {:<40} {:>12.5}\n", d.group, d.name, d.value);
         }

@@ -48,7 +48,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     ));
 
     let corpus = a.out.join("corpus");
-    ctx.info(format!("[demo 2/{stages}] motion: synthesizing {} clips per regime ({} s, seed {}) into {}", a.per_regime, a.seconds, a.seed, corpus.display()));
+    ctx.info(format!(
+        "[demo 2/{stages}] motion: synthesizing {} clips per regime ({} s, seed {}) into {}",
+        a.per_regime,
+        a.seconds,
+        a.seed,
+        corpus.display()
+    ));
     let pb = ctx.progress((a.per_regime * 5) as u64, "synthesize");
     let manifest = bodyhand_motion::synth::synth_corpus(&corpus, a.per_regime, a.seed, a.seconds, |_| pb.inc(1))?;
     pb.finish_and_clear();
@@ -81,7 +87,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         let m = super::retarget::run_batch(ctx, &robot, cal, &files, &corpus, &source, &a.out.join("retarget").join(name), &[], name)
             .with_context(|| format!("retargeting with the {name} calibration"))?;
         let t = m.totals();
-        table.insert(name.to_string(), json!({"clips": m.clips.len(), "frames": t.frames, "root_mm": t.root_mm(), "wrist_mm": t.wrist_mm(), "ankle_mm": t.ankle_mm()}));
+        table.insert(
+            name.to_string(),
+            json!({"clips": m.clips.len(), "frames": t.frames, "root_mm": t.root_mm(), "wrist_mm": t.wrist_mm(), "ankle_mm": t.ankle_mm()}),
+        );
     }
     ctx.info("  | Method            | Root (mm) | Wrist (mm) | Ankle (mm) |".to_string());
     for (name, label) in [("scalar", "Scalar, 1 pose"), ("triaxial", "Triaxial, 7 poses")] {
@@ -168,10 +177,22 @@ fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Valu
             std::fs::remove_dir_all(d).with_context(|| format!("clearing {}", d.display()))?;
         }
     }
-    ctx.info(format!("[demo 7/{stages}] residual benchmark: a held-out suite (5 regimes x 1, seed {}) and the Residual Off row", 9001 + a.seed));
-    let suite = build_suite(ctx, &a.robot, &a.pairs, &suite_dir, &SuiteSpec { per_regime: 1, seed: 9001 + a.seed, seconds: a.seconds.max(12.0), spare: 2.0, regimes: &[], mirror: false })?;
+    ctx.info(format!(
+        "[demo 7/{stages}] residual benchmark: a held-out suite (5 regimes x 1, seed {}) and the Residual Off row",
+        9001 + a.seed
+    ));
+    let suite = build_suite(
+        ctx,
+        &a.robot,
+        &a.pairs,
+        &suite_dir,
+        &SuiteSpec { per_regime: 1, seed: 9001 + a.seed, seconds: a.seconds.max(12.0), spare: 2.0, regimes: &[], mirror: false },
+    )?;
     let setup = bodyhand_plant::load_setup(&a.robot, None, None)?;
-    let refs: Vec<_> = bodyhand_plant::suite::load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &suite_dir, &suite)?.into_iter().map(std::sync::Arc::new).collect();
+    let refs: Vec<_> = bodyhand_plant::suite::load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &suite_dir, &suite)?
+        .into_iter()
+        .map(std::sync::Arc::new)
+        .collect();
     let opt = EvalOptions { replicas: 2, seed: a.seed, randomize: true };
     let runs = a.out.join("runs");
     let off = super::eval::run_conditions(ctx, &setup.model, &refs, &["residual-off".to_string()], &runs, &opt)?;
@@ -179,9 +200,19 @@ fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Valu
         ctx.info(format!("  {line}"));
     }
 
-    ctx.info(format!("[demo 8/{stages}] residual: training corpus (manipulation, close-bimanual, locomotion + mirrors, seed {}), {} PPO iterations", 1234 + a.seed, a.train_iterations));
+    ctx.info(format!(
+        "[demo 8/{stages}] residual: training corpus (manipulation, close-bimanual, locomotion + mirrors, seed {}), {} PPO iterations",
+        1234 + a.seed,
+        a.train_iterations
+    ));
     let regimes: Vec<String> = ["manipulation", "close-bimanual", "locomotion"].iter().map(|s| s.to_string()).collect();
-    build_suite(ctx, &a.robot, &a.pairs, &train_dir, &SuiteSpec { per_regime: 2, seed: 1234 + a.seed, seconds: a.seconds.max(12.0), spare: 1.0, regimes: &regimes, mirror: true })?;
+    build_suite(
+        ctx,
+        &a.robot,
+        &a.pairs,
+        &train_dir,
+        &SuiteSpec { per_regime: 2, seed: 1234 + a.seed, seconds: a.seconds.max(12.0), spare: 1.0, regimes: &regimes, mirror: true },
+    )?;
     let mut cfg = bodyhand_learn::TrainConfig::load(std::path::Path::new("configs/residual.toml"))?;
     cfg.task.params.insert("corpus".into(), toml::Value::String(train_dir.display().to_string()));
     cfg.task.params.insert("robot".into(), toml::Value::String(a.robot.display().to_string()));
@@ -203,6 +234,9 @@ fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Valu
     for line in geometry_table(&both, None).lines() {
         ctx.info(format!("  {line}"));
     }
-    let conditions: serde_json::Map<String, serde_json::Value> = both.iter().map(|r| (r.name.clone(), serde_json::to_value(&r.overall).unwrap_or_default())).collect();
-    Ok(json!({"suite": suite_dir.display().to_string(), "train_s": train_s, "iterations": runner.iteration, "env_steps": runner.env_steps, "conditions": conditions}))
+    let conditions: serde_json::Map<String, serde_json::Value> =
+        both.iter().map(|r| (r.name.clone(), serde_json::to_value(&r.overall).unwrap_or_default())).collect();
+    Ok(
+        json!({"suite": suite_dir.display().to_string(), "train_s": train_s, "iterations": runner.iteration, "env_steps": runner.env_steps, "conditions": conditions}),
+    )
 }

@@ -6,8 +6,8 @@
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_plant::eval::{evaluate, geometry_table, tracking_table, Condition, ConditionReport, EvalOptions};
-use bodyhand_plant::suite::{load_references, SuiteManifest};
 use bodyhand_plant::load_setup;
+use bodyhand_plant::suite::{load_references, SuiteManifest};
 use bodyhand_plant::training::{TrainedRun, Variant, CONDITIONS, RESIDUAL_OFF};
 
 fn variant_of(name: &str) -> Result<Variant> {
@@ -41,13 +41,22 @@ pub fn load_conditions(names: &[String], runs: &std::path::Path, model: &bodyhan
         }
         let variant = variant_of(name)?;
         let dir = runs.join(name);
-        let run = TrainedRun::load(&dir).with_context(|| format!("condition {name}: train it with configs/residual{}.toml into {}", suffix(variant), dir.display()))?;
+        let run = TrainedRun::load(&dir)
+            .with_context(|| format!("condition {name}: train it with configs/residual{}.toml into {}", suffix(variant), dir.display()))?;
         if run.variant != variant {
             bail!("{}: trained as {}, not {name}", dir.display(), run.variant.name());
         }
-        let (o, a) = (bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout(model.body_dof(), model.hand_dof())), model.residual_dim());
+        let (o, a) = (
+            bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout(model.body_dof(), model.hand_dof())),
+            model.residual_dim(),
+        );
         if run.actor.obs_dim != o || run.actor.action_dim != a {
-            bail!("{}: policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}", dir.display(), run.actor.obs_dim, run.actor.action_dim);
+            bail!(
+                "{}: policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}",
+                dir.display(),
+                run.actor.obs_dim,
+                run.actor.action_dim
+            );
         }
         learned.push(Some(run));
     }
@@ -58,12 +67,21 @@ pub fn load_conditions(names: &[String], runs: &std::path::Path, model: &bodyhan
 pub fn condition<'a>(model: &bodyhand_plant::PlantModel, name: &str, learned: &'a Option<TrainedRun>) -> Condition<'a> {
     match learned {
         None => Condition::residual_off(model),
-        Some(r) => Condition { name: name.to_string(), layout: r.layout(&model.layout), overrides: r.overrides(), policy: Some(r.actor.as_ref()) },
+        Some(r) => {
+            Condition { name: name.to_string(), layout: r.layout(&model.layout), overrides: r.overrides(), policy: Some(r.actor.as_ref()) }
+        }
     }
 }
 
 /// Evaluates each named condition on `refs`; learned ones load `<runs>/<name>/`.
-pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc<bodyhand_plant::PlantReference>], names: &[String], runs: &std::path::Path, opt: &EvalOptions) -> Result<Vec<ConditionReport>> {
+pub fn run_conditions(
+    ctx: &Ctx,
+    model: &bodyhand_plant::PlantModel,
+    refs: &[Arc<bodyhand_plant::PlantReference>],
+    names: &[String],
+    runs: &std::path::Path,
+    opt: &EvalOptions,
+) -> Result<Vec<ConditionReport>> {
     let learned = load_conditions(names, runs, model)?;
     let mut reports = Vec::new();
     for (name, l) in names.iter().zip(&learned) {
@@ -79,7 +97,15 @@ pub fn run_conditions(ctx: &Ctx, model: &bodyhand_plant::PlantModel, refs: &[Arc
 
 /// Records replica 0 of motion `motion` under every condition into one rerun file: the
 /// human reference once, each condition's robot and per-frame errors side by side.
-fn record_episode(path: &std::path::Path, model: &bodyhand_plant::PlantModel, reference: &Arc<bodyhand_plant::PlantReference>, motion: usize, names: &[String], runs: &std::path::Path, opt: &EvalOptions) -> Result<u64> {
+fn record_episode(
+    path: &std::path::Path,
+    model: &bodyhand_plant::PlantModel,
+    reference: &Arc<bodyhand_plant::PlantReference>,
+    motion: usize,
+    names: &[String],
+    runs: &std::path::Path,
+    opt: &EvalOptions,
+) -> Result<u64> {
     use bodyhand_plant::env::PlantEnv;
     use bodyhand_plant::eval::{replica_seed, run_episode};
     use bodyhand_plant::metrics::FrameErrors;
@@ -193,7 +219,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         bail!("--replicas must be at least 1");
     }
     let suite = SuiteManifest::load(&a.suite)?;
-    let names: Vec<String> = if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
+    let names: Vec<String> =
+        if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
     let (run_plant, run_gate) = run_configs(&names, &a.runs)?;
     let plant_config = a.plant_config.clone().or(run_plant);
     let gate_config = a.gate_config.clone().or(run_gate);
@@ -217,7 +244,11 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         }
     }
     let record_index = match &a.record_motion {
-        Some(n) => Some(refs.iter().position(|r| &r.name == n).with_context(|| format!("--record-motion {n}: no such motion in {}", a.suite.display()))?),
+        Some(n) => Some(
+            refs.iter()
+                .position(|r| &r.name == n)
+                .with_context(|| format!("--record-motion {n}: no such motion in {}", a.suite.display()))?,
+        ),
         None => a.record.as_ref().map(|_| 0),
     };
     let reports = run_conditions(ctx, &model, &refs, &names, &a.runs, &opt)?;
@@ -302,7 +333,11 @@ fn training_table(names: &[String], runs: &std::path::Path) -> String {
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
         let col = |k: &str| header.iter().position(|h| *h == k);
-        let (Some(it), Some(steps), Some(ret), Some(coll), Some(upd)) = (col("iteration"), col("env_steps"), col("mean_return"), col("collection_s"), col("update_ms")) else { continue };
+        let (Some(it), Some(steps), Some(ret), Some(coll), Some(upd)) =
+            (col("iteration"), col("env_steps"), col("mean_return"), col("collection_s"), col("update_ms"))
+        else {
+            continue;
+        };
         let (mut last, mut seconds) = (None, 0.0);
         for line in lines {
             let f: Vec<&str> = line.split(',').collect();
@@ -329,7 +364,8 @@ mod tests {
     fn training_table_reads_each_learned_run_log() {
         let runs = tempfile::tempdir().unwrap();
         std::fs::create_dir_all(runs.path().join("full")).unwrap();
-        let log = "iteration,env_steps,mean_return,collection_s,update_ms,reward_total\n1,100,0.5,2.0,500.0,0.04\n2,200,1.5,2.5,1000.0,0.05\n";
+        let log =
+            "iteration,env_steps,mean_return,collection_s,update_ms,reward_total\n1,100,0.5,2.0,500.0,0.04\n2,200,1.5,2.5,1000.0,0.05\n";
         std::fs::write(runs.path().join("full/log.csv"), log).unwrap();
         let names = ["residual-off", "full", "single-head"].map(String::from);
         let t = training_table(&names, runs.path());

@@ -48,7 +48,11 @@ fn stats(values: &[f64]) -> serde_json::Value {
     let pct = |q: f64| {
         let pos = q * (s.len() - 1) as f64;
         let i = pos.floor() as usize;
-        if i + 1 >= s.len() { s[s.len() - 1] } else { s[i] + (pos - i as f64) * (s[i + 1] - s[i]) }
+        if i + 1 >= s.len() {
+            s[s.len() - 1]
+        } else {
+            s[i] + (pos - i as f64) * (s[i + 1] - s[i])
+        }
     };
     json!({
         "mean": s.iter().sum::<f64>() / s.len() as f64,

@@ -258,6 +258,15 @@ fn map_rig(ctx: &Ctx, file: &Path, out: &Path, source: &MotionSource) -> Result<
     let text = choice.mapping.to_toml(&header);
     bodyhand_fileio::write_atomic(out, text.as_bytes()).with_context(|| format!("{}: cannot write", out.display()))?;
     let v = json!({"file": file.display().to_string(), "out": out.display().to_string(), "rig_family": choice.family, "rig_confidence": choice.confidence, "finger_mask": c.finger_mask});
-    ctx.emit(&v, || format!("{} -> {}: mapping ({}, family {}, confidence {:.2})", file.display(), out.display(), choice.how, choice.family, choice.confidence));
+    ctx.emit(&v, || {
+        format!(
+            "{} -> {}: mapping ({}, family {}, confidence {:.2})",
+            file.display(),
+            out.display(),
+            choice.how,
+            choice.family,
+            choice.confidence
+        )
+    });
     Ok(())
 }

@@ -46,13 +46,34 @@ pub struct Args {
 }
 
 /// Retargets `files` with `cal` into `out`, with a progress bar.
-pub fn run_batch(ctx: &Ctx, robot: &Robot, cal: &Calibration, files: &[PathBuf], input_dir: &Path, source: &MotionSource, out: &Path, exports: &[Export], label: &str) -> Result<Manifest> {
+pub fn run_batch(
+    ctx: &Ctx,
+    robot: &Robot,
+    cal: &Calibration,
+    files: &[PathBuf],
+    input_dir: &Path,
+    source: &MotionSource,
+    out: &Path,
+    exports: &[Export],
+    label: &str,
+) -> Result<Manifest> {
     run_batch_shard(ctx, robot, cal, files, input_dir, source, out, exports, None, label)
 }
 
 /// [`run_batch`] over the files `shard` owns.
 #[allow(clippy::too_many_arguments)]
-pub fn run_batch_shard(ctx: &Ctx, robot: &Robot, cal: &Calibration, files: &[PathBuf], input_dir: &Path, source: &MotionSource, out: &Path, exports: &[Export], shard: Option<Shard>, label: &str) -> Result<Manifest> {
+pub fn run_batch_shard(
+    ctx: &Ctx,
+    robot: &Robot,
+    cal: &Calibration,
+    files: &[PathBuf],
+    input_dir: &Path,
+    source: &MotionSource,
+    out: &Path,
+    exports: &[Export],
+    shard: Option<Shard>,
+    label: &str,
+) -> Result<Manifest> {
     let retargeter = Retargeter::new(robot, cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
     let labels = corpus_labels(input_dir);
     let count = shard.map(|s| s.select(files).len()).unwrap_or(files.len());
@@ -102,7 +123,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         let m = merge_manifests(&a.out, n, &files).map_err(anyhow::Error::msg)?;
         let frames: usize = m.clips.iter().map(|c| c.frames).sum();
         let v = json!({ "shards": n, "clips": m.clips.len(), "failed": m.failed.len(), "frames": frames, "manifest": a.out.join("manifest.json").display().to_string() });
-        ctx.emit(&v, || format!("merged {n} shards: {} clips ({} failed), {frames} frames; manifest {}", m.clips.len(), m.failed.len(), a.out.join("manifest.json").display()));
+        ctx.emit(&v, || {
+            format!(
+                "merged {n} shards: {} clips ({} failed), {frames} frames; manifest {}",
+                m.clips.len(),
+                m.failed.len(),
+                a.out.join("manifest.json").display()
+            )
+        });
         return Ok(());
     }
     let robot = Robot::load(&a.robot)?;
@@ -121,7 +149,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         let mut table = serde_json::Map::new();
         let mut md = String::from("| Method | Root (mm) | Wrist (mm) | Ankle (mm) |\n|---|---:|---:|---:|\n");
         for mode in &a.compare {
-            let name = match mode { Mode::Scalar => "scalar", Mode::Triaxial => "triaxial" };
+            let name = match mode {
+                Mode::Scalar => "scalar",
+                Mode::Triaxial => "triaxial",
+            };
             let cal = calibrate(&robot, &pairs, *mode, &a.pairs)?;
             let dir = a.out.join(name);
             bodyhand_fileio::write_json_atomic(&dir.join("calibration.json"), &cal)?;
@@ -132,8 +163,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             let s = summary(&m);
             md += &format!(
                 "| {} | {:.2} | {:.2} | {:.2} |\n",
-                match mode { Mode::Scalar => format!("Scalar, 1 pose"), Mode::Triaxial => format!("Triaxial, {} poses", pairs.poses.len()) },
-                s["root_mm"].as_f64().unwrap_or(f64::NAN), s["wrist_mm"].as_f64().unwrap_or(f64::NAN), s["ankle_mm"].as_f64().unwrap_or(f64::NAN)
+                match mode {
+                    Mode::Scalar => format!("Scalar, 1 pose"),
+                    Mode::Triaxial => format!("Triaxial, {} poses", pairs.poses.len()),
+                },
+                s["root_mm"].as_f64().unwrap_or(f64::NAN),
+                s["wrist_mm"].as_f64().unwrap_or(f64::NAN),
+                s["ankle_mm"].as_f64().unwrap_or(f64::NAN)
             );
             table.insert(name.to_string(), s);
         }
@@ -154,8 +190,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     ctx.emit(&v, || {
         format!(
             "retargeted {} clips ({} resumed, {} failed), {} frames: post-IK root {:.2} mm, wrist {:.2} mm, ankle {:.2} mm; manifest {}",
-            v["clips"], v["resumed"], v["failed"], v["frames"], v["root_mm"].as_f64().unwrap_or(0.0), v["wrist_mm"].as_f64().unwrap_or(0.0),
-            v["ankle_mm"].as_f64().unwrap_or(0.0), manifest.display()
+            v["clips"],
+            v["resumed"],
+            v["failed"],
+            v["frames"],
+            v["root_mm"].as_f64().unwrap_or(0.0),
+            v["wrist_mm"].as_f64().unwrap_or(0.0),
+            v["ankle_mm"].as_f64().unwrap_or(0.0),
+            manifest.display()
         )
     });
     if m.clips.is_empty() && (a.shard.is_none() || !m.failed.is_empty()) {

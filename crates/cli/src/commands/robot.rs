@@ -94,20 +94,27 @@ fn init(ctx: &Ctx, mjcf: &Path, out: &Path, force: bool) -> Result<()> {
             if draft.fingers_per_hand > 0 { format!(", {} fingers per hand", draft.fingers_per_hand) } else { String::new() }
         );
         if draft.hands_toml.is_some() {
-            s += &format!("  hand config: {}
-", hands_path.display());
+            s += &format!(
+                "  hand config: {}
+",
+                hands_path.display()
+            );
         }
         s += "guessed:
 ";
         for g in &draft.guessed {
-            s += &format!("  - {g}
-");
+            s += &format!(
+                "  - {g}
+"
+            );
         }
         s += "confirm:
 ";
         for c in &draft.confirm {
-            s += &format!("  - {c}
-");
+            s += &format!(
+                "  - {c}
+"
+            );
         }
         match &loads {
             Ok(()) => s += &format!("the draft loads; next: bodyhand robot lint --robot {}", out.display()),
@@ -124,11 +131,20 @@ fn lint(ctx: &Ctx, path: &Path) -> Result<()> {
     let failed = checks.iter().filter(|c| !c.ok).count();
     let v = json!({ "robot": robot.name, "checks": checks, "failed": failed });
     ctx.emit(&v, || {
-        let mut s = format!("lint {} ({}):
-", robot.name, path.display());
+        let mut s = format!(
+            "lint {} ({}):
+",
+            robot.name,
+            path.display()
+        );
         for c in &checks {
-            s += &format!("  [{}] {:<24} {}
-", if c.ok { "ok" } else { "FAIL" }, c.check, c.message);
+            s += &format!(
+                "  [{}] {:<24} {}
+",
+                if c.ok { "ok" } else { "FAIL" },
+                c.check,
+                c.message
+            );
         }
         s += &format!("{} of {} checks passed", checks.len() - failed, checks.len());
         s
@@ -141,11 +157,7 @@ fn lint(ctx: &Ctx, path: &Path) -> Result<()> {
 
 pub fn info_json(robot: &Robot) -> serde_json::Value {
     let step_s = step_timing(robot, 1000);
-    let groups: serde_json::Map<String, serde_json::Value> = robot
-        .groups
-        .iter()
-        .map(|g| (g.name.clone(), json!(g.range.len())))
-        .collect();
+    let groups: serde_json::Map<String, serde_json::Value> = robot.groups.iter().map(|g| (g.name.clone(), json!(g.range.len()))).collect();
     json!({
         "name": robot.name,
         "profile": robot.profile_path.display().to_string(),
@@ -171,7 +183,12 @@ fn info(ctx: &Ctx, path: &PathBuf) -> Result<()> {
     ctx.emit(&v, || {
         let mut s = format!(
             "robot {}: nq {} nv {} nu {}\n  body DoF {}  hand DoF {}\n  groups:",
-            robot.name, robot.nq(), robot.nv(), robot.nu(), robot.body_joints.len(), robot.hand_joints.len()
+            robot.name,
+            robot.nq(),
+            robot.nv(),
+            robot.nu(),
+            robot.body_joints.len(),
+            robot.hand_joints.len()
         );
         for g in &robot.groups {
             let kind = if g.kind == GroupKind::Body { "body" } else { "hand" };

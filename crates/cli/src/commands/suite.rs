@@ -192,7 +192,12 @@ pub fn build_suite_with(
                 let Some(r) = results.iter().find(|r| &r.clip == name) else { continue };
                 let Some(output) = &r.output else { continue };
                 let rel = Path::new(output).strip_prefix(out).map(Path::to_path_buf).unwrap_or_else(|_| PathBuf::from(output));
-                motions.push(SuiteMotion { name: name.clone(), regime: regime.to_string(), file: rel.display().to_string(), seed: Some(entry.seed) });
+                motions.push(SuiteMotion {
+                    name: name.clone(),
+                    regime: regime.to_string(),
+                    file: rel.display().to_string(),
+                    seed: Some(entry.seed),
+                });
                 found = true;
             }
             picked += found as usize;
@@ -204,14 +209,21 @@ pub fn build_suite_with(
     if !shortfall.is_empty() {
         ctx.info(format!("warning: curation left too few motions ({}); raise --spare", shortfall.join(", ")));
     }
-    let manifest = SuiteManifest { name: out.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(), corpus_seed: Some(seed), per_regime, motions };
+    let manifest = SuiteManifest {
+        name: out.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        corpus_seed: Some(seed),
+        per_regime,
+        motions,
+    };
     bodyhand_fileio::write_json_atomic(&out.join("suite.json"), &manifest)?;
     Ok(manifest)
 }
 
 fn build(ctx: &Ctx, a: BuildArgs) -> Result<()> {
-    let spec = SuiteSpec { per_regime: a.per_regime, seed: a.seed, seconds: a.seconds, spare: a.spare, regimes: &a.regimes, mirror: a.mirror };
-    let m = build_suite_with(ctx, &a.robot, &a.pairs, &a.out, &spec, a.curate_config.as_deref(), &a.self_collision).with_context(|| format!("building the suite in {}", a.out.display()))?;
+    let spec =
+        SuiteSpec { per_regime: a.per_regime, seed: a.seed, seconds: a.seconds, spare: a.spare, regimes: &a.regimes, mirror: a.mirror };
+    let m = build_suite_with(ctx, &a.robot, &a.pairs, &a.out, &spec, a.curate_config.as_deref(), &a.self_collision)
+        .with_context(|| format!("building the suite in {}", a.out.display()))?;
     let mut per_regime = serde_json::Map::new();
     for r in REGIMES {
         per_regime.insert(r.into(), json!(m.motions.iter().filter(|x| x.regime == r).count()));

@@ -19,7 +19,10 @@ use bodyhand_plant::{LivePlant, LiveReference, PlantConfig, PlantModel};
 use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport, Transition};
-use bodyhand_teleop::{replay, Authentication, ControlledSource, LinkKey, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink, TeleopConfig, CONTROL_DT};
+use bodyhand_teleop::{
+    replay, Authentication, ControlledSource, LinkKey, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink,
+    TeleopConfig, CONTROL_DT,
+};
 use serde_json::json;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -199,7 +202,16 @@ fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
     let key = a.link_key.as_deref().map(LinkKey::load).transpose().map_err(anyhow::Error::msg)?;
     let signed = key.is_some();
     let stream_id = a.stream_id.unwrap_or_else(bodyhand_teleop::auth::stream_id_now);
-    let opts = ReplayOptions { rate_hz: a.rate, drop: a.drop, jitter_s: a.jitter / 1000.0, seed: a.seed, speed: a.speed, stream_id, mode: a.mode.into(), key };
+    let opts = ReplayOptions {
+        rate_hz: a.rate,
+        drop: a.drop,
+        jitter_s: a.jitter / 1000.0,
+        seed: a.seed,
+        speed: a.speed,
+        stream_id,
+        mode: a.mode.into(),
+        key,
+    };
     opts.validate().map_err(anyhow::Error::msg)?;
     let clip = a.source.load(&a.clip)?;
     if clip.frames.is_empty() {
@@ -221,7 +233,8 @@ fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     pb.finish_and_clear();
-    let r = sender.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))?.with_context(|| format!("streaming to udp://{to}"))?;
+    let r =
+        sender.join().map_err(|_| anyhow::anyhow!("the replay thread panicked"))?.with_context(|| format!("streaming to udp://{to}"))?;
     let v = json!({
         "clip": clip.name,
         "to": format!("udp://{to}"),
@@ -301,10 +314,17 @@ pub fn robot_safety(robot: &Robot, cfg: &TeleopConfig) -> Result<SafetyFilter> {
 
 /// One stderr line per engagement transition.
 pub fn log_transition(t: &Transition) {
-    eprintln!("[teleop] tick {} ({:.2} s): {} -> {} ({})", t.tick, t.time_s, t.from.name(), t.to.name(), match t.by {
-        bodyhand_teleop::runtime::RequestSource::Operator => "operator packet",
-        bodyhand_teleop::runtime::RequestSource::Local => "local request",
-    });
+    eprintln!(
+        "[teleop] tick {} ({:.2} s): {} -> {} ({})",
+        t.tick,
+        t.time_s,
+        t.from.name(),
+        t.to.name(),
+        match t.by {
+            bodyhand_teleop::runtime::RequestSource::Operator => "operator packet",
+            bodyhand_teleop::runtime::RequestSource::Local => "local request",
+        }
+    );
 }
 
 /// SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT (Ctrl-\ on a terminal) e-stops: each
@@ -432,7 +452,15 @@ pub struct LiveSetup {
 /// configurations, then the built-in defaults; a named file that does not exist is an
 /// error.
 #[allow(clippy::too_many_arguments)]
-pub fn live_setup(robot: &Path, policy: Option<&Path>, tracker: &str, plant_config: Option<&Path>, gate_config: Option<&Path>, hands_config: Option<&Path>, harness: Option<f64>) -> Result<LiveSetup> {
+pub fn live_setup(
+    robot: &Path,
+    policy: Option<&Path>,
+    tracker: &str,
+    plant_config: Option<&Path>,
+    gate_config: Option<&Path>,
+    hands_config: Option<&Path>,
+    harness: Option<f64>,
+) -> Result<LiveSetup> {
     let robot = Arc::new(Robot::load(robot)?);
     bodyhand_plant::setup::require_hands(&robot)?;
     let run = policy.map(TrainedRun::load).transpose()?;
@@ -454,7 +482,8 @@ pub fn live_setup(robot: &Path, policy: Option<&Path>, tracker: &str, plant_conf
     };
     let hands_config = hands_config.map(Path::to_path_buf).unwrap_or_else(|| robot.hands_config.clone());
     let hands_cfg = HandsConfig::load(&hands_config)?;
-    let mut model = PlantModel::new(robot.clone(), &hands_cfg, plant_cfg)?.with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
+    let mut model =
+        PlantModel::new(robot.clone(), &hands_cfg, plant_cfg)?.with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
     if let Some(r) = &run {
         model.layout = r.layout(&model.layout);
     }
@@ -469,7 +498,8 @@ impl LiveSetup {
         let mut controller = self.model.controller();
         controller.gate_override = self.run.as_ref().and_then(|r| r.overrides().action);
         let policy = self.run.as_ref().map(|r| ResidualPolicy::new(r.actor.clone()));
-        ControlledSource::new(reference, controller, policy).map_err(|e| anyhow::anyhow!("{}: {e}", self.run.as_ref().map(|r| r.dir.display().to_string()).unwrap_or_default()))
+        ControlledSource::new(reference, controller, policy)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.run.as_ref().map(|r| r.dir.display().to_string()).unwrap_or_default()))
     }
 
     /// The `--json` fields naming what ran.
@@ -500,9 +530,23 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     let auth = link_authentication(ctx, a.link_key.as_deref(), a.allow_unauthenticated)?;
     let calib = a.calib.as_deref().context("--calib is required (a calibration JSON from `bodyhand calibrate`)")?;
     let calibration = load_calibration(calib)?;
-    let setup = live_setup(&a.robot, a.policy.as_deref(), &a.tracker, a.plant_config.as_deref(), a.gate_config.as_deref(), a.hands_config.as_deref(), a.harness)?;
+    let setup = live_setup(
+        &a.robot,
+        a.policy.as_deref(),
+        &a.tracker,
+        a.plant_config.as_deref(),
+        a.gate_config.as_deref(),
+        a.hands_config.as_deref(),
+        a.harness,
+    )?;
     if let Some(r) = &setup.run {
-        ctx.info(format!("[teleop] residual {} ({}), with its run's configurations: plant {}, gate {}", r.dir.display(), r.variant.name(), provenance(&setup.plant_config), provenance(&setup.gate_config)));
+        ctx.info(format!(
+            "[teleop] residual {} ({}), with its run's configurations: plant {}, gate {}",
+            r.dir.display(),
+            r.variant.name(),
+            provenance(&setup.plant_config),
+            provenance(&setup.gate_config)
+        ));
     }
     let robot = setup.robot.clone();
     let mut source = setup.source(&calibration)?;
@@ -532,7 +576,8 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?;
             // The simulated robot is placed at the operator's first pose; a physical one
             // always blends there from where it stands.
-            let safety = SafetyFilter::for_simulated_plant(&plant, CONTROL_DT, &cfg.safety).map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
+            let safety = SafetyFilter::for_simulated_plant(&plant, CONTROL_DT, &cfg.safety)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
             let mut sink = Recorded { inner: SimSink::new(plant), recorder, sim: true };
             let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
                 control_by_signals(rt)?;
@@ -623,7 +668,12 @@ pub struct TickRecorder {
 
 impl TickRecorder {
     pub fn create(path: &Path) -> Result<TickRecorder> {
-        Ok(TickRecorder { rec: bodyhand_record::EpisodeRecording::create(path, "bodyhand_teleop")?, parents: None, bodies: Vec::new(), failure: None })
+        Ok(TickRecorder {
+            rec: bodyhand_record::EpisodeRecording::create(path, "bodyhand_teleop")?,
+            parents: None,
+            bodies: Vec::new(),
+            failure: None,
+        })
     }
 
     fn tick(&mut self, cmd: &CommandOut<'_>, reference: Option<&dyn ReferenceWindow>, plant: Option<&LivePlant>) {

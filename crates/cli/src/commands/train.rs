@@ -68,7 +68,11 @@ pub fn install_stop_flag() -> Result<Arc<AtomicBool>> {
 /// registry's.
 /// For the residual task the constant gates of its training corpus are written to `out`.
 /// Also returns figures measured while building it (the tracker task's raw physics rate).
-fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<(Box<dyn bodyhand_learn::Env>, serde_json::Map<String, serde_json::Value>)> {
+fn make_env(
+    ctx: &Ctx,
+    cfg: &TrainConfig,
+    out: &Path,
+) -> Result<(Box<dyn bodyhand_learn::Env>, serde_json::Map<String, serde_json::Value>)> {
     let mut extra = serde_json::Map::new();
     if cfg.task.name == bodyhand_plant::training::TASK {
         ctx.info("residual: loading the training corpus (generators and gates run once per clip)".to_string());
@@ -109,7 +113,11 @@ fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<(Box<dyn bodyhan
         bodyhand_learn::Env::reset(&mut env, cfg.runner.seed, false, &mut buf);
         let raw = env.raw_mj_steps_per_s(2.0);
         let substeps = task.setup.model.cfg.substeps;
-        ctx.info(format!("tracker: raw mj_step {raw:.0}/s on {} threads (physical limit {:.0} env steps/s)", rayon::current_num_threads(), raw / substeps as f64));
+        ctx.info(format!(
+            "tracker: raw mj_step {raw:.0}/s on {} threads (physical limit {:.0} env steps/s)",
+            rayon::current_num_threads(),
+            raw / substeps as f64
+        ));
         extra.insert("raw_mj_steps_per_s".into(), json!(raw));
         extra.insert("physical_limit_env_steps_per_s".into(), json!(raw / substeps as f64));
         return Ok((Box::new(env), extra));

@@ -52,5 +52,9 @@ pub fn percentile(v: &[f64], q: f64) -> f64 {
     s.sort_by(f64::total_cmp);
     let pos = q * (s.len() - 1) as f64;
     let i = pos.floor() as usize;
-    if i + 1 >= s.len() { s[s.len() - 1] } else { s[i] + (pos - i as f64) * (s[i + 1] - s[i]) }
+    if i + 1 >= s.len() {
+        s[s.len() - 1]
+    } else {
+        s[i] + (pos - i as f64) * (s[i + 1] - s[i])
+    }
 }

@@ -24,7 +24,10 @@ pub fn refresh(robot: &Robot, clip: &mut RetargetedClip) {
         d.qpos_mut().copy_from_slice(q);
         d.kinematics();
         let et = |s: usize| EffectorTarget { pos: d.site_xpos()[s], quat: mat_to_quat(&d.site_xmat()[s]) };
-        clip.targets.push(CalibratedTargets { root: et(robot.effectors[0].site_id), effectors: robot.effectors[1..].iter().map(|e| et(e.site_id)).collect() });
+        clip.targets.push(CalibratedTargets {
+            root: et(robot.effectors[0].site_id),
+            effectors: robot.effectors[1..].iter().map(|e| et(e.site_id)).collect(),
+        });
     }
     clip.qpos_50hz = resample_qpos(&clip.qpos, clip.meta.fps, 50.0, robot.root_qpos_adr);
 }
@@ -34,7 +37,13 @@ pub fn refresh(robot: &Robot, clip: &mut RetargetedClip) {
 pub fn clean_clip(robot: &Robot, name: &str, fps: f64, seconds: f64) -> RetargetedClip {
     assert_eq!(robot.effectors[0].name, "root");
     let t = (fps * seconds).round() as usize;
-    let moving = [("l_shoulder_pitch", 0.4, 0.5), ("r_shoulder_pitch", -0.3, 0.4), ("l_elbow", 0.3, 0.6), ("r_elbow", 0.35, 0.5), ("waist_yaw", 0.2, 0.3)];
+    let moving = [
+        ("l_shoulder_pitch", 0.4, 0.5),
+        ("r_shoulder_pitch", -0.3, 0.4),
+        ("l_elbow", 0.3, 0.6),
+        ("r_elbow", 0.35, 0.5),
+        ("waist_yaw", 0.2, 0.3),
+    ];
     let qpos: Vec<Vec<f64>> = (0..t)
         .map(|f| {
             let mut q = robot.default_qpos.clone();
@@ -70,8 +79,26 @@ pub fn clean_clip(robot: &Robot, name: &str, fps: f64, seconds: f64) -> Retarget
         mirror_of: None,
         mean_iterations: 1.0,
     };
-    let human = HumanClip { name: name.into(), fps, frames, subject_height: 1.7, source: "test".into(), mapping: "test".into(), regime: None, flags: ClipFlags::default(), mirror_of: None };
-    let mut clip = RetargetedClip { meta, qpos, qpos_50hz: Vec::new(), targets: Vec::new(), pos_err: vec![vec![0.0; ne]; t], ori_err: vec![vec![0.0; ne]; t], human };
+    let human = HumanClip {
+        name: name.into(),
+        fps,
+        frames,
+        subject_height: 1.7,
+        source: "test".into(),
+        mapping: "test".into(),
+        regime: None,
+        flags: ClipFlags::default(),
+        mirror_of: None,
+    };
+    let mut clip = RetargetedClip {
+        meta,
+        qpos,
+        qpos_50hz: Vec::new(),
+        targets: Vec::new(),
+        pos_err: vec![vec![0.0; ne]; t],
+        ori_err: vec![vec![0.0; ne]; t],
+        human,
+    };
     refresh(robot, &mut clip);
     clip
 }

@@ -172,7 +172,9 @@ impl Env for CartPole {
                 inst.steps = inst.rng.gen_range(0..max_steps);
             }
         }
-        for ((inst, o), co) in self.instances.iter().zip(out.obs.chunks_exact_mut(OBS_DIM)).zip(out.critic_obs.chunks_exact_mut(CRITIC_OBS_DIM)) {
+        for ((inst, o), co) in
+            self.instances.iter().zip(out.obs.chunks_exact_mut(OBS_DIM)).zip(out.critic_obs.chunks_exact_mut(CRITIC_OBS_DIM))
+        {
             inst.observe(max_steps, o, co);
         }
         out.rewards.iter_mut().for_each(|r| *r = 0.0);

@@ -27,7 +27,13 @@ pub fn value_info(name: &str, dims: &[Dim]) -> ValueInfoProto {
 
 /// A float32 tensor stored in `raw_data` (little-endian bytes).
 pub fn raw_tensor(name: &str, dims: &[i64], values: &[f32]) -> TensorProto {
-    TensorProto { dims: dims.to_vec(), data_type: 1, name: name.into(), raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(), ..Default::default() }
+    TensorProto {
+        dims: dims.to_vec(),
+        data_type: 1,
+        name: name.into(),
+        raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        ..Default::default()
+    }
 }
 
 /// A float32 tensor stored in `float_data`.
@@ -58,7 +64,13 @@ pub fn node(op: &str, name: &str, inputs: &[&str], outputs: &[&str], attribute: 
     }
 }
 
-pub fn model(nodes: Vec<NodeProto>, initializer: Vec<TensorProto>, input: Vec<ValueInfoProto>, output: Vec<ValueInfoProto>, props: &[(&str, &str)]) -> Vec<u8> {
+pub fn model(
+    nodes: Vec<NodeProto>,
+    initializer: Vec<TensorProto>,
+    input: Vec<ValueInfoProto>,
+    output: Vec<ValueInfoProto>,
+    props: &[(&str, &str)],
+) -> Vec<u8> {
     use prost::Message;
     ModelProto {
         ir_version: 8,

@@ -28,11 +28,19 @@ pub fn soma_rig(num_joints: usize) -> Vec<BvhJoint> {
     j[p].end_site = Some([0.0, 18.0, 0.0]);
     for (side, s) in [("Left", 1.0), ("Right", -1.0)] {
         let mut p = chest;
-        for (n, off) in [("Shoulder", [5.0, 14.0, 0.0]), ("Arm", [12.0, 0.0, 0.0]), ("ForeArm", [28.0, 0.0, 0.0]), ("Hand", [25.0, 0.0, 0.0])] {
+        for (n, off) in
+            [("Shoulder", [5.0, 14.0, 0.0]), ("Arm", [12.0, 0.0, 0.0]), ("ForeArm", [28.0, 0.0, 0.0]), ("Hand", [25.0, 0.0, 0.0])]
+        {
             p = add(&mut j, format!("{side}{n}"), Some(p), [s * off[0], off[1], off[2]], &ROT);
         }
         let hand = p;
-        for (f, base, z) in [("Thumb", [2.0, -1.0, 3.0], 0.0), ("Index", [9.0, 0.0, 2.5], 0.0), ("Middle", [9.5, 0.0, 0.5], 0.0), ("Ring", [9.0, 0.0, -1.5], 0.0), ("Pinky", [8.0, 0.0, -3.5], 0.0)] {
+        for (f, base, z) in [
+            ("Thumb", [2.0, -1.0, 3.0], 0.0),
+            ("Index", [9.0, 0.0, 2.5], 0.0),
+            ("Middle", [9.5, 0.0, 0.5], 0.0),
+            ("Ring", [9.0, 0.0, -1.5], 0.0),
+            ("Pinky", [8.0, 0.0, -3.5], 0.0),
+        ] {
             let mut q = hand;
             for (k, off) in [base, [4.0, 0.0, z], [2.5, 0.0, z]].into_iter().enumerate() {
                 q = add(&mut j, format!("{side}Hand{f}{}", k + 1), Some(q), [s * off[0], off[1], off[2]], &ROT);
@@ -42,7 +50,9 @@ pub fn soma_rig(num_joints: usize) -> Vec<BvhJoint> {
     }
     for (side, s) in [("Left", 1.0), ("Right", -1.0)] {
         let mut p = hips;
-        for (n, off) in [("Leg", [9.0, -5.0, 0.0]), ("Shin", [0.0, -43.0, 0.0]), ("Foot", [0.0, -41.0, 0.0]), ("ToeBase", [0.0, -4.0, 12.0])] {
+        for (n, off) in
+            [("Leg", [9.0, -5.0, 0.0]), ("Shin", [0.0, -43.0, 0.0]), ("Foot", [0.0, -41.0, 0.0]), ("ToeBase", [0.0, -4.0, 12.0])]
+        {
             p = add(&mut j, format!("{side}{n}"), Some(p), [s * off[0], off[1], off[2]], &ROT);
         }
         j[p].end_site = Some([0.0, -2.0, 6.0]);

@@ -52,14 +52,8 @@ impl Channel {
 
     /// Case-insensitive, as several exporters write `XPOSITION` or `xrotation`.
     pub fn from_name(s: &str) -> Option<Channel> {
-        const ALL: [Channel; 6] = [
-            Channel::Xposition,
-            Channel::Yposition,
-            Channel::Zposition,
-            Channel::Xrotation,
-            Channel::Yrotation,
-            Channel::Zrotation,
-        ];
+        const ALL: [Channel; 6] =
+            [Channel::Xposition, Channel::Yposition, Channel::Zposition, Channel::Xrotation, Channel::Yrotation, Channel::Zrotation];
         ALL.into_iter().find(|c| c.name().eq_ignore_ascii_case(s))
     }
 
@@ -148,7 +142,10 @@ impl Bvh {
                         ancestors.pop();
                     }
                     if ancestors.is_empty() {
-                        return bad(format!("joint {:?}: parent {p} is not an ancestor of the previous joint (joints must be in depth-first order)", j.name));
+                        return bad(format!(
+                            "joint {:?}: parent {p} is not an ancestor of the previous joint (joints must be in depth-first order)",
+                            j.name
+                        ));
                     }
                 }
             }

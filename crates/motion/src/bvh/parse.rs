@@ -64,8 +64,11 @@ impl<'a> Cursor<'a> {
         if start == self.pos {
             return Ok(None);
         }
-        let text = std::str::from_utf8(&self.s[start..self.pos])
-            .map_err(|_| BvhError { line, column, message: "text is not valid UTF-8".into() })?;
+        let text = std::str::from_utf8(&self.s[start..self.pos]).map_err(|_| BvhError {
+            line,
+            column,
+            message: "text is not valid UTF-8".into(),
+        })?;
         Ok(Some(Token { text, line, column }))
     }
 
@@ -533,10 +536,8 @@ fn eight_digits(v: u64) -> u64 {
     lo.wrapping_add(hi) >> 32
 }
 
-const POW10: [f64; 23] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19,
-    1e20, 1e21, 1e22,
-];
+const POW10: [f64; 23] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22];
 
 /// Parses one frame line into `out`, scanning each value once: plain decimals (the form
 /// every exporter writes) are converted on the fly, anything else goes to [`parse_number`].

@@ -115,9 +115,7 @@ impl Resolved {
     fn eval(&self, bvh: &Bvh, fr: &JointFrames) -> (Vector3<f64>, UnitQuaternion<f64>) {
         match self {
             Resolved::Joint { j, end_site: false } => (fr.pos[*j], fr.rot[*j]),
-            Resolved::Joint { j, end_site: true } => {
-                (end_site_world(bvh, fr, *j).expect("End Site checked at resolve time"), fr.rot[*j])
-            }
+            Resolved::Joint { j, end_site: true } => (end_site_world(bvh, fr, *j).expect("End Site checked at resolve time"), fr.rot[*j]),
             Resolved::Between { a, b, t } => {
                 let (pa, ra) = a.eval(bvh, fr);
                 let (pb, rb) = b.eval(bvh, fr);
@@ -295,7 +293,12 @@ fn take_samples(bvh: &Bvh, plan: &Plan) -> Vec<Sample> {
             feet.extend(foot_ends.iter().filter_map(|&j| end_site_world(bvh, &fr, j)));
             let hand_dir = std::array::from_fn(|s| match &plan.hands[s][2] {
                 Some(m) => Some(m[0].pos(bvh, &fr)),
-                None => plan.hands[s].iter().flatten().next().map(|f| f[0].pos(bvh, &fr)).or_else(|| pointers[s].as_ref().map(|p| p.pos(bvh, &fr))),
+                None => plan.hands[s]
+                    .iter()
+                    .flatten()
+                    .next()
+                    .map(|f| f[0].pos(bvh, &fr))
+                    .or_else(|| pointers[s].as_ref().map(|p| p.pos(bvh, &fr))),
             });
             let across_palm = std::array::from_fn(|s| match (&plan.hands[s][1], &plan.hands[s][4]) {
                 (Some(i), Some(l)) => Some((i[0].pos(bvh, &fr), l[0].pos(bvh, &fr))),
@@ -332,7 +335,11 @@ fn basis(up: usize, up_sign: f64, left_v: &Vector3<f64>) -> Option<(Matrix3<f64>
 fn classify_rest(p: &[Vector3<f64>; 22]) -> RestKind {
     let dir = |a: usize, b: usize| {
         let d = p[b] - p[a];
-        if d.norm() > 0.0 { d / d.norm() } else { d }
+        if d.norm() > 0.0 {
+            d / d.norm()
+        } else {
+            d
+        }
     };
     let legs_down = [(1, 4), (2, 5), (4, 7), (5, 8)].iter().all(|&(a, b)| dir(a, b).z < -0.85);
     let torso_up = dir(0, 15).z > 0.85;
@@ -461,7 +468,12 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
         // Thigh + shin is about 0.47 of stature: a floor for clips that never stand.
         let mut legs: Vec<f64> = samples
             .iter()
-            .map(|s| 0.5 * ((s.body[1].0 - s.body[4].0).norm() + (s.body[4].0 - s.body[7].0).norm() + (s.body[2].0 - s.body[5].0).norm() + (s.body[5].0 - s.body[8].0).norm()))
+            .map(|s| {
+                0.5 * ((s.body[1].0 - s.body[4].0).norm()
+                    + (s.body[4].0 - s.body[7].0).norm()
+                    + (s.body[2].0 - s.body[5].0).norm()
+                    + (s.body[5].0 - s.body[8].0).norm())
+            })
             .collect();
         let from_bones = percentile(&mut legs, 0.5) / 0.47;
         if standing >= 0.8 * from_bones {
@@ -700,16 +712,12 @@ fn corrections_from_motion(samples: &[Sample], c_mat: &Matrix3<f64>, c_rot: &Uni
             (c.norm() > (20f64).to_radians().sin() * u.norm() * f.norm()).then_some(c)
         };
         let b = sy.cross(&x);
-        k_out[shoulder] = fit(
-            shoulder,
-            &|s| hinge(s).and_then(|h| frame_onto(&sy, &b, &(p(s, elbow) - p(s, shoulder)), &h)),
-            &|s| frame_onto(&sy, &z, &(p(s, elbow) - p(s, shoulder)), &spine_up(s)),
-        );
-        k_out[elbow] = fit(
-            elbow,
-            &|s| hinge(s).and_then(|h| frame_onto(&sy, &b, &(p(s, wrist) - p(s, elbow)), &h)),
-            &|s| frame_onto(&sy, &z, &(p(s, wrist) - p(s, elbow)), &spine_up(s)),
-        );
+        k_out[shoulder] = fit(shoulder, &|s| hinge(s).and_then(|h| frame_onto(&sy, &b, &(p(s, elbow) - p(s, shoulder)), &h)), &|s| {
+            frame_onto(&sy, &z, &(p(s, elbow) - p(s, shoulder)), &spine_up(s))
+        });
+        k_out[elbow] = fit(elbow, &|s| hinge(s).and_then(|h| frame_onto(&sy, &b, &(p(s, wrist) - p(s, elbow)), &h)), &|s| {
+            frame_onto(&sy, &z, &(p(s, wrist) - p(s, elbow)), &spine_up(s))
+        });
         let k_elbow = k_out[elbow];
         let fore_frame = |s: &Sample| src(s, elbow) * k_elbow;
         k_out[wrist] = fit(
@@ -728,16 +736,22 @@ fn corrections_from_motion(samples: &[Sample], c_mat: &Matrix3<f64>, c_rot: &Uni
             let c = u.cross(&f);
             (c.norm() > (15f64).to_radians().sin() * u.norm() * f.norm()).then_some(c)
         };
-        k_out[hip] = fit(hip, &|s| knee_hinge(s).and_then(|h| frame_onto(&-z, &y, &(p(s, knee) - p(s, hip)), &h)), &|s| frame_onto(&-z, &y, &(p(s, knee) - p(s, hip)), &hips(s)));
-        k_out[knee] = fit(knee, &|s| knee_hinge(s).and_then(|h| frame_onto(&-z, &y, &(p(s, ankle) - p(s, knee)), &h)), &|s| frame_onto(&-z, &y, &(p(s, ankle) - p(s, knee)), &hips(s)));
+        k_out[hip] = fit(hip, &|s| knee_hinge(s).and_then(|h| frame_onto(&-z, &y, &(p(s, knee) - p(s, hip)), &h)), &|s| {
+            frame_onto(&-z, &y, &(p(s, knee) - p(s, hip)), &hips(s))
+        });
+        k_out[knee] = fit(knee, &|s| knee_hinge(s).and_then(|h| frame_onto(&-z, &y, &(p(s, ankle) - p(s, knee)), &h)), &|s| {
+            frame_onto(&-z, &y, &(p(s, ankle) - p(s, knee)), &hips(s))
+        });
         let k_knee = k_out[knee];
         let shin_frame = |s: &Sample| src(s, knee) * k_knee;
         // Ankle to toe base points forward and about 20 degrees down when standing.
         let foot_dir = Vector3::new((20f64).to_radians().cos(), 0.0, -(20f64).to_radians().sin());
-        k_out[ankle] = fit(ankle, &|s| frame_onto(&foot_dir, &y, &(p(s, foot) - p(s, ankle)), &(shin_frame(s) * y)), &|s| Some(shin_frame(s)));
+        k_out[ankle] =
+            fit(ankle, &|s| frame_onto(&foot_dir, &y, &(p(s, foot) - p(s, ankle)), &(shin_frame(s) * y)), &|s| Some(shin_frame(s)));
         let k_ankle = k_out[ankle];
         let ankle_frame = |s: &Sample| src(s, ankle) * k_ankle;
-        k_out[foot] = fit(foot, &|s| frame_onto(&x, &y, &(c_mat * s.toe_tip[side]? - p(s, foot)), &(ankle_frame(s) * y)), &|s| Some(ankle_frame(s)));
+        k_out[foot] =
+            fit(foot, &|s| frame_onto(&x, &y, &(c_mat * s.toe_tip[side]? - p(s, foot)), &(ankle_frame(s) * y)), &|s| Some(ankle_frame(s)));
     }
     k_out
 }

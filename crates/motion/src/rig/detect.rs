@@ -110,14 +110,17 @@ fn stem(name: &str) -> String {
     core(name).trim_end_matches(|c: char| c.is_ascii_digit()).to_string()
 }
 
-const FINGER_WORDS: [&[&str]; 5] = [&["thumb", "pollex", "thb"], &["index", "pointer", "fore"], &["middle", "mid"], &["ring"], &["pinky", "pinkie", "little", "small"]];
+const FINGER_WORDS: [&[&str]; 5] =
+    [&["thumb", "pollex", "thb"], &["index", "pointer", "fore"], &["middle", "mid"], &["ring"], &["pinky", "pinkie", "little", "small"]];
 
 fn is_finger_name(c: &str) -> bool {
     c.contains("finger") || FINGER_WORDS.iter().flat_map(|w| w.iter()).any(|w| *w != "fore" && c.contains(w))
 }
 
 fn is_helper(c: &str) -> bool {
-    ["end", "nub", "tip", "twist", "roll", "target", "pole", "ctrl", "mch", "ik"].iter().any(|w| c.ends_with(w) || c.starts_with(w)) || c.contains("twist") || c.contains("roll")
+    ["end", "nub", "tip", "twist", "roll", "target", "pole", "ctrl", "mch", "ik"].iter().any(|w| c.ends_with(w) || c.starts_with(w))
+        || c.contains("twist")
+        || c.contains("roll")
 }
 
 struct Tree<'a> {
@@ -169,10 +172,16 @@ impl Tree<'_> {
             }
             let pp = self.parent(p)?;
             let c = core(self.name(p));
-            let continuation = stem(self.name(p)) == stem(self.name(pp)) && core(self.name(p)) != core(self.name(pp)) && !is_finger_name(&c);
+            let continuation =
+                stem(self.name(p)) == stem(self.name(pp)) && core(self.name(p)) != core(self.name(pp)) && !is_finger_name(&c);
             if (c.contains("twist") || c.contains("roll") || continuation) && pp != stop {
                 p = pp;
-            } else if self.offset_len(p) == 0.0 && pp != stop && self.offset_len(j) > 0.0 && self.children[p].len() == 1 && !looks_like_joint_role(&c) {
+            } else if self.offset_len(p) == 0.0
+                && pp != stop
+                && self.offset_len(j) > 0.0
+                && self.children[p].len() == 1
+                && !looks_like_joint_role(&c)
+            {
                 // A zero-length helper (e.g. CMU's LHipJoint is not one: it has length).
                 p = pp;
             } else {
@@ -183,7 +192,9 @@ impl Tree<'_> {
 }
 
 fn looks_like_joint_role(c: &str) -> bool {
-    ["arm", "elbow", "shoulder", "clav", "collar", "shldr", "leg", "thigh", "knee", "shin", "calf", "hip", "wrist", "hand"].iter().any(|w| c.contains(w))
+    ["arm", "elbow", "shoulder", "clav", "collar", "shldr", "leg", "thigh", "knee", "shin", "calf", "hip", "wrist", "hand"]
+        .iter()
+        .any(|w| c.contains(w))
 }
 
 /// An End Site that is not just the joint itself (several exporters write zero offsets).
@@ -203,9 +214,7 @@ fn between(a: Source, b: Source, t: f64) -> Source {
 
 /// Picks the side-marked joint whose core satisfies `want`, closest to the root.
 fn find_anchor(t: &Tree, side: Side, want: impl Fn(&str) -> bool) -> Option<usize> {
-    (0..t.bvh.joints.len())
-        .filter(|&j| side_of(t.name(j)) == Some(side) && want(&core(t.name(j))))
-        .min_by_key(|&j| (t.depth[j], j))
+    (0..t.bvh.joints.len()).filter(|&j| side_of(t.name(j)) == Some(side) && want(&core(t.name(j)))).min_by_key(|&j| (t.depth[j], j))
 }
 
 fn is_hand(c: &str) -> bool {
@@ -287,7 +296,10 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
             }
             let total = acc.max(1e-300);
             let pick = |frac: f64, exclude: Option<usize>| {
-                (0..spine.len()).filter(|&i| Some(i) != exclude).min_by(|&a, &b| (cum[a] / total - frac).abs().total_cmp(&(cum[b] / total - frac).abs())).expect("two or more")
+                (0..spine.len())
+                    .filter(|&i| Some(i) != exclude)
+                    .min_by(|&a, &b| (cum[a] / total - frac).abs().total_cmp(&(cum[b] / total - frac).abs()))
+                    .expect("two or more")
             };
             let a = pick(1.0 / 3.0, None);
             let b = pick(2.0 / 3.0, Some(a));
@@ -313,9 +325,11 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
         }
         None => {
             // The chest's child chains that lead to no hand; follow the longest to its end.
-            let mut j = *t.children[chest].iter().filter(|&&c| !in_arm(c)).max_by_key(|&&c| chain_len(&t, c)).ok_or_else(|| {
-                format!("{source}: no head: the chest joint {} has no branch besides the arms", t.name(chest))
-            })?;
+            let mut j = *t.children[chest]
+                .iter()
+                .filter(|&&c| !in_arm(c))
+                .max_by_key(|&&c| chain_len(&t, c))
+                .ok_or_else(|| format!("{source}: no head: the chest joint {} has no branch besides the arms", t.name(chest)))?;
             while let Some(&c) = t.children[j].iter().max_by_key(|&&c| chain_len(&t, c)) {
                 if t.children[c].is_empty() && !has_end(&t, c) && is_helper(&core(t.name(c))) {
                     break;
@@ -332,7 +346,9 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
         Some(end_of(&t, head))
     } else if let Some(&c) = t.children[head].iter().find(|&&c| {
         let cc = core(t.name(c));
-        t.children[c].is_empty() && t.offset_len(c) > 0.0 && (cc.contains("top") || cc.ends_with("end") || cc.contains("nub") || cc.contains("site"))
+        t.children[c].is_empty()
+            && t.offset_len(c) > 0.0
+            && (cc.contains("top") || cc.ends_with("end") || cc.contains("nub") || cc.contains("site"))
     }) {
         explain.push(format!("{:<10} <- {}  (leaf joint above the head)", "head_top", t.name(c)));
         Some(joint(&t, c))
@@ -356,8 +372,14 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
     for s in 0..2 {
         let side = ["left", "right"][s];
         let ankle = ankles[s];
-        let knee = t.segment_start(ankle, pelvis).filter(|&k| k != pelvis).ok_or_else(|| format!("{source}: no knee above the {side} ankle {}", t.name(ankle)))?;
-        let hip = t.segment_start(knee, pelvis).filter(|&k| k != pelvis).ok_or_else(|| format!("{source}: no hip above the {side} knee {}", t.name(knee)))?;
+        let knee = t
+            .segment_start(ankle, pelvis)
+            .filter(|&k| k != pelvis)
+            .ok_or_else(|| format!("{source}: no knee above the {side} ankle {}", t.name(ankle)))?;
+        let hip = t
+            .segment_start(knee, pelvis)
+            .filter(|&k| k != pelvis)
+            .ok_or_else(|| format!("{source}: no hip above the {side} knee {}", t.name(knee)))?;
         set(LEG[s][0], joint(&t, hip), "segment start above the knee", &mut explain);
         set(LEG[s][1], joint(&t, knee), "segment start above the ankle", &mut explain);
         set(LEG[s][2], joint(&t, ankle), "joint named foot/ankle with a side marker", &mut explain);
@@ -371,12 +393,23 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
             (None, false) => return Err(format!("{source}: the {side} ankle {} has no toe joint or End Site", t.name(ankle))),
         }
         let hand = hands[s];
-        let elbow = t.segment_start(hand, chest).filter(|&k| k != chest).ok_or_else(|| format!("{source}: no elbow above the {side} hand {}", t.name(hand)))?;
-        let shoulder = t.segment_start(elbow, chest).filter(|&k| k != chest).ok_or_else(|| format!("{source}: no shoulder above the {side} elbow {}", t.name(elbow)))?;
+        let elbow = t
+            .segment_start(hand, chest)
+            .filter(|&k| k != chest)
+            .ok_or_else(|| format!("{source}: no elbow above the {side} hand {}", t.name(hand)))?;
+        let shoulder = t
+            .segment_start(elbow, chest)
+            .filter(|&k| k != chest)
+            .ok_or_else(|| format!("{source}: no shoulder above the {side} elbow {}", t.name(elbow)))?;
         match t.segment_start(shoulder, chest).filter(|&k| k != chest) {
             Some(c) => set(ARM[s][0], joint(&t, c), "segment start above the shoulder", &mut explain),
             None => {
-                set(ARM[s][0], between(joint(&t, chest), joint(&t, shoulder), 0.5), "no collar joint: halfway chest to shoulder", &mut explain);
+                set(
+                    ARM[s][0],
+                    between(joint(&t, chest), joint(&t, shoulder), 0.5),
+                    "no collar joint: halfway chest to shoulder",
+                    &mut explain,
+                );
                 confidence *= 0.95;
             }
         }
@@ -394,7 +427,8 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
             let label = format!("{}_{}", ["l", "r"][s], FINGERS[f]);
             match chain {
                 Some((srcs, why)) => {
-                    explain.push(format!("{label:<10} <- {}  ({why}{how})", srcs.iter().map(|x| x.describe()).collect::<Vec<_>>().join(", ")));
+                    explain
+                        .push(format!("{label:<10} <- {}  ({why}{how})", srcs.iter().map(|x| x.describe()).collect::<Vec<_>>().join(", ")));
                     hand_map[s][f] = Some(srcs);
                 }
                 None => explain.push(format!("{label:<10} <- neutral hand (not in the source)")),
@@ -488,7 +522,10 @@ fn fingers_of(t: &Tree, hand: usize) -> ([FingerChain; 5], &'static str) {
         }
     }
     // Unnamed chains of at least two joints, five of them: thumb to little in file order.
-    let unnamed: Vec<Vec<usize>> = unnamed.into_iter().filter(|p| p.len() >= 2 && !p.iter().any(|&j| is_helper(&core(t.name(j))) && t.children[j].len() > 0)).collect();
+    let unnamed: Vec<Vec<usize>> = unnamed
+        .into_iter()
+        .filter(|p| p.len() >= 2 && !p.iter().any(|&j| is_helper(&core(t.name(j))) && t.children[j].len() > 0))
+        .collect();
     let mut how = "";
     if named.is_empty() && unnamed.len() == 5 {
         named = unnamed.into_iter().enumerate().collect();
@@ -505,7 +542,8 @@ fn fingers_of(t: &Tree, hand: usize) -> ([FingerChain; 5], &'static str) {
             .into_iter()
             .filter(|&j| {
                 let c = core(t.name(j));
-                let meta = c.contains("metacarpal") || c.contains("palm") || c.contains("inhand") || c.contains("carpal") || c.contains("meta");
+                let meta =
+                    c.contains("metacarpal") || c.contains("palm") || c.contains("inhand") || c.contains("carpal") || c.contains("meta");
                 !(meta && f != 0) && !base_name(t.name(j)).starts_with("__") && t.offset_len(j) > 0.0
             })
             .collect();
@@ -518,9 +556,15 @@ fn fingers_of(t: &Tree, hand: usize) -> ([FingerChain; 5], &'static str) {
         } else if k == 3 && has_end {
             Some(([joint(t, js[0]), joint(t, js[1]), joint(t, js[2]), end_of(t, js[2])], "three joints + End Site tip"))
         } else if k == 3 {
-            Some(([joint(t, js[0]), joint(t, js[1]), joint(t, js[2]), between(joint(t, js[1]), joint(t, js[2]), 1.7)], "three joints, tip extrapolated"))
+            Some((
+                [joint(t, js[0]), joint(t, js[1]), joint(t, js[2]), between(joint(t, js[1]), joint(t, js[2]), 1.7)],
+                "three joints, tip extrapolated",
+            ))
         } else if k == 2 && has_end && count >= 3 {
-            Some(([joint(t, js[0]), joint(t, js[1]), between(joint(t, js[1]), end_of(t, js[1]), 0.5), end_of(t, js[1])], "two joints + End Site, middle point interpolated"))
+            Some((
+                [joint(t, js[0]), joint(t, js[1]), between(joint(t, js[1]), end_of(t, js[1]), 0.5), end_of(t, js[1])],
+                "two joints + End Site, middle point interpolated",
+            ))
         } else {
             None
         };

@@ -177,7 +177,18 @@ impl RigMapping {
         let left = raw.left_hand.as_ref().map(|t| read_hand(t, "left_hand")).transpose().map_err(bad)?.unwrap_or_default();
         let right = raw.right_hand.as_ref().map(|t| read_hand(t, "right_hand")).transpose().map_err(bad)?.unwrap_or_default();
         let head_top = raw.head_top.as_ref().map(|v| read_source(v, "head_top")).transpose().map_err(bad)?;
-        Ok(RigMapping { name: raw.name, path: path.to_path_buf(), unit, up, rest_pose, detect: raw.detect, name_prefixes: raw.name_prefixes, head_top, body, hands: [left, right] })
+        Ok(RigMapping {
+            name: raw.name,
+            path: path.to_path_buf(),
+            unit,
+            up,
+            rest_pose,
+            detect: raw.detect,
+            name_prefixes: raw.name_prefixes,
+            head_top,
+            body,
+            hands: [left, right],
+        })
     }
 
     /// Writes the mapping as a mapping file (the format above) that reads back to it.
@@ -192,8 +203,22 @@ impl RigMapping {
             LengthUnit::Auto => "unit = \"auto\"\n".to_string(),
             LengthUnit::Scale(s) => format!("unit = {s:?}\n"),
         };
-        out += &format!("up = \"{}\"\n", match self.up { UpAxis::Auto => "auto", UpAxis::Y => "y", UpAxis::Z => "z" });
-        out += &format!("rest_pose = \"{}\"\n", match self.rest_pose { RestPose::Auto => "auto", RestPose::TPose => "t-pose", RestPose::FromGeometry => "from-geometry" });
+        out += &format!(
+            "up = \"{}\"\n",
+            match self.up {
+                UpAxis::Auto => "auto",
+                UpAxis::Y => "y",
+                UpAxis::Z => "z",
+            }
+        );
+        out += &format!(
+            "rest_pose = \"{}\"\n",
+            match self.rest_pose {
+                RestPose::Auto => "auto",
+                RestPose::TPose => "t-pose",
+                RestPose::FromGeometry => "from-geometry",
+            }
+        );
         if !self.name_prefixes.is_empty() {
             out += &format!("name_prefixes = [{}]\n", self.name_prefixes.iter().map(|p| q(p)).collect::<Vec<_>>().join(", "));
         }
@@ -276,9 +301,13 @@ fn read_hand(t: &toml::Table, section: &str) -> std::result::Result<[Option<[Sou
         }
         if present.len() != 4 {
             let missing: Vec<&str> = keys.iter().filter(|k| !t.contains_key(k.as_str())).map(|k| k.as_str()).collect();
-            return Err(format!("[{section}] names part of the {finger} ({}): give all four of {finger}1..4 or none", missing.join(", ") + " missing"));
+            return Err(format!(
+                "[{section}] names part of the {finger} ({}): give all four of {finger}1..4 or none",
+                missing.join(", ") + " missing"
+            ));
         }
-        let srcs: Vec<Source> = keys.iter().map(|k| read_source(&t[k.as_str()], &format!("[{section}] {k}"))).collect::<std::result::Result<_, _>>()?;
+        let srcs: Vec<Source> =
+            keys.iter().map(|k| read_source(&t[k.as_str()], &format!("[{section}] {k}"))).collect::<std::result::Result<_, _>>()?;
         out[f] = Some(srcs.try_into().expect("four keys"));
     }
     Ok(out)
@@ -291,11 +320,9 @@ fn read_source(v: &toml::Value, what: &str) -> std::result::Result<Source, Strin
             let between = t.get("between").and_then(|b| b.as_array()).filter(|a| a.len() == 2);
             let tt = t.get("t").and_then(|x| x.as_float().or(x.as_integer().map(|i| i as f64)));
             match (between, tt, t.len()) {
-                (Some(ab), Some(tv), 2) if (0.0..=2.0).contains(&tv) => Ok(Source::Between {
-                    a: Box::new(read_source(&ab[0], what)?),
-                    b: Box::new(read_source(&ab[1], what)?),
-                    t: tv,
-                }),
+                (Some(ab), Some(tv), 2) if (0.0..=2.0).contains(&tv) => {
+                    Ok(Source::Between { a: Box::new(read_source(&ab[0], what)?), b: Box::new(read_source(&ab[1], what)?), t: tv })
+                }
                 _ => Err(format!("{what}: expected {{ between = [\"A\", \"B\"], t = 0..2 }}")),
             }
         }
@@ -333,20 +360,9 @@ pub fn load_rig_dir(dir: &Path) -> Result<Vec<RigMapping>> {
 /// the most of its `detect` names present (then the most joints named).
 pub fn detect_rig<'m>(mappings: &'m [RigMapping], joint_names: &[&str]) -> Option<&'m RigMapping> {
     let has = |n: &str| joint_names.contains(&n);
-    mappings
-        .iter()
-        .filter(|m| m.body_matches(has))
-        .max_by_key(|m| {
-            let d = m.detect.iter().filter(|n| m.find(n, has).is_some()).count();
-            let hands = m
-                .hands
-                .iter()
-                .flatten()
-                .flatten()
-                .flatten()
-                .flat_map(|s| s.joint_names())
-                .filter(|n| m.find(n, has).is_some())
-                .count();
-            (d, hands)
-        })
+    mappings.iter().filter(|m| m.body_matches(has)).max_by_key(|m| {
+        let d = m.detect.iter().filter(|n| m.find(n, has).is_some()).count();
+        let hands = m.hands.iter().flatten().flatten().flatten().flat_map(|s| s.joint_names()).filter(|n| m.find(n, has).is_some()).count();
+        (d, hands)
+    })
 }

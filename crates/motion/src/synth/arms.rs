@@ -69,7 +69,13 @@ pub struct ArmGoal {
 
 impl ArmGoal {
     pub fn rest(fingers: HandPose) -> ArmGoal {
-        ArmGoal { anchor: Anchor::Rest, pos: Vector3::zeros(), rot: UnitQuaternion::identity(), fingers: FingerGoal::hold(fingers), wobble: None }
+        ArmGoal {
+            anchor: Anchor::Rest,
+            pos: Vector3::zeros(),
+            rot: UnitQuaternion::identity(),
+            fingers: FingerGoal::hold(fingers),
+            wobble: None,
+        }
     }
 
     pub fn world(pos: Vector3<f64>, rot: UnitQuaternion<f64>, fingers: HandPose) -> ArmGoal {

@@ -6,8 +6,8 @@
 use super::arms::{ArmGoal, FingerGoal, Oscillation};
 use super::gait::VelocityPlan;
 use super::hand::HandPose;
-use super::stage::{Stage, SIDES, SIDE_NAMES};
 use super::smooth::Track;
+use super::stage::{Stage, SIDES, SIDE_NAMES};
 use super::Regime;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -51,7 +51,6 @@ pub fn walking(rng: &mut impl Rng, k: f64, t0: f64, t1: f64, varied: bool) -> Ve
 }
 
 impl Stage<'_> {
-
     /// Lean and look toward a task from `t` for `dur`, back afterwards.
     fn attend(&mut self, t: f64, dur: f64, lean: f64, pitch: f64) {
         self.tracks.lean.ease_to(t, 0.7, lean);
@@ -134,7 +133,13 @@ impl Stage<'_> {
         let end = a.go(0.9, 0.0, rest_goal());
         let lean = self.u(0.04, 0.14);
         self.attend(start, end - start, lean, -0.4);
-        self.event(&format!("pinch-{}", ["", "index", "middle", "ring", "little"][finger]), SIDE_NAMES[side], start, end, Some([closed - 0.25, placed]));
+        self.event(
+            &format!("pinch-{}", ["", "index", "middle", "ring", "little"][finger]),
+            SIDE_NAMES[side],
+            start,
+            end,
+            Some([closed - 0.25, placed]),
+        );
         end
     }
 
@@ -163,7 +168,13 @@ impl Stage<'_> {
         let end = self.arms[side].go(0.9, 0.0, rest_goal());
         self.tracks.head_pitch.ease_to(start, 0.6, -0.3);
         self.tracks.head_pitch.ease_to(end - 0.6, 0.6, 0.0);
-        self.event(&format!("air-pinch-{}", ["", "index", "middle", "ring", "little"][finger]), SIDE_NAMES[side], start, end, first.map(|f| [f, last]));
+        self.event(
+            &format!("air-pinch-{}", ["", "index", "middle", "ring", "little"][finger]),
+            SIDE_NAMES[side],
+            start,
+            end,
+            first.map(|f| [f, last]),
+        );
         end
     }
 
@@ -183,7 +194,14 @@ impl Stage<'_> {
             let wrist = self.within_reach(side, center + Vector3::new(0.0, s * half, 0.0) - r_b * pp, 0.88);
             let out = Vector3::new(0.0, s * 0.08, 0.02);
             let w = |st: &Stage, v: Vector3<f64>| st.to_world(start, wrist + v);
-            keys.push((w(self, out), w(self, Vector3::zeros()), w(self, shift), w(self, Vector3::new(shift.x, shift.y, 0.0)), w(self, Vector3::new(shift.x, shift.y, 0.0) + out), self.rot_to_world(start, r_b)));
+            keys.push((
+                w(self, out),
+                w(self, Vector3::zeros()),
+                w(self, shift),
+                w(self, Vector3::new(shift.x, shift.y, 0.0)),
+                w(self, Vector3::new(shift.x, shift.y, 0.0) + out),
+                self.rot_to_world(start, r_b),
+            ));
         }
         let mut end = start;
         for (side, (pre, at, up, down, away, r)) in keys.into_iter().enumerate() {
@@ -276,7 +294,8 @@ impl Stage<'_> {
         let elev = self.u(0.6, 1.2);
         let together = self.palms_together(c, elev, 0.004);
         let apart = self.palms_together(c, elev, 0.12);
-        let wob = Oscillation { amplitude: Vector3::new(self.len(0.02), self.len(0.015), self.len(0.02)), freq: self.u(0.3, 0.6), phase: 0.0 };
+        let wob =
+            Oscillation { amplitude: Vector3::new(self.len(0.02), self.len(0.015), self.len(0.02)), freq: self.u(0.3, 0.6), phase: 0.0 };
         let hold = self.u(1.0, 2.0);
         let mut end = start;
         for side in 0..2 {
@@ -312,7 +331,8 @@ impl Stage<'_> {
             let idx = tips[1];
             *g = (c - Vector3::new(idx.x, s * inner, idx.z) + Vector3::new(0.0, s * 0.5 * gap, 0.0), r);
         }
-        let wob = Oscillation { amplitude: Vector3::new(self.len(0.03), self.len(0.02), self.len(0.03)), freq: self.u(0.25, 0.5), phase: 0.0 };
+        let wob =
+            Oscillation { amplitude: Vector3::new(self.len(0.03), self.len(0.02), self.len(0.03)), freq: self.u(0.25, 0.5), phase: 0.0 };
         let hold = self.u(1.0, 2.0);
         let mut touch = [0.0; 2];
         let mut end = start;
@@ -475,7 +495,8 @@ impl Stage<'_> {
         self.arms[side].wait_until(start);
         let chin = Vector3::new(self.len(0.10), 0.0, self.subject.neck_head[0] + 0.5 * self.subject.neck_head[1]);
         let rot = self.hand_rot(side, Vector3::new(0.3, -0.3 * s, 1.0), Vector3::new(-1.0, 0.0, 0.0));
-        let pos = chin + Vector3::new(self.len(0.04), s * self.len(0.02), -self.len(0.02)) - rot * self.hand_point(side, Vector3::new(0.0, 0.09, 0.0) * self.subject.hand_scale);
+        let pos = chin + Vector3::new(self.len(0.04), s * self.len(0.02), -self.len(0.02))
+            - rot * self.hand_point(side, Vector3::new(0.0, 0.09, 0.0) * self.subject.hand_scale);
         let hold = self.u(0.8, 2.0);
         let a = &mut self.arms[side];
         a.go(0.9, hold, ArmGoal::chest(pos, rot, HandPose::relaxed()));
@@ -539,7 +560,13 @@ impl Stage<'_> {
         let mut t = t0;
         while t < t1 - 1.0 {
             let dur = self.u(1.2, 2.2);
-            let (sl, sf, yaw, tw, sb) = ((self.k * self.u(-0.035, 0.035)), self.k * self.u(-0.02, 0.02), self.u(-0.08, 0.08), self.u(-0.1, 0.1), self.u(-0.04, 0.04));
+            let (sl, sf, yaw, tw, sb) = (
+                (self.k * self.u(-0.035, 0.035)),
+                self.k * self.u(-0.02, 0.02),
+                self.u(-0.08, 0.08),
+                self.u(-0.1, 0.1),
+                self.u(-0.04, 0.04),
+            );
             self.tracks.shift_left.ease_to(t, dur, sl);
             self.tracks.shift_forward.ease_to(t, dur, sf);
             self.tracks.pelvis_yaw.ease_to(t, dur, yaw);
@@ -551,7 +578,13 @@ impl Stage<'_> {
             }
             t += dur + self.u(0.2, 1.5);
         }
-        for tr in [&mut self.tracks.shift_left, &mut self.tracks.shift_forward, &mut self.tracks.pelvis_yaw, &mut self.tracks.twist, &mut self.tracks.side_bend] {
+        for tr in [
+            &mut self.tracks.shift_left,
+            &mut self.tracks.shift_forward,
+            &mut self.tracks.pelvis_yaw,
+            &mut self.tracks.twist,
+            &mut self.tracks.side_bend,
+        ] {
             tr.ease_to(t.min(t1 - 1.0).max(t0), 0.8, 0.0);
         }
     }

@@ -49,7 +49,13 @@ pub struct CorpusManifest {
 
 /// Writes the corpus into `out_dir`; `on_clip` is called (from worker threads) as each
 /// clip is written. Clips are written atomically, the manifest last.
-pub fn synth_corpus(out_dir: &Path, per_regime: usize, seed: u64, seconds: f64, on_clip: impl Fn(&CorpusEntry) + Sync) -> Result<CorpusManifest> {
+pub fn synth_corpus(
+    out_dir: &Path,
+    per_regime: usize,
+    seed: u64,
+    seconds: f64,
+    on_clip: impl Fn(&CorpusEntry) + Sync,
+) -> Result<CorpusManifest> {
     if per_regime == 0 {
         return Err(MotionError::Invalid("--per-regime must be at least 1".into()));
     }

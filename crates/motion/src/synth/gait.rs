@@ -34,7 +34,8 @@ pub struct VelocityPlan {
 impl Path {
     pub fn integrate(cmd: &VelocityPlan, t_end: f64) -> Path {
         let n = (t_end / PATH_DT).ceil() as usize + 2;
-        let mut path = Path { pos: Vec::with_capacity(n), vel: Vec::with_capacity(n), yaw: Vec::with_capacity(n), yaw_rate: Vec::with_capacity(n) };
+        let mut path =
+            Path { pos: Vec::with_capacity(n), vel: Vec::with_capacity(n), yaw: Vec::with_capacity(n), yaw_rate: Vec::with_capacity(n) };
         let rate = |t: f64, yaw: f64| {
             let (s, c) = yaw.sin_cos();
             let (f, l) = (cmd.forward.eval(t), cmd.left.eval(t));
@@ -62,7 +63,8 @@ impl Path {
         let x = (t / PATH_DT).clamp(0.0, last as f64);
         let i = (x.floor() as usize).min(last - 1);
         let u = x - i as f64;
-        let (h00, h10, h01, h11) = (2.0 * u.powi(3) - 3.0 * u * u + 1.0, u.powi(3) - 2.0 * u * u + u, -2.0 * u.powi(3) + 3.0 * u * u, u.powi(3) - u * u);
+        let (h00, h10, h01, h11) =
+            (2.0 * u.powi(3) - 3.0 * u * u + 1.0, u.powi(3) - 2.0 * u * u + u, -2.0 * u.powi(3) + 3.0 * u * u, u.powi(3) - u * u);
         let p = self.pos[i] * h00 + self.vel[i] * (h10 * PATH_DT) + self.pos[i + 1] * h01 + self.vel[i + 1] * (h11 * PATH_DT);
         let y = self.yaw[i] * h00 + self.yaw_rate[i] * (h10 * PATH_DT) + self.yaw[i + 1] * h01 + self.yaw_rate[i + 1] * (h11 * PATH_DT);
         (p, y)
@@ -211,7 +213,14 @@ pub struct PelvisShape {
 /// Pelvis world pose over the feet. `hip_offsets` are the hip joints in the pelvis
 /// frame; `nominal_height` the standing Hips height; `reach` the longest hip-ankle
 /// distance allowed for a foot.
-pub fn pelvis_pose(gait: &Gait, t: f64, shape: &PelvisShape, hip_offsets: &[Vector3<f64>; 2], nominal_height: f64, reach: f64) -> (Vector3<f64>, UnitQuaternion<f64>, [FootState; 2]) {
+pub fn pelvis_pose(
+    gait: &Gait,
+    t: f64,
+    shape: &PelvisShape,
+    hip_offsets: &[Vector3<f64>; 2],
+    nominal_height: f64,
+    reach: f64,
+) -> (Vector3<f64>, UnitQuaternion<f64>, [FootState; 2]) {
     let feet = [gait.foot(0, t), gait.foot(1, t)];
     let (p, heading) = gait.path.at(t);
     let fwd = Vector2::new(heading.cos(), heading.sin());

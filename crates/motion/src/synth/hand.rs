@@ -6,7 +6,7 @@
 //! The right hand is the mirror image (y -> -y) of the left: its offsets are mirrored
 //! by the skeleton and its local rotations by [`mirror_rotation`].
 
-use nalgebra::{UnitQuaternion, Vector3, Vector6, Matrix6};
+use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
 
 /// BVH joint name parts, thumb first.
 pub const FINGER_NAMES: [&str; 5] = ["Thumb", "Index", "Middle", "Ring", "Pinky"];
@@ -43,10 +43,7 @@ impl HandPose {
     }
 
     fn uniform(thumb: [f64; 3], opp: f64, finger: [f64; 3], spread: f64) -> HandPose {
-        HandPose {
-            flex: [thumb, finger, finger, finger, finger],
-            abd: [opp, spread, 0.0, -0.5 * spread, -spread],
-        }
+        HandPose { flex: [thumb, finger, finger, finger, finger], abd: [opp, spread, 0.0, -0.5 * spread, -spread] }
     }
 
     /// Flat open hand, fingers spread a little.

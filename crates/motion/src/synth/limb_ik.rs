@@ -22,7 +22,13 @@ pub struct LimbSolution {
 /// well conditioned).
 pub const MAX_STRETCH: f64 = 0.9995;
 
-fn two_link(l1: f64, l2: f64, d: Vector3<f64>, pole: Vector3<f64>, fallback_pole: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, bool) {
+fn two_link(
+    l1: f64,
+    l2: f64,
+    d: Vector3<f64>,
+    pole: Vector3<f64>,
+    fallback_pole: Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, bool) {
     let dist = d.norm().max(1e-9);
     let u = d / dist;
     let max = MAX_STRETCH * (l1 + l2);
@@ -73,10 +79,7 @@ pub fn arm_ik(
         }
     };
     let r_fore = r_fore0 * twist;
-    LimbSolution {
-        local: [parent.inverse() * r_upper, r_upper.inverse() * r_fore, twist.inverse() * rel],
-        reached,
-    }
+    LimbSolution { local: [parent.inverse() * r_upper, r_upper.inverse() * r_fore, twist.inverse() * rel], reached }
 }
 
 /// Leg: hip and ankle positions in world, `parent` the pelvis world rotation, `foot_rot`
@@ -97,17 +100,20 @@ pub fn leg_ik(
     let y = w.cross(&u).normalize();
     let r_thigh = from_axes(y.cross(&(-d1)), y, -d1);
     let r_shin = from_axes(y.cross(&(-d2)), y, -d2);
-    LimbSolution {
-        local: [parent.inverse() * r_thigh, r_thigh.inverse() * r_shin, r_shin.inverse() * foot_rot],
-        reached,
-    }
+    LimbSolution { local: [parent.inverse() * r_thigh, r_thigh.inverse() * r_shin, r_shin.inverse() * foot_rot], reached }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn chain(parent: &UnitQuaternion<f64>, start: Vector3<f64>, s: &LimbSolution, off1: Vector3<f64>, off2: Vector3<f64>) -> (Vector3<f64>, UnitQuaternion<f64>) {
+    fn chain(
+        parent: &UnitQuaternion<f64>,
+        start: Vector3<f64>,
+        s: &LimbSolution,
+        off1: Vector3<f64>,
+        off2: Vector3<f64>,
+    ) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let r1 = parent * s.local[0];
         let p1 = start + r1 * off1;
         let r2 = r1 * s.local[1];
@@ -119,7 +125,11 @@ mod tests {
     fn arms_reach_position_and_orientation_exactly() {
         let parent = UnitQuaternion::from_euler_angles(0.1, 0.2, -0.3);
         for side in [1.0, -1.0] {
-            for (k, target) in [Vector3::new(0.3, 0.1 * side, -0.2), Vector3::new(0.1, 0.4 * side, 0.3), Vector3::new(0.35, -0.1 * side, 0.05)].into_iter().enumerate() {
+            for (k, target) in
+                [Vector3::new(0.3, 0.1 * side, -0.2), Vector3::new(0.1, 0.4 * side, 0.3), Vector3::new(0.35, -0.1 * side, 0.05)]
+                    .into_iter()
+                    .enumerate()
+            {
                 let rot = UnitQuaternion::from_euler_angles(0.3 * k as f64, -0.4, 0.9 * side);
                 let s = arm_ik(Vector3::zeros(), &parent, target, &rot, 0.3, 0.25, side, Vector3::new(-0.6, 0.35 * side, -0.7));
                 assert!(s.reached);

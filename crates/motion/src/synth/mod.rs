@@ -55,7 +55,8 @@ pub enum Regime {
 }
 
 impl Regime {
-    pub const ALL: [Regime; 5] = [Regime::LowActivity, Regime::Locomotion, Regime::Manipulation, Regime::CloseBimanual, Regime::GateTransition];
+    pub const ALL: [Regime; 5] =
+        [Regime::LowActivity, Regime::Locomotion, Regime::Manipulation, Regime::CloseBimanual, Regime::GateTransition];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -87,10 +88,7 @@ impl std::str::FromStr for Regime {
     type Err = MotionError;
     fn from_str(s: &str) -> Result<Regime> {
         Regime::ALL.into_iter().find(|r| r.name() == s).ok_or_else(|| {
-            MotionError::Invalid(format!(
-                "unknown regime {s:?}: expected one of {}",
-                Regime::ALL.map(|r| r.name()).join(", ")
-            ))
+            MotionError::Invalid(format!("unknown regime {s:?}: expected one of {}", Regime::ALL.map(|r| r.name()).join(", ")))
         })
     }
 }
@@ -153,10 +151,7 @@ impl SynthClip {
 /// Synthesizes one clip of `seconds` (at least the regime's minimum) from `seed`.
 pub fn synthesize_clip(regime: Regime, seconds: f64, seed: u64) -> Result<SynthClip> {
     if !(seconds.is_finite() && seconds >= regime.min_seconds()) {
-        return Err(MotionError::Invalid(format!(
-            "{regime} clips need at least {} s (asked for {seconds} s)",
-            regime.min_seconds()
-        )));
+        return Err(MotionError::Invalid(format!("{regime} clips need at least {} s (asked for {seconds} s)", regime.min_seconds())));
     }
     if seconds > 3600.0 {
         return Err(MotionError::Invalid(format!("clip length {seconds} s is over the 3600 s limit")));

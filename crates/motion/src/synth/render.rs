@@ -7,8 +7,8 @@ use super::gait::{pelvis_pose, PelvisShape};
 use super::hand::mirror_rotation;
 use super::limb_ik::{arm_ik, leg_ik};
 use super::skeleton::{axis_angle, from_axes, Pose, Skeleton};
-use super::stage::{Stage, LEG_REACH, SIDES};
 use super::smooth::ease;
+use super::stage::{Stage, LEG_REACH, SIDES};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Frames and per-frame foot contact labels.
@@ -32,10 +32,7 @@ pub fn render(st: &Stage, skel: &Skeleton, fps: f64, n_frames: usize) -> Rendere
     let mut unreached = 0;
     let tr = &st.tracks;
     let hang = [0, 1].map(|side| Vector3::new(0.03 * st.k, SIDES[side] * 0.05 * st.k, -0.975 * s.arm_length()));
-    let hang_rot = [
-        from_axes(Vector3::x(), -Vector3::z(), Vector3::y()),
-        from_axes(Vector3::x(), Vector3::z(), -Vector3::y()),
-    ];
+    let hang_rot = [from_axes(Vector3::x(), -Vector3::z(), Vector3::y()), from_axes(Vector3::x(), Vector3::z(), -Vector3::y())];
     for i in 0..n_frames {
         let t = i as f64 / fps;
         let lean = tr.lean.eval(t);

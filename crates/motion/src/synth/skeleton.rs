@@ -132,10 +132,7 @@ pub fn soma_name(canonical: &str) -> &'static str {
 
 impl Skeleton {
     pub fn rest_pose(&self) -> Pose {
-        Pose {
-            root: Vector3::new(0.0, 0.0, self.rest_root_height),
-            local: vec![UnitQuaternion::identity(); self.joints.len()],
-        }
+        Pose { root: Vector3::new(0.0, 0.0, self.rest_root_height), local: vec![UnitQuaternion::identity(); self.joints.len()] }
     }
 
     pub fn new_world(&self) -> World {

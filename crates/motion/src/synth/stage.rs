@@ -30,7 +30,17 @@ pub struct BodyTracks {
 impl Default for BodyTracks {
     fn default() -> Self {
         let z = || Track::constant(0.0);
-        BodyTracks { shift_forward: z(), shift_left: z(), squat: z(), pelvis_yaw: z(), lean: z(), twist: z(), side_bend: z(), head_yaw: z(), head_pitch: z() }
+        BodyTracks {
+            shift_forward: z(),
+            shift_left: z(),
+            squat: z(),
+            pelvis_yaw: z(),
+            lean: z(),
+            twist: z(),
+            side_bend: z(),
+            head_yaw: z(),
+            head_pitch: z(),
+        }
     }
 }
 

@@ -100,8 +100,7 @@ impl SubjectParams {
 
     /// Floor to head top in the rest pose.
     pub fn standing_height(&self) -> f64 {
-        self.ankle_height + self.shin + self.thigh + self.pelvis_drop + self.spine.iter().sum::<f64>()
-            + self.neck_head.iter().sum::<f64>()
+        self.ankle_height + self.shin + self.thigh + self.pelvis_drop + self.spine.iter().sum::<f64>() + self.neck_head.iter().sum::<f64>()
     }
 
     fn scale_lengths(&mut self, k: f64) {
@@ -147,11 +146,8 @@ impl SubjectParams {
         b.end_site(head, Vector3::new(0.0, 0.0, self.neck_head[3]));
         let hand = super::hand::HandGeometry::new(self.hand_scale);
         for (side, s) in [("Left", 1.0), ("Right", -1.0)] {
-            let collar = b.joint(
-                &format!("{side}Shoulder"),
-                Some(chest),
-                Vector3::new(0.0, s * self.collar_offset[0], self.collar_offset[1]),
-            );
+            let collar =
+                b.joint(&format!("{side}Shoulder"), Some(chest), Vector3::new(0.0, s * self.collar_offset[0], self.collar_offset[1]));
             let arm = b.joint(&format!("{side}Arm"), Some(collar), Vector3::new(0.0, s * self.clavicle, 0.0));
             let fore = b.joint(&format!("{side}ForeArm"), Some(arm), Vector3::new(0.0, s * self.upper_arm, 0.0));
             let wrist = b.joint(&format!("{side}Hand"), Some(fore), Vector3::new(0.0, s * self.forearm, 0.0));

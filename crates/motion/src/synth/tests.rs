@@ -27,14 +27,29 @@ fn bvh_round_trip_through_the_soma_mapping_matches_internal_fk() {
         assert_eq!(parsed.num_frames(), clip.num_frames());
         assert!((parsed.fps() - 120.0).abs() < 1e-9);
         let loaded = to_canonical(&parsed, &mapping, "synth.bvh").unwrap();
-        assert!((loaded.subject_height - clip.subject.height).abs() < 0.02 * clip.subject.height, "{} vs {}", loaded.subject_height, clip.subject.height);
+        assert!(
+            (loaded.subject_height - clip.subject.height).abs() < 0.02 * clip.subject.height,
+            "{} vs {}",
+            loaded.subject_height,
+            clip.subject.height
+        );
         let own = clip.canonical_frames();
         let (mut pos_err, mut rot_err) = (0.0f64, 0.0f64);
         for (a, b) in own.iter().zip(&loaded.frames) {
             for j in 0..22 {
                 pos_err = pos_err.max((v(a.body_pos[j]) - v(b.body_pos[j])).norm());
-                let qa = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(a.body_quat[j][0], a.body_quat[j][1], a.body_quat[j][2], a.body_quat[j][3]));
-                let qb = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(b.body_quat[j][0], b.body_quat[j][1], b.body_quat[j][2], b.body_quat[j][3]));
+                let qa = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                    a.body_quat[j][0],
+                    a.body_quat[j][1],
+                    a.body_quat[j][2],
+                    a.body_quat[j][3],
+                ));
+                let qb = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                    b.body_quat[j][0],
+                    b.body_quat[j][1],
+                    b.body_quat[j][2],
+                    b.body_quat[j][3],
+                ));
                 rot_err = rot_err.max(qa.angle_to(&qb));
             }
             for h in 0..2 {
@@ -61,7 +76,13 @@ fn sole_points(clip: &SynthClip, w: &World, f: usize) -> [Vector3<f64>; 3] {
 
 #[test]
 fn planted_feet_do_not_slide_or_penetrate() {
-    for (regime, seed) in [(Regime::Locomotion, 1u64), (Regime::Locomotion, 2), (Regime::GateTransition, 3), (Regime::LowActivity, 4), (Regime::Manipulation, 5)] {
+    for (regime, seed) in [
+        (Regime::Locomotion, 1u64),
+        (Regime::Locomotion, 2),
+        (Regime::GateTransition, 3),
+        (Regime::LowActivity, 4),
+        (Regime::Manipulation, 5),
+    ] {
         let clip = synthesize_clip(regime, 14.0, seed).unwrap();
         let can = clip.canonical_frames();
         let worlds = clip.world_frames();
@@ -192,7 +213,8 @@ fn motions_are_smooth_and_within_joint_ranges() {
         // Knees bend forward only, elbows within 0-150 degrees.
         for p in &clip.poses {
             for f in 0..2 {
-                let (axis, angle) = p.local[clip.skeleton.ids.leg[f][1]].axis_angle().map(|(a, x)| (a.into_inner(), x)).unwrap_or((Vector3::y(), 0.0));
+                let (axis, angle) =
+                    p.local[clip.skeleton.ids.leg[f][1]].axis_angle().map(|(a, x)| (a.into_inner(), x)).unwrap_or((Vector3::y(), 0.0));
                 assert!(axis.y * angle > -1e-6 && angle < 2.4, "{regime}: knee {angle} about {axis:?}");
                 let fore = p.local[clip.skeleton.ids.arm[f][2]];
                 let bend = (fore * Vector3::y()).angle(&Vector3::y());
@@ -234,7 +256,8 @@ fn same_seed_gives_a_byte_identical_corpus() {
 
 #[test]
 fn subject_heights_span_the_range_over_clip_seeds() {
-    let hs: Vec<f64> = (0..60).map(|i| synthesize_clip(Regime::LowActivity, 2.0, clip_seed(3, Regime::LowActivity, i)).unwrap().subject.height).collect();
+    let hs: Vec<f64> =
+        (0..60).map(|i| synthesize_clip(Regime::LowActivity, 2.0, clip_seed(3, Regime::LowActivity, i)).unwrap().subject.height).collect();
     let lo = hs.iter().cloned().fold(f64::MAX, f64::min);
     let hi = hs.iter().cloned().fold(f64::MIN, f64::max);
     assert!(lo >= MIN_HEIGHT && hi <= MAX_HEIGHT);

@@ -7,10 +7,10 @@
 //! harness wrench set here feed `step2`, and after the last substep the kinematics (site
 //! poses, contacts) already describe the new state without another pass.
 
-use crate::harness::Harness;
-pub use crate::harness::Anchor;
-use crate::sim::Sim;
 use crate::control::window::ReferenceFrame;
+pub use crate::harness::Anchor;
+use crate::harness::Harness;
+use crate::sim::Sim;
 use bodyhand_robot::Robot;
 use nalgebra::Vector3;
 
@@ -32,7 +32,15 @@ impl<'a> Anchor<'a> {
 /// Writes the body and hand joint position targets (rad, profile order) into the
 /// actuators and advances the physics by `substeps`, the harness pulling the root to
 /// `anchor`.
-pub fn actuate(sim: &mut Sim, robot: &Robot, harness: &Harness, anchor: &Anchor, body_targets: &[f64], hand_targets: &[f64], substeps: usize) {
+pub fn actuate(
+    sim: &mut Sim,
+    robot: &Robot,
+    harness: &Harness,
+    anchor: &Anchor,
+    body_targets: &[f64],
+    hand_targets: &[f64],
+    substeps: usize,
+) {
     for (j, t) in robot.body_joints.iter().zip(body_targets).chain(robot.hand_joints.iter().zip(hand_targets)) {
         let r = sim.ctrl_range(j.actuator_id);
         sim.ctrl_mut()[j.actuator_id] = t.clamp(r[0], r[1]);

@@ -105,7 +105,13 @@ impl Controller {
     }
 
     /// The residual's actor observation for the prepared frame.
-    pub fn write_observation(&self, state: &RobotState, window: &dyn ReferenceWindow, corruption: Option<(&mut ChaCha8Rng, CorruptionConfig)>, out: &mut [f32]) {
+    pub fn write_observation(
+        &self,
+        state: &RobotState,
+        window: &dyn ReferenceWindow,
+        corruption: Option<(&mut ChaCha8Rng, CorruptionConfig)>,
+        out: &mut [f32],
+    ) {
         let mut noise = corruption.map(|(rng, cfg)| Corruption { rng, cfg });
         let nominal = NominalCommands { a_body: &self.a_body, q_hand: &self.q_hand, gate: self.gate, prev_merged: &self.merged };
         let mut w = ObsWriter::new(out);
@@ -150,7 +156,13 @@ impl Controller {
 
     /// One whole tick: prepare, the residual policy's heads (when there is one and the
     /// authority is not zero), merge. Returns the joint position targets.
-    pub fn tick(&mut self, state: &RobotState, window: &dyn ReferenceWindow, policy: Option<&mut ResidualPolicy>, authority: f64) -> &[f64] {
+    pub fn tick(
+        &mut self,
+        state: &RobotState,
+        window: &dyn ReferenceWindow,
+        policy: Option<&mut ResidualPolicy>,
+        authority: f64,
+    ) -> &[f64] {
         self.prepare(state, window);
         match policy {
             Some(p) if authority > 0.0 => {
@@ -227,7 +239,10 @@ impl Controller {
     /// Restores a state saved by [`Controller::save`] on a controller of the same robot.
     pub fn restore(&mut self, s: &ControllerState) -> Result<(), String> {
         let n = self.merged.len();
-        if s.a_body.len() != self.nb || s.q_hand.len() != n - self.nb || [&s.u, &s.merged, &s.applied, &s.prev_applied, &s.targets].iter().any(|v| v.len() != n) {
+        if s.a_body.len() != self.nb
+            || s.q_hand.len() != n - self.nb
+            || [&s.u, &s.merged, &s.applied, &s.prev_applied, &s.targets].iter().any(|v| v.len() != n)
+        {
             return Err("controller state does not match this robot".into());
         }
         self.a_body.copy_from_slice(&s.a_body);
@@ -281,7 +296,10 @@ impl ResidualPolicy {
     pub fn check(&self, controller: &Controller) -> Result<(), String> {
         let (o, a) = (controller.observation_dim(), controller.residual_dim());
         if self.actor.obs_dim != o || self.actor.action_dim != a {
-            return Err(format!("the policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}", self.actor.obs_dim, self.actor.action_dim));
+            return Err(format!(
+                "the policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}",
+                self.actor.obs_dim, self.actor.action_dim
+            ));
         }
         Ok(())
     }

@@ -30,8 +30,8 @@ pub mod window;
 
 pub use actuation::{actuate, Anchor};
 pub use controller::{Controller, ControllerState, ResidualPolicy};
-pub use state::RobotState;
 pub use learned_tracker::LearnedTracker;
+pub use state::RobotState;
 pub use tracker::{BodyTracker, ReferenceTracker, TrackerInfo};
 pub use tracker_observation::{Term as TrackerTerm, TrackerObservation};
 pub use window::{ClipWindow, ReferenceFrame, ReferenceWindow, HORIZON};

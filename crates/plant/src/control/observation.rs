@@ -117,7 +117,13 @@ fn robot_root(state: &RobotState, frame0: &ReferenceFrame) -> Vector3<f64> {
 }
 
 /// One body-reference frame (`BODY_REFERENCE_PER_FRAME` values).
-pub fn write_body_reference(w: &mut ObsWriter, g: &ReferenceFrame, state: &RobotState, robot_root: Vector3<f64>, noise: &mut Option<Corruption>) {
+pub fn write_body_reference(
+    w: &mut ObsWriter,
+    g: &ReferenceFrame,
+    state: &RobotState,
+    robot_root: Vector3<f64>,
+    noise: &mut Option<Corruption>,
+) {
     let g = g.geometry;
     let hinv = heading_inverse(&g.root_rot);
     let sigma = |c: &CorruptionConfig| c.reference_pos_m;
@@ -145,7 +151,14 @@ pub struct NominalCommands<'a> {
 }
 
 /// Writes the actor observation ([`actor_layout`]) for commanding `window.frame(0)`.
-pub fn write_actor_observation(w: &mut ObsWriter, robot: &Robot, state: &RobotState, window: &dyn ReferenceWindow, nominal: &NominalCommands, noise: &mut Option<Corruption>) {
+pub fn write_actor_observation(
+    w: &mut ObsWriter,
+    robot: &Robot,
+    state: &RobotState,
+    window: &dyn ReferenceWindow,
+    nominal: &NominalCommands,
+    noise: &mut Option<Corruption>,
+) {
     for x in nominal.a_body {
         w.push(*x);
     }

@@ -156,15 +156,18 @@ impl TrackerObservation {
         let scales = floats(meta, "action_scale", n, path)?;
         let stiffness = meta.iter().any(|(k, _)| k == "joint_stiffness").then(|| floats(meta, "joint_stiffness", n, path)).transpose()?;
         for (i, name) in names.iter().enumerate() {
-            let b = robot
-                .body_joints
-                .iter()
-                .position(|j| j.name == *name)
-                .ok_or_else(|| format!("{}: the tracker drives joint '{name}', which {} does not have among its body joints", path.display(), robot.name))?;
+            let b = robot.body_joints.iter().position(|j| j.name == *name).ok_or_else(|| {
+                format!("{}: the tracker drives joint '{name}', which {} does not have among its body joints", path.display(), robot.name)
+            })?;
             let j = &robot.body_joints[b];
             if let Some(kp) = &stiffness {
                 if (kp[i] - j.kp).abs() > 0.02 * j.kp.abs().max(1e-9) {
-                    return Err(format!("{}: the tracker was trained with Kp {} on '{name}', the robot's actuator has {}", path.display(), kp[i], j.kp));
+                    return Err(format!(
+                        "{}: the tracker was trained with Kp {} on '{name}', the robot's actuator has {}",
+                        path.display(),
+                        kp[i],
+                        j.kp
+                    ));
                 }
             }
             if !(scales[i].is_finite() && scales[i] > 0.0) {
@@ -175,7 +178,10 @@ impl TrackerObservation {
         let anchor = meta.iter().find(|(k, _)| k == "anchor_body_name").map(|(_, v)| v.trim().to_string());
         if let Some(a) = &anchor {
             if robot.model.name_to_id(MjtObjBase::mjOBJ_BODY, a) != Some(robot.root_body) {
-                return Err(format!("{}: anchor body '{a}' is not the robot's root body; only root-anchored trackers are supported", path.display()));
+                return Err(format!(
+                    "{}: anchor body '{a}' is not the robot's root body; only root-anchored trackers are supported",
+                    path.display()
+                ));
             }
         }
         let offset_reference = match meta.iter().find(|(k, _)| k == "action_offset").map(|(_, v)| v.trim()) {

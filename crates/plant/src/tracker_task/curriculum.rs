@@ -34,12 +34,16 @@ impl Default for HarnessCurriculum {
 
 impl HarnessCurriculum {
     pub fn validate(&self) -> Result<(), String> {
-        let unit = |name: &str, x: f64| if (0.0..=1.0).contains(&x) { Ok(()) } else { Err(format!("harness.{name} must be in [0, 1], got {x}")) };
+        let unit =
+            |name: &str, x: f64| if (0.0..=1.0).contains(&x) { Ok(()) } else { Err(format!("harness.{name} must be in [0, 1], got {x}")) };
         unit("initial_max", self.initial_max)?;
         unit("zero_share", self.zero_share)?;
         unit("step", self.step)?;
         if !(self.lower_below >= 0.0 && self.raise_above.is_finite()) {
-            return Err(format!("harness.lower_below and raise_above must be non-negative falls per minute, got {} and {}", self.lower_below, self.raise_above));
+            return Err(format!(
+                "harness.lower_below and raise_above must be non-negative falls per minute, got {} and {}",
+                self.lower_below, self.raise_above
+            ));
         }
         if self.lower_below > self.raise_above {
             return Err(format!("harness.lower_below ({}) must not exceed harness.raise_above ({})", self.lower_below, self.raise_above));
@@ -181,7 +185,7 @@ mod tests {
             s.record(1, 60, true);
         }
         s.refresh();
-        let hits = (0..1000).filter(|i| s.sample(0.5, (*i as f64 + 0.5) / 1000.0, 0.5) .0 == 1).count();
+        let hits = (0..1000).filter(|i| s.sample(0.5, (*i as f64 + 0.5) / 1000.0, 0.5).0 == 1).count();
         // Clip 1's second bin now carries the adaptive share (80%) plus its uniform part.
         assert!(hits > 800, "{hits}");
         let (c, f) = s.sample(0.5, 0.999, 0.999);

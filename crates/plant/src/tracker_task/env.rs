@@ -51,7 +51,14 @@ pub struct StartPerturbation {
 
 impl Default for StartPerturbation {
     fn default() -> Self {
-        StartPerturbation { joint_pos_rad: 0.1, root_xy_m: 0.05, root_yaw_rad: 0.2, root_tilt_rad: 0.05, root_lin_vel_m_s: 0.2, root_ang_vel_rad_s: 0.2 }
+        StartPerturbation {
+            joint_pos_rad: 0.1,
+            root_xy_m: 0.05,
+            root_yaw_rad: 0.2,
+            root_tilt_rad: 0.05,
+            root_lin_vel_m_s: 0.2,
+            root_ang_vel_rad_s: 0.2,
+        }
     }
 }
 

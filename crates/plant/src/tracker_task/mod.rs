@@ -33,7 +33,19 @@ fn default_future() -> Vec<usize> {
     vec![3, 6, 9]
 }
 fn default_observation() -> Vec<String> {
-    ["command", "motion_anchor_pos_b", "motion_anchor_ori_b", "base_ang_vel", "projected_gravity", "joint_pos", "joint_vel", "actions", "future_command"].map(String::from).to_vec()
+    [
+        "command",
+        "motion_anchor_pos_b",
+        "motion_anchor_ori_b",
+        "base_ang_vel",
+        "projected_gravity",
+        "joint_pos",
+        "joint_vel",
+        "actions",
+        "future_command",
+    ]
+    .map(String::from)
+    .to_vec()
 }
 fn one() -> f64 {
     1.0
@@ -76,7 +88,8 @@ pub struct TrackerTaskConfig {
 
 impl TrackerTaskConfig {
     pub fn parse(task: &TaskConfig) -> Result<TrackerTaskConfig> {
-        let cfg: TrackerTaskConfig = toml::Value::Table(task.params.clone()).try_into().map_err(|e| anyhow!("[task] table of the tracker task: {e}"))?;
+        let cfg: TrackerTaskConfig =
+            toml::Value::Table(task.params.clone()).try_into().map_err(|e| anyhow!("[task] table of the tracker task: {e}"))?;
         cfg.validate().map_err(|m| anyhow!("[task] table of the tracker task: {m}"))?;
         Ok(cfg)
     }

@@ -74,10 +74,21 @@ pub struct TrackingTerms {
 }
 
 impl TrackingTerms {
-    pub const NAMES: [&'static str; 9] = ["anchor_pos", "anchor_ori", "body_pos", "joint_pos", "lin_vel", "ang_vel", "action_rate", "joint_limit", "harness"];
+    pub const NAMES: [&'static str; 9] =
+        ["anchor_pos", "anchor_ori", "body_pos", "joint_pos", "lin_vel", "ang_vel", "action_rate", "joint_limit", "harness"];
 
     pub fn values(&self) -> [f64; 9] {
-        [self.anchor_pos, self.anchor_ori, self.body_pos, self.joint_pos, self.lin_vel, self.ang_vel, self.action_rate, self.joint_limit, self.harness]
+        [
+            self.anchor_pos,
+            self.anchor_ori,
+            self.body_pos,
+            self.joint_pos,
+            self.lin_vel,
+            self.ang_vel,
+            self.action_rate,
+            self.joint_limit,
+            self.harness,
+        ]
     }
 
     pub fn total(&self) -> f64 {

@@ -54,7 +54,6 @@ struct VecState {
     slots: Vec<SlotState>,
 }
 
-
 impl TrackerVecEnv {
     pub fn new(model: Arc<PlantModel>, references: Vec<Arc<PlantReference>>, num_envs: usize, cfg: &TrackerTaskConfig) -> TrackerVecEnv {
         assert!(!references.is_empty(), "TrackerVecEnv needs at least one reference");
@@ -62,7 +61,15 @@ impl TrackerVecEnv {
         let interface = probe.interface.clone();
         let obs_layout = bodyhand_learn::env::layout(&interface.segments());
         let mut critic_parts = interface.segments();
-        critic_parts.extend([("root_height", 1), ("root_lin_vel_h", 3), ("root_ang_vel_b", 3), ("harness_strength", 1), ("reference_root_height", 1), ("key_sites_h", 15), ("reference_key_sites_h", 15)]);
+        critic_parts.extend([
+            ("root_height", 1),
+            ("root_lin_vel_h", 3),
+            ("root_ang_vel_b", 3),
+            ("harness_strength", 1),
+            ("reference_root_height", 1),
+            ("key_sites_h", 15),
+            ("reference_key_sites_h", 15),
+        ]);
         let critic_layout = bodyhand_learn::env::layout(&critic_parts);
         let robot = &model.robot;
         let spec = EnvSpec {
@@ -86,7 +93,13 @@ impl TrackerVecEnv {
         let mut slots = Vec::with_capacity(num_envs);
         slots.push(Slot { env: probe, rng: ChaCha8Rng::seed_from_u64(0), term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
         while slots.len() < num_envs {
-            slots.push(Slot { env: TrackerEnv::new(model.clone(), references[0].clone(), cfg), rng: ChaCha8Rng::seed_from_u64(0), term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
+            slots.push(Slot {
+                env: TrackerEnv::new(model.clone(), references[0].clone(), cfg),
+                rng: ChaCha8Rng::seed_from_u64(0),
+                term_sums: [0.0; 9],
+                steps: 0,
+                ended: Vec::new(),
+            });
         }
         TrackerVecEnv {
             spec,
@@ -160,16 +173,24 @@ impl Env for TrackerVecEnv {
 
     fn reset(&mut self, seed: u64, random_episode_start: bool, out: &mut StepBuffers) {
         let (od, cd) = (self.spec.obs_dim, self.spec.critic_obs_dim);
-        let shared = Shared { refs: &self.references, sampler: &self.sampler, curriculum: self.curriculum, harness_max: self.harness_max, randomization_scale: self.randomization_scale };
-        self.slots.par_iter_mut().zip(out.obs.par_chunks_mut(od)).zip(out.critic_obs.par_chunks_mut(cd)).enumerate().for_each(|(i, ((slot, obs), cobs))| {
-            slot.rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i as u64);
-            reset_slot(slot, &shared);
-            if random_episode_start {
-                slot.env.plant.steps = slot.rng.gen_range(0..slot.env.plant.model.cfg.max_episode_steps / 2);
-            }
-            slot.env.write_actor_obs(obs);
-            slot.env.write_critic_obs(cobs);
-        });
+        let shared = Shared {
+            refs: &self.references,
+            sampler: &self.sampler,
+            curriculum: self.curriculum,
+            harness_max: self.harness_max,
+            randomization_scale: self.randomization_scale,
+        };
+        self.slots.par_iter_mut().zip(out.obs.par_chunks_mut(od)).zip(out.critic_obs.par_chunks_mut(cd)).enumerate().for_each(
+            |(i, ((slot, obs), cobs))| {
+                slot.rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ i as u64);
+                reset_slot(slot, &shared);
+                if random_episode_start {
+                    slot.env.plant.steps = slot.rng.gen_range(0..slot.env.plant.model.cfg.max_episode_steps / 2);
+                }
+                slot.env.write_actor_obs(obs);
+                slot.env.write_critic_obs(cobs);
+            },
+        );
         out.rewards.fill(0.0);
         out.dones.fill(false);
         out.timeouts.fill(false);
@@ -177,7 +198,13 @@ impl Env for TrackerVecEnv {
 
     fn step(&mut self, actions: &[f32], out: &mut StepBuffers) {
         let (od, cd, ad) = (self.spec.obs_dim, self.spec.critic_obs_dim, self.spec.action_dim);
-        let shared = Shared { refs: &self.references, sampler: &self.sampler, curriculum: self.curriculum, harness_max: self.harness_max, randomization_scale: self.randomization_scale };
+        let shared = Shared {
+            refs: &self.references,
+            sampler: &self.sampler,
+            curriculum: self.curriculum,
+            harness_max: self.harness_max,
+            randomization_scale: self.randomization_scale,
+        };
         let finished: usize = self
             .slots
             .par_iter_mut()
@@ -233,7 +260,8 @@ impl Env for TrackerVecEnv {
         let used_max = self.harness_max;
         self.harness_max = self.curriculum.next_max(self.harness_max, falls_per_min);
         self.last_failure_rate = rate;
-        let mut out: Vec<(String, f64)> = TrackingTerms::NAMES.iter().zip(sums).map(|(n, v)| (format!("reward_{n}"), v / steps.max(1) as f64)).collect();
+        let mut out: Vec<(String, f64)> =
+            TrackingTerms::NAMES.iter().zip(sums).map(|(n, v)| (format!("reward_{n}"), v / steps.max(1) as f64)).collect();
         out.push(("reward_total".into(), sums.iter().sum::<f64>() / steps.max(1) as f64));
         out.push(("termination_rate".into(), rate.unwrap_or(0.0)));
         out.push(("falls_per_min".into(), falls_per_min.unwrap_or(0.0)));
@@ -251,7 +279,13 @@ impl Env for TrackerVecEnv {
             slots: self
                 .slots
                 .iter()
-                .map(|s| SlotState { env: s.env.save(), rng: RngState::of(&s.rng), term_sums: s.term_sums, steps: s.steps, ended: s.ended.clone() })
+                .map(|s| SlotState {
+                    env: s.env.save(),
+                    rng: RngState::of(&s.rng),
+                    term_sums: s.term_sums,
+                    steps: s.steps,
+                    ended: s.ended.clone(),
+                })
                 .collect(),
         };
         serde_json::to_vec(&st).unwrap_or_default()
