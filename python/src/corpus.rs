@@ -66,7 +66,7 @@ fn retarget_shard<'py>(
             Ok(clip)
         };
         let m = retarget_batch_shard(&retargeter, &files, &out, &exports, shard, load, || {});
-        Ok(m.map_err(|e| anyhow::anyhow!("writing into {}: {e}", out.display()))?)
+        m.map_err(|e| anyhow::anyhow!("writing into {}: {e}", out.display()))
     });
     summary(py, &m.map_err(|e| err_line(&e))?)
 }

@@ -673,7 +673,7 @@ impl PySender {
         let bind = if to.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
         let socket = std::net::UdpSocket::bind(bind).map_err(|e| msg_err(format!("binding a UDP socket: {e}")))?;
         let key = match key {
-            Some(p) => Some(bodyhand_teleop::LinkKey::load(&p).map_err(msg_err)?),
+            Some(p) => Some(bodyhand_teleop::LinkKey::load(&p).map_err(|e| msg_err(e.to_string()))?),
             None => None,
         };
         let packet = bodyhand_teleop::XrPacket {

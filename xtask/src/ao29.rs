@@ -239,6 +239,8 @@ impl Gen {
         self.capsule([0., 0., -0.02], [0., 0., -0.19], 0.032, 0.9, "body");
         // Hand body frame = palm frame (x palm normal, z toward the fingers) with the
         // arm hanging and the palm facing the thigh.
+        // Five digits as written into the MJCF (the bundled ao29.xml), not 1/sqrt(2).
+        #[allow(clippy::approx_constant)]
         let q = if s > 0.0 { [0.0, 0.70711, -0.70711, 0.0] } else { [0.0, 0.70711, 0.70711, 0.0] };
         self.open(&format!("<body name=\"{p}hand\" pos=\"0 0 -0.22\" quat=\"{} {} {} {}\">", f(q[0]), f(q[1]), f(q[2]), f(q[3])));
         self.joint(&format!("{p}wrist_yaw"), [0., 0., 1.], [-2.6, 2.6], 0.004, 5.0, 0.0, true);

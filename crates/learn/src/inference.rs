@@ -171,14 +171,14 @@ fn tensor_values(t: &TensorProto) -> std::result::Result<Vec<f32>, String> {
     }
     let values: Vec<f32> = match t.data_type {
         FLOAT if !t.raw_data.is_empty() => {
-            if t.raw_data.len() % 4 != 0 {
+            if !t.raw_data.len().is_multiple_of(4) {
                 return Err(format!("float32 raw_data of {} bytes", t.raw_data.len()));
             }
             t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
         }
         FLOAT => t.float_data.clone(),
         DOUBLE if !t.raw_data.is_empty() => {
-            if t.raw_data.len() % 8 != 0 {
+            if !t.raw_data.len().is_multiple_of(8) {
                 return Err(format!("float64 raw_data of {} bytes", t.raw_data.len()));
             }
             t.raw_data.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32).collect()

@@ -338,7 +338,7 @@ impl Runner {
                 pb.set_position(self.iteration as u64);
                 pb.set_message(format!("return {:.1}", row.mean_return));
             }
-            if self.iteration % self.cfg.runner.save_interval == 0 {
+            if self.iteration.is_multiple_of(self.cfg.runner.save_interval) {
                 self.save(out)?;
             }
         };

@@ -288,8 +288,7 @@ fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tra
     assert!(dh <= 1e-5 && dt <= 1e-5, "{dh:e} {dt:e}");
     // Relu clipped some units and passed others.
     assert!(
-        hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s == 0.5))
-            && hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s > 0.6))
+        hand.chunks_exact(2 * d1).any(|r| r[..d1].contains(&0.5)) && hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s > 0.6))
     );
 
     // Without an "actions" output the first output is used.
@@ -330,7 +329,7 @@ fn unbatched_graph_and_unused_extra_input_are_accepted() {
     let mut out = [0.0f32; 5];
     actor.forward(&[1.0, 2.0, -1.0], &mut actor.scratch(), &mut out);
     // y_j = sum_i x_i w[i][j], then obs itself.
-    assert_eq!(out, [1.0 * 1.0 + 2.0 * 0.5 + -1.0 * -1.0, 1.0 * -2.0 + 2.0 * 3.0 + -1.0 * 0.25, 1.0, 2.0, -1.0]);
+    assert_eq!(out, [1.0 * 1.0 + 2.0 * 0.5 + -1.0 * -1.0, 1.0 * -2.0 + 2.0 * 3.0 + -0.25, 1.0, 2.0, -1.0]);
 }
 
 #[test]

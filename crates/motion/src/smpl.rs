@@ -18,6 +18,7 @@
 //!   `right_hand_pose` (N,45) (jaw and eyes zero); `transl` (N,3); optional `betas`;
 //!   `framerate` (scalar). The lhand/rhand MANO dicts are not needed: the body's SMPL-X
 //!   hand poses carry the same articulation.
+//!
 //! Hand poses are taken as full axis-angle rotations (the flat-hand-mean convention AMASS
 //! and GRAB store); a model's `hands_mean` is not added.
 //!
@@ -308,7 +309,7 @@ impl SmplParams {
 }
 
 fn check_frames(z: &Npz, ps: &[u64], ts: &[u64]) -> Result<()> {
-    if ps.len() != 2 || ps[1] % 3 != 0 || ps[1] == 0 {
+    if ps.len() != 2 || !ps[1].is_multiple_of(3) || ps[1] == 0 {
         return Err(z.err(format!("poses have shape {ps:?}, expected (N, 3·joints)")));
     }
     if ts.len() != 2 || ts[1] != 3 || ts[0] != ps[0] {

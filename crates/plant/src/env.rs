@@ -90,7 +90,7 @@ impl PlantModel {
             .body_gate
             .iter()
             .map(|g| *g == GateChannel::Locomotion)
-            .chain(std::iter::repeat(false).take(robot.hand_joints.len()))
+            .chain(std::iter::repeat_n(false, robot.hand_joints.len()))
             .collect();
         let mass = Sim::new(&robot).body_mass_total();
         let tracker = Box::new(ReferenceTracker::new(&robot));

@@ -81,7 +81,7 @@ fn reaches_reachable_targets_within_5mm_and_holds_limits() {
         };
         set(&mut goal, "l_shoulder_pitch", -1.2 * s);
         set(&mut goal, "l_elbow", 1.3 * s);
-        set(&mut goal, "r_shoulder_roll", -1.0 * s);
+        set(&mut goal, "r_shoulder_roll", -s);
         set(&mut goal, "r_wrist_pitch", 0.5 * s);
         set(&mut goal, "waist_yaw", 0.3 * s);
         set(&mut goal, "l_hip_pitch", -0.4 * s);

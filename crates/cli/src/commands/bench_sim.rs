@@ -37,7 +37,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         Some(dir) => load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, dir, &SuiteManifest::load(dir)?)?,
         None => {
             let tmp = tempfile::tempdir()?;
-            ctx.info("bench sim: building a 5-motion suite (one per regime)".to_string());
+            ctx.info("bench sim: building a 5-motion suite (one per regime)");
             let spec =
                 super::suite::SuiteSpec { per_regime: 1, seed: a.seed ^ 0xBE7C, seconds: 12.0, spare: 2.0, regimes: &[], mirror: false };
             let m =

@@ -92,7 +92,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             json!({"clips": m.clips.len(), "frames": t.frames, "root_mm": t.root_mm(), "wrist_mm": t.wrist_mm(), "ankle_mm": t.ankle_mm()}),
         );
     }
-    ctx.info("  | Method            | Root (mm) | Wrist (mm) | Ankle (mm) |".to_string());
+    ctx.info("  | Method            | Root (mm) | Wrist (mm) | Ankle (mm) |");
     for (name, label) in [("scalar", "Scalar, 1 pose"), ("triaxial", "Triaxial, 7 poses")] {
         let r = &table[name];
         ctx.info(format!(

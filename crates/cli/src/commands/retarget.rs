@@ -164,7 +164,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             md += &format!(
                 "| {} | {:.2} | {:.2} | {:.2} |\n",
                 match mode {
-                    Mode::Scalar => format!("Scalar, 1 pose"),
+                    Mode::Scalar => "Scalar, 1 pose".to_string(),
                     Mode::Triaxial => format!("Triaxial, {} poses", pairs.poses.len()),
                 },
                 s["root_mm"].as_f64().unwrap_or(f64::NAN),

@@ -75,7 +75,7 @@ fn make_env(
 ) -> Result<(Box<dyn bodyhand_learn::Env>, serde_json::Map<String, serde_json::Value>)> {
     let mut extra = serde_json::Map::new();
     if cfg.task.name == bodyhand_plant::training::TASK {
-        ctx.info("residual: loading the training corpus (generators and gates run once per clip)".to_string());
+        ctx.info("residual: loading the training corpus (generators and gates run once per clip)");
         let task = bodyhand_plant::training::make_residual_task(&cfg.task)?;
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         bodyhand_fileio::write_json_atomic(&out.join("constant_gates.json"), &task.constant_gates)?;
@@ -95,7 +95,7 @@ fn make_env(
         return Ok((Box::new(task.env), extra));
     }
     if cfg.task.name == bodyhand_plant::tracker_task::TASK {
-        ctx.info("tracker: loading the training corpus".to_string());
+        ctx.info("tracker: loading the training corpus");
         let task = bodyhand_plant::tracker_task::make_tracker_task(&cfg.task)?;
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         bodyhand_plant::training::write_run_configs(out, &task.setup)?;

@@ -174,7 +174,7 @@ impl Bvh {
         if nc == 0 {
             return bad("no channels".into());
         }
-        if frames.is_empty() || frames.len() % nc != 0 {
+        if frames.is_empty() || !frames.len().is_multiple_of(nc) {
             return bad(format!("{} values are not a whole, non-zero number of {nc}-channel frames", frames.len()));
         }
         if let Some(k) = frames.iter().position(|v| !v.is_finite()) {

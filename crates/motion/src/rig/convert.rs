@@ -10,6 +10,7 @@
 //! - unit: the one of m, dm (MakeHuman), cm, mm, inch and the CMU ASF unit (inch / 0.45) that gives the
 //!   height nearest 1.7 m; a height outside 1.0-2.3 m is an error naming the value and the
 //!   overrides (`--unit`, `--up`, `--subject-height`).
+//!
 //! Joint orientations: on a T-pose rest the rest frames are the canonical identity; on an
 //! A-pose the limb rests are swung onto the T-pose directions; on any other rest the
 //! constant rest correction of each joint is estimated from the motion (the rotation that

@@ -46,7 +46,7 @@ fn base_name(n: &str) -> &str {
 }
 
 fn tokens(n: &str) -> Vec<String> {
-    n.split(|c: char| c == '_' || c == '.' || c == '-' || c == ' ').filter(|t| !t.is_empty()).map(|t| t.to_ascii_lowercase()).collect()
+    n.split(['_', '.', '-', ' ']).filter(|t| !t.is_empty()).map(|t| t.to_ascii_lowercase()).collect()
 }
 
 fn side_of(name: &str) -> Option<Side> {
@@ -63,7 +63,7 @@ fn side_of(name: &str) -> Option<Side> {
     }
     // A leading L/R before a capital in any token: LThigh, lShldr, Skeleton_LUArm.
     let mut found = None;
-    for tok in b.split(|c: char| c == '_' || c == '.' || c == '-' || c == ' ') {
+    for tok in b.split(['_', '.', '-', ' ']) {
         if let Some(s) = camel_side(tok) {
             if found.is_some_and(|f| f != s) {
                 return None;
@@ -97,7 +97,7 @@ fn core(name: &str) -> String {
     } else if !b.to_ascii_lowercase().contains("left") && !b.to_ascii_lowercase().contains("right") {
         // Drop the leading L/R of the token that carries it (LThigh -> thigh).
         s = b
-            .split(|c: char| c == '_' || c == '.' || c == '-' || c == ' ')
+            .split(['_', '.', '-', ' '])
             .map(|tok| if camel_side(tok).is_some() { tok[1..].to_ascii_lowercase() } else { tok.to_ascii_lowercase() })
             .collect::<Vec<_>>()
             .join("");
@@ -524,7 +524,7 @@ fn fingers_of(t: &Tree, hand: usize) -> ([FingerChain; 5], &'static str) {
     // Unnamed chains of at least two joints, five of them: thumb to little in file order.
     let unnamed: Vec<Vec<usize>> = unnamed
         .into_iter()
-        .filter(|p| p.len() >= 2 && !p.iter().any(|&j| is_helper(&core(t.name(j))) && t.children[j].len() > 0))
+        .filter(|p| p.len() >= 2 && !p.iter().any(|&j| is_helper(&core(t.name(j))) && !t.children[j].is_empty()))
         .collect();
     let mut how = "";
     if named.is_empty() && unnamed.len() == 5 {
@@ -544,7 +544,7 @@ fn fingers_of(t: &Tree, hand: usize) -> ([FingerChain; 5], &'static str) {
                 let c = core(t.name(j));
                 let meta =
                     c.contains("metacarpal") || c.contains("palm") || c.contains("inhand") || c.contains("carpal") || c.contains("meta");
-                !(meta && f != 0) && !base_name(t.name(j)).starts_with("__") && t.offset_len(j) > 0.0
+                !(base_name(t.name(j)).starts_with("__") || meta && f != 0) && t.offset_len(j) > 0.0
             })
             .collect();
         // A leaf joint named like an end (Index4 in Mixamo is the tip joint) counts as a joint.

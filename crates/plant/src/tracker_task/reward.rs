@@ -37,6 +37,8 @@ pub struct TrackingRewardConfig {
 }
 
 impl Default for TrackingRewardConfig {
+    // BeyondMimic's angular-velocity kernel width is the literal 3.14 rad/s, not π.
+    #[allow(clippy::approx_constant)]
     fn default() -> Self {
         TrackingRewardConfig {
             w_anchor_pos: 0.5,
