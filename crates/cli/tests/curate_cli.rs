@@ -2,18 +2,9 @@
 //! user runs them, on a small synthesized and retargeted corpus.
 
 use std::path::Path;
-use std::process::Command;
 
-fn bodyhand() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
-    c
-}
-
-fn json(out: &std::process::Output) -> serde_json::Value {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
+mod common;
+use common::{bodyhand, json};
 
 fn is_png(p: &Path) -> bool {
     std::fs::read(p).is_ok_and(|b| b.len() > 24 && b.starts_with(b"\x89PNG\r\n\x1a\n") && &b[12..16] == b"IHDR")
@@ -74,20 +65,7 @@ fn bench_then_curate_then_descriptors_on_a_synthesized_corpus() {
             .map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".json")).count())
             .unwrap_or(0)
     };
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(21);
-    let mut interrupted = 0;
-    for _ in 0..3 {
-        use rand::Rng;
-        let mut child = bodyhand().args(&kargs).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
-        let target = records_in(&killed) + rng.gen_range(0..=1);
-        while records_in(&killed) < target && child.try_wait().unwrap().is_none() {
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(rng.gen_range(0..400)));
-        interrupted += child.try_wait().unwrap().is_none() as usize;
-        let _ = child.kill();
-        let _ = child.wait();
-    }
+    let interrupted = common::kill_at_seeded_points(&kargs, || records_in(&killed), 21, 3, 0..=1, 400);
     assert!(interrupted > 0, "no kill interrupted the run");
     json(&bodyhand().args(&kargs).output().unwrap());
     let listing = |d: &Path| {

@@ -1,14 +1,8 @@
 //! `bodyhand gate` as a user runs it: JSON summary keys, the plot is a PNG, regime labels
 //! from a synthesized corpus's manifest, one-line errors naming the bad file.
 
-use std::path::Path;
-use std::process::Command;
-
-fn bodyhand() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
-    c
-}
+mod common;
+use common::bodyhand;
 
 fn run_json(args: &[&str]) -> serde_json::Value {
     let out = bodyhand().args(args).output().unwrap();

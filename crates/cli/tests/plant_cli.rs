@@ -2,18 +2,9 @@
 
 use std::collections::HashSet;
 use std::path::Path;
-use std::process::Command;
 
-fn bodyhand() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
-    c
-}
-
-fn json(out: &std::process::Output) -> serde_json::Value {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
+mod common;
+use common::{bodyhand, json};
 
 fn seeds(dir: &Path) -> HashSet<u64> {
     let m: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("suite.json")).unwrap()).unwrap();

@@ -2,18 +2,9 @@
 //! synthesized corpus.
 
 use std::path::Path;
-use std::process::Command;
 
-fn bodyhand() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
-    c
-}
-
-fn json(out: &std::process::Output) -> serde_json::Value {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
+mod common;
+use common::{bodyhand, json};
 
 #[test]
 fn calibrate_reports_rank_and_condition_number() {
@@ -123,20 +114,8 @@ fn triaxial_beats_scalar_on_a_synthesized_corpus_and_runs_resume() {
             .map(|r| r.filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".retarget.npz")).count())
             .unwrap_or(0)
     };
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(16);
-    let mut interrupted = 0;
-    for _ in 0..2 {
-        use rand::Rng;
-        let mut child = bodyhand().args(&kargs).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
-        let target = clips_in(&killed) + rng.gen_range(1..=2);
-        while clips_in(&killed) < target && child.try_wait().unwrap().is_none() {
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(rng.gen_range(0..300)));
-        interrupted += child.try_wait().unwrap().is_none() as usize;
-        let _ = child.kill();
-        let _ = child.wait();
-    }
+    let kargs: Vec<&str> = kargs.iter().map(String::as_str).collect();
+    let interrupted = common::kill_at_seeded_points(&kargs, || clips_in(&killed), 16, 2, 1..=2, 300);
     assert!(interrupted > 0, "no kill interrupted the run");
     let last = json(&bodyhand().args(&kargs).output().unwrap());
     assert!(last["resumed"].as_u64().unwrap() > 0, "{last:#}");

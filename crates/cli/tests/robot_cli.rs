@@ -1,13 +1,7 @@
 //! `bodyhand robot info|check` as a user runs them: exit codes, JSON, one-line errors.
 
-use std::path::Path;
-use std::process::Command;
-
-fn bodyhand() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
-    c
-}
+mod common;
+use common::bodyhand;
 
 #[test]
 fn robot_info_json_reports_ao29_layout() {

@@ -7,11 +7,8 @@ use rand::{Rng, SeedableRng};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-fn bodyhand() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_bodyhand"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
-    c
-}
+mod common;
+use common::bodyhand;
 
 /// configs/cartpole.toml with a checkpoint after every iteration and a short budget.
 fn config(dir: &Path) -> PathBuf {
