@@ -21,6 +21,7 @@ use std::sync::{Arc, Mutex};
 mod inputs;
 
 mod corpus;
+mod policy;
 
 use bodyhand_motion::canonical::{HandFrame, HumanClip};
 
@@ -47,14 +48,14 @@ fn f64_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f
     Ok(a.cast_into::<PyArrayDyn<f64>>()?.readonly())
 }
 
-fn f32_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f32>> {
+pub(crate) fn f32_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f32>> {
     let np = obj.py().import("numpy")?;
     let a = np.call_method1("ascontiguousarray", (obj, "float32"))?;
     Ok(a.cast_into::<PyArrayDyn<f32>>()?.readonly())
 }
 
 /// A flat vector as an array of `shape`.
-fn shaped<'py, T: numpy::Element>(py: Python<'py>, data: Vec<T>, shape: &[usize]) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
+pub(crate) fn shaped<'py, T: numpy::Element>(py: Python<'py>, data: Vec<T>, shape: &[usize]) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
     data.into_pyarray(py).reshape(shape.to_vec())
 }
 
@@ -818,6 +819,7 @@ fn _bodyhand(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(decode_packet, m)?)?;
     corpus::register(m)?;
+    policy::register(m)?;
 
     Ok(())
 }

@@ -16,7 +16,8 @@
 //! The output is the graph output named `actions`, else the first one; nodes that it does
 //! not depend on (extra outputs such as a motion library's reference states) are not
 //! compiled, so their operators do not matter. Anything else is refused with one error
-//! naming the node and operator (tract is the general-purpose path).
+//! naming the node and operator. ONNX Runtime is the reference it is tested against
+//! (python/tests/test_onnx.py).
 
 use crate::onnx::{DimValue, ModelProto, NodeProto, TensorProto, ValueInfoProto};
 use std::path::PathBuf;

@@ -1,5 +1,6 @@
 //! Helpers shared by the inference tests: small ONNX graphs built from the prost types
-//! in `bodyhand_learn::onnx`, and tract as the independent reference evaluator.
+//! in `bodyhand_learn::onnx`, and the evaluator run row by row. (ONNX Runtime, the
+//! reference implementation, checks the evaluator from Python: python/tests/test_onnx.py.)
 #![allow(dead_code)]
 
 use bodyhand_learn::onnx::*;
@@ -81,23 +82,6 @@ pub fn model(
         ..Default::default()
     }
     .encode_to_vec()
-}
-
-/// Output `output` of the model run by tract on `rows x dim` observations (row-major).
-pub fn tract_run(bytes: &[u8], rows: usize, dim: usize, obs: &[f32], output: usize) -> Vec<f32> {
-    use tract_onnx::prelude::*;
-    let model = tract_onnx::onnx()
-        .model_for_read(&mut &bytes[..])
-        .unwrap()
-        .with_input_fact(0, f32::fact([rows, dim]).into())
-        .unwrap()
-        .into_optimized()
-        .unwrap()
-        .into_runnable()
-        .unwrap();
-    let input: Tensor = tract_ndarray::Array2::from_shape_vec((rows, dim), obs.to_vec()).unwrap().into();
-    let out = model.run(tvec!(input.into())).unwrap();
-    out[output].to_plain_array_view::<f32>().unwrap().iter().copied().collect()
 }
 
 /// Every row of `obs` through the deployment evaluator, one call per row.

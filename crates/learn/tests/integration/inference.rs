@@ -1,10 +1,11 @@
-//! Deployment inference (`DeployedActor`) against the training model and tract: the
+//! Deployment inference (`DeployedActor`) against the training model: the
 //! residual policy's two-head actor with a non-trivial normalizer, and small graphs of the
 //! shapes other ONNX writers produce (Gemm attributes, MatMul + Add, explicit
 //! normalization, activations, Concat, Constant nodes, several outputs), each checked
 //! against a hand computation; unsupported graphs fail with a message naming the node.
+//! (python/tests/test_onnx.py runs the same kinds of graph through ONNX Runtime.)
 
-mod common;
+use crate::common;
 
 use bodyhand_learn::actor_critic::{tensor_f32, to_vec, ActorCritic};
 use bodyhand_learn::config::{HeadConfig, PolicyConfig};
@@ -67,7 +68,7 @@ fn zero_last_layer(net: &mut ActorCritic, head: usize, device: &Device) {
 }
 
 #[test]
-fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
+fn two_head_actor_training_model_and_deployed_export_agree() {
     let device = Device::flex();
     let mut rng = ChaCha8Rng::seed_from_u64(2017);
     // The residual policy's structure (configs/residual.toml), narrower: a shared trunk
@@ -105,16 +106,14 @@ fn two_head_actor_training_model_exported_onnx_tract_and_deployed_agree() {
     let obs = draw(rows, &mut rng);
     let trained = training_actions(&net, &norm, &obs, &device);
     let bytes = export_actor(&net, &norm, &spec(), "{\"task\": \"two_head_test\"}", &[]);
-    let tract = tract_run(&bytes, rows, OD, &obs, 0);
     let actor = DeployedActor::from_bytes(&bytes).unwrap();
     assert_eq!((actor.obs_dim, actor.action_dim), (OD, BODY + HAND));
     assert_eq!(actor.metadata["task"], "two_head_test");
     let deployed = deployed_run(&actor, &obs);
 
-    let (d_tract, d_deployed, d_both) =
-        (max_abs_diff(&trained, &tract), max_abs_diff(&trained, &deployed), max_abs_diff(&tract, &deployed));
-    eprintln!("two-head actor, {rows} observations: |training - tract| {d_tract:.2e}, |training - deployed| {d_deployed:.2e}, |tract - deployed| {d_both:.2e}");
-    assert!(d_tract <= 1e-5 && d_deployed <= 1e-5 && d_both <= 1e-5, "differences {d_tract:e} {d_deployed:e} {d_both:e}");
+    let d_deployed = max_abs_diff(&trained, &deployed);
+    eprintln!("two-head actor, {rows} observations: |training - deployed| {d_deployed:.2e}");
+    assert!(d_deployed <= 1e-5, "difference {d_deployed:e}");
 
     // The comparison is not vacuous: both heads produce actions of real size ...
     let head_peak =
@@ -156,7 +155,7 @@ fn elu(x: f64, alpha: f64) -> f64 {
 /// torch-style graph: (x - mean) / std (std from a Constant node), Gemm with transB = 1,
 /// alpha, beta, Elu(alpha 0.5), Gemm with transB = 0 and no bias, Tanh.
 #[test]
-fn gemm_attributes_normalization_and_activations_match_hand_computation_and_tract() {
+fn gemm_attributes_normalization_and_activations_match_hand_computation() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (d0, d1, d2) = (5usize, 6usize, 4usize);
     let mean = uniform(&mut rng, d0, -2.0, 2.0);
@@ -215,10 +214,9 @@ fn gemm_attributes_normalization_and_activations_match_hand_computation_and_trac
         })
         .collect();
     let deployed = deployed_run(&actor, &obs);
-    let tract = tract_run(&bytes, rows, d0, &obs, 0);
-    let (dh, dt) = (max_abs_diff(&hand, &deployed), max_abs_diff(&tract, &deployed));
-    eprintln!("gemm graph: |hand - deployed| {dh:.2e}, |tract - deployed| {dt:.2e}");
-    assert!(dh <= 1e-5 && dt <= 1e-5, "{dh:e} {dt:e}");
+    let dh = max_abs_diff(&hand, &deployed);
+    eprintln!("gemm graph: |hand - deployed| {dh:.2e}");
+    assert!(dh <= 1e-5, "{dh:e}");
     assert!(hand.iter().any(|&a| a > 0.3) && hand.iter().any(|&a| a < -0.3), "outputs are all near 0");
 }
 
@@ -227,7 +225,7 @@ fn gemm_attributes_normalization_and_activations_match_hand_computation_and_trac
 /// computed values, Div by a constant vector, Concat on axis -1, Identity; outputs
 /// "value", "actions" and "debug" (the last through an operator the evaluator lacks).
 #[test]
-fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tract() {
+fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let (d0, d1) = (4usize, 6usize);
     let w = uniform(&mut rng, d0 * d1, -1.0, 1.0);
@@ -282,10 +280,9 @@ fn matmul_elementwise_concat_and_multiple_outputs_match_hand_computation_and_tra
         })
         .collect();
     let deployed = deployed_run(&actor, &obs);
-    let tract = tract_run(&bytes, rows, d0, &obs, 1);
-    let (dh, dt) = (max_abs_diff(&hand, &deployed), max_abs_diff(&tract, &deployed));
-    eprintln!("matmul graph: |hand - deployed| {dh:.2e}, |tract - deployed| {dt:.2e}");
-    assert!(dh <= 1e-5 && dt <= 1e-5, "{dh:e} {dt:e}");
+    let dh = max_abs_diff(&hand, &deployed);
+    eprintln!("matmul graph: |hand - deployed| {dh:.2e}");
+    assert!(dh <= 1e-5, "{dh:e}");
     // Relu clipped some units and passed others.
     assert!(
         hand.chunks_exact(2 * d1).any(|r| r[..d1].contains(&0.5)) && hand.chunks_exact(2 * d1).any(|r| r[..d1].iter().any(|&s| s > 0.6))

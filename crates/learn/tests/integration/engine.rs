@@ -1,5 +1,5 @@
 //! End-to-end checks of the PPO engine on the cart-pole task: gradients against finite
-//! differences, bit-exact resume, ONNX export against tract, and learning progress.
+//! differences, bit-exact resume, ONNX export against the training model, and learning progress.
 
 use bodyhand_learn::actor_critic::{tensor, to_vec, ActorCritic, Mlp};
 use bodyhand_learn::{Outcome, Runner, TrainConfig};
@@ -213,8 +213,10 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
 // ---------------------------------------------------------------- ONNX
 
 #[test]
-fn exported_onnx_matches_the_rust_actor_under_tract() {
-    use tract_onnx::prelude::*;
+fn exported_onnx_matches_the_rust_actor_in_the_deployment_evaluator() {
+    // The training model against its export run by the evaluator the 50 Hz loop uses;
+    // the evaluator itself is checked against ONNX Runtime by python/tests/test_onnx.py.
+    use bodyhand_learn::inference::DeployedActor;
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = cartpole_config(16, 16, 2);
     cfg.policy.actor_hidden_dims = vec![32, 16];
@@ -235,23 +237,19 @@ fn exported_onnx_matches_the_rust_actor_under_tract() {
     let obs: Vec<f32> = (0..rows * od).map(|i| rng.gen_range(-1.0f32..1.0) * scale[i % od]).collect();
     let rust = runner.act_deterministic(&obs);
 
-    let model = tract_onnx::onnx()
-        .model_for_path(&onnx_path)
-        .unwrap()
-        .with_input_fact(0, f32::fact([rows, od]).into())
-        .unwrap()
-        .into_optimized()
-        .unwrap()
-        .into_runnable()
-        .unwrap();
-    let input: tract_onnx::prelude::Tensor = tract_ndarray::Array2::from_shape_vec((rows, od), obs).unwrap().into();
-    let out = model.run(tvec!(input.into())).unwrap();
-    let onnx_actions: Vec<f32> = out[0].to_plain_array_view::<f32>().unwrap().iter().copied().collect();
+    let actor = DeployedActor::load(&onnx_path).unwrap();
+    let mut scratch = actor.scratch();
+    let mut out = vec![0.0f32; actor.action_dim];
+    let mut onnx_actions = Vec::with_capacity(rust.len());
+    for row in obs.chunks_exact(od) {
+        actor.forward(row, &mut scratch, &mut out);
+        onnx_actions.extend_from_slice(&out);
+    }
     assert_eq!(onnx_actions.len(), rust.len());
     let worst = onnx_actions.iter().zip(&rust).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     let spread = rust.iter().map(|a| a.abs()).fold(0.0f32, f32::max);
     assert!(spread > 1e-3, "actions are all ~0; the comparison would be vacuous");
-    assert!(worst <= 1e-5, "ONNX (tract) and Rust actor differ by {worst:e}");
+    assert!(worst <= 1e-5, "the exported ONNX and the Rust actor differ by {worst:e}");
     eprintln!("onnx: {rows} observations, worst difference {worst:e} (actions up to {spread:.3})");
 }
 

@@ -2,9 +2,10 @@
 //! make_tracker_onnx.py with the PyPI onnx package, the way a PyTorch export looks):
 //! they load in the deployment evaluator, their dimensions and BeyondMimic-style metadata
 //! are consistent, ao29's metadata matches what bodyhand-robot reads from the robot's
-//! assets, and the evaluator agrees with tract.
+//! assets, and their actions have the size each fixture was written for. (ONNX Runtime,
+//! the reference implementation, checks the evaluator on them: python/tests/test_onnx.py.)
 
-mod common;
+use crate::common;
 
 use bodyhand_learn::inference::DeployedActor;
 use common::*;
@@ -77,23 +78,18 @@ fn check_common(actor: &DeployedActor) -> Vec<String> {
     names
 }
 
-/// The evaluator against tract on 100 observations; returns the largest |action|.
-fn check_against_tract(path: &std::path::Path, actor: &DeployedActor, seed: u64) -> f32 {
+/// The largest |action| over 100 seeded observations in [-2, 2].
+fn action_peak(actor: &DeployedActor, seed: u64) -> f32 {
     let rows = 100;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let obs: Vec<f32> = (0..rows * actor.obs_dim).map(|_| rng.gen_range(-2.0f32..2.0)).collect();
-    let bytes = std::fs::read(path).unwrap();
-    let tract = tract_run(&bytes, rows, actor.obs_dim, &obs, 0);
     let deployed = deployed_run(actor, &obs);
-    let worst = max_abs_diff(&tract, &deployed);
-    let peak = deployed.iter().fold(0.0f32, |m, a| m.max(a.abs()));
-    eprintln!("{}: {rows} observations, |tract - deployed| {worst:.2e}, actions up to {peak:.4}", path.display());
-    assert!(worst <= 1e-5, "{}: tract and the deployment evaluator differ by {worst:e}", path.display());
-    peak
+    assert!(deployed.iter().all(|a| a.is_finite()), "non-finite actions");
+    deployed.iter().fold(0.0f32, |m, a| m.max(a.abs()))
 }
 
 #[test]
-fn ao29_tracker_fixture_loads_matches_the_robot_and_tract() {
+fn ao29_tracker_fixture_loads_and_matches_the_robot() {
     let path = data("tracker_ao29.onnx");
     let actor = DeployedActor::load(&path).unwrap();
     assert_eq!((actor.obs_dim, actor.action_dim), (274, 29));
@@ -116,9 +112,9 @@ fn ao29_tracker_fixture_loads_matches_the_robot_and_tract() {
         }
     }
 
-    let peak = check_against_tract(&path, &actor, 29);
+    let peak = action_peak(&actor, 29);
     // Last layer scaled by 0.01: the untrained tracker stays near the reference, but
-    // its actions are not zero (the comparison above is not vacuous).
+    // its actions are not zero.
     assert!(peak > 1e-3 && peak < 0.05, "ao29 tracker actions up to {peak}");
 }
 
@@ -133,6 +129,6 @@ fn other_robot_tracker_fixture_loads_and_names_no_ao29_joint() {
     let robot = bodyhand_robot::Robot::load(repo().join("assets/robots/ao29/ao29.toml")).unwrap();
     let foreign: Vec<&String> = names.iter().filter(|n| !robot.body_joints.iter().any(|j| &j.name == *n)).collect();
     assert_eq!(foreign.len(), names.len(), "every joint name is foreign to ao29");
-    let peak = check_against_tract(&path, &actor, 1);
+    let peak = action_peak(&actor, 1);
     assert!(peak > 0.1, "actions up to {peak}");
 }
