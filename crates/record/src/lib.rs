@@ -7,6 +7,11 @@
 //! name and renamed on [`EpisodeRecording::finish`], so a failed run leaves no partial
 //! recording behind.
 //!
+//! Writing `.rrd` needs the `rerun` feature (`cargo build --release --features rerun`):
+//! the rerun SDK brings some 290 crates of its own, half of the command's dependency tree,
+//! for a viewer aid, so a default build leaves it out and [`EpisodeRecording::create`]
+//! refuses with one line saying how to build it in.
+//!
 //! Entity layout: `world/human/body` (joints + bones), `world/human/hands/{left,right}`,
 //! per robot (one per condition, e.g. `residual-off` and `full`, so they play side by
 //! side as a synchronized comparison) `world/ROBOT/bodies` (body origins +
@@ -25,17 +30,29 @@ pub enum RecordError {
     NoFolder { file: PathBuf, dir: PathBuf },
     #[error("{}: not a file path", file.display())]
     NotAFile { file: PathBuf },
+    #[error("{}: .rrd recordings need bodyhand built with the `rerun` feature (cargo build --release --features rerun)", file.display())]
+    NotBuilt { file: PathBuf },
     #[error("{}: cannot start a rerun recording", file.display())]
-    Start { file: PathBuf, source: rerun::RecordingStreamError },
+    Start { file: PathBuf, source: BoxedError },
     #[error(transparent)]
-    Log(#[from] rerun::RecordingStreamError),
+    Log(BoxedError),
     #[error("{}: flushing the recording", file.display())]
-    Flush { file: PathBuf, source: rerun::sink::SinkFlushError },
+    Flush { file: PathBuf, source: BoxedError },
     #[error("{}: cannot move the recording into place", file.display())]
     Move { file: PathBuf, source: std::io::Error },
 }
 
+/// rerun's own error, kept as the source.
+pub type BoxedError = Box<dyn std::error::Error + Send + Sync>;
+
 pub type Result<T, E = RecordError> = std::result::Result<T, E>;
+
+#[cfg(feature = "rerun")]
+mod rrd;
+#[cfg(not(feature = "rerun"))]
+#[path = "rrd_unavailable.rs"]
+mod rrd;
+use rrd::RrdStream;
 
 /// The hand bones of the 21-keypoint hand: each finger chains from the wrist.
 const HAND_BONES: [(usize, usize); 20] = [
@@ -64,14 +81,10 @@ const HAND_BONES: [(usize, usize); 20] = [
 const HUMAN_RGB: [u8; 3] = [80, 160, 255];
 const ROBOT_RGB: [u8; 3] = [255, 140, 40];
 
-fn color(rgb: [u8; 3]) -> rerun::Color {
-    rerun::Color::from_rgb(rgb[0], rgb[1], rgb[2])
-}
-
 /// A recording being written. Every `log_*` call applies to the frame set by the last
 /// [`set_frame`](Self::set_frame).
 pub struct EpisodeRecording {
-    rec: rerun::RecordingStream,
+    rec: RrdStream,
     tmp: PathBuf,
     path: PathBuf,
     /// Robot body links (child, parent) of the last `robot_tree`.
@@ -82,17 +95,24 @@ pub struct EpisodeRecording {
 impl EpisodeRecording {
     /// Starts a recording that will be saved at `path` (its folder must exist).
     pub fn create(path: &Path, application: &'static str) -> Result<EpisodeRecording> {
+        let tmp = Self::check_target(path)?;
+        let rec = RrdStream::create(path, &tmp, application)?;
+        Ok(EpisodeRecording { rec, tmp, path: path.to_path_buf(), links: Vec::new(), frames: 0 })
+    }
+
+    /// Checks, before any work is done, that a recording can be started at `path` (its
+    /// folder exists, it names a file, this build writes `.rrd`); returns the temporary
+    /// path it is written under.
+    pub fn check_target(path: &Path) -> Result<PathBuf> {
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         if !dir.is_dir() {
             return Err(RecordError::NoFolder { file: path.to_path_buf(), dir: dir.to_path_buf() });
         }
         let name = path.file_name().ok_or_else(|| RecordError::NotAFile { file: path.to_path_buf() })?;
-        let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-        let rec = rerun::RecordingStreamBuilder::new(application)
-            .save(&tmp)
-            .map_err(|source| RecordError::Start { file: path.to_path_buf(), source })?;
-        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
-        Ok(EpisodeRecording { rec, tmp, path: path.to_path_buf(), links: Vec::new(), frames: 0 })
+        if !cfg!(feature = "rerun") {
+            return Err(RecordError::NotBuilt { file: path.to_path_buf() });
+        }
+        Ok(dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id())))
     }
 
     /// The robot's kinematic tree: `parents[b]` is body `b`'s parent (None for the
@@ -103,8 +123,7 @@ impl EpisodeRecording {
 
     /// Moves to control frame `frame` at `time_s` seconds.
     pub fn set_frame(&mut self, frame: i64, time_s: f64) {
-        self.rec.set_time_sequence("frame", frame);
-        self.rec.set_duration_secs("time", time_s.max(0.0));
+        self.rec.set_frame(frame, time_s.max(0.0));
         self.frames += 1;
     }
 
@@ -112,19 +131,13 @@ impl EpisodeRecording {
     pub fn log_human(&mut self, human: &HumanFrame) -> Result<()> {
         let joints: Vec<[f32; 3]> = human.body_pos.iter().map(|p| f32x3(*p)).collect();
         let bones: Vec<[[f32; 3]; 2]> = BODY_PARENTS.iter().enumerate().filter_map(|(j, p)| p.map(|p| [joints[j], joints[p]])).collect();
-        self.rec.log(
-            "world/human/body/joints",
-            &rerun::Points3D::new(joints.iter().copied()).with_radii([0.02]).with_colors([color(HUMAN_RGB)]),
-        )?;
-        self.rec.log("world/human/body/bones", &rerun::LineStrips3D::new(bones).with_colors([color(HUMAN_RGB)]))?;
+        self.rec.points("world/human/body/joints", &joints, 0.02, HUMAN_RGB)?;
+        self.rec.lines("world/human/body/bones", &bones, HUMAN_RGB)?;
         for (side, hand) in ["left", "right"].iter().zip(&human.hands) {
             let kp: Vec<[f32; 3]> = hand.keypoints.iter().map(|p| f32x3(*p)).collect();
             let bones: Vec<[[f32; 3]; 2]> = HAND_BONES.iter().map(|&(a, b)| [kp[a], kp[b]]).collect();
-            self.rec.log(
-                format!("world/human/hands/{side}/keypoints"),
-                &rerun::Points3D::new(kp.iter().copied()).with_radii([0.005]).with_colors([color(HUMAN_RGB)]),
-            )?;
-            self.rec.log(format!("world/human/hands/{side}/bones"), &rerun::LineStrips3D::new(bones).with_colors([color(HUMAN_RGB)]))?;
+            self.rec.points(&format!("world/human/hands/{side}/keypoints"), &kp, 0.005, HUMAN_RGB)?;
+            self.rec.lines(&format!("world/human/hands/{side}/bones"), &bones, HUMAN_RGB)?;
         }
         Ok(())
     }
@@ -134,19 +147,15 @@ impl EpisodeRecording {
         let pts: Vec<[f32; 3]> = body_pos.iter().map(|p| f32x3(*p)).collect();
         let links: Vec<[[f32; 3]; 2]> =
             self.links.iter().filter(|(b, p)| *b < pts.len() && *p < pts.len()).map(|&(b, p)| [pts[b], pts[p]]).collect();
-        self.rec.log(
-            format!("world/{robot}/bodies/origins"),
-            &rerun::Points3D::new(pts.iter().copied()).with_radii([0.015]).with_colors([color(ROBOT_RGB)]),
-        )?;
-        self.rec.log(format!("world/{robot}/bodies/links"), &rerun::LineStrips3D::new(links).with_colors([color(ROBOT_RGB)]))?;
+        self.rec.points(&format!("world/{robot}/bodies/origins"), &pts, 0.015, ROBOT_RGB)?;
+        self.rec.lines(&format!("world/{robot}/bodies/links"), &links, ROBOT_RGB)?;
         Ok(())
     }
 
     /// A named set of robot `robot`'s points (e.g. `fingertips`), drawn as small spheres.
     pub fn log_robot_points(&mut self, robot: &str, name: &str, points: &[[f64; 3]]) -> Result<()> {
         let pts: Vec<[f32; 3]> = points.iter().map(|p| f32x3(*p)).collect();
-        self.rec
-            .log(format!("world/{robot}/sites/{name}"), &rerun::Points3D::new(pts).with_radii([0.008]).with_colors([color(ROBOT_RGB)]))?;
+        self.rec.points(&format!("world/{robot}/sites/{name}"), &pts, 0.008, ROBOT_RGB)?;
         Ok(())
     }
 
@@ -162,7 +171,7 @@ impl EpisodeRecording {
 
     fn log_scalar(&mut self, path: &str, value: f64) -> Result<()> {
         if value.is_finite() {
-            self.rec.log(path, &rerun::Scalars::single(value))?;
+            self.rec.scalar(path, value)?;
         }
         Ok(())
     }
@@ -174,9 +183,7 @@ impl EpisodeRecording {
 
     /// Flushes the recording and moves it to its final path.
     pub fn finish(mut self) -> Result<PathBuf> {
-        self.rec.flush_blocking().map_err(|source| RecordError::Flush { file: self.path.clone(), source })?;
-        // Closing the stream closes its file sink before the rename.
-        self.rec = rerun::RecordingStream::disabled();
+        self.rec.close(&self.path)?;
         std::fs::rename(&self.tmp, &self.path).map_err(|source| RecordError::Move { file: self.path.clone(), source })?;
         Ok(self.path.clone())
     }
@@ -196,8 +203,10 @@ fn f32x3(p: [f64; 3]) -> [f32; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[cfg(feature = "rerun")]
     use bodyhand_motion::canonical::HandFrame;
 
+    #[cfg(feature = "rerun")]
     fn frame(x: f64) -> HumanFrame {
         let mut body_pos = [[0.0; 3]; 22];
         for (j, p) in body_pos.iter_mut().enumerate() {
@@ -207,6 +216,7 @@ mod tests {
         HumanFrame { body_pos, body_quat: [[1.0, 0.0, 0.0, 0.0]; 22], hands: [hand; 2] }
     }
 
+    #[cfg(feature = "rerun")]
     #[test]
     fn writes_a_readable_rrd_and_leaves_no_temporary() {
         let dir = tempfile::tempdir().unwrap();
@@ -233,5 +243,15 @@ mod tests {
     fn a_missing_folder_is_one_clear_error() {
         let err = EpisodeRecording::create(Path::new("/nonexistent-dir/x.rrd"), "t").err().unwrap().to_string();
         assert!(err.contains("/nonexistent-dir"), "{err}");
+    }
+
+    #[cfg(not(feature = "rerun"))]
+    #[test]
+    fn without_the_rerun_feature_create_refuses_in_one_line_and_writes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("episode.rrd");
+        let err = EpisodeRecording::create(&path, "bodyhand_test").err().unwrap().to_string();
+        assert!(err.starts_with(&path.display().to_string()) && err.contains("--features rerun") && !err.contains('\n'), "{err}");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
     }
 }

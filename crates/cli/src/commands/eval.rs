@@ -218,6 +218,9 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if a.replicas == 0 {
         bail!("--replicas must be at least 1");
     }
+    if let Some(path) = &a.record {
+        bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
+    }
     let suite = SuiteManifest::load(&a.suite)?;
     let names: Vec<String> =
         if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
@@ -237,12 +240,6 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let refs = load_references(&model, &setup.hands_cfg, &setup.gate_cfg, &a.suite, &suite)?;
     let refs: Vec<_> = refs.into_iter().map(Arc::new).collect();
     let opt = EvalOptions { replicas: a.replicas, seed: a.seed, randomize: !a.no_randomize };
-    if let Some(path) = &a.record {
-        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
-        if !dir.is_dir() {
-            bail!("--record {}: the folder {} does not exist", path.display(), dir.display());
-        }
-    }
     let record_index = match &a.record_motion {
         Some(n) => Some(
             refs.iter()

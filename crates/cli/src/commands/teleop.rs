@@ -522,6 +522,9 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             bail!("--duration {d}: must be a positive number of seconds");
         }
     }
+    if let Some(path) = &a.record {
+        bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
+    }
     let cfg = load_config(&a.config)?;
     let send = a.send.as_deref().map(|s| parse_udp("--send", s)).transpose()?;
     if !a.sim && send.is_none() {
