@@ -40,7 +40,10 @@ fn main() -> Result<()> {
         }
         "test" => {
             setup(&root)?;
-            let mut a = vec!["test", "--release", "--workspace", "--exclude", "xtask"];
+            // The Python crate is built and tested by `python-test` (maturin, as a user
+            // builds it); left out here, the test build resolves exactly the features of
+            // the `bodyhand` command's build, so it reuses that build instead of redoing it.
+            let mut a = vec!["test", "--release", "--workspace", "--exclude", "xtask", "--exclude", "bodyhand-python"];
             a.extend(rest.iter().map(String::as_str));
             cargo(&root, &a)
         }
@@ -142,7 +145,7 @@ fn python_test(root: &Path, extra: &[String]) -> Result<()> {
     let cli = root.join("target/release/bodyhand");
     if !cli.exists() {
         // The tests compare with the command; `cargo xtask test` builds it as well.
-        cargo(root, &["build", "--release", "--workspace", "--exclude", "xtask"])?;
+        cargo(root, &["build", "--release", "-p", "bodyhand-cli"])?;
     }
     let started = std::time::Instant::now();
     run(Command::new(&py).args(["-m", "pip", "install", "--quiet", "./python[test]"]).current_dir(root), "pip install ./python[test]")?;

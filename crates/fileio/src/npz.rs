@@ -1,5 +1,10 @@
 //! NumPy `.npz` archives of named f64 / u8 arrays (the format BeyondMimic and most
 //! robotics tooling exchange motions in), written atomically.
+//!
+//! An `.npz` is a zip of `.npy` files: the zip side is the `zip` crate with deflate only
+//! (what `np.savez` and `np.savez_compressed` write), the `.npy` side is `npyz`. Taking
+//! npyz's own npz wrapper would pull zip's default codecs (zstd, bzip2, AES) into the
+//! build, C libraries no NumPy archive uses.
 
 use npyz::WriterBuilder;
 use std::io::{Cursor, Read, Seek};
@@ -41,22 +46,23 @@ impl NpzOut {
         // rerun's outputs can be compared with an earlier run's.
         let options = || zip::write::FileOptions::default().last_modified_time(zip::DateTime::default());
         {
-            let mut w = npyz::npz::NpzWriter::new(&mut buf);
+            let mut zip = zip::ZipWriter::new(&mut buf);
             for (name, shape, data) in &self.arrays {
+                zip.start_file(format!("{name}.npy"), options()).map_err(std::io::Error::other)?;
                 match data {
                     Data::F64(v) => {
-                        let mut a = w.array::<f64>(name, options())?.default_dtype().shape(shape).begin_nd()?;
+                        let mut a = npyz::WriteOptions::<f64>::new().default_dtype().shape(shape).writer(&mut zip).begin_nd()?;
                         a.extend(v.iter().copied())?;
                         a.finish()?;
                     }
                     Data::U8(v) => {
-                        let mut a = w.array::<u8>(name, options())?.default_dtype().shape(shape).begin_nd()?;
+                        let mut a = npyz::WriteOptions::<u8>::new().default_dtype().shape(shape).writer(&mut zip).begin_nd()?;
                         a.extend(v.iter().copied())?;
                         a.finish()?;
                     }
                 }
             }
-            w.zip_writer().finish().map_err(std::io::Error::other)?;
+            zip.finish().map_err(std::io::Error::other)?;
         }
         Ok(buf.into_inner())
     }
@@ -117,27 +123,54 @@ fn check_npy_header(r: &mut impl Read) -> std::io::Result<()> {
     Ok(())
 }
 
-/// `archive.by_name(name)`, with the entry's header checked first ([`check_npy_header`]).
-pub fn checked_by_name<'a, R: Read + Seek>(
-    archive: &'a mut npyz::npz::NpzArchive<R>,
-    name: &str,
-) -> std::io::Result<Option<npyz::NpyFile<zip::read::ZipFile<'a>>>> {
-    match archive.zip_archive().by_name(&npyz::npz::file_name_from_array_name(name)) {
-        Ok(mut entry) => check_npy_header(&mut entry).map_err(|e| std::io::Error::new(e.kind(), format!("array {name:?}: {e}")))?,
-        Err(zip::result::ZipError::FileNotFound) => return Ok(None),
-        Err(e) => return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string())),
+fn invalid_data(e: impl ToString) -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string())
+}
+
+/// An `.npz` being read: its arrays by name, each entry's `.npy` header checked
+/// ([`check_npy_header`]) before npyz parses it.
+pub struct NpzArchive<R: Read + Seek> {
+    zip: zip::ZipArchive<R>,
+}
+
+impl NpzArchive<std::io::BufReader<std::fs::File>> {
+    pub fn open(path: &Path) -> std::io::Result<Self> {
+        Self::new(std::io::BufReader::new(std::fs::File::open(path)?))
     }
-    archive.by_name(name)
+}
+
+impl<R: Read + Seek> NpzArchive<R> {
+    pub fn new(reader: R) -> std::io::Result<Self> {
+        Ok(NpzArchive { zip: zip::ZipArchive::new(reader).map_err(invalid_data)? })
+    }
+
+    /// The arrays' names (the entries ending in `.npy`, without it), in archive order.
+    pub fn array_names(&self) -> impl Iterator<Item = &str> {
+        self.zip.file_names().filter_map(|f| f.strip_suffix(".npy"))
+    }
+
+    /// The array `name`; `Ok(None)` when the archive has no such entry.
+    pub fn by_name(&mut self, name: &str) -> std::io::Result<Option<npyz::NpyFile<zip::read::ZipFile<'_>>>> {
+        let file = format!("{name}.npy");
+        match self.zip.by_name(&file) {
+            Ok(mut entry) => check_npy_header(&mut entry).map_err(|e| std::io::Error::new(e.kind(), format!("array {name:?}: {e}")))?,
+            Err(zip::result::ZipError::FileNotFound) => return Ok(None),
+            Err(zip::result::ZipError::Io(e)) => return Err(e),
+            Err(e) => return Err(invalid_data(e)),
+        }
+        let entry = self.zip.by_name(&file).map_err(invalid_data)?;
+        Ok(Some(npyz::NpyFile::new(entry)?))
+    }
 }
 
 /// Reading side: arrays by name, with their shapes.
 pub struct NpzIn<R: Read + Seek> {
-    archive: npyz::npz::NpzArchive<R>,
+    archive: NpzArchive<R>,
 }
 
 impl NpzIn<std::io::BufReader<std::fs::File>> {
     pub fn open(path: &Path) -> std::io::Result<Self> {
-        Ok(NpzIn { archive: npyz::npz::NpzArchive::open(path)? })
+        Ok(NpzIn { archive: NpzArchive::open(path)? })
     }
 }
 
@@ -148,7 +181,7 @@ impl<R: Read + Seek> NpzIn<R> {
 
     /// An f64 array and its shape; `Ok(None)` when absent.
     pub fn f64(&mut self, name: &str) -> std::io::Result<Option<(Vec<usize>, Vec<f64>)>> {
-        match checked_by_name(&mut self.archive, name)? {
+        match self.archive.by_name(name)? {
             None => Ok(None),
             Some(npy) => {
                 let shape = npy.shape().iter().map(|&s| s as usize).collect();
@@ -158,7 +191,7 @@ impl<R: Read + Seek> NpzIn<R> {
     }
 
     pub fn bytes(&mut self, name: &str) -> std::io::Result<Option<Vec<u8>>> {
-        match checked_by_name(&mut self.archive, name)? {
+        match self.archive.by_name(name)? {
             None => Ok(None),
             Some(npy) => Ok(Some(npy.into_vec::<u8>()?)),
         }

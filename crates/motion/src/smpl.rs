@@ -55,11 +55,11 @@ pub struct BodyModel {
 }
 
 fn read_array(
-    arch: &mut npyz::npz::NpzArchive<std::io::BufReader<std::fs::File>>,
+    arch: &mut bodyhand_fileio::npz::NpzArchive<std::io::BufReader<std::fs::File>>,
     name: &str,
 ) -> std::io::Result<Option<(Vec<f64>, Vec<u64>)>> {
     use npyz::{DType, TypeChar};
-    let Some(f) = bodyhand_fileio::npz::checked_by_name(arch, name)? else { return Ok(None) };
+    let Some(f) = arch.by_name(name)? else { return Ok(None) };
     let shape = f.shape().to_vec();
     let bad = |m: String| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("array {name:?}: {m}"));
     let DType::Plain(ts) = f.dtype() else {
@@ -79,12 +79,13 @@ fn read_array(
 
 struct Npz {
     path: String,
-    arch: npyz::npz::NpzArchive<std::io::BufReader<std::fs::File>>,
+    arch: bodyhand_fileio::npz::NpzArchive<std::io::BufReader<std::fs::File>>,
 }
 
 impl Npz {
     fn open(path: &Path) -> Result<Npz> {
-        let arch = npyz::npz::NpzArchive::open(path).map_err(|e| MotionError::file(path, format!("not a readable .npz: {e}")))?;
+        let arch =
+            bodyhand_fileio::npz::NpzArchive::open(path).map_err(|e| MotionError::file(path, format!("not a readable .npz: {e}")))?;
         Ok(Npz { path: path.display().to_string(), arch })
     }
     fn err(&self, m: impl Into<String>) -> MotionError {

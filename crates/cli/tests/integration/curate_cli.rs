@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-mod common;
+use crate::common;
 use common::{bodyhand, json};
 
 fn is_png(p: &Path) -> bool {

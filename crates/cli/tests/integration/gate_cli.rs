@@ -1,7 +1,7 @@
 //! `bodyhand gate` as a user runs it: JSON summary keys, the plot is a PNG, regime labels
 //! from a synthesized corpus's manifest, one-line errors naming the bad file.
 
-mod common;
+use crate::common;
 use common::bodyhand;
 
 fn run_json(args: &[&str]) -> serde_json::Value {

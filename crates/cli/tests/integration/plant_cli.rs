@@ -3,7 +3,7 @@
 use std::collections::HashSet;
 use std::path::Path;
 
-mod common;
+use crate::common;
 use common::{bodyhand, json};
 
 fn seeds(dir: &Path) -> HashSet<u64> {
@@ -29,15 +29,25 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     assert!(off["raw_sat_pct"].is_null(), "Residual Off has no saturation");
     assert!(off["success_rate"].as_f64().unwrap() >= 0.95, "{off:#}");
 
-    // A rerun recording of one episode: written whole, or not at all.
+    // A rerun recording of one episode: written whole, or not at all; a build without
+    // the rerun feature refuses before it evaluates anything.
     let rrd = dir.path().join("episode.rrd");
-    let r =
-        json(&bodyhand().args(["eval", "--suite", s, "--replicas", "1", "--record", rrd.to_str().unwrap(), "--json"]).output().unwrap());
-    let frames = r["recording"]["frames"].as_u64().unwrap();
-    assert!(frames > 100, "{r:#}");
-    let bytes = std::fs::read(&rrd).unwrap();
-    assert_eq!(&bytes[..4], b"RRF2", "a rerun .rrd file");
-    assert!(bytes.len() as u64 > 200 * frames, "{} bytes for {frames} frames", bytes.len());
+    if cfg!(feature = "rerun") {
+        let r = json(
+            &bodyhand().args(["eval", "--suite", s, "--replicas", "1", "--record", rrd.to_str().unwrap(), "--json"]).output().unwrap(),
+        );
+        let frames = r["recording"]["frames"].as_u64().unwrap();
+        assert!(frames > 100, "{r:#}");
+        let bytes = std::fs::read(&rrd).unwrap();
+        assert_eq!(&bytes[..4], b"RRF2", "a rerun .rrd file");
+        assert!(bytes.len() as u64 > 200 * frames, "{} bytes for {frames} frames", bytes.len());
+    } else {
+        let out = bodyhand().args(["eval", "--suite", s, "--replicas", "1", "--record", rrd.to_str().unwrap(), "--json"]).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && out.stdout.is_empty(), "{err}");
+        assert!(err.contains("episode.rrd") && err.contains("--features rerun") && err.trim().lines().count() == 1, "{err}");
+        assert!(!rrd.exists());
+    }
     let out = bodyhand().args(["eval", "--suite", s, "--record", "/nonexistent-dir/e.rrd"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent-dir"));

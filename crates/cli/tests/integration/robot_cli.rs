@@ -1,6 +1,6 @@
 //! `bodyhand robot info|check` as a user runs them: exit codes, JSON, one-line errors.
 
-mod common;
+use crate::common;
 use common::bodyhand;
 
 #[test]
@@ -17,8 +17,8 @@ fn robot_info_json_reports_ao29_layout() {
 #[test]
 fn robot_info_on_a_second_robot_needs_no_code_change() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("mini.xml"), include_str!("../../robot/tests/mini.xml")).unwrap();
-    std::fs::write(dir.path().join("mini.toml"), include_str!("../../robot/tests/mini.toml")).unwrap();
+    std::fs::write(dir.path().join("mini.xml"), include_str!("../../../robot/tests/mini.xml")).unwrap();
+    std::fs::write(dir.path().join("mini.toml"), include_str!("../../../robot/tests/mini.toml")).unwrap();
     let p = dir.path().join("mini.toml");
     let out = bodyhand().args(["robot", "info", "--robot", p.to_str().unwrap(), "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -31,8 +31,8 @@ fn robot_info_on_a_second_robot_needs_no_code_change() {
 #[test]
 fn bad_profile_fails_with_one_line_naming_joint_and_file() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("mini.xml"), include_str!("../../robot/tests/mini.xml")).unwrap();
-    let bad = include_str!("../../robot/tests/mini.toml").replace("\"lknee\"", "\"l_kneee\"");
+    std::fs::write(dir.path().join("mini.xml"), include_str!("../../../robot/tests/mini.xml")).unwrap();
+    let bad = include_str!("../../../robot/tests/mini.toml").replace("\"lknee\"", "\"l_kneee\"");
     std::fs::write(dir.path().join("mini.toml"), bad).unwrap();
     let p = dir.path().join("mini.toml");
     let out = bodyhand().args(["robot", "info", "--robot", p.to_str().unwrap()]).output().unwrap();

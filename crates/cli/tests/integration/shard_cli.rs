@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-mod common;
+use crate::common;
 use common::{bodyhand, json};
 
 fn s(p: &Path) -> &str {

@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
-mod common;
+use crate::common;
 use common::bodyhand;
 
 fn root() -> PathBuf {
@@ -659,17 +659,21 @@ fn live_teleop_steps_the_plant_with_sim() {
     let cfg = short_stream_end_config(dir.path());
     let rrd = dir.path().join("run.rrd");
     // Keyless, explicitly: warned, and the first sender is the only one believed.
-    let args = [
-        "--calib",
-        calib.to_str().unwrap(),
-        "--config",
-        cfg.to_str().unwrap(),
-        "--duration",
-        "20",
-        "--record",
-        rrd.to_str().unwrap(),
-        "--allow-unauthenticated",
-    ];
+    let mut args =
+        vec!["--calib", calib.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--duration", "20", "--allow-unauthenticated"];
+    if cfg!(feature = "rerun") {
+        args.extend(["--record", rrd.to_str().unwrap()]);
+    } else {
+        // A build without recordings refuses --record before it listens, in one line.
+        let out = bodyhand()
+            .args(["teleop", "--listen", "udp://127.0.0.1:0", "--sim", "--record", rrd.to_str().unwrap()])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("--features rerun") && err.trim().lines().count() == 1, "{err}");
+        assert!(!rrd.exists());
+    }
     let (v, err) = replay_into_sim(&clip, &args, &[]);
     assert!(err.contains("warning: --allow-unauthenticated"), "{err}");
     assert_eq!(v["authenticated"], false);
@@ -678,9 +682,11 @@ fn live_teleop_steps_the_plant_with_sim() {
     assert_eq!(v["sim"]["diverged"], false);
     assert!(v["packets_accepted"].as_u64().unwrap() > 100);
     assert!(v["sim"]["root_height_min_m"].as_f64().unwrap() > 0.4, "the harnessed robot stays up: {}", v["sim"]);
-    // One recorded frame per tick.
-    assert_eq!(v["recording"]["frames"], v["ticks"]);
-    assert_eq!(&std::fs::read(&rrd).unwrap()[..4], b"RRF2");
+    if cfg!(feature = "rerun") {
+        // One recorded frame per tick.
+        assert_eq!(v["recording"]["frames"], v["ticks"]);
+        assert_eq!(&std::fs::read(&rrd).unwrap()[..4], b"RRF2");
+    }
 }
 
 /// A held-out suite motion replayed over localhost UDP into `teleop --sim` is scored with

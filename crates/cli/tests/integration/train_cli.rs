@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-mod common;
+use crate::common;
 use common::bodyhand;
 
 /// configs/cartpole.toml with a checkpoint after every iteration and a short budget.

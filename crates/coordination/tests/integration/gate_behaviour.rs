@@ -1,7 +1,7 @@
 //! Action-gate mechanics: the smoothing recursion, the [floor, 1] range, invariance to
 //! where the operator stands and faces, determinism, and clip-edge windows.
 
-mod common;
+use crate::common;
 
 use bodyhand_coordination::{gate_clip, ActionGate, GateConfig, GateOutput, PAST, WINDOW};
 use bodyhand_motion::canonical::HumanFrame;

@@ -3,7 +3,7 @@
 //! each low in the other regime, and gate-transition clips swinging between the two.
 //! Run with --nocapture to see the per-regime table.
 
-mod common;
+use crate::common;
 
 use bodyhand_coordination::{gate_clip, GateConfig, GateOutput, GATE_FPS};
 use bodyhand_motion::synth::Regime;

@@ -1,7 +1,7 @@
 //! Geometry reward gates at hand-computed distances, and the gate TOML: the shipped file
 //! equals the defaults, bad files fail naming the file and the key.
 
-mod common;
+use crate::common;
 
 use bodyhand_coordination::config::DistanceBand;
 use bodyhand_coordination::reward_gates::{close_gate, far_gate, gate_distances};

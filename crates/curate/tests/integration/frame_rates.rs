@@ -2,7 +2,7 @@
 //! must get the same verdicts from every stage at each rate (the thresholds are stated
 //! per second or at a reference rate and scale with the frame rate).
 
-mod common;
+use crate::common;
 
 use bodyhand_curate::{CurateConfig, Curator, Verdict};
 use bodyhand_retarget::RetargetedClip;

@@ -1,6 +1,6 @@
 //! A curation run's plots are written as valid PNGs, atomically (no temp files left).
 
-mod common;
+use crate::common;
 
 use bodyhand_curate::plots::write_plots;
 use bodyhand_curate::{curate_corpus, list_clips, select_corpus, CurateConfig, Curator, Target};

@@ -1,7 +1,7 @@
 //! Defects injected into clean clips are caught by the stage meant to catch them, and
 //! the clean clip passes every stage untouched.
 
-mod common;
+use crate::common;
 
 use bodyhand_curate::repair::{repair, step_threshold, Chains};
 use bodyhand_curate::replay::Replay;

@@ -1,7 +1,7 @@
 //! The transient detector tells spikes and steps (IK branch switches) from sustained
 //! fast motion, and repairs one-sided windows at the clip edges.
 
-mod common;
+use crate::common;
 
 use bodyhand_curate::repair::{repair, step_threshold, Chains};
 use bodyhand_curate::{CurateConfig, Verdict};

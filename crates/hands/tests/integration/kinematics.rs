@@ -1,7 +1,7 @@
 //! The hand's own forward kinematics against MuJoCo, and its Jacobian against finite
 //! differences.
 
-mod common;
+use crate::common;
 
 use bodyhand_hands::{HandFk, HandKinematics};
 use rand::{Rng, SeedableRng};

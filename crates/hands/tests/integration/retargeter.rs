@@ -1,6 +1,6 @@
 //! Behaviour of the DexPilot retargeter on synthetic human hands.
 
-mod common;
+use crate::common;
 
 use bodyhand_hands::*;
 use bodyhand_motion::canonical::HandFrame;

@@ -1,7 +1,7 @@
 //! Retargeting the motion synthesizer's manipulation and close-bimanual clips, the
 //! pinch-heavy regimes (design.md §3.3), through the same metrics `bodyhand hands` reports.
 
-mod common;
+use crate::common;
 
 use bodyhand_hands::*;
 use bodyhand_motion::canonical::HandFrame;

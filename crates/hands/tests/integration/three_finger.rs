@@ -62,7 +62,7 @@ fn hand_xml(s: &str, m: f64) -> String {
 }
 
 fn robot_xml() -> String {
-    let mini = include_str!("../../robot/tests/mini.xml");
+    let mini = include_str!("../../../robot/tests/mini.xml");
     let mut xml = mini
         .replace("<site name=\"lhand_site\" pos=\"0 0 -0.2\"/>", &hand_xml("l", 1.0))
         .replace("<site name=\"rhand_site\" pos=\"0 0 -0.2\"/>", &hand_xml("r", -1.0));
@@ -158,7 +158,8 @@ fn hands_config_text() -> String {
 
 fn write_robot(dir: &Path) -> PathBuf {
     std::fs::write(dir.join("three.xml"), robot_xml()).unwrap();
-    let mini = include_str!("../../robot/tests/mini.toml").replace("mini.xml", "three.xml").replace("name = \"mini\"", "name = \"three\"");
+    let mini =
+        include_str!("../../../robot/tests/mini.toml").replace("mini.xml", "three.xml").replace("name = \"mini\"", "name = \"three\"");
     let fmt = |q: [f64; 4]| format!("[{}, {}, {}, {}]", q[0], q[1], q[2], q[3]);
     let tail = PROFILE_TAIL
         .replace("[0.7071068, 0.0, 0.0, 0.7071068]", &fmt(palm_quat(true)))

@@ -129,26 +129,36 @@ fn toy(nj: usize, rng: &mut Lcg) -> Toy {
     Toy { parents, v, sd, jr, nb }
 }
 
-fn write_f64(w: &mut npyz::npz::NpzWriter<std::io::BufWriter<std::fs::File>>, name: &str, shape: &[u64], data: &[f64]) {
-    let mut a = w.array::<f64>(name, Default::default()).unwrap().default_dtype().shape(shape).begin_nd().unwrap();
-    a.extend(data.iter().copied()).unwrap();
-    a.finish().unwrap();
+/// An `.npz` written as `np.savez` writes one (a zip of `.npy` files), finished on drop.
+struct NpzFile(zip::ZipWriter<std::fs::File>);
+
+impl NpzFile {
+    fn create(path: &Path) -> NpzFile {
+        NpzFile(zip::ZipWriter::new(std::fs::File::create(path).unwrap()))
+    }
+
+    fn array<T: npyz::AutoSerialize>(&mut self, name: &str, shape: &[u64], data: impl IntoIterator<Item = T>) {
+        self.0.start_file(format!("{name}.npy"), Default::default()).unwrap();
+        let mut a = npyz::WriteOptions::<T>::new().default_dtype().shape(shape).writer(&mut self.0).begin_nd().unwrap();
+        a.extend(data).unwrap();
+        a.finish().unwrap();
+    }
+}
+
+fn write_f64(w: &mut NpzFile, name: &str, shape: &[u64], data: &[f64]) {
+    w.array(name, shape, data.iter().copied());
 }
 
 fn write_model(t: &Toy, path: &Path) {
     let nv = t.v.len() as u64;
     let nj = t.parents.len() as u64;
-    let mut w = npyz::npz::NpzWriter::create(path).unwrap();
+    let mut w = NpzFile::create(path);
     write_f64(&mut w, "v_template", &[nv, 3], &t.v.concat());
-    let mut a = w.array::<f32>("shapedirs", Default::default()).unwrap().default_dtype().shape(&[nv, 3, t.nb as u64]).begin_nd().unwrap();
-    a.extend(t.sd.iter().copied()).unwrap();
-    a.finish().unwrap();
+    w.array::<f32>("shapedirs", &[nv, 3, t.nb as u64], t.sd.iter().copied());
     write_f64(&mut w, "J_regressor", &[nj, nv], &t.jr);
     let mut kt: Vec<i64> = t.parents.clone();
     kt.extend(0..nj as i64);
-    let mut a = w.array::<i64>("kintree_table", Default::default()).unwrap().default_dtype().shape(&[2, nj]).begin_nd().unwrap();
-    a.extend(kt).unwrap();
-    a.finish().unwrap();
+    w.array::<i64>("kintree_table", &[2, nj], kt);
 }
 
 /// Independent joint positions: shaped rest joints, then chained rotation matrices.
@@ -205,7 +215,7 @@ fn amass_file_matches_an_independent_computation() {
     }
     let params_path = dir.path().join("walk_poses.npz");
     {
-        let mut w = npyz::npz::NpzWriter::create(&params_path).unwrap();
+        let mut w = NpzFile::create(&params_path);
         write_f64(&mut w, "poses", &[n as u64, 156], &poses);
         write_f64(&mut w, "trans", &[n as u64, 3], &trans);
         write_f64(&mut w, "betas", &[16], &betas);
@@ -256,7 +266,7 @@ fn grab_layout_smplx_y_up_world_is_converted() {
     let transl: Vec<f64> = (0..n * 3).map(|_| rng.next()).collect();
     let params_path = dir.path().join("s1_apple.npz");
     {
-        let mut w = npyz::npz::NpzWriter::create(&params_path).unwrap();
+        let mut w = NpzFile::create(&params_path);
         for (name, width, data) in &parts {
             write_f64(&mut w, &format!("body.params.{name}"), &[n as u64, *width as u64], data);
         }
@@ -293,7 +303,7 @@ fn bad_body_model_and_params_are_named() {
     write_model(&t, &model_path);
     let p = dir.path().join("p.npz");
     {
-        let mut w = npyz::npz::NpzWriter::create(&p).unwrap();
+        let mut w = NpzFile::create(&p);
         write_f64(&mut w, "poses", &[2, 165], &vec![0.0; 330]);
         write_f64(&mut w, "trans", &[2, 3], &[0.0; 6]);
         write_f64(&mut w, "mocap_framerate", &[], &[60.0]);

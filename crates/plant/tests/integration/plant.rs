@@ -1,6 +1,6 @@
 //! The plant's command path and episode behaviour (design.md §9, §12).
 
-mod common;
+use crate::common;
 
 use bodyhand_motion::synth::Regime;
 use bodyhand_plant::eval::{evaluate, replica_seed, Condition, EvalOptions};

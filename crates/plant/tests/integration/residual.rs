@@ -1,6 +1,6 @@
 //! The residual policy's structure and ablation variants (design.md §11, §12.2).
 
-mod common;
+use crate::common;
 
 use bodyhand_learn::actor_critic::ActorCritic;
 use bodyhand_learn::inference::DeployedActor;

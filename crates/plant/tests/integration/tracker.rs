@@ -2,7 +2,7 @@
 //! exported actor acts through `LearnedTracker` exactly as it trained, and a resumed run
 //! continues the uninterrupted one bit for bit.
 
-mod common;
+use crate::common;
 
 use bodyhand_learn::{Env, Runner, StepBuffers, TrainConfig};
 use bodyhand_motion::synth::Regime;

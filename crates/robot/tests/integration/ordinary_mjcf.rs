@@ -5,8 +5,8 @@
 use bodyhand_robot::Robot;
 use std::path::{Path, PathBuf};
 
-const MINI_MJCF: &str = include_str!("mini.xml");
-const MINI_PROFILE: &str = include_str!("mini.toml");
+const MINI_MJCF: &str = include_str!("../mini.xml");
+const MINI_PROFILE: &str = include_str!("../mini.toml");
 
 fn write(dir: &Path, xml: &str, profile: &str) -> PathBuf {
     std::fs::write(dir.join("mini.xml"), xml).unwrap();

@@ -9,10 +9,10 @@ fn ao29() -> PathBuf {
 }
 
 /// A small humanoid without hands: 2 legs × 3 joints and 2 arms × 2 joints.
-const MINI_MJCF: &str = include_str!("mini.xml");
+const MINI_MJCF: &str = include_str!("../mini.xml");
 
 fn mini_profile(legs: &str) -> String {
-    include_str!("mini.toml").replace(MINI_LEGS, legs)
+    include_str!("../mini.toml").replace(MINI_LEGS, legs)
 }
 const MINI_LEGS: &str = r#""lhip", "lknee", "lankle", "rhip", "rknee", "rankle""#;
 

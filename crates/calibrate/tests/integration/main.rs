@@ -1,0 +1,6 @@
+//! The crate's integration tests, one module per file, linked into one test binary
+//! (one link of the dependency tree instead of one per file).
+
+mod author;
+mod calibration;
+mod ground_contact;

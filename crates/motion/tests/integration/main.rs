@@ -1,0 +1,9 @@
+//! The crate's integration tests, one module per file, linked into one test binary
+//! (one link of the dependency tree instead of one per file).
+
+mod bvh;
+mod detect;
+mod ops;
+mod real_mocap;
+mod rigs;
+mod smpl;
