@@ -3,7 +3,7 @@
 //! `bodyhand retarget --shard I/N` and `--merge-shards N`, so the folder they fill is the
 //! one the command fills.
 
-use crate::{err_line, msg_err, to_py, PyCalibration, PyRobot};
+use crate::{err_line, msg_err, AnyError, PyCalibration, PyRobot};
 use bodyhand_retarget::shard::{merge_manifests, Shard};
 use bodyhand_retarget::{retarget_batch_shard, Export, IkConfig, Manifest, Retargeter};
 use pyo3::prelude::*;
@@ -51,14 +51,14 @@ fn retarget_shard<'py>(
     if let Some(r) = rigs {
         source.rigs = r;
     }
-    let m = py.detach(move || -> anyhow::Result<Manifest> {
+    let m = py.detach(move || -> Result<Manifest, AnyError> {
         let files = crate::inputs::motion_files(&input)?;
         let input_dir = if input.is_dir() { input.clone() } else { input.parent().map(Path::to_path_buf).unwrap_or_default() };
         let labels = crate::inputs::corpus_labels(&input_dir);
-        let retargeter = Retargeter::new(&robot, &cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
+        let retargeter = Retargeter::new(&robot, &cal, IkConfig::default())?;
         // The command's loader: a clip without a regime takes its corpus manifest's label.
         let load = |p: &Path| {
-            let mut clip = source.load(p).map_err(|e| format!("{e:#}"))?;
+            let mut clip = source.load(p).map_err(|e| crate::inputs::error_line(&e))?;
             if clip.regime.is_none() {
                 let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
                 clip.regime = labels.get(stem).cloned();
@@ -66,9 +66,9 @@ fn retarget_shard<'py>(
             Ok(clip)
         };
         let m = retarget_batch_shard(&retargeter, &files, &out, &exports, shard, load, || {});
-        m.map_err(|e| anyhow::anyhow!("writing into {}: {e}", out.display()))
+        m.map_err(|e| format!("writing into {}: {e}", out.display()).into())
     });
-    summary(py, &m.map_err(|e| err_line(&e))?)
+    summary(py, &m.map_err(|e| err_line(&*e))?)
 }
 
 /// Joins the `count` shard manifests in `out` into `manifest.json` (entries in the order
@@ -76,7 +76,7 @@ fn retarget_shard<'py>(
 #[pyfunction]
 fn merge_retarget_shards<'py>(py: Python<'py>, input: PathBuf, out: PathBuf, count: usize) -> PyResult<Bound<'py, PyDict>> {
     let files = crate::inputs::motion_files(&input).map_err(|e| err_line(&e))?;
-    let m = to_py(merge_manifests(&out, count, &files).map_err(anyhow::Error::msg))?;
+    let m = merge_manifests(&out, count, &files).map_err(msg_err)?;
     summary(py, &m)
 }
 

@@ -26,15 +26,18 @@ use bodyhand_motion::canonical::{HandFrame, HumanClip};
 
 create_exception!(_bodyhand, BodyhandError, PyException, "A bodyhand input or pipeline error (the CLI's one-line message).");
 
-/// The CLI's error line: the chain of causes joined by ": ".
-pub(crate) fn err_line(e: &anyhow::Error) -> PyErr {
-    let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-    BodyhandError::new_err(msg.join(": "))
+/// The CLI's error line: the error and its chain of causes joined by ": ".
+pub(crate) fn err_line(e: &(dyn std::error::Error + 'static)) -> PyErr {
+    BodyhandError::new_err(inputs::error_line(e))
 }
 
-pub(crate) fn to_py<T, E: Into<anyhow::Error>>(r: Result<T, E>) -> PyResult<T> {
-    r.map_err(|e| err_line(&e.into()))
+pub(crate) fn to_py<T, E: std::error::Error + 'static>(r: Result<T, E>) -> PyResult<T> {
+    r.map_err(|e| err_line(&e))
 }
+
+/// The error of a closure that runs several loaders (without the GIL): any of theirs,
+/// or a message.
+pub(crate) type AnyError = Box<dyn std::error::Error + Send + Sync>;
 
 pub(crate) fn msg_err(m: impl Into<String>) -> PyErr {
     BodyhandError::new_err(m.into())
@@ -254,7 +257,7 @@ impl PyCalibration {
     }
     /// Writes the calibration JSON (atomically), byte for byte what the CLI writes.
     fn save(&self, path: PathBuf) -> PyResult<()> {
-        to_py(bodyhand_fileio::write_json_atomic(&path, &*self.cal).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display())))
+        bodyhand_fileio::write_json_atomic(&path, &*self.cal).map_err(|e| msg_err(format!("writing {}: {e}", path.display())))
     }
     fn to_json(&self) -> PyResult<String> {
         serde_json::to_string_pretty(&*self.cal).map_err(|e| msg_err(e.to_string()))
@@ -279,11 +282,11 @@ fn parse_mode(mode: &str) -> PyResult<bodyhand_calibrate::Mode> {
 fn calibrate(py: Python<'_>, robot: &PyRobot, pairs: PathBuf, mode: &str) -> PyResult<PyCalibration> {
     let mode = parse_mode(mode)?;
     let robot = robot.robot.clone();
-    let cal = py.detach(|| -> anyhow::Result<_> {
+    let cal = py.detach(|| -> Result<_, AnyError> {
         let set = bodyhand_calibrate::PairSet::load(&pairs)?;
         Ok(bodyhand_calibrate::calibrate(&robot, &set, mode, &pairs)?)
     });
-    Ok(PyCalibration { cal: Arc::new(cal.map_err(|e| err_line(&e))?) })
+    Ok(PyCalibration { cal: Arc::new(cal.map_err(|e| err_line(&*e))?) })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -507,7 +510,7 @@ impl PyVecEnv {
     #[new]
     #[pyo3(signature = (config, num_envs=None, corpus=None))]
     fn new(py: Python<'_>, config: PathBuf, num_envs: Option<usize>, corpus: Option<PathBuf>) -> PyResult<PyVecEnv> {
-        let env = py.detach(|| -> anyhow::Result<Box<dyn bodyhand_learn::Env>> {
+        let env = py.detach(|| -> Result<Box<dyn bodyhand_learn::Env>, AnyError> {
             let mut cfg = bodyhand_learn::TrainConfig::load(&config)?;
             if let Some(n) = num_envs {
                 cfg.task.num_envs = n;
@@ -518,10 +521,10 @@ impl PyVecEnv {
             match cfg.task.name.as_str() {
                 bodyhand_plant::training::TASK => Ok(Box::new(bodyhand_plant::training::make_residual_task(&cfg.task)?.env)),
                 bodyhand_plant::tracker_task::TASK => Ok(Box::new(bodyhand_plant::tracker_task::make_tracker_task(&cfg.task)?.env)),
-                other => anyhow::bail!("{}: task '{other}' has no Python environment (residual or tracker)", config.display()),
+                other => Err(format!("{}: task '{other}' has no Python environment (residual or tracker)", config.display()).into()),
             }
         });
-        let env = env.map_err(|e| err_line(&e))?;
+        let env = env.map_err(|e| err_line(&*e))?;
         let spec = env.spec().clone();
         Ok(PyVecEnv {
             buffers: bodyhand_learn::StepBuffers::new(&spec),

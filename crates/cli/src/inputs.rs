@@ -3,11 +3,49 @@
 //! shipped `assets/rigs/*.toml` whose joints the file has), and
 //! SMPL-family `.npz` parameter files through a user-supplied body model.
 
-use anyhow::{bail, Context, Result};
 use bodyhand_motion::bvh::Bvh;
 use bodyhand_motion::canonical::HumanClip;
 use bodyhand_motion::rig::{convert_with, detect_mapping, detect_rig, load_rig_dir, unit_scale, Conversion, ConvertOptions, RigMapping};
+use bodyhand_motion::MotionError;
 use std::path::{Path, PathBuf};
+
+/// Why a motion input could not be read: one line naming the file (or the flag) and the
+/// problem; an underlying error is the `source`. Shared with the Python package.
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    #[error(transparent)]
+    Motion(#[from] MotionError),
+    #[error("--unit {0:?}: expected m, cm, mm, inch, cmu, ft or metres per unit")]
+    Unit(String),
+    #[error("loading rig mappings from {}", dir.display())]
+    RigDir { dir: PathBuf, source: MotionError },
+    /// Neither the joint names and tree nor a shipped mapping fit the BVH file.
+    #[error("{}: {problem}", file.display())]
+    NoMapping { file: PathBuf, problem: String },
+    #[error("{}: SMPL parameter files need --body-model", file.display())]
+    BodyModel { file: PathBuf },
+    #[error("{}: unknown motion format (expected .bvh, a canonical clip, or an SMPL .npz)", file.display())]
+    Format { file: PathBuf },
+    #[error("{}: cannot read directory", dir.display())]
+    ReadDir { dir: PathBuf, source: std::io::Error },
+    #[error("{}: no motion files (.bvh, .hclip, .clip.json)", dir.display())]
+    NoMotionFiles { dir: PathBuf },
+}
+
+type Result<T, E = InputError> = std::result::Result<T, E>;
+
+/// An error and its chain of sources on one line, joined by ": " — the line the CLI
+/// prints after `error: `, for loaders whose callers keep errors as text.
+pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        line.push_str(": ");
+        line.push_str(&c.to_string());
+        cause = c.source();
+    }
+    line
+}
 
 /// Where to find rig mappings and body models for motion inputs, and overrides of what
 /// the BVH conversion would otherwise detect.
@@ -67,7 +105,7 @@ pub struct MappingChoice {
 impl MotionSource {
     pub fn options(&self) -> Result<ConvertOptions> {
         let metres_per_unit = match &self.unit {
-            Some(u) => Some(unit_scale(u).with_context(|| format!("--unit {u:?}: expected m, cm, mm, inch, cmu, ft or metres per unit"))?),
+            Some(u) => Some(unit_scale(u).ok_or_else(|| InputError::Unit(u.clone()))?),
             None => None,
         };
         Ok(ConvertOptions { metres_per_unit, up: self.up.clone(), forward: self.forward.clone(), subject_height: self.subject_height })
@@ -93,7 +131,7 @@ impl MotionSource {
                 Ok(MappingChoice { mapping: d.mapping, family: d.family, confidence: d.confidence, how: "detected", explain: d.explain })
             }
             Err(e) => {
-                let all = load_rig_dir(&self.rigs).with_context(|| format!("loading rig mappings from {}", self.rigs.display()))?;
+                let all = load_rig_dir(&self.rigs).map_err(|source| InputError::RigDir { dir: self.rigs.clone(), source })?;
                 let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
                 match detect_rig(&all, &names) {
                     Some(m) => Ok(MappingChoice {
@@ -106,7 +144,7 @@ impl MotionSource {
                             m.path.display()
                         )],
                     }),
-                    None => bail!("{}: {e}", path.display()),
+                    None => Err(InputError::NoMapping { file: path.to_path_buf(), problem: e }),
                 }
             }
         }
@@ -131,11 +169,10 @@ impl MotionSource {
         match ext.as_str() {
             "bvh" => Ok(self.convert_bvh(path)?.2.clip),
             "npz" => {
-                let model =
-                    self.body_model.as_ref().with_context(|| format!("{}: SMPL parameter files need --body-model", path.display()))?;
+                let model = self.body_model.as_ref().ok_or_else(|| InputError::BodyModel { file: path.to_path_buf() })?;
                 Ok(bodyhand_motion::smpl::load_smpl_clip(path, model)?.clip)
             }
-            _ => bail!("{}: unknown motion format (expected .bvh, a canonical clip, or an SMPL .npz)", path.display()),
+            _ => Err(InputError::Format { file: path.to_path_buf() }),
         }
     }
 }
@@ -147,7 +184,7 @@ pub fn motion_files(input: &Path) -> Result<Vec<PathBuf>> {
         return Ok(vec![input.to_path_buf()]);
     }
     let mut v: Vec<PathBuf> = std::fs::read_dir(input)
-        .with_context(|| format!("{}: cannot read directory", input.display()))?
+        .map_err(|source| InputError::ReadDir { dir: input.to_path_buf(), source })?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             let n = p.file_name().and_then(|s| s.to_str()).unwrap_or("");
@@ -156,7 +193,7 @@ pub fn motion_files(input: &Path) -> Result<Vec<PathBuf>> {
         .collect();
     v.sort();
     if v.is_empty() {
-        bail!("{}: no motion files (.bvh, .hclip, .clip.json)", input.display());
+        return Err(InputError::NoMotionFiles { dir: input.to_path_buf() });
     }
     Ok(v)
 }

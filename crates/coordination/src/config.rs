@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 /// Why a gate configuration could not be used; every message names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum GateConfigError {
-    #[error("{path}: cannot read gate config: {source}")]
+    // The io error is the `source`, printed after this line in the error chain.
+    #[error("{path}: cannot read gate config")]
     Read { path: PathBuf, source: std::io::Error },
     #[error("{path}: invalid gate config: {message}")]
     Parse { path: PathBuf, message: String },

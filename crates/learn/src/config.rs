@@ -171,11 +171,13 @@ impl Default for RunnerConfig {
     }
 }
 
+/// Why a training config could not be used; each names the file. An underlying error
+/// is the `source` (printed after the path in the error chain, not twice).
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Read { path: String, source: std::io::Error },
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Parse { path: String, source: toml::de::Error },
     #[error("{path}: {msg}")]
     Invalid { path: String, msg: String },

@@ -5,6 +5,21 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Why [`Env::load_state`] refused saved bytes: they are of another environment, or
+/// they do not decode. The runner prefixes the checkpoint's path.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// The state does not fit this environment (sizes, robot, corpus) or is cut short.
+    #[error("{0}")]
+    Mismatch(String),
+    /// The state is not the JSON the environment writes.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// MuJoCo refused the saved physics state.
+    #[error("restoring MuJoCo state")]
+    Physics(#[source] bodyhand_robot::mujoco_rs::error::MjDataError),
+}
+
 /// A named, contiguous slice of an observation or action vector.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Segment {
@@ -96,7 +111,7 @@ pub trait Env: Send {
     fn iteration_info(&mut self) -> Vec<(String, f64)> {
         Vec::new()
     }
-    fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError>;
 
     /// Key/value pairs the exported ONNX file carries in its `metadata_props` next to
     /// bodyhand's own (e.g. a tracker's joint names, gains and observation terms).

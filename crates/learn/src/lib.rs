@@ -22,5 +22,5 @@ pub mod storage;
 pub mod tasks;
 
 pub use config::TrainConfig;
-pub use env::{Env, EnvSpec, StepBuffers};
-pub use runner::{Outcome, Runner, Solved};
+pub use env::{Env, EnvSpec, StateError, StepBuffers};
+pub use runner::{Outcome, Runner, RunnerError, Solved};

@@ -8,15 +8,15 @@
 
 use crate::actor_critic::{tensor_f32, ActorCritic};
 use crate::checkpoint;
+use crate::config::ConfigError;
 use crate::config::TrainConfig;
 use crate::curves::{self, IterationLog};
-use crate::env::{Env, EnvSpec, StepBuffers};
+use crate::env::{Env, EnvSpec, StateError, StepBuffers};
 use crate::normalizer::Normalizer;
 use crate::onnx;
 use crate::ppo::{Ppo, UpdateStats};
 use crate::storage::RolloutStorage;
-use crate::tasks;
-use anyhow::{bail, Context, Result};
+use crate::tasks::{self, TaskError};
 use burn::module::Module;
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, DType, Device};
@@ -28,6 +28,62 @@ use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Why a run could not start, save, export or resume. Each variant is one line naming
+/// the run's file (the checkpoint's path for a resume) and the problem; an underlying
+/// error is its `source`.
+#[derive(Debug, thiserror::Error)]
+pub enum RunnerError {
+    /// The config fails validation or does not fit the task.
+    #[error("config: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Task(#[from] TaskError),
+    /// The caller's environment constructor failed (tasks defined in other crates).
+    #[error(transparent)]
+    MakeEnv(Box<dyn std::error::Error + Send + Sync>),
+    #[error("creating {}", dir.display())]
+    CreateDir { dir: PathBuf, source: std::io::Error },
+    #[error("cleaning {}", dir.display())]
+    Clean { dir: PathBuf, source: std::io::Error },
+    #[error("writing {}", file.display())]
+    Write { file: PathBuf, source: std::io::Error },
+    #[error("serializing the config")]
+    SerializeConfig(#[source] toml::ser::Error),
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// burn could not turn the network or optimizer into bytes.
+    #[error("{0}")]
+    Record(String),
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(transparent)]
+    Curves(#[from] curves::CurvesError),
+    #[error(transparent)]
+    CheckpointConfig(#[from] ConfigError),
+    #[error("{file}: the given config differs from the checkpoint's in more than max_iterations, save_interval and stop_when_solved")]
+    ConfigChanged { file: String },
+    #[error("{file}: network record: {message}")]
+    NetworkRecord { file: String, message: String },
+    #[error("{file}: optimizer record: {message}")]
+    OptimizerRecord { file: String, message: String },
+    #[error("{file}: environment state")]
+    EnvState { file: String, source: StateError },
+    #[error("{file}: runner state")]
+    RunnerState { file: String, source: serde_json::Error },
+    #[error("{file}: runner state does not match {num_envs} environments of this task")]
+    RunnerStateSize { file: String, num_envs: usize },
+    #[error("{file}: normalizer of size {saved} in the checkpoint, {expected} expected")]
+    NormalizerSize { file: String, saved: usize, expected: usize },
+    #[error("{file}: bad RNG seed")]
+    RngSeed { file: String, source: std::array::TryFromSliceError },
+    #[error("{file}: bad RNG position")]
+    RngPosition { file: String, source: std::num::ParseIntError },
+    #[error("{file}: config is not UTF-8")]
+    ConfigUtf8 { file: String, source: std::str::Utf8Error },
+}
+
+type Result<T, E = RunnerError> = std::result::Result<T, E>;
 use std::time::Instant;
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
@@ -115,9 +171,10 @@ impl NormState {
     fn of(n: &Normalizer) -> Self {
         Self { mean: bits(&n.mean), var: bits(&n.var), count: n.count, enabled: n.enabled }
     }
-    fn restore(&self, n: &mut Normalizer) -> Result<()> {
+    /// `file` names the checkpoint in the error.
+    fn restore(&self, n: &mut Normalizer, file: &str) -> Result<()> {
         if self.mean.len() != n.dim() || self.var.len() != n.dim() {
-            bail!("normalizer of size {} in the checkpoint, {} expected", self.mean.len(), n.dim());
+            return Err(RunnerError::NormalizerSize { file: file.to_string(), saved: self.mean.len(), expected: n.dim() });
         }
         n.mean = unbits(&self.mean);
         n.var = unbits(&self.var);
@@ -130,19 +187,22 @@ impl NormState {
 impl Runner {
     /// A runner for a task of the built-in registry (`tasks::make_env`).
     pub fn new(cfg: TrainConfig) -> Result<Self> {
-        cfg.validate().map_err(|m| anyhow::anyhow!("config: {m}"))?;
+        cfg.validate().map_err(RunnerError::Config)?;
         let env = tasks::make_env(&cfg.task)?;
         Self::with_env(cfg, env)
     }
 
     /// A runner over an environment built by the caller (tasks defined in other crates).
     pub fn with_env(cfg: TrainConfig, mut env: Box<dyn Env>) -> Result<Self> {
-        cfg.validate().map_err(|m| anyhow::anyhow!("config: {m}"))?;
+        cfg.validate().map_err(RunnerError::Config)?;
         let spec = env.spec().clone();
         if !cfg.policy.actor_heads.is_empty() {
             let total: usize = cfg.policy.actor_heads.iter().map(|h| h.size).sum();
             if total != spec.action_dim {
-                bail!("config: policy.actor_heads sizes sum to {total}, the task's action has {} components", spec.action_dim);
+                return Err(RunnerError::Config(format!(
+                    "policy.actor_heads sizes sum to {total}, the task's action has {} components",
+                    spec.action_dim
+                )));
             }
         }
         let seed = cfg.runner.seed;
@@ -313,11 +373,12 @@ impl Runner {
     /// Trains until `runner.max_iterations` (or the success return with
     /// `stop_when_solved`, or `stop` being raised), checkpointing into `out`.
     pub fn train(&mut self, out: &Path, stop: &AtomicBool, progress: Option<&ProgressBar>) -> Result<Outcome> {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        std::fs::create_dir_all(out).map_err(|source| RunnerError::CreateDir { dir: out.to_path_buf(), source })?;
         // A run killed while writing leaves its temporaries behind; this run owns the folder.
-        bodyhand_fileio::remove_stale_temporaries(out).with_context(|| format!("cleaning {}", out.display()))?;
-        bodyhand_fileio::write_atomic(&out.join("config.toml"), self.config_toml()?.as_bytes())
-            .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
+        bodyhand_fileio::remove_stale_temporaries(out).map_err(|source| RunnerError::Clean { dir: out.to_path_buf(), source })?;
+        let config_file = out.join("config.toml");
+        bodyhand_fileio::write_atomic(&config_file, self.config_toml()?.as_bytes())
+            .map_err(|source| RunnerError::Write { file: config_file.clone(), source })?;
         let max = self.cfg.runner.max_iterations;
         if let Some(pb) = progress {
             pb.set_length(max as u64);
@@ -348,13 +409,13 @@ impl Runner {
     }
 
     fn config_toml(&self) -> Result<String> {
-        toml::to_string_pretty(&self.cfg).context("serializing the config")
+        toml::to_string_pretty(&self.cfg).map_err(RunnerError::SerializeConfig)
     }
 
     /// Checkpoint, CSV log and curves.
     pub fn save(&self, out: &Path) -> Result<()> {
-        let model = self.ppo.net.clone().into_record().into_bytes().map_err(|e| anyhow::anyhow!("{e}"))?;
-        let optim = self.ppo.optim.into_bytes().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let model = self.ppo.net.clone().into_record().into_bytes().map_err(|e| RunnerError::Record(e.to_string()))?;
+        let optim = self.ppo.optim.into_bytes().map_err(|e| RunnerError::Record(e.to_string()))?;
         let state = RunnerState {
             iteration: self.iteration,
             env_steps: self.env_steps,
@@ -403,14 +464,15 @@ impl Runner {
     /// continues under it; it may change only the runner's schedule
     /// (max_iterations, save_interval, stop_when_solved).
     pub fn resume(dir: &Path, config: Option<TrainConfig>) -> Result<Self> {
-        Self::resume_with(dir, config, |cfg| tasks::make_env(&cfg.task))
+        Self::resume_with(dir, config, |cfg| Ok(tasks::make_env(&cfg.task)?))
     }
 
     /// [`Runner::resume`] for an environment built by the caller from the run's config.
+    /// The constructor's error is returned as [`RunnerError::MakeEnv`], worded as it is.
     pub fn resume_with(
         dir: &Path,
         config: Option<TrainConfig>,
-        make_env: impl FnOnce(&TrainConfig) -> Result<Box<dyn Env>>,
+        make_env: impl FnOnce(&TrainConfig) -> Result<Box<dyn Env>, Box<dyn std::error::Error + Send + Sync>>,
     ) -> Result<Self> {
         let path = dir.join(CHECKPOINT_FILE);
         let s = checkpoint::Sections::read(&path)?;
@@ -424,40 +486,46 @@ impl Runner {
                 same.runner.save_interval = saved.runner.save_interval;
                 same.runner.stop_when_solved = saved.runner.stop_when_solved;
                 if same != saved {
-                    bail!("{p}: the given config differs from the checkpoint's in more than max_iterations, save_interval and stop_when_solved");
+                    return Err(RunnerError::ConfigChanged { file: p });
                 }
                 new
             }
         };
-        let env = make_env(&cfg)?;
+        let env = make_env(&cfg).map_err(RunnerError::MakeEnv)?;
         let mut r = Runner::with_env(cfg, env)?;
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec()))
-            .map_err(|e| anyhow::anyhow!("{p}: network record: {e}"))?;
-        r.ppo.net = r.ppo.net.clone().try_load_record(record).map_err(|e| anyhow::anyhow!("{p}: network record: {e}"))?;
+            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
+        r.ppo.net = r
+            .ppo
+            .net
+            .clone()
+            .try_load_record(record)
+            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
         let optim = std::mem::replace(&mut r.ppo.optim, crate::ppo::adam(&r.cfg.algorithm));
         r.ppo.optim = optim
             .from_bytes(Bytes::from_bytes_vec(s.get("optimizer.bpk")?.to_vec()))
-            .map_err(|e| anyhow::anyhow!("{p}: optimizer record: {e}"))?;
-        r.env.load_state(s.get("env.bin")?).with_context(|| format!("{p}: environment state"))?;
-        let st: RunnerState = serde_json::from_slice(s.get("runner.json")?).with_context(|| format!("{p}: runner state"))?;
+            .map_err(|e| RunnerError::OptimizerRecord { file: p.clone(), message: e.to_string() })?;
+        r.env.load_state(s.get("env.bin")?).map_err(|source| RunnerError::EnvState { file: p.clone(), source })?;
+        let st: RunnerState =
+            serde_json::from_slice(s.get("runner.json")?).map_err(|source| RunnerError::RunnerState { file: p.clone(), source })?;
         if st.norm_obs.len() != r.norm_obs.len()
             || st.norm_critic_obs.len() != r.norm_critic_obs.len()
             || st.ep_return.len() != r.ep_return.len()
         {
-            bail!("{p}: runner state does not match {} environments of this task", r.spec.num_envs);
+            return Err(RunnerError::RunnerStateSize { file: p, num_envs: r.spec.num_envs });
         }
         r.iteration = st.iteration;
         r.env_steps = st.env_steps;
         r.episodes = st.episodes;
         r.ppo.learning_rate = f64::from_bits(st.learning_rate);
-        st.obs_norm.restore(&mut r.obs_norm).with_context(|| p.clone())?;
-        st.critic_norm.restore(&mut r.critic_norm).with_context(|| p.clone())?;
+        st.obs_norm.restore(&mut r.obs_norm, &p)?;
+        st.critic_norm.restore(&mut r.critic_norm, &p)?;
         r.norm_obs = st.norm_obs.iter().map(|&b| f32::from_bits(b)).collect();
         r.norm_critic_obs = st.norm_critic_obs.iter().map(|&b| f32::from_bits(b)).collect();
-        let seed: [u8; 32] = st.rng_seed.as_slice().try_into().with_context(|| format!("{p}: bad RNG seed"))?;
+        let seed: [u8; 32] = st.rng_seed.as_slice().try_into().map_err(|source| RunnerError::RngSeed { file: p.clone(), source })?;
         r.rng = ChaCha8Rng::from_seed(seed);
         r.rng.set_stream(st.rng_stream);
-        r.rng.set_word_pos(st.rng_word_pos.parse().with_context(|| format!("{p}: bad RNG position"))?);
+        r.rng.set_word_pos(st.rng_word_pos.parse().map_err(|source| RunnerError::RngPosition { file: p.clone(), source })?);
         r.ep_return = unbits(&st.ep_return);
         r.ep_len = st.ep_len;
         r.recent = st.recent.iter().map(|&(a, b)| (f64::from_bits(a), f64::from_bits(b))).collect();
@@ -499,8 +567,8 @@ impl Runner {
         let net = self.ppo.inference_net();
         let bytes = onnx::export_actor(&net, &self.obs_norm, &self.spec, &meta_text, &self.env.onnx_metadata());
         let (op, jp) = (out.join("policy.onnx"), out.join("policy.json"));
-        bodyhand_fileio::write_atomic(&op, &bytes).with_context(|| format!("writing {}", op.display()))?;
-        bodyhand_fileio::write_json_atomic(&jp, &meta).with_context(|| format!("writing {}", jp.display()))?;
+        bodyhand_fileio::write_atomic(&op, &bytes).map_err(|source| RunnerError::Write { file: op.clone(), source })?;
+        bodyhand_fileio::write_json_atomic(&jp, &meta).map_err(|source| RunnerError::Write { file: jp.clone(), source })?;
         Ok((op, jp))
     }
 
@@ -543,7 +611,7 @@ fn sanitize(values: &mut [f32]) -> usize {
 pub fn checkpoint_config(dir: &Path) -> Result<TrainConfig> {
     let s = checkpoint::Sections::read(&dir.join(CHECKPOINT_FILE))?;
     let p = s.path().to_string();
-    let text = std::str::from_utf8(s.get("config.toml")?).with_context(|| format!("{p}: config is not UTF-8"))?;
+    let text = std::str::from_utf8(s.get("config.toml")?).map_err(|source| RunnerError::ConfigUtf8 { file: p.clone(), source })?;
     Ok(TrainConfig::parse(text, &format!("{p} (config section)"))?)
 }
 

@@ -8,15 +8,16 @@
 
 use crate::config::PlantConfig;
 use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, ReferenceTracker, RobotState};
+use crate::error::PlantError;
 use crate::geometry::RobotGeometry;
 use crate::harness::Harness;
 use crate::metrics::{saturated_channels, EpisodeMetrics, MetricAccumulator};
 use crate::reference::{PlantReference, PlantSites};
 use crate::reward::{RewardContext, RewardTerms};
 use crate::sim::{Sim, SimState};
-use anyhow::Result;
 use bodyhand_coordination::{GateChannel, GateMultipliers, MergeLayout, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandKinematics, HandsConfig};
+use bodyhand_learn::env::StateError;
 use bodyhand_robot::Robot;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -80,7 +81,7 @@ impl Clone for PlantModel {
 
 impl PlantModel {
     /// The plant with the reference tracker; [`PlantModel::with_tracker`] swaps it.
-    pub fn new(robot: Arc<Robot>, hands_cfg: &HandsConfig, cfg: PlantConfig) -> Result<PlantModel> {
+    pub fn new(robot: Arc<Robot>, hands_cfg: &HandsConfig, cfg: PlantConfig) -> Result<PlantModel, PlantError> {
         crate::setup::require_hands(&robot)?;
         let sites = PlantSites::new(&robot)?;
         let hand_kinematics = BimanualRetargeter::new(&robot, hands_cfg)?.hands.iter().map(|h| h.kinematics().clone()).collect();
@@ -421,7 +422,7 @@ impl PlantEnv {
     }
 
     /// Continues the episode saved by [`PlantEnv::save`] on `reference` (the clip it ran on).
-    pub fn restore(&mut self, st: &PlantEnvState, reference: Arc<PlantReference>) -> Result<()> {
+    pub fn restore(&mut self, st: &PlantEnvState, reference: Arc<PlantReference>) -> Result<(), StateError> {
         let e = st.start;
         self.cost_scale = st.cost_scale;
         self.set_harness_strength(st.harness);
@@ -432,7 +433,7 @@ impl PlantEnv {
             || s.ctrl.len() != self.sim.nu()
             || s.warmstart.len() != self.sim.nv()
         {
-            anyhow::bail!("environment state does not match this robot");
+            return Err(StateError::Mismatch("environment state does not match this robot".into()));
         }
         self.sim.restore(s);
         self.sim.set_time(st.time);
@@ -443,7 +444,7 @@ impl PlantEnv {
         self.terminated = st.terminated;
         self.state.copy_from_sim(&self.sim);
         self.robot_geometry = RobotGeometry::read(&self.sim, &self.model.sites, self.model.robot.root_qpos_adr);
-        self.controller.restore(&st.controller).map_err(anyhow::Error::msg)?;
+        self.controller.restore(&st.controller).map_err(StateError::Mismatch)?;
         self.noise_rng = st.noise_rng.to_rng()?;
         Ok(())
     }

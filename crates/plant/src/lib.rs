@@ -16,6 +16,7 @@
 pub mod config;
 pub mod control;
 pub mod env;
+pub mod error;
 pub mod eval;
 pub mod geometry;
 pub mod harness;
@@ -37,6 +38,7 @@ pub mod vec_env;
 pub use config::{PlantConfig, PlantConfigError};
 pub use control::{BodyTracker, ClipWindow, Controller, ReferenceTracker, ReferenceWindow, ResidualPolicy, RobotState};
 pub use env::{merge_layout, GateOverrides, PlantEnv, PlantModel, StepOutcome};
+pub use error::PlantError;
 pub use live::LivePlant;
 pub use live_reference::LiveReference;
 pub use metrics::{AggregateMetrics, EpisodeMetrics};

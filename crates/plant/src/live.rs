@@ -7,12 +7,12 @@
 
 use crate::config::PlantConfig;
 use crate::control::{actuate, Anchor, ReferenceFrame, RobotState};
+use crate::error::PlantError;
 use crate::geometry::{quat_to_mat, RobotGeometry};
 use crate::harness::Harness;
 use crate::metrics::{EpisodeMetrics, MetricAccumulator};
 use crate::reference::PlantSites;
 use crate::sim::Sim;
-use anyhow::Result;
 use bodyhand_robot::Robot;
 use nalgebra::Vector3;
 use std::sync::Arc;
@@ -31,7 +31,7 @@ pub struct LivePlant {
 }
 
 impl LivePlant {
-    pub fn new(robot: Arc<Robot>, cfg: &PlantConfig) -> Result<LivePlant> {
+    pub fn new(robot: Arc<Robot>, cfg: &PlantConfig) -> Result<LivePlant, PlantError> {
         let mut sim = Sim::new(&robot);
         sim.qpos_mut().copy_from_slice(&robot.default_qpos);
         let height = bodyhand_robot::standing_height(&robot);

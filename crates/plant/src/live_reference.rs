@@ -17,8 +17,8 @@
 //! [`Controller`]: crate::control::Controller
 
 use crate::control::{ReferenceFrame, ReferenceWindow, HORIZON};
+use crate::error::PlantError;
 use crate::reference::{FrameGeometry, PlantSites, ReferenceKinematics};
-use anyhow::{anyhow, Result};
 use bodyhand_calibrate::{CalibratedTargets, Calibration, TargetGenerator};
 use bodyhand_coordination::{ActionGate, GateConfig, GateMultipliers, PAST, WINDOW};
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
@@ -64,21 +64,30 @@ pub struct LiveReference {
 }
 
 impl LiveReference {
-    pub fn new(robot: Arc<Robot>, calibration: &Calibration, hands_cfg: &HandsConfig, gate_cfg: &GateConfig) -> Result<LiveReference> {
-        let generator = calibration.target_generator().map_err(|e| anyhow!(e))?;
+    pub fn new(
+        robot: Arc<Robot>,
+        calibration: &Calibration,
+        hands_cfg: &HandsConfig,
+        gate_cfg: &GateConfig,
+    ) -> Result<LiveReference, PlantError> {
+        let generator = calibration.target_generator().map_err(PlantError::Calibration)?;
         // The solver keeps its per-frame smoothness weight (not `set_frame_rate(50)`): the
         // rate-scaled, lighter weight made the warm-started solve take more iterations
         // (bench teleop p99 1.32 ms against 0.57 ms) for no measurable tracking gain.
-        let ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(|e| anyhow!(e))?;
+        let ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(PlantError::BodyIk)?;
         let hands = BimanualRetargeter::new(&robot, hands_cfg)?;
         let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };
-        let root = robot.effector("root").ok_or_else(|| anyhow!("{}: no 'root' effector", robot.profile_path.display()))?;
+        let root = robot.effector("root").ok_or_else(|| PlantError::RootEffector { profile: robot.profile_path.clone() })?;
         let site_in_root = (Vector3::from(robot.model.site_pos()[root.site_id]), {
             let s = robot.model.site_quat()[root.site_id];
             UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(s[0], s[1], s[2], s[3]))
         });
         let wrist = |name: &str| {
-            calibration.effectors.iter().position(|e| e.name == name).ok_or_else(|| anyhow!("the calibration has no '{name}' effector"))
+            calibration
+                .effectors
+                .iter()
+                .position(|e| e.name == name)
+                .ok_or_else(|| PlantError::CalibrationEffector { name: name.to_string() })
         };
         let wrist_targets = [wrist("left_wrist")?, wrist("right_wrist")?];
         let beta = hands.hands.iter().map(|h| h.beta()).sum::<f64>() / hands.hands.len().max(1) as f64;

@@ -15,8 +15,8 @@
 //! (`live_reference`). The body tracker reads the robot's state, so it runs in the
 //! controller (`control`), not here.
 
+use crate::error::PlantError;
 use crate::geometry::{dist, quat_to_mat, Mat3, V3};
-use anyhow::{anyhow, Result};
 use bodyhand_calibrate::EffectorTarget;
 use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, GateMultipliers, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
@@ -41,14 +41,14 @@ pub struct PlantSites {
 }
 
 impl PlantSites {
-    pub fn new(robot: &Robot) -> Result<PlantSites> {
+    pub fn new(robot: &Robot) -> Result<PlantSites, PlantError> {
         let eff = |name: &str| {
             robot
                 .effectors
                 .iter()
                 .find(|e| e.name == name)
                 .map(|e| e.site_id)
-                .ok_or_else(|| anyhow!("{}: the plant needs an effector named '{name}'", robot.profile_path.display()))
+                .ok_or_else(|| PlantError::Effector { profile: robot.profile_path.clone(), name: name.to_string() })
         };
         let hand = |side: &str| {
             robot
@@ -56,7 +56,7 @@ impl PlantSites {
                 .iter()
                 .find(|h| h.side == side)
                 .map(|h| h.tip_sites)
-                .ok_or_else(|| anyhow!("{}: the plant needs a {side} hand", robot.profile_path.display()))
+                .ok_or_else(|| PlantError::Hand { profile: robot.profile_path.clone(), side: side.to_string() })
         };
         Ok(PlantSites {
             head: eff("head")?,
@@ -119,11 +119,12 @@ impl PlantReference {
         hands_cfg: &HandsConfig,
         gate_cfg: &GateConfig,
         clip: &RetargetedClip,
-    ) -> Result<PlantReference> {
-        let human50 = ops::resample(&clip.human, CONTROL_HZ).map_err(|e| anyhow!("{}: {e}", clip.meta.name))?;
+    ) -> Result<PlantReference, PlantError> {
+        let human50 =
+            ops::resample(&clip.human, CONTROL_HZ).map_err(|source| PlantError::Resample { clip: clip.meta.name.clone(), source })?;
         let t = clip.qpos_50hz.len().min(human50.frames.len());
         if t < 30 {
-            return Err(anyhow!("{}: only {t} control frames at 50 Hz; the plant needs at least 30", clip.meta.name));
+            return Err(PlantError::ClipTooShort { clip: clip.meta.name.clone(), frames: t });
         }
         let human: Vec<HumanFrame> = human50.frames[..t].to_vec();
         let q_ref: Vec<Vec<f64>> = clip.qpos_50hz[..t].to_vec();
@@ -141,7 +142,7 @@ impl PlantReference {
                 .iter()
                 .position(|e| e == name)
                 .and_then(|i| i.checked_sub(skip))
-                .ok_or_else(|| anyhow!("{}: no '{name}' effector targets", clip.meta.name))
+                .ok_or_else(|| PlantError::ClipEffector { clip: clip.meta.name.clone(), name: name.to_string() })
         };
         let (lw, rw) = (wi("left_wrist")?, wi("right_wrist")?);
         let beta = {
@@ -187,7 +188,7 @@ pub struct ReferenceKinematics {
 }
 
 impl ReferenceKinematics {
-    pub fn new(robot: &Robot, sites: &PlantSites) -> Result<ReferenceKinematics> {
+    pub fn new(robot: &Robot, sites: &PlantSites) -> Result<ReferenceKinematics, PlantError> {
         Ok(ReferenceKinematics {
             sites: sites.clone(),
             data: robot.make_data(),
@@ -242,7 +243,7 @@ impl ReferenceKinematics {
 
 /// The DexPilot hand commands for a 50 Hz human sequence, run from its first frame
 /// (hand size calibrated to the subject as `bodyhand hands` does).
-pub fn hand_commands(robot: &Robot, cfg: &HandsConfig, human: &[HumanFrame]) -> Result<Vec<Vec<f64>>> {
+pub fn hand_commands(robot: &Robot, cfg: &HandsConfig, human: &[HumanFrame]) -> Result<Vec<Vec<f64>>, PlantError> {
     let mut bi = BimanualRetargeter::new(robot, cfg)?;
     let hands: Vec<[HandFrame; 2]> = human.iter().map(|f| f.hands).collect();
     bi.calibrate_to_subject(&hands);

@@ -1,6 +1,7 @@
 //! A ChaCha8 generator's exact position as checkpoint data (seed, stream, word
 //! position), so a resumed environment draws the same numbers it would have drawn.
 
+use bodyhand_learn::env::StateError;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -17,12 +18,12 @@ impl RngState {
         RngState { seed: rng.get_seed().to_vec(), stream: rng.get_stream(), word_pos: rng.get_word_pos().to_string() }
     }
 
-    pub fn to_rng(&self) -> anyhow::Result<ChaCha8Rng> {
+    pub fn to_rng(&self) -> Result<ChaCha8Rng, StateError> {
         use rand::SeedableRng;
-        let seed: [u8; 32] = self.seed.as_slice().try_into().map_err(|_| anyhow::anyhow!("bad RNG seed in the checkpoint"))?;
+        let seed: [u8; 32] = self.seed.as_slice().try_into().map_err(|_| StateError::Mismatch("bad RNG seed in the checkpoint".into()))?;
         let mut r = ChaCha8Rng::from_seed(seed);
         r.set_stream(self.stream);
-        r.set_word_pos(self.word_pos.parse().map_err(|_| anyhow::anyhow!("bad RNG position in the checkpoint"))?);
+        r.set_word_pos(self.word_pos.parse().map_err(|_| StateError::Mismatch("bad RNG position in the checkpoint".into()))?);
         Ok(r)
     }
 }

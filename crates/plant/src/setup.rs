@@ -3,7 +3,7 @@
 
 use crate::config::PlantConfig;
 use crate::env::PlantModel;
-use anyhow::{anyhow, Result};
+use crate::error::PlantError;
 use bodyhand_coordination::GateConfig;
 use bodyhand_hands::HandsConfig;
 use bodyhand_robot::Robot;
@@ -27,14 +27,14 @@ fn pick(explicit: Option<&Path>, default: &str) -> Option<PathBuf> {
     explicit.map(Path::to_path_buf).or_else(|| Some(PathBuf::from(default)).filter(|p| p.is_file()))
 }
 
-pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Path>) -> Result<PlantSetup> {
+pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Path>) -> Result<PlantSetup, PlantError> {
     let robot = Arc::new(Robot::load(profile)?);
     require_hands(&robot)?;
     let hands_cfg = HandsConfig::load(&robot.hands_config)?;
     let plant_cfg_path = pick(plant_cfg, DEFAULT_PLANT_CONFIG);
     let gate_cfg_path = pick(gate_cfg, DEFAULT_GATE_CONFIG);
     let cfg = match &plant_cfg_path {
-        Some(p) => PlantConfig::load(p).map_err(|e| anyhow!(e))?,
+        Some(p) => PlantConfig::load(p)?,
         None => PlantConfig::default(),
     };
     let gate = match &gate_cfg_path {
@@ -48,23 +48,18 @@ pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Pa
 /// The plant, its metrics and reward compare the robot's hands with the human's: a
 /// robot without hands is refused here, in one line (calibration and retargeting do
 /// not need hands).
-pub fn require_hands(robot: &Robot) -> Result<()> {
+pub fn require_hands(robot: &Robot) -> Result<(), PlantError> {
     if robot.hands.len() != 2 {
-        return Err(anyhow!(
-            "{}: the plant (eval, train, teleop) needs a robot with a left and a right hand; this profile declares {} (calibrate and retarget work without)",
-            robot.profile_path.display(),
-            robot.hands.len()
-        ));
+        return Err(PlantError::HandCount { profile: robot.profile_path.clone(), count: robot.hands.len() });
     }
     // The metrics and reward compare all five fingertips with the human's.
     for h in &robot.hands {
         if let Some(f) = h.tip_sites.iter().position(|s| *s == bodyhand_robot::NO_SITE) {
-            return Err(anyhow!(
-                "{}: the plant (eval, train, teleop) compares five fingertips per hand; the {} hand has no {} (calibrate, retarget and hands work with fewer)",
-                robot.profile_path.display(),
-                h.side,
-                bodyhand_robot::FINGER_NAMES[f]
-            ));
+            return Err(PlantError::Fingertip {
+                profile: robot.profile_path.clone(),
+                side: h.side.to_string(),
+                finger: bodyhand_robot::FINGER_NAMES[f],
+            });
         }
     }
     Ok(())

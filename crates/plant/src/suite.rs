@@ -6,8 +6,8 @@
 //! retarget/curate outputs whose clips carry regime labels can be wrapped as a suite too.
 
 use crate::env::PlantModel;
+use crate::error::PlantError;
 use crate::reference::PlantReference;
-use anyhow::{anyhow, Context, Result};
 use bodyhand_coordination::GateConfig;
 use bodyhand_hands::HandsConfig;
 use bodyhand_retarget::RetargetedClip;
@@ -37,33 +37,33 @@ pub struct SuiteManifest {
 }
 
 impl SuiteManifest {
-    pub fn load(dir: &Path) -> Result<SuiteManifest> {
+    pub fn load(dir: &Path) -> Result<SuiteManifest, PlantError> {
         let path = dir.join("suite.json");
-        let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read the suite manifest", path.display()))?;
-        let m: SuiteManifest = serde_json::from_str(&text).map_err(|e| anyhow!("{}: invalid suite manifest: {e}", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|source| PlantError::SuiteRead { file: path.clone(), source })?;
+        let m: SuiteManifest = serde_json::from_str(&text).map_err(|source| PlantError::SuiteInvalid { file: path.clone(), source })?;
         if m.motions.is_empty() {
-            return Err(anyhow!("{}: the suite lists no motions", path.display()));
+            return Err(PlantError::SuiteEmpty { file: path });
         }
         for mo in &m.motions {
             if !dir.join(&mo.file).is_file() {
-                return Err(anyhow!("{}: motion '{}' points to missing file {}", path.display(), mo.name, mo.file));
+                return Err(PlantError::SuiteMissingFile { file: path, motion: mo.name.clone(), missing: mo.file.clone() });
             }
         }
         Ok(m)
     }
 
     /// Wraps a directory of retargeted clips with regime labels as a suite (no seeds).
-    pub fn wrap(dir: &Path, name: &str) -> Result<SuiteManifest> {
+    pub fn wrap(dir: &Path, name: &str) -> Result<SuiteManifest, PlantError> {
         let mut motions = Vec::new();
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .with_context(|| format!("{}: cannot list", dir.display()))?
+            .map_err(|source| PlantError::ListDir { dir: dir.to_path_buf(), source })?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.to_string_lossy().ends_with(".retarget.npz"))
             .collect();
         files.sort();
         for p in files {
-            let clip = RetargetedClip::load(&p).map_err(anyhow::Error::msg)?;
-            let regime = clip.meta.regime.clone().ok_or_else(|| anyhow!("{}: clip has no regime label", p.display()))?;
+            let clip = RetargetedClip::load(&p)?;
+            let regime = clip.meta.regime.clone().ok_or_else(|| PlantError::NoRegime { file: p.clone() })?;
             motions.push(SuiteMotion {
                 name: clip.meta.name.clone(),
                 regime,
@@ -72,7 +72,7 @@ impl SuiteManifest {
             });
         }
         if motions.is_empty() {
-            return Err(anyhow!("{}: no *.retarget.npz clips", dir.display()));
+            return Err(PlantError::NoClips { dir: dir.to_path_buf() });
         }
         Ok(SuiteManifest { name: name.to_string(), corpus_seed: None, per_regime: 0, motions })
     }
@@ -89,15 +89,15 @@ pub fn load_references(
     gate_cfg: &GateConfig,
     dir: &Path,
     suite: &SuiteManifest,
-) -> Result<Vec<PlantReference>> {
+) -> Result<Vec<PlantReference>, PlantError> {
     suite
         .motions
         .par_iter()
         .map(|m| {
             let path = dir.join(&m.file);
-            let clip = RetargetedClip::load(&path).map_err(anyhow::Error::msg)?;
+            let clip = RetargetedClip::load(&path)?;
             let mut r = PlantReference::build(&model.robot, &model.sites, hands_cfg, gate_cfg, &clip)
-                .with_context(|| format!("{}", path.display()))?;
+                .map_err(|e| PlantError::Reference { file: path.clone(), source: Box::new(e) })?;
             r.regime = Some(m.regime.clone());
             Ok(r)
         })

@@ -3,11 +3,11 @@
 //! applied (design.md §12.2) and the constant gates computed from the training corpus.
 
 use crate::env::GateOverrides;
+use crate::error::PlantError;
 use crate::reference::PlantReference;
 use crate::setup::{load_setup, PlantSetup};
 use crate::suite::{load_references, SuiteManifest};
 use crate::vec_env::{Curriculum, PlantVecEnv};
-use anyhow::{anyhow, Context, Result};
 use bodyhand_coordination::{GateMultipliers, RewardGates};
 use bodyhand_learn::config::TaskConfig;
 use serde::{Deserialize, Serialize};
@@ -136,10 +136,10 @@ impl ConstantGates {
         }
     }
 
-    pub fn load(run_dir: &Path) -> Result<ConstantGates> {
+    pub fn load(run_dir: &Path) -> Result<ConstantGates, PlantError> {
         let p = run_dir.join("constant_gates.json");
-        let text = std::fs::read_to_string(&p).with_context(|| format!("{}: cannot read", p.display()))?;
-        serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))
+        let text = std::fs::read_to_string(&p).map_err(|source| PlantError::Read { file: p.clone(), source })?;
+        serde_json::from_str(&text).map_err(|source| PlantError::ConstantGates { file: p, source })
     }
 }
 
@@ -175,8 +175,8 @@ pub struct ResidualTask {
     pub references: Vec<Arc<PlantReference>>,
 }
 
-pub fn parse_task(task: &TaskConfig) -> Result<ResidualTaskConfig> {
-    toml::Value::Table(task.params.clone()).try_into().map_err(|e| anyhow!("[task] table of the residual task: {e}"))
+pub fn parse_task(task: &TaskConfig) -> Result<ResidualTaskConfig, PlantError> {
+    toml::Value::Table(task.params.clone()).try_into().map_err(|e| PlantError::TaskTable { task: TASK, source: Box::new(e) })
 }
 
 /// The plant a training task runs on and its training corpus (a `suite build` folder),
@@ -186,16 +186,16 @@ pub(crate) fn load_training_corpus(
     plant_config: Option<&Path>,
     gate_config: Option<&Path>,
     corpus: &Path,
-    task: &str,
-) -> Result<(PlantSetup, Vec<Arc<PlantReference>>)> {
+    task: &'static str,
+) -> Result<(PlantSetup, Vec<Arc<PlantReference>>), PlantError> {
     let setup = load_setup(robot, plant_config, gate_config)?;
-    let suite = SuiteManifest::load(corpus).with_context(|| format!("the {task} task's training corpus"))?;
+    let suite = SuiteManifest::load(corpus).map_err(|e| PlantError::TrainingCorpus { task, source: Box::new(e) })?;
     let refs = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, corpus, &suite)?.into_iter().map(Arc::new).collect();
     Ok((setup, refs))
 }
 
 /// Builds the residual task's environments from its `[task]` table.
-pub fn make_residual_task(task: &TaskConfig) -> Result<ResidualTask> {
+pub fn make_residual_task(task: &TaskConfig) -> Result<ResidualTask, PlantError> {
     let cfg = parse_task(task)?;
     let (setup, refs) = load_training_corpus(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref(), &cfg.corpus, "residual")?;
     let constant_gates = ConstantGates::of(&refs);
@@ -224,13 +224,14 @@ pub const RUN_PLANT_CONFIG: &str = "plant.toml";
 pub const RUN_GATE_CONFIG: &str = "gate.toml";
 
 impl TrainedRun {
-    pub fn load(dir: &Path) -> Result<TrainedRun> {
+    pub fn load(dir: &Path) -> Result<TrainedRun, PlantError> {
         let actor = bodyhand_learn::inference::DeployedActor::load(&dir.join("policy.onnx"))?;
-        let cfg = bodyhand_learn::runner::checkpoint_config(dir).with_context(|| format!("{}: not a trained run folder", dir.display()))?;
+        let cfg = bodyhand_learn::runner::checkpoint_config(dir)
+            .map_err(|e| PlantError::NotARun { dir: dir.to_path_buf(), source: Box::new(e) })?;
         if cfg.task.name != TASK {
-            return Err(anyhow!("{}: trained task '{}', not the residual", dir.display(), cfg.task.name));
+            return Err(PlantError::NotResidual { dir: dir.to_path_buf(), task: cfg.task.name });
         }
-        let variant = parse_task(&cfg.task).with_context(|| format!("{}", dir.display()))?.variant;
+        let variant = parse_task(&cfg.task).map_err(|e| PlantError::RunTask { dir: dir.to_path_buf(), source: Box::new(e) })?.variant;
         let gates = ConstantGates::load(dir)?;
         let file = |name: &str| Some(dir.join(name)).filter(|p| p.is_file());
         Ok(TrainedRun {
@@ -254,9 +255,9 @@ impl TrainedRun {
 }
 
 /// Writes the resolved plant and gate configurations a run trains with into its folder.
-pub fn write_run_configs(dir: &Path, setup: &PlantSetup) -> Result<()> {
-    let plant = toml::to_string(&setup.model.cfg).map_err(|e| anyhow!("serializing the plant configuration: {e}"))?;
-    let gate = toml::to_string(&setup.gate_cfg).map_err(|e| anyhow!("serializing the gate configuration: {e}"))?;
+pub fn write_run_configs(dir: &Path, setup: &PlantSetup) -> Result<(), PlantError> {
+    let plant = toml::to_string(&setup.model.cfg).map_err(|source| PlantError::Serialize { what: "plant", source })?;
+    let gate = toml::to_string(&setup.gate_cfg).map_err(|source| PlantError::Serialize { what: "gate", source })?;
     bodyhand_fileio::write_atomic(&dir.join(RUN_PLANT_CONFIG), plant.as_bytes())?;
     bodyhand_fileio::write_atomic(&dir.join(RUN_GATE_CONFIG), gate.as_bytes())?;
     Ok(())

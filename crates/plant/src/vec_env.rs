@@ -7,6 +7,7 @@ use crate::env::{EpisodeStart, GateOverrides, PlantEnv, PlantEnvState, PlantMode
 use crate::observation::{actor_layout, critic_layout, dim};
 use crate::reference::PlantReference;
 use crate::rng_state::RngState;
+use bodyhand_learn::env::StateError;
 use bodyhand_learn::{Env, EnvSpec, StepBuffers};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -320,11 +321,13 @@ impl Env for PlantVecEnv {
         serde_json::to_vec(&st).unwrap_or_default()
     }
 
-    fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         let st: VecState = serde_json::from_slice(bytes)?;
         let (refs, overrides) = (&self.references, self.overrides);
         restore_slots(&mut self.slots, &st.slots, |slot, s| {
-            let r = refs.get(s.reference).ok_or_else(|| anyhow::anyhow!("saved reference {} is not in the corpus", s.reference))?;
+            let r = refs
+                .get(s.reference)
+                .ok_or_else(|| StateError::Mismatch(format!("saved reference {} is not in the corpus", s.reference)))?;
             slot.env.set_overrides(overrides);
             slot.env.restore(&s.env, r.clone())?;
             slot.reference = s.reference;
@@ -332,7 +335,7 @@ impl Env for PlantVecEnv {
             slot.rng = s.rng.to_rng()?;
             slot.episode_return = s.episode_return;
             if s.term_sums.len() != slot.term_sums.len() {
-                anyhow::bail!("reward terms in the checkpoint do not match");
+                return Err(StateError::Mismatch("reward terms in the checkpoint do not match".into()));
             }
             slot.term_sums.copy_from_slice(&s.term_sums);
             slot.steps = s.steps;
@@ -352,10 +355,10 @@ impl Env for PlantVecEnv {
 pub(crate) fn restore_slots<Slot: Send, Saved: Sync>(
     slots: &mut [Slot],
     saved: &[Saved],
-    restore: impl Fn(&mut Slot, &Saved) -> anyhow::Result<()> + Sync + Send,
-) -> anyhow::Result<()> {
+    restore: impl Fn(&mut Slot, &Saved) -> Result<(), StateError> + Sync + Send,
+) -> Result<(), StateError> {
     if saved.len() != slots.len() {
-        anyhow::bail!("{} environments saved, {} configured", saved.len(), slots.len());
+        return Err(StateError::Mismatch(format!("{} environments saved, {} configured", saved.len(), slots.len())));
     }
     slots.par_iter_mut().zip(saved).try_for_each(|(slot, s)| restore(slot, s))
 }

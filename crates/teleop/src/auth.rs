@@ -16,7 +16,6 @@ pub const MAC_BYTES: usize = 32;
 /// Shortest key accepted (128 bits); 32 bytes are recommended.
 pub const MIN_KEY_BYTES: usize = 16;
 
-/// A pre-shared link key, keyed once so that tagging a packet allocates nothing.
 /// A link key file that cannot be used: the file and the problem, on one line.
 #[derive(Debug, thiserror::Error)]
 #[error("{file}: {message}")]
@@ -25,6 +24,7 @@ pub struct LinkKeyError {
     pub message: String,
 }
 
+/// A pre-shared link key, keyed once so that tagging a packet allocates nothing.
 #[derive(Clone)]
 pub struct LinkKey {
     mac: HmacSha256,

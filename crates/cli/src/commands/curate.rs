@@ -96,7 +96,7 @@ struct DescriptorArgs {
 
 fn load_config(path: Option<&Path>) -> Result<CurateConfig> {
     match path {
-        Some(p) => CurateConfig::load(p).map_err(anyhow::Error::msg),
+        Some(p) => Ok(CurateConfig::load(p)?),
         None => Ok(CurateConfig::default()),
     }
 }
@@ -185,7 +185,7 @@ fn descriptors(ctx: &Ctx, a: DescriptorArgs) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
     let cfg = load_config(a.config.as_deref())?.for_robot(&robot);
     let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
-    let clip = RetargetedClip::load(&a.clip).map_err(anyhow::Error::msg)?;
+    let clip = RetargetedClip::load(&a.clip)?;
     let mut replay = curator.replay();
     let (desc, align) = curator.describe(&mut replay, clip).map_err(|e| anyhow::anyhow!("{}: {e}", a.clip.display()))?;
     let v = json!({

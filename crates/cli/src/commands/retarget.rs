@@ -85,7 +85,7 @@ pub fn run_batch_shard(
         exports,
         shard,
         |p| {
-            let mut clip = source.load(p).map_err(|e| format!("{e:#}"))?;
+            let mut clip = source.load(p).map_err(|e| crate::inputs::error_line(&e))?;
             if clip.regime.is_none() {
                 let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
                 clip.regime = labels.get(stem).cloned();

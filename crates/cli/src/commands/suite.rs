@@ -119,7 +119,7 @@ pub fn build_suite_with(
     }
     let robot = Robot::load(robot_path)?;
     let base_cfg = match curate_config {
-        Some(p) => CurateConfig::load(p).map_err(anyhow::Error::msg)?,
+        Some(p) => CurateConfig::load(p)?,
         None => CurateConfig::default(),
     };
     let curate_cfg = self_collision.apply(&robot, base_cfg)?;

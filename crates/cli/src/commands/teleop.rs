@@ -162,7 +162,7 @@ impl From<ModeArg> for OperatorMode {
 /// (with its warning); neither is refused in one line.
 pub fn link_authentication(ctx: &Ctx, key: Option<&Path>, allow_unauthenticated: bool) -> Result<Authentication> {
     match key {
-        Some(p) => Ok(Authentication::Key(LinkKey::load(p).map_err(anyhow::Error::msg)?)),
+        Some(p) => Ok(Authentication::Key(LinkKey::load(p)?)),
         None if allow_unauthenticated => {
             ctx.info("[teleop] warning: --allow-unauthenticated: no link key; the operator stream is accepted from the first sender's address only and the command and state links are unsigned (anyone who can spoof that address can command the robot)");
             Ok(Authentication::FirstSenderOnly)
@@ -199,7 +199,7 @@ fn stop_on_ctrl_c() -> Result<Arc<AtomicBool>> {
 
 fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
     let to = parse_udp("--to", &a.to)?;
-    let key = a.link_key.as_deref().map(LinkKey::load).transpose().map_err(anyhow::Error::msg)?;
+    let key = a.link_key.as_deref().map(LinkKey::load).transpose()?;
     let signed = key.is_some();
     let stream_id = a.stream_id.unwrap_or_else(bodyhand_teleop::auth::stream_id_now);
     let opts = ReplayOptions {
@@ -467,7 +467,7 @@ pub fn live_setup(
     let plant_config = plant_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.plant_config.clone()));
     let gate_config = gate_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.gate_config.clone()));
     let mut plant_cfg = match &plant_config {
-        Some(p) => PlantConfig::load(p).map_err(anyhow::Error::msg)?,
+        Some(p) => PlantConfig::load(p)?,
         None => PlantConfig::default(),
     };
     if let Some(h) = harness {

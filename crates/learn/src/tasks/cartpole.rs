@@ -8,8 +8,7 @@
 //! Actor observation: cart position, cos θ, sin θ, cart velocity, θ̇. The critic also
 //! sees the previous action and the elapsed fraction of the episode.
 
-use crate::env::{layout, Env, EnvSpec, StepBuffers};
-use anyhow::{bail, Context, Result};
+use crate::env::{layout, Env, EnvSpec, StateError, StepBuffers};
 use bodyhand_robot::mujoco_rs::prelude::*;
 use bodyhand_robot::mujoco_rs::wrappers::mj_data::MjtState;
 use rand::{Rng, SeedableRng};
@@ -19,6 +18,20 @@ use rayon::prelude::*;
 use serde::Deserialize;
 use std::path::PathBuf;
 use std::sync::Arc;
+
+/// Why a cart-pole could not be built from its `[task]` table; each names the model file
+/// or the setting.
+#[derive(Debug, thiserror::Error)]
+pub enum CartPoleError {
+    #[error("{mjcf}")]
+    Model { mjcf: PathBuf, source: bodyhand_robot::mujoco_rs::error::MjModelError },
+    #[error("{mjcf}: a cart-pole needs 2 joints (slider, hinge) and 1 actuator, found nq={nq} nu={nu}")]
+    Shape { mjcf: PathBuf, nq: i64, nu: i64 },
+    #[error("{mjcf}: control_dt {control_dt} is not a whole multiple of the physics timestep {timestep}")]
+    Substeps { mjcf: PathBuf, control_dt: f64, timestep: f64 },
+    #[error("task.episode_s must be positive, got {0}")]
+    EpisodeLength(f64),
+}
 
 const OBS_DIM: usize = 5;
 const CRITIC_OBS_DIM: usize = 7;
@@ -66,20 +79,20 @@ pub struct CartPole {
 const STATE_SPEC: u32 = MjtState::mjSTATE_INTEGRATION as u32;
 
 impl CartPole {
-    pub fn new(cfg: &CartPoleConfig, num_envs: usize) -> Result<Self> {
-        let model = MjModel::from_xml(&cfg.mjcf).map_err(|e| anyhow::anyhow!("{}: {e}", cfg.mjcf.display()))?;
+    pub fn new(cfg: &CartPoleConfig, num_envs: usize) -> Result<Self, CartPoleError> {
+        let model = MjModel::from_xml(&cfg.mjcf).map_err(|source| CartPoleError::Model { mjcf: cfg.mjcf.clone(), source })?;
         let f = model.ffi();
         if f.nq != 2 || f.nv != 2 || f.nu != 1 {
-            bail!("{}: a cart-pole needs 2 joints (slider, hinge) and 1 actuator, found nq={} nu={}", cfg.mjcf.display(), f.nq, f.nu);
+            return Err(CartPoleError::Shape { mjcf: cfg.mjcf.clone(), nq: f.nq, nu: f.nu });
         }
         let timestep = f.opt.timestep;
         let ratio = cfg.control_dt / timestep;
         let substeps = ratio.round() as usize;
         if substeps == 0 || (ratio - substeps as f64).abs() > 1e-6 {
-            bail!("{}: control_dt {} is not a whole multiple of the physics timestep {}", cfg.mjcf.display(), cfg.control_dt, timestep);
+            return Err(CartPoleError::Substeps { mjcf: cfg.mjcf.clone(), control_dt: cfg.control_dt, timestep });
         }
         if !(cfg.episode_s > 0.0 && cfg.episode_s.is_finite()) {
-            bail!("task.episode_s must be positive, got {}", cfg.episode_s);
+            return Err(CartPoleError::EpisodeLength(cfg.episode_s));
         }
         let max_episode_steps = (cfg.episode_s / cfg.control_dt).round() as usize;
         let model = Arc::new(model);
@@ -234,38 +247,39 @@ impl Env for CartPole {
         b
     }
 
-    fn load_state(&mut self, bytes: &[u8]) -> Result<()> {
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         let mut r = bytes;
-        let mut take = |n: usize| -> Result<&[u8]> {
+        let mut take = |n: usize| -> Result<&[u8], StateError> {
             if r.len() < n {
-                bail!("cart-pole state is truncated");
+                return Err(StateError::Mismatch("cart-pole state is truncated".into()));
             }
             let (h, t) = r.split_at(n);
             r = t;
             Ok(h)
         };
-        let n = u64::from_le_bytes(take(8)?.try_into()?) as usize;
+        // `take(N)` returns exactly N bytes, so the array conversions cannot fail.
+        let n = u64::from_le_bytes(take(8)?.try_into().expect("8 bytes")) as usize;
         if n != self.instances.len() {
-            bail!("cart-pole state holds {n} environments, this run has {}", self.instances.len());
+            return Err(StateError::Mismatch(format!("cart-pole state holds {n} environments, this run has {}", self.instances.len())));
         }
         let mut state = vec![0.0f64; self.state_size];
         for inst in &mut self.instances {
             for v in state.iter_mut() {
-                *v = f64::from_le_bytes(take(8)?.try_into()?);
+                *v = f64::from_le_bytes(take(8)?.try_into().expect("8 bytes"));
             }
-            inst.data.set_state(&state, STATE_SPEC).context("restoring MuJoCo state")?;
+            inst.data.set_state(&state, STATE_SPEC).map_err(StateError::Physics)?;
             inst.data.forward();
-            inst.steps = u64::from_le_bytes(take(8)?.try_into()?) as usize;
-            inst.prev_action = f32::from_le_bytes(take(4)?.try_into()?);
-            let seed: [u8; 32] = take(32)?.try_into()?;
-            let stream = u64::from_le_bytes(take(8)?.try_into()?);
-            let word_pos = u128::from_le_bytes(take(16)?.try_into()?);
+            inst.steps = u64::from_le_bytes(take(8)?.try_into().expect("8 bytes")) as usize;
+            inst.prev_action = f32::from_le_bytes(take(4)?.try_into().expect("4 bytes"));
+            let seed: [u8; 32] = take(32)?.try_into().expect("32 bytes");
+            let stream = u64::from_le_bytes(take(8)?.try_into().expect("8 bytes"));
+            let word_pos = u128::from_le_bytes(take(16)?.try_into().expect("16 bytes"));
             inst.rng = ChaCha8Rng::from_seed(seed);
             inst.rng.set_stream(stream);
             inst.rng.set_word_pos(word_pos);
         }
         if !r.is_empty() {
-            bail!("cart-pole state has {} trailing bytes", r.len());
+            return Err(StateError::Mismatch(format!("cart-pole state has {} trailing bytes", r.len())));
         }
         Ok(())
     }

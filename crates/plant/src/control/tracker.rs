@@ -84,13 +84,13 @@ impl BodyTracker for ReferenceTracker {
 
 /// The tracker a `--tracker` flag names: `reference`, or the path of a learned
 /// tracker's ONNX file.
-pub fn load(spec: &str, robot: &Robot) -> anyhow::Result<Box<dyn BodyTracker>> {
+pub fn load(spec: &str, robot: &Robot) -> Result<Box<dyn BodyTracker>, crate::error::PlantError> {
     if spec == "reference" {
         return Ok(Box::new(ReferenceTracker::new(robot)));
     }
     let path = std::path::Path::new(spec);
     if !path.is_file() {
-        anyhow::bail!("--tracker {spec}: neither 'reference' nor an existing ONNX file");
+        return Err(crate::error::PlantError::TrackerSpec { spec: spec.to_string() });
     }
-    Ok(Box::new(crate::control::learned_tracker::LearnedTracker::load(path, robot).map_err(anyhow::Error::msg)?))
+    Ok(Box::new(crate::control::learned_tracker::LearnedTracker::load(path, robot).map_err(crate::error::PlantError::LearnedTracker)?))
 }

@@ -322,9 +322,9 @@ impl TrackerEnv {
     }
 
     /// Restores a state saved by [`TrackerEnv::save`] on the clip `reference`.
-    pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> anyhow::Result<()> {
+    pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> Result<(), bodyhand_learn::env::StateError> {
         if st.action.len() != self.action.len() || st.prev_action.len() != self.action.len() {
-            anyhow::bail!("environment state does not match this robot");
+            return Err(bodyhand_learn::env::StateError::Mismatch("environment state does not match this robot".into()));
         }
         self.plant.restore(&st.plant, reference)?;
         self.clip = st.clip;

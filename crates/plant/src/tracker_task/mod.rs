@@ -16,8 +16,8 @@ pub mod reward;
 pub mod vec_env;
 
 use crate::control::{TrackerObservation, TrackerTerm};
+use crate::error::PlantError;
 use crate::training::{default_robot, load_training_corpus};
-use anyhow::{anyhow, Result};
 use bodyhand_learn::config::TaskConfig;
 use bodyhand_robot::Robot;
 use curriculum::{HarnessCurriculum, StartSampling};
@@ -87,10 +87,10 @@ pub struct TrackerTaskConfig {
 }
 
 impl TrackerTaskConfig {
-    pub fn parse(task: &TaskConfig) -> Result<TrackerTaskConfig> {
+    pub fn parse(task: &TaskConfig) -> Result<TrackerTaskConfig, PlantError> {
         let cfg: TrackerTaskConfig =
-            toml::Value::Table(task.params.clone()).try_into().map_err(|e| anyhow!("[task] table of the tracker task: {e}"))?;
-        cfg.validate().map_err(|m| anyhow!("[task] table of the tracker task: {m}"))?;
+            toml::Value::Table(task.params.clone()).try_into().map_err(|e| PlantError::TaskTable { task: TASK, source: Box::new(e) })?;
+        cfg.validate().map_err(|problem| PlantError::TaskInvalid { task: TASK, problem })?;
         Ok(cfg)
     }
 
@@ -123,7 +123,7 @@ pub struct TrackerTask {
 }
 
 /// Builds the tracker task's environments from its `[task]` table.
-pub fn make_tracker_task(task: &TaskConfig) -> Result<TrackerTask> {
+pub fn make_tracker_task(task: &TaskConfig) -> Result<TrackerTask, PlantError> {
     let cfg = TrackerTaskConfig::parse(task)?;
     let (setup, refs) = load_training_corpus(&cfg.robot, cfg.plant_config.as_deref(), cfg.gate_config.as_deref(), &cfg.corpus, "tracker")?;
     let frames = refs.iter().map(|r| r.frames()).sum();

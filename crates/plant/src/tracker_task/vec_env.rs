@@ -291,11 +291,13 @@ impl Env for TrackerVecEnv {
         serde_json::to_vec(&st).unwrap_or_default()
     }
 
-    fn load_state(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), bodyhand_learn::env::StateError> {
         let st: VecState = serde_json::from_slice(bytes)?;
         let refs = &self.references;
         crate::vec_env::restore_slots(&mut self.slots, &st.slots, |slot, s| {
-            let r = refs.get(s.env.clip).ok_or_else(|| anyhow::anyhow!("saved clip {} is not in the corpus", s.env.clip))?;
+            let r = refs
+                .get(s.env.clip)
+                .ok_or_else(|| bodyhand_learn::env::StateError::Mismatch(format!("saved clip {} is not in the corpus", s.env.clip)))?;
             slot.env.restore(&s.env, r.clone())?;
             slot.rng = s.rng.to_rng()?;
             slot.term_sums = s.term_sums;
