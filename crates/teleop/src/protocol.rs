@@ -12,6 +12,7 @@
 //! those of a person ([`check_plausible`]) are the receiver's further checks.
 
 use crate::auth::{LinkKey, MAC_BYTES};
+use bodyhand_motion::canonical;
 
 /// First four bytes of every XR packet.
 pub const MAGIC: [u8; 4] = *b"BHXR";
@@ -114,33 +115,20 @@ pub const XR_HAND_JOINT_NAMES: [&str; HAND_JOINTS] = [
     "little_tip",
 ];
 
-/// SMPL-24 joint names: the canonical 22, then the two hand joints.
-pub const SMPL24_NAMES: [&str; BODY_JOINTS] = [
-    "pelvis",
-    "l_hip",
-    "r_hip",
-    "spine1",
-    "l_knee",
-    "r_knee",
-    "spine2",
-    "l_ankle",
-    "r_ankle",
-    "spine3",
-    "l_foot",
-    "r_foot",
-    "neck",
-    "l_collar",
-    "r_collar",
-    "head",
-    "l_shoulder",
-    "r_shoulder",
-    "l_elbow",
-    "r_elbow",
-    "l_wrist",
-    "r_wrist",
-    "l_hand",
-    "r_hand",
-];
+/// SMPL-24 joint names: the canonical 22 ([`canonical::BODY_JOINTS`], one list for
+/// both), then the two hand joints.
+pub const SMPL24_NAMES: [&str; BODY_JOINTS] = {
+    const _: () = assert!(canonical::BODY_JOINTS.len() + 2 == BODY_JOINTS);
+    let mut names = [""; BODY_JOINTS];
+    let mut i = 0;
+    while i < canonical::BODY_JOINTS.len() {
+        names[i] = canonical::BODY_JOINTS[i];
+        i += 1;
+    }
+    names[BODY_JOINTS - 2] = "l_hand";
+    names[BODY_JOINTS - 1] = "r_hand";
+    names
+};
 
 /// One pose: position (m) and orientation (w, x, y, z), XR world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]

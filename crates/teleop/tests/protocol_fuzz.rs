@@ -209,3 +209,13 @@ fn implausible_poses_are_refused() {
     hand.flags = FLAG_BODY;
     assert_eq!(check_plausible(&hand, &limits), Ok(()));
 }
+
+#[test]
+fn body_section_order_is_the_canonical_body_then_the_two_hands() {
+    // The body section's pose order is the wire format: the canonical 22 SMPL joints,
+    // then l_hand, r_hand.
+    assert_eq!(SMPL24_NAMES.len(), BODY_JOINTS);
+    assert_eq!(SMPL24_NAMES[..22], bodyhand_motion::canonical::BODY_JOINTS);
+    assert_eq!((SMPL24_NAMES[0], SMPL24_NAMES[15], SMPL24_NAMES[20], SMPL24_NAMES[21]), ("pelvis", "head", "l_wrist", "r_wrist"));
+    assert_eq!(SMPL24_NAMES[22..], ["l_hand", "r_hand"]);
+}
