@@ -1,9 +1,10 @@
-//! Corpus jobs from Python: one shard of a `retarget` run in this process (what a Ray
-//! task runs), and the merge of the shards' manifests. The same library calls as
-//! `bodyhand retarget --shard I/N` and `--merge-shards N`, so the folder they fill is the
-//! one the command fills.
+//! Corpus jobs from Python: one shard of a `retarget` or `curate` run in this process
+//! (what a Ray task runs), and the merges of the shards. The same library calls as
+//! `bodyhand retarget|curate --shard I/N` and `--merge-shards N`, so the folder they fill
+//! is the one the command fills.
 
 use crate::{err_line, msg_err, to_py, PyCalibration, PyRobot};
+use bodyhand_curate::{CurateConfig, Curator, Target};
 use bodyhand_retarget::shard::{merge_manifests, Shard};
 use bodyhand_retarget::{retarget_batch_shard, Export, IkConfig, Manifest, Retargeter};
 use pyo3::prelude::*;
@@ -80,7 +81,88 @@ fn merge_retarget_shards<'py>(py: Python<'py>, input: PathBuf, out: PathBuf, cou
     summary(py, &m)
 }
 
+/// The curation thresholds `config` names (any subset of configs/curate.toml), or the
+/// defaults, with the robot profile's self-collision settings, as `bodyhand curate` reads them.
+fn curate_config(robot: &bodyhand_robot::Robot, config: Option<&Path>) -> PyResult<CurateConfig> {
+    let cfg = match config {
+        Some(p) => CurateConfig::load(p).map_err(|e| msg_err(e.to_string()))?,
+        None => CurateConfig::default(),
+    };
+    Ok(cfg.for_robot(robot))
+}
+
+/// A JSON value as the Python object `json.loads` makes of it.
+fn to_python<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+    py.import("json")?.call_method1("loads", (v.to_string(),))
+}
+
+/// Runs curation's per-clip stages over the clips of `input` (a retargeted folder) that
+/// `shard` ("I/N") owns into `out`, resuming what an earlier run finished, and writes that
+/// shard's record (`bodyhand curate --shard I/N`). Returns a summary dict (shard, clips,
+/// resumed, curated).
+#[pyfunction]
+#[pyo3(signature = (robot, input, out, shard, config=None))]
+fn curate_shard<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    input: PathBuf,
+    out: PathBuf,
+    shard: &str,
+    config: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let shard: Shard = shard.parse().map_err(msg_err)?;
+    let robot = robot.robot.clone();
+    let cfg = curate_config(&robot, config.as_deref())?;
+    let results = py.detach(move || -> Result<Vec<bodyhand_curate::ClipResult>, String> {
+        let curator = Curator::new(&robot, cfg)?;
+        bodyhand_curate::shard::curate_shard(&curator, &input, &out, shard, || {})
+    });
+    let results = results.map_err(msg_err)?;
+    let d = PyDict::new(py);
+    d.set_item("shard", shard.to_string())?;
+    d.set_item("clips", results.len())?;
+    d.set_item("resumed", results.iter().filter(|r| r.resumed).count())?;
+    d.set_item("curated", results.iter().filter(|r| r.output.is_some()).count())?;
+    Ok(d)
+}
+
+/// Joins the `count` curate shards in `out` and runs selection, decisions, plots and
+/// `report.json` over them (`bodyhand curate --merge-shards N`): the folder one `curate`
+/// run over `input` makes. Returns the report as a dict; refuses while a shard is
+/// missing or ran with other settings.
+#[pyfunction]
+#[pyo3(signature = (robot, input, out, count, config=None, target_clips=None, target_hours=None))]
+#[allow(clippy::too_many_arguments)]
+fn merge_curate_shards<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    input: PathBuf,
+    out: PathBuf,
+    count: usize,
+    config: Option<PathBuf>,
+    target_clips: Option<usize>,
+    target_hours: Option<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let target = match (target_clips, target_hours) {
+        (Some(_), Some(_)) => return Err(msg_err("give target_clips or target_hours, not both")),
+        (Some(n), None) => Some(Target::Clips(n)),
+        (None, Some(h)) if h.is_finite() && h >= 0.0 => Some(Target::Hours(h)),
+        (None, Some(h)) => return Err(msg_err(format!("target_hours must be a non-negative number, got {h}"))),
+        (None, None) => None,
+    };
+    let robot = robot.robot.clone();
+    let cfg = curate_config(&robot, config.as_deref())?;
+    let report = py.detach(move || -> Result<serde_json::Value, String> {
+        let curator = Curator::new(&robot, cfg)?;
+        let mut results = bodyhand_curate::shard::merge_shards(&curator, &input, &out, count)?;
+        bodyhand_curate::finish_corpus(&curator, &mut results, &input, &out, target)
+    });
+    to_python(py, &report.map_err(msg_err)?)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(curate_shard, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_curate_shards, m)?)?;
     m.add_function(wrap_pyfunction!(motion_files, m)?)?;
     m.add_function(wrap_pyfunction!(retarget_shard, m)?)?;
     m.add_function(wrap_pyfunction!(merge_retarget_shards, m)?)?;

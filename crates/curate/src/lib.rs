@@ -12,6 +12,8 @@
 //! self-collision in kinematic replay, jerk) aggregated into one clip score, then
 //! density-aware [`select`]ion over percentile-normalized [`descriptors`]; [`plots`]
 //! draws descriptor coverage before/after selection and the stages' clip figures.
+//! [`shard`] runs the per-clip stages as shards of a corpus job and merges them before
+//! the corpus-level selection.
 
 pub mod align;
 pub mod config;
@@ -24,11 +26,12 @@ pub mod record;
 pub mod repair;
 pub mod replay;
 pub mod select;
+pub mod shard;
 
 pub use config::{CurateConfig, CurateConfigError};
 pub use pipeline::{
-    curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, worker_threads, write_decisions, ClipResult,
-    Curator, FunnelRow, SELECTION, STAGES,
+    curate_corpus, finish_corpus, funnel, list_clips, list_clips_or_none, rejected_by_reason, repaired_count, select_corpus,
+    worker_threads, write_decisions, ClipResult, Curator, FunnelRow, SELECTION, STAGES,
 };
 pub use record::{Decision, Verdict};
 pub use select::Target;

@@ -35,8 +35,15 @@ impl<'a> Curator<'a> {
     /// (name and model sizes), the curation configuration, and the stamp of every input
     /// folder (`retarget.fingerprint`: its robot, calibration and IK settings).
     pub fn fingerprint(&self, inputs: &[PathBuf]) -> std::io::Result<String> {
+        let dirs: Vec<&Path> = inputs.iter().filter_map(|p| p.parent()).collect();
+        self.fingerprint_dirs(&dirs)
+    }
+
+    /// [`Curator::fingerprint`] of the clips in `dirs`, for a shard that may own none of
+    /// them.
+    pub fn fingerprint_dirs(&self, dirs: &[&Path]) -> std::io::Result<String> {
         let mut f = bodyhand_fileio::Fingerprint::new().part(self.robot.signature()).json(&self.cfg);
-        let mut dirs: Vec<&Path> = inputs.iter().filter_map(|p| p.parent()).collect();
+        let mut dirs = dirs.to_vec();
         dirs.sort();
         dirs.dedup();
         for d in dirs {
@@ -229,15 +236,21 @@ pub fn repaired_count(results: &[ClipResult]) -> BTreeMap<String, usize> {
 
 /// The retargeted clips of a directory (`*.retarget.npz`), sorted by name.
 pub fn list_clips(dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let v = list_clips_or_none(dir)?;
+    if v.is_empty() {
+        return Err(format!("{}: no *.retarget.npz clips", dir.display()));
+    }
+    Ok(v)
+}
+
+/// [`list_clips`], empty when the directory holds none.
+pub fn list_clips_or_none(dir: &Path) -> Result<Vec<PathBuf>, String> {
     let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: cannot read input directory: {e}", dir.display()))?;
     let mut v: Vec<PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(".retarget.npz")))
         .collect();
     v.sort();
-    if v.is_empty() {
-        return Err(format!("{}: no *.retarget.npz clips", dir.display()));
-    }
     Ok(v)
 }
 
@@ -250,22 +263,54 @@ pub fn list_clips(dir: &Path) -> Result<Vec<PathBuf>, String> {
 /// The folder is stamped ([`FINGERPRINT_FILE`]) with what its contents depend on, so a
 /// rerun with another robot, configuration or retargeted input is refused.
 pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, String> {
-    let (clips_dir, rec_dir) = (out.join("clips"), out.join("records"));
-    for d in [&clips_dir, &rec_dir] {
-        std::fs::create_dir_all(d).map_err(|e| format!("{}: cannot create directory: {e}", d.display()))?;
-    }
-    for d in [out, &clips_dir, &rec_dir] {
-        bodyhand_fileio::remove_stale_temporaries(d).map_err(|e| format!("{}: {e}", d.display()))?;
-    }
     let fingerprint = cur.fingerprint(files).map_err(|e| e.to_string())?;
+    curate_files(cur, files, &fingerprint, out, true, tick)
+}
+
+/// The folders a curated folder holds: curated clips and per-clip records.
+pub(crate) fn subfolders(out: &Path) -> (PathBuf, PathBuf) {
+    (out.join("clips"), out.join("records"))
+}
+
+/// Claims `out` for a curator of fingerprint `fingerprint`.
+pub(crate) fn claim(out: &Path, fingerprint: &str) -> Result<(), String> {
     bodyhand_fileio::claim_folder(
         out,
         FINGERPRINT_FILE,
-        &fingerprint,
+        fingerprint,
         "its clips were curated with another robot, curation configuration or retargeted input",
         "curate into a new --out folder or empty this one",
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| e.to_string())
+}
+
+/// Removes what killed writers left in `out` and its subfolders.
+pub(crate) fn clean(out: &Path) -> Result<(), String> {
+    let (clips_dir, rec_dir) = subfolders(out);
+    for d in [out, &clips_dir, &rec_dir] {
+        bodyhand_fileio::remove_stale_temporaries(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    Ok(())
+}
+
+/// [`curate_corpus`] with the folder's fingerprint given; `clean_first` is false for a
+/// shard, which other shards may be writing beside (their temporaries are theirs).
+pub(crate) fn curate_files(
+    cur: &Curator,
+    files: &[PathBuf],
+    fingerprint: &str,
+    out: &Path,
+    clean_first: bool,
+    tick: impl Fn() + Sync,
+) -> Result<Vec<ClipResult>, String> {
+    let (clips_dir, rec_dir) = subfolders(out);
+    for d in [&clips_dir, &rec_dir] {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: cannot create directory: {e}", d.display()))?;
+    }
+    if clean_first {
+        clean(out)?;
+    }
+    claim(out, fingerprint)?;
     let results: Result<Vec<ClipResult>, String> = files
         .par_iter()
         .map_init(
@@ -357,6 +402,41 @@ pub fn select_corpus(results: &mut [ClipResult], cfg: &select::SelectConfig, tar
         r.decisions.push(d);
     }
     (sel.coverage_ratio, sel.non_constant_descriptors)
+}
+
+/// The corpus-level end of a curation run over every clip's per-clip result (one run's,
+/// or the shards' read back by [`crate::shard::merge_shards`]): density-aware selection,
+/// `decisions.jsonl`, the plots and `report.json`, whose contents it returns. `input` is
+/// the retargeted folder as the caller named it (the report names it).
+pub fn finish_corpus(
+    cur: &Curator,
+    results: &mut [ClipResult],
+    input: &Path,
+    out: &Path,
+    target: Option<Target>,
+) -> Result<serde_json::Value, String> {
+    let (coverage_ratio, non_constant) = select_corpus(results, &cur.cfg.selection, target);
+    write_decisions(results, out)?;
+    let plots = crate::plots::write_plots(results, &cur.cfg, out)?;
+    let selected: Vec<&str> = results.iter().filter(|r| r.passed(SELECTION)).filter_map(|r| r.output.as_deref()).collect();
+    let descriptor_count = results.iter().map(|r| r.descriptors.len()).max().unwrap_or(0);
+    let summary = serde_json::json!({
+        "input": input.display().to_string(),
+        "out": out.display().to_string(),
+        "decisions": out.join("decisions.jsonl").display().to_string(),
+        "funnel": funnel(results),
+        "rejected_by_reason": rejected_by_reason(results),
+        "repaired_by_stage": repaired_count(results),
+        "coverage_ratio": coverage_ratio,
+        "descriptors": descriptor_count,
+        "non_constant_descriptors": non_constant,
+        "selected": selected,
+        "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "resumed": results.iter().filter(|r| r.resumed).count(),
+    });
+    let report = out.join("report.json");
+    bodyhand_fileio::write_json_atomic(&report, &summary).map_err(|e| format!("{}: {e}", report.display()))?;
+    Ok(summary)
 }
 
 /// Writes every decision as JSON Lines into `out/decisions.jsonl`.

@@ -46,9 +46,14 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Shard {
+    /// The shard of `count` that owns the clip named `name`.
+    pub fn of_name(name: &str, count: usize) -> Shard {
+        Shard { index: (fnv1a(name.as_bytes()) % count.max(1) as u64) as usize, count: count.max(1) }
+    }
+
     /// Whether this shard owns the clip named `name`.
     pub fn owns_name(&self, name: &str) -> bool {
-        (fnv1a(name.as_bytes()) % self.count as u64) as usize == self.index
+        Shard::of_name(name, self.count).index == self.index
     }
 
     /// The inputs this shard owns, in their given order.
@@ -58,7 +63,12 @@ impl Shard {
 
     /// This shard's manifest file name in the output folder.
     pub fn manifest_file(&self) -> String {
-        format!("manifest.shard-{}-of-{}.json", self.index, self.count)
+        self.file_named("manifest")
+    }
+
+    /// `<stem>.shard-I-of-N.json`: the name a stage gives what shard I of N wrote.
+    pub fn file_named(&self, stem: &str) -> String {
+        format!("{stem}.shard-{}-of-{}.json", self.index, self.count)
     }
 }
 

@@ -3,15 +3,15 @@
 //! parallel and resumable, with a decision record per clip and stage, the funnel of
 //! clips and hours, the descriptor coverage ratio and PNG plots (coverage before/after
 //! selection, per-stage clip figures). `bodyhand curate descriptors CLIP` lists one
-//! clip's selection descriptors.
+//! clip's selection descriptors. `--shard I/N` runs the per-clip stages of one shard,
+//! `--merge-shards N` the selection and report over every shard's clips.
 
 use crate::report::Ctx;
 use anyhow::{Context, Result};
-use bodyhand_curate::plots::write_plots;
-use bodyhand_curate::{
-    curate_corpus, funnel, list_clips, rejected_by_reason, repaired_count, select_corpus, write_decisions, CurateConfig, Curator,
-    FunnelRow, Target,
-};
+use bodyhand_curate::list_clips_or_none;
+use bodyhand_curate::shard::{curate_shard, merge_shards};
+use bodyhand_curate::{curate_corpus, finish_corpus, list_clips, rejected_by_reason, CurateConfig, Curator, FunnelRow, Target};
+use bodyhand_retarget::shard::Shard;
 use bodyhand_retarget::RetargetedClip;
 use bodyhand_robot::Robot;
 use serde_json::json;
@@ -45,11 +45,21 @@ struct CorpusArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Select down to this many clips (density-aware); default keeps every curated clip.
-    #[arg(long, conflicts_with = "target_hours")]
+    #[arg(long, conflicts_with_all = ["target_hours", "shard"])]
     target_clips: Option<usize>,
     /// Select down to this many hours.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "shard")]
     target_hours: Option<f64>,
+    /// Run the per-clip stages on shard I of N only (0-based; clips assigned by name as
+    /// `retarget --shard` assigns them), writing curate.shard-I-of-N.json into --out;
+    /// shards may run at once on machines sharing --out. Selection runs at --merge-shards.
+    #[arg(long, conflicts_with = "merge_shards")]
+    shard: Option<Shard>,
+    /// Join the N shards' per-clip results in --out and run the selection over them,
+    /// writing what one `curate` run writes (refused while a shard is missing or ran with
+    /// other settings).
+    #[arg(long, value_name = "N")]
+    merge_shards: Option<usize>,
     #[command(flatten)]
     self_collision: SelfCollisionArgs,
 }
@@ -115,9 +125,55 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         (_, Some(h)) => anyhow::bail!("--target-hours must be a non-negative number, got {h}"),
         _ => None,
     };
-    let summary = curate_dir(ctx, &robot, &a.robot, cfg, &input, &out, target)?;
+    if let Some(shard) = a.shard {
+        let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
+        let owned = shard.select(&list_clips_or_none(&input).map_err(anyhow::Error::msg)?).len();
+        let pb = ctx.progress(owned as u64, "curate");
+        let results = curate_shard(&curator, &input, &out, shard, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+        pb.finish_and_clear();
+        let passed = results.iter().filter(|r| r.output.is_some()).count();
+        let record = out.join(bodyhand_curate::shard::record_file(shard));
+        let v = json!({
+            "shard": shard.to_string(),
+            "clips": results.len(),
+            "resumed": results.iter().filter(|r| r.resumed).count(),
+            "curated": passed,
+            "rejected_by_reason": rejected_by_reason(&results),
+            "record": record.display().to_string(),
+        });
+        ctx.emit(&v, || {
+            format!(
+                "curate shard {shard}: {} clips ({} resumed), {passed} through every per-clip stage; {} (selection runs at --merge-shards {})",
+                results.len(),
+                v["resumed"],
+                record.display(),
+                shard.count
+            )
+        });
+        return Ok(());
+    }
+    let summary = match a.merge_shards {
+        Some(n) => merge_dir(&robot, &a.robot, cfg, &input, &out, n, target)?,
+        None => curate_dir(ctx, &robot, &a.robot, cfg, &input, &out, target)?,
+    };
     ctx.emit(&summary, || human_summary(&summary));
     Ok(())
+}
+
+/// Joins the `count` shards curated into `out` and runs the corpus-level steps over them:
+/// the same files as [`curate_dir`] over the whole of `input`.
+pub fn merge_dir(
+    robot: &Robot,
+    robot_path: &Path,
+    cfg: CurateConfig,
+    input: &Path,
+    out: &Path,
+    count: usize,
+    target: Option<Target>,
+) -> Result<serde_json::Value> {
+    let curator = Curator::new(robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", robot_path.display()))?;
+    let mut results = merge_shards(&curator, input, out, count).map_err(anyhow::Error::msg)?;
+    finish_corpus(&curator, &mut results, input, out, target).map_err(anyhow::Error::msg)
 }
 
 /// Curates every clip of `input` into `out` (clips, records, decisions.jsonl,
@@ -136,28 +192,7 @@ pub fn curate_dir(
     let pb = ctx.progress(files.len() as u64, "curate");
     let mut results = curate_corpus(&curator, &files, out, || pb.inc(1)).map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
-    let (coverage_ratio, non_constant) = select_corpus(&mut results, &curator.cfg.selection, target);
-    write_decisions(&results, out).map_err(anyhow::Error::msg)?;
-    let plots = write_plots(&results, &curator.cfg, out).map_err(anyhow::Error::msg)?;
-    let selected: Vec<&str> = results.iter().filter(|r| r.passed(bodyhand_curate::SELECTION)).filter_map(|r| r.output.as_deref()).collect();
-    let descriptor_count = results.iter().map(|r| r.descriptors.len()).max().unwrap_or(0);
-    let summary = json!({
-        "input": input.display().to_string(),
-        "out": out.display().to_string(),
-        "decisions": out.join("decisions.jsonl").display().to_string(),
-        "funnel": funnel(&results),
-        "rejected_by_reason": rejected_by_reason(&results),
-        "repaired_by_stage": repaired_count(&results),
-        "coverage_ratio": coverage_ratio,
-        "descriptors": descriptor_count,
-        "non_constant_descriptors": non_constant,
-        "selected": selected,
-        "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "resumed": results.iter().filter(|r| r.resumed).count(),
-    });
-    bodyhand_fileio::write_json_atomic(&out.join("report.json"), &summary)
-        .with_context(|| format!("writing {}", out.join("report.json").display()))?;
-    Ok(summary)
+    finish_corpus(&curator, &mut results, input, out, target).map_err(anyhow::Error::msg)
 }
 
 /// The funnel, coverage and rejection reasons of a [`curate_dir`] summary, one per line.

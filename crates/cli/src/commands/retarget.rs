@@ -74,8 +74,25 @@ pub fn run_batch_shard(
     shard: Option<Shard>,
     label: &str,
 ) -> Result<Manifest> {
+    run_batch_labelled(ctx, robot, cal, files, &corpus_labels(input_dir), source, out, exports, shard, label)
+}
+
+/// [`run_batch_shard`] with the regime labels (by clip name) given, for a caller whose
+/// corpus manifest is not written yet (a `suite build` shard).
+#[allow(clippy::too_many_arguments)]
+pub fn run_batch_labelled(
+    ctx: &Ctx,
+    robot: &Robot,
+    cal: &Calibration,
+    files: &[PathBuf],
+    labels: &std::collections::HashMap<String, String>,
+    source: &MotionSource,
+    out: &Path,
+    exports: &[Export],
+    shard: Option<Shard>,
+    label: &str,
+) -> Result<Manifest> {
     let retargeter = Retargeter::new(robot, cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
-    let labels = corpus_labels(input_dir);
     let count = shard.map(|s| s.select(files).len()).unwrap_or(files.len());
     let pb = ctx.progress(count as u64, label);
     let manifest = retarget_batch_shard(

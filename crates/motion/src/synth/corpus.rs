@@ -56,6 +56,34 @@ pub fn synth_corpus(
     seconds: f64,
     on_clip: impl Fn(&CorpusEntry) + Sync,
 ) -> Result<CorpusManifest> {
+    let clips = synth_corpus_clips(out_dir, per_regime, seed, seconds, |_| true, on_clip)?;
+    let manifest = corpus_manifest(per_regime, seed, seconds, clips);
+    let path = out_dir.join("manifest.json");
+    bodyhand_fileio::write_json_atomic(&path, &manifest).map_err(|e| MotionError::io(&path, e))?;
+    Ok(manifest)
+}
+
+/// The name of clip `index` of `regime` in a synthesized corpus (its file is `<name>.bvh`).
+pub fn corpus_clip_name(regime: Regime, index: usize) -> String {
+    format!("{}-{index:03}", regime.name())
+}
+
+/// The manifest [`synth_corpus`] writes, over the entries of its clips in corpus order.
+pub fn corpus_manifest(per_regime: usize, seed: u64, seconds: f64, clips: Vec<CorpusEntry>) -> CorpusManifest {
+    CorpusManifest { corpus_seed: seed, per_regime, seconds, fps: SYNTH_FPS, rig: "soma".into(), clips }
+}
+
+/// The clips of [`synth_corpus`] whose names `keep` accepts, written into `out_dir`
+/// without a manifest (a shard of a corpus job writes its part); returns their entries
+/// in corpus order (regime by regime, by index).
+pub fn synth_corpus_clips(
+    out_dir: &Path,
+    per_regime: usize,
+    seed: u64,
+    seconds: f64,
+    keep: impl Fn(&str) -> bool + Sync,
+    on_clip: impl Fn(&CorpusEntry) + Sync,
+) -> Result<Vec<CorpusEntry>> {
     if per_regime == 0 {
         return Err(MotionError::Invalid("--per-regime must be at least 1".into()));
     }
@@ -65,13 +93,13 @@ pub fn synth_corpus(
         }
     }
     std::fs::create_dir_all(out_dir).map_err(|e| MotionError::io(out_dir, e))?;
-    let jobs: Vec<(Regime, usize)> = Regime::ALL.iter().flat_map(|&r| (0..per_regime).map(move |i| (r, i))).collect();
-    let clips = jobs
-        .par_iter()
+    let jobs: Vec<(Regime, usize)> =
+        Regime::ALL.iter().flat_map(|&r| (0..per_regime).map(move |i| (r, i))).filter(|&(r, i)| keep(&corpus_clip_name(r, i))).collect();
+    jobs.par_iter()
         .map(|&(regime, index)| {
             let cs = clip_seed(seed, regime, index);
             let clip = synthesize_clip(regime, seconds, cs)?;
-            let name = format!("{}-{index:03}", regime.name());
+            let name = corpus_clip_name(regime, index);
             let file = format!("{name}.bvh");
             clip.to_bvh()?.save(&out_dir.join(&file))?;
             let entry = CorpusEntry {
@@ -87,9 +115,5 @@ pub fn synth_corpus(
             on_clip(&entry);
             Ok(entry)
         })
-        .collect::<Result<Vec<_>>>()?;
-    let manifest = CorpusManifest { corpus_seed: seed, per_regime, seconds, fps: SYNTH_FPS, rig: "soma".into(), clips };
-    let path = out_dir.join("manifest.json");
-    bodyhand_fileio::write_json_atomic(&path, &manifest).map_err(|e| MotionError::io(&path, e))?;
-    Ok(manifest)
+        .collect::<Result<Vec<_>>>()
 }

@@ -25,7 +25,7 @@ pub mod subject;
 #[cfg(test)]
 mod tests;
 
-pub use corpus::{clip_seed, synth_corpus, CorpusEntry, CorpusManifest};
+pub use corpus::{clip_seed, corpus_clip_name, corpus_manifest, synth_corpus, synth_corpus_clips, CorpusEntry, CorpusManifest};
 pub use skeleton::{BvhConvention, Pose, Skeleton, World};
 pub use stage::Event;
 pub use subject::{SubjectParams, MAX_HEIGHT, MIN_HEIGHT};
