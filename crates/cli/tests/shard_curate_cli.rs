@@ -125,7 +125,7 @@ fn suite_build_four_shards_merged_equal_one_process() {
     }
     // Two regimes x two synthesized motions, each with its mirror.
     assert_eq!(retargeted, 8);
-    let err = stderr_of(&build(&["--merge-shards", "4", "--seed", "6"]));
+    let err = stderr_of(&build(&["--merge-shards", "4", "--self-collision-depth", "0.5"]));
     assert!(err.contains("was built with another seed"), "{err}");
     let merged = json(&build(&["--merge-shards", "4"]));
     assert_eq!(merged["motions"], single["motions"]);
