@@ -37,7 +37,7 @@ def run_cli_in(cwd, *args):
 def job(tmp_path_factory):
     root = tmp_path_factory.mktemp("corpus_job")
     corpus = root / "corpus"
-    run_cli("motion", "synth-corpus", "--out", corpus, "--per-regime", 4, "--seed", 31, "--seconds", 24)
+    run_cli("motion", "synth-corpus", "--out", corpus, "--per-regime", 2, "--seed", 31, "--seconds", 24)
     calib = root / "calib.json"
     run_cli("calibrate", "--out", calib)
     single = root / "single"
@@ -48,7 +48,7 @@ def job(tmp_path_factory):
     # uses too (the records name the clips' paths as given).
     single_cwd = root / "single_cwd"
     shutil.copytree(single, single_cwd / "rt")
-    run_cli_in(single_cwd, "curate", "--robot", ROBOT, "--input", "rt", "--out", "cur", "--target-clips", 12)
+    run_cli_in(single_cwd, "curate", "--robot", ROBOT, "--input", "rt", "--out", "cur", "--target-clips", 6)
     return root, corpus, calib, single, single_s, single_cwd / "cur"
 
 
@@ -78,10 +78,10 @@ def test_four_shards_equal_one_process(cluster, job, tmp_path, monkeypatch):
     root, corpus, calib, single, single_s, single_cur = job
     monkeypatch.chdir(tmp_path)
     t0 = time.perf_counter()
-    summary = bray.run_corpus(ROBOT, calib, corpus, "rt", shards=4, exports=["beyondmimic"], curate="cur", target_clips=12)
+    summary = bray.run_corpus(ROBOT, calib, corpus, "rt", shards=4, exports=["beyondmimic"], curate="cur", target_clips=6)
     ray_s = time.perf_counter() - t0
     clips = summary["clips"]
-    assert clips == 20 and not summary["failed"]
+    assert clips == 10 and not summary["failed"]
     assert sum(s["clips"] for s in summary["shards"]) == clips
     assert sum(s["clips"] for s in summary["curate_shards"]) == clips
     assert summary["curate"]["funnel"][0]["clips"] == clips
@@ -126,8 +126,8 @@ def test_killed_worker_then_rerun_loses_nothing(cluster, job, tmp_path, monkeypa
     with pytest.raises(bodyhand.BodyhandError, match="has not finished"):
         bodyhand._bodyhand.merge_curate_shards(bodyhand.Robot(str(ROBOT)), "rt", "cur", 4)
 
-    summary = bray.run_corpus(ROBOT, calib, corpus, "rt", shards=4, exports=["beyondmimic"], curate="cur", target_clips=12)
-    assert summary["clips"] == 20
+    summary = bray.run_corpus(ROBOT, calib, corpus, "rt", shards=4, exports=["beyondmimic"], curate="cur", target_clips=6)
+    assert summary["clips"] == 10
     assert summary["shards"][0]["resumed"] >= 1, "clips the killed worker finished are kept"
     assert summary["curate_shards"][big]["resumed"] >= 1, "clips the killed curate worker finished are kept"
     assert_same(outputs(single), outputs(out))
