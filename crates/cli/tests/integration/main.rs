@@ -10,5 +10,6 @@ mod plant_cli;
 mod retarget_cli;
 mod robot_cli;
 mod shard_cli;
+mod shard_curate_cli;
 mod teleop_cli;
 mod train_cli;
