@@ -3,7 +3,7 @@
 //! `bodyhand retarget|curate --shard I/N` and `--merge-shards N`, so the folder they fill
 //! is the one the command fills.
 
-use crate::{err_line, msg_err, to_py, AnyError, PyCalibration, PyRobot};
+use crate::{err_line, msg_err, AnyError, PyCalibration, PyRobot};
 use bodyhand_curate::{CurateConfig, Curator, Target};
 use bodyhand_retarget::shard::{merge_manifests, Shard};
 use bodyhand_retarget::{retarget_batch_shard, Export, IkConfig, Manifest, Retargeter};
