@@ -45,8 +45,8 @@ fn retarget_shard<'py>(
     exports: Vec<String>,
     rigs: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let shard: Option<Shard> = shard.map(|s| s.parse()).transpose().map_err(msg_err)?;
-    let exports: Vec<Export> = exports.iter().map(|e| e.parse()).collect::<Result<_, _>>().map_err(msg_err)?;
+    let shard: Option<Shard> = shard.map(|s| s.parse()).transpose().map_err(|e| err_line(&e))?;
+    let exports: Vec<Export> = exports.iter().map(|e| e.parse()).collect::<Result<_, _>>().map_err(|e| err_line(&e))?;
     let (robot, cal) = (robot.robot.clone(), calibration.cal.clone());
     let mut source = crate::inputs::MotionSource::default();
     if let Some(r) = rigs {
@@ -64,7 +64,7 @@ fn retarget_shard<'py>(
                 let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
                 clip.regime = labels.get(stem).cloned();
             }
-            Ok(clip)
+            Ok::<_, String>(clip)
         };
         let m = retarget_batch_shard(&retargeter, &files, &out, &exports, shard, load, || {});
         m.map_err(|e| format!("writing into {}: {e}", out.display()).into())
@@ -77,7 +77,7 @@ fn retarget_shard<'py>(
 #[pyfunction]
 fn merge_retarget_shards<'py>(py: Python<'py>, input: PathBuf, out: PathBuf, count: usize) -> PyResult<Bound<'py, PyDict>> {
     let files = crate::inputs::motion_files(&input).map_err(|e| err_line(&e))?;
-    let m = merge_manifests(&out, count, &files).map_err(msg_err)?;
+    let m = merge_manifests(&out, count, &files).map_err(|e| err_line(&e))?;
     summary(py, &m)
 }
 
@@ -110,14 +110,14 @@ fn curate_shard<'py>(
     shard: &str,
     config: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let shard: Shard = shard.parse().map_err(msg_err)?;
+    let shard: Shard = shard.parse().map_err(|e| err_line(&e))?;
     let robot = robot.robot.clone();
     let cfg = curate_config(&robot, config.as_deref())?;
-    let results = py.detach(move || -> Result<Vec<bodyhand_curate::ClipResult>, String> {
+    let results = py.detach(move || -> Result<Vec<bodyhand_curate::ClipResult>, bodyhand_curate::CurateError> {
         let curator = Curator::new(&robot, cfg)?;
         bodyhand_curate::shard::curate_shard(&curator, &input, &out, shard, || {})
     });
-    let results = results.map_err(msg_err)?;
+    let results = results.map_err(|e| err_line(&e))?;
     let d = PyDict::new(py);
     d.set_item("shard", shard.to_string())?;
     d.set_item("clips", results.len())?;
@@ -152,12 +152,12 @@ fn merge_curate_shards<'py>(
     };
     let robot = robot.robot.clone();
     let cfg = curate_config(&robot, config.as_deref())?;
-    let report = py.detach(move || -> Result<serde_json::Value, String> {
+    let report = py.detach(move || -> Result<serde_json::Value, bodyhand_curate::CurateError> {
         let curator = Curator::new(&robot, cfg)?;
         let mut results = bodyhand_curate::shard::merge_shards(&curator, &input, &out, count)?;
         bodyhand_curate::finish_corpus(&curator, &mut results, &input, &out, target)
     });
-    to_python(py, &report.map_err(msg_err)?)
+    to_python(py, &report.map_err(|e| err_line(&e))?)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

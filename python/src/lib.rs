@@ -353,22 +353,24 @@ pub struct PyRetargeter {
 impl PyRetargeter {
     #[new]
     fn new(robot: &PyRobot, calibration: &PyCalibration) -> PyResult<PyRetargeter> {
-        bodyhand_retarget::Retargeter::new(&robot.robot, &calibration.cal, bodyhand_retarget::IkConfig::default()).map_err(msg_err)?;
+        bodyhand_retarget::Retargeter::new(&robot.robot, &calibration.cal, bodyhand_retarget::IkConfig::default())
+            .map_err(|e| err_line(&e))?;
         Ok(PyRetargeter { robot: robot.robot.clone(), cal: calibration.cal.clone() })
     }
     /// Retargets a whole clip (the GIL is released while it runs).
     fn retarget(&self, py: Python<'_>, clip: &PyClip) -> PyResult<PyRetargetResult> {
         let (robot, cal, clip) = (self.robot.clone(), self.cal.clone(), clip.clip.clone());
-        let out = py.detach(move || -> Result<_, String> {
+        let out = py.detach(move || -> Result<_, bodyhand_retarget::SetupError> {
             let r = bodyhand_retarget::Retargeter::new(&robot, &cal, bodyhand_retarget::IkConfig::default())?;
             let mut ik = r.solver();
             Ok(r.retarget(&mut ik, &clip))
         });
-        Ok(PyRetargetResult { out: out.map_err(msg_err)? })
+        Ok(PyRetargetResult { out: out.map_err(|e| err_line(&e))? })
     }
     #[getter]
     fn effectors(&self) -> PyResult<Vec<String>> {
-        let r = bodyhand_retarget::Retargeter::new(&self.robot, &self.cal, bodyhand_retarget::IkConfig::default()).map_err(msg_err)?;
+        let r =
+            bodyhand_retarget::Retargeter::new(&self.robot, &self.cal, bodyhand_retarget::IkConfig::default()).map_err(|e| err_line(&e))?;
         Ok(r.effector_names().to_vec())
     }
 }

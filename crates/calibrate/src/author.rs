@@ -17,6 +17,7 @@
 //! body below the body where the left and right chains meet, its middle the anchor of
 //! the chain joint whose motion changes the limb's length the most (the elbow, the knee).
 
+use crate::error::AuthorError;
 use crate::pairs::{PairSet, PosePair, RobotPose};
 use crate::rotation::{mat_from_mj, mat_to_quat, quat_to_mat};
 use bodyhand_motion::canonical::{body_joint_index, HumanFrame};
@@ -181,10 +182,10 @@ fn chain(robot: &Robot, end: usize, top: usize) -> Vec<usize> {
 }
 
 impl<'a> Fitter<'a> {
-    fn new(robot: &'a Robot) -> Result<Fitter<'a>, String> {
+    fn new(robot: &'a Robot) -> Result<Fitter<'a>, AuthorError> {
         let eff = |n: &str| robot.effectors.iter().position(|e| e.name == n);
         let human = |n: &str| body_joint_index(n).expect("canonical joint name");
-        let root_eff = eff("root").ok_or_else(|| format!("robot '{}' has no effector named 'root'", robot.name))?;
+        let root_eff = eff("root").ok_or_else(|| AuthorError::NoRoot { robot: robot.name.clone() })?;
         let mut data = robot.make_data();
         data.kinematics();
         let mut limbs = Vec::new();
@@ -194,7 +195,7 @@ impl<'a> Fitter<'a> {
         ] {
             let find = |hj: &str| robot.effectors.iter().position(|e| e.human_joint == hj);
             let (Some(el), Some(er)) = (find(l), find(r)) else {
-                return Err(format!("robot '{}' needs effectors for both '{l}' and '{r}' to author calibration pairs", robot.name));
+                return Err(AuthorError::MissingLimb { robot: robot.name.clone(), left: l.to_string(), right: r.to_string() });
             };
             let (bl, br) = (robot.effectors[el].body_id, robot.effectors[er].body_id);
             let al = ancestors(robot, bl);
@@ -203,7 +204,7 @@ impl<'a> Fitter<'a> {
             for (e, names) in [(el, names[0]), (er, names[1])] {
                 let c = chain(robot, robot.effectors[e].body_id, meet);
                 if c.len() < 2 {
-                    return Err(format!("effector '{}' has fewer than two bodies below where the limbs meet", robot.effectors[e].name));
+                    return Err(AuthorError::ShortLimb { effector: robot.effectors[e].name.clone() });
                 }
                 // the middle joint: the hinge that changes the limb's length the most
                 let length =
@@ -231,10 +232,7 @@ impl<'a> Fitter<'a> {
                     }
                 }
                 let Some(mid) = best.1 else {
-                    return Err(format!(
-                        "effector '{}': no joint below where the limbs meet changes the limb's length",
-                        robot.effectors[e].name
-                    ));
+                    return Err(AuthorError::NoLengthJoint { effector: robot.effectors[e].name.clone() });
                 };
                 limbs.push(Limb { effector: e, root_body: c[0], mid_joint: mid, human: names.map(human) });
             }
@@ -372,12 +370,12 @@ impl<'a> Fitter<'a> {
 }
 
 /// Fits the robot to the canonical human poses; the pairs and a report per pose.
-pub fn author_pairs(robot: &Robot) -> Result<(PairSet, Vec<PoseFit>), String> {
+pub fn author_pairs(robot: &Robot) -> Result<(PairSet, Vec<PoseFit>), AuthorError> {
     let (subject_height, poses) = canonical_human_poses();
     let mut fit = Fitter::new(robot)?;
     let feet: Vec<usize> = robot.foot_bodies().into_iter().flat_map(|b| subtree_collision_geoms(&robot.model, b)).collect();
     if feet.is_empty() {
-        return Err(format!("robot '{}' has no ground-contact effector with collision geoms to stand on", robot.name));
+        return Err(AuthorError::NoFeet { robot: robot.name.clone() });
     }
     let identity = Matrix3::identity();
     // The robot's T-pose fixes the effector orientations the other poses turn from.

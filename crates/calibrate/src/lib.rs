@@ -25,6 +25,7 @@
 //! retargeters do, so a tall performer does not ask for a robot taller than it is.
 
 mod author;
+mod error;
 mod pairs;
 mod render;
 mod rotation;
@@ -32,6 +33,7 @@ mod solve;
 mod targets;
 
 pub use author::{author_pairs, canonical_human_poses, PoseFit};
+pub use error::{AuthorError, PoseError, RenderError, UnknownCanonicalJoint, UnknownMode};
 pub use pairs::{PairSet, PosePair, RobotPose, RobotPoseFk};
 pub use render::render_pairs;
 pub use rotation::{mat_to_quat, quat_to_mat, rotation_angle};

@@ -1,6 +1,7 @@
 //! The paired-pose file: each entry a canonical human frame next to the robot pose a
 //! person matched to it (design.md §5.8; `assets/calibration/ao29_pairs.json`).
 
+use crate::error::PoseError;
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_robot::Robot;
 use nalgebra::{Matrix3, Vector3};
@@ -59,13 +60,13 @@ pub struct RobotPoseFk {
 
 impl RobotPose {
     /// Full qpos for this pose (validated joint names).
-    pub fn qpos(&self, robot: &Robot) -> Result<Vec<f64>, String> {
+    pub fn qpos(&self, robot: &Robot) -> Result<Vec<f64>, PoseError> {
         let mut q = robot.default_qpos.clone();
         let a = robot.root_qpos_adr;
         q[a..a + 3].copy_from_slice(&self.root_pos);
         let n = self.root_quat.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(n > 1e-9) {
-            return Err("root_quat has zero norm".into());
+            return Err(PoseError::ZeroRootQuat);
         }
         for k in 0..4 {
             q[a + 3 + k] = self.root_quat[k] / n;
@@ -76,16 +77,16 @@ impl RobotPose {
                 .iter()
                 .chain(&robot.hand_joints)
                 .find(|j| &j.name == name)
-                .ok_or_else(|| format!("joint '{name}' is not a commanded joint of robot '{}'", robot.name))?;
+                .ok_or_else(|| PoseError::UnknownJoint { joint: name.clone(), robot: robot.name.clone() })?;
             if v < j.range[0] - 1e-9 || v > j.range[1] + 1e-9 {
-                return Err(format!("joint '{name}' = {v} is outside its range [{}, {}]", j.range[0], j.range[1]));
+                return Err(PoseError::OutOfRange { joint: name.clone(), value: v, lo: j.range[0], hi: j.range[1] });
             }
             q[j.qpos_adr] = v;
         }
         Ok(q)
     }
 
-    pub fn forward(&self, robot: &Robot) -> Result<RobotPoseFk, String> {
+    pub fn forward(&self, robot: &Robot) -> Result<RobotPoseFk, PoseError> {
         let q = self.qpos(robot)?;
         let mut d = robot.make_data();
         d.qpos_mut().copy_from_slice(&q);

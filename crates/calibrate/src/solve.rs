@@ -1,6 +1,7 @@
 //! The calibration fit: root calibration, orientation offsets, and the per-effector
 //! (or per bilateral pair) linear least squares with its identifiability check.
 
+use crate::error::UnknownMode;
 use crate::pairs::PairSet;
 use crate::rotation::{mat_to_quat, mean_rotation, quat_to_mat};
 use bodyhand_motion::canonical::body_joint_index;
@@ -32,12 +33,12 @@ pub enum Mode {
 }
 
 impl std::str::FromStr for Mode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownMode;
+    fn from_str(s: &str) -> Result<Self, UnknownMode> {
         match s {
             "triaxial" => Ok(Mode::Triaxial),
             "scalar" => Ok(Mode::Scalar),
-            _ => Err(format!("unknown calibration mode '{s}' (triaxial | scalar)")),
+            _ => Err(UnknownMode(s.to_string())),
         }
     }
 }

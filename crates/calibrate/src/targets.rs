@@ -1,5 +1,6 @@
 //! Calibrated targets per human frame (the body IK's goals).
 
+use crate::error::UnknownCanonicalJoint;
 use crate::rotation::{mat_to_quat, quat_to_mat};
 use crate::solve::Calibration;
 use bodyhand_motion::canonical::{body_joint_index, HumanFrame};
@@ -44,8 +45,8 @@ pub struct TargetGenerator {
 }
 
 impl Calibration {
-    pub fn target_generator(&self) -> Result<TargetGenerator, String> {
-        let idx = |n: &str| body_joint_index(n).ok_or_else(|| format!("unknown canonical joint '{n}' in calibration"));
+    pub fn target_generator(&self) -> Result<TargetGenerator, UnknownCanonicalJoint> {
+        let idx = |n: &str| body_joint_index(n).ok_or_else(|| UnknownCanonicalJoint(n.to_string()));
         Ok(TargetGenerator {
             root_joint: idx("pelvis")?,
             height_ratio: self.root.height_ratio,
@@ -63,7 +64,7 @@ impl Calibration {
                         ground_contact: e.ground_contact,
                     })
                 })
-                .collect::<Result<_, String>>()?,
+                .collect::<Result<_, UnknownCanonicalJoint>>()?,
             calibration_subject_height: self.subject_height,
             subject_scale: 1.0,
         })

@@ -20,8 +20,8 @@ pub enum InputError {
     #[error("loading rig mappings from {}", dir.display())]
     RigDir { dir: PathBuf, source: MotionError },
     /// Neither the joint names and tree nor a shipped mapping fit the BVH file.
-    #[error("{}: {problem}", file.display())]
-    NoMapping { file: PathBuf, problem: String },
+    #[error(transparent)]
+    NoMapping(bodyhand_motion::rig::DetectError),
     #[error("{}: SMPL parameter files need --body-model", file.display())]
     BodyModel { file: PathBuf },
     #[error("{}: unknown motion format (expected .bvh, a canonical clip, or an SMPL .npz)", file.display())]
@@ -144,7 +144,7 @@ impl MotionSource {
                             m.path.display()
                         )],
                     }),
-                    None => Err(InputError::NoMapping { file: path.to_path_buf(), problem: e }),
+                    None => Err(InputError::NoMapping(e)),
                 }
             }
         }

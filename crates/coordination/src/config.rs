@@ -3,6 +3,7 @@
 //! holds the same values as the `Default` impls and documents each one; a TOML may
 //! override any subset.
 
+use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -14,8 +15,8 @@ pub enum GateConfigError {
     Read { path: PathBuf, source: std::io::Error },
     #[error("{path}: invalid gate config: {message}")]
     Parse { path: PathBuf, message: String },
-    #[error("{path}: invalid gate config: {message}")]
-    Invalid { path: PathBuf, message: String },
+    #[error("{path}: invalid gate config: {setting}")]
+    Invalid { path: PathBuf, setting: InvalidSetting },
 }
 
 /// A feature normalized linearly from `lo` (0) to `hi` (1), clamped, and its weight in
@@ -178,18 +179,18 @@ impl GateConfig {
             };
             GateConfigError::Parse { path: path.to_path_buf(), message }
         })?;
-        cfg.validate().map_err(|message| GateConfigError::Invalid { path: path.to_path_buf(), message })?;
+        cfg.validate().map_err(|setting| GateConfigError::Invalid { path: path.to_path_buf(), setting })?;
         Ok(cfg)
     }
 
     /// Checks every constant; the message names the offending key.
-    pub fn validate(&self) -> Result<(), String> {
-        let band = |name: &str, b: &FeatureBand| -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let band = |name: &str, b: &FeatureBand| -> Result<(), InvalidSetting> {
             if !(b.lo.is_finite() && b.hi.is_finite() && b.hi > b.lo) {
-                return Err(format!("{name}: needs finite lo < hi (got lo = {}, hi = {})", b.lo, b.hi));
+                return Err(InvalidSetting::new(format!("{name} [lo, hi]"), format!("[{}, {}]", b.lo, b.hi), "needs finite lo < hi"));
             }
             if !(b.weight.is_finite() && b.weight >= 0.0) {
-                return Err(format!("{name}.weight must be finite and >= 0 (got {})", b.weight));
+                return Err(InvalidSetting::new(format!("{name}.weight"), b.weight, "must be finite and >= 0"));
             }
             Ok(())
         };
@@ -199,45 +200,52 @@ impl GateConfig {
         band("manipulation.finger_activity", &m.finger_activity)?;
         let p = &m.bimanual_proximity;
         if !(p.near_m.is_finite() && p.far_m.is_finite() && p.near_m >= 0.0 && p.far_m > p.near_m) {
-            return Err(format!(
-                "manipulation.bimanual_proximity: needs 0 <= near_m < far_m (got near_m = {}, far_m = {})",
-                p.near_m, p.far_m
+            return Err(InvalidSetting::new(
+                "manipulation.bimanual_proximity [near_m, far_m]",
+                format!("[{}, {}]", p.near_m, p.far_m),
+                "needs 0 <= near_m < far_m",
             ));
         }
         if !(p.weight.is_finite() && p.weight >= 0.0) {
-            return Err(format!("manipulation.bimanual_proximity.weight must be finite and >= 0 (got {})", p.weight));
+            return Err(InvalidSetting::new("manipulation.bimanual_proximity.weight", p.weight, "must be finite and >= 0"));
         }
-        if m.workspace.weight + m.wrist_activity.weight + m.finger_activity.weight + p.weight <= 0.0 {
-            return Err("manipulation: the feature weights sum to zero".into());
+        let weights = m.workspace.weight + m.wrist_activity.weight + m.finger_activity.weight + p.weight;
+        if weights <= 0.0 {
+            return Err(InvalidSetting::new("manipulation feature weights (sum)", weights, "must be positive"));
         }
         let l = &self.locomotion;
         band("locomotion.leg_range", &l.leg_range)?;
         band("locomotion.foot_swing", &l.foot_swing)?;
         band("locomotion.alternation", &l.alternation)?;
-        if l.leg_range.weight + l.foot_swing.weight + l.alternation.weight <= 0.0 {
-            return Err("locomotion: the feature weights sum to zero".into());
+        let weights = l.leg_range.weight + l.foot_swing.weight + l.alternation.weight;
+        if weights <= 0.0 {
+            return Err(InvalidSetting::new("locomotion feature weights (sum)", weights, "must be positive"));
         }
         if !(l.alternation_scale_m.is_finite() && l.alternation_scale_m > 0.0) {
-            return Err(format!("locomotion.alternation_scale_m must be > 0 (got {})", l.alternation_scale_m));
+            return Err(InvalidSetting::new("locomotion.alternation_scale_m", l.alternation_scale_m, "must be > 0"));
         }
         let s = &self.score;
         if !(s.smoothstep_edge.is_finite() && s.smoothstep_edge > 0.0) {
-            return Err(format!("score.smoothstep_edge must be > 0 (got {})", s.smoothstep_edge));
+            return Err(InvalidSetting::new("score.smoothstep_edge", s.smoothstep_edge, "must be > 0"));
         }
         if !(s.smoothing > 0.0 && s.smoothing <= 1.0) {
-            return Err(format!("score.smoothing must be in (0, 1] (got {})", s.smoothing));
+            return Err(InvalidSetting::new("score.smoothing", s.smoothing, "must be in (0, 1]"));
         }
         if !(s.floor >= 0.0 && s.floor <= 1.0) {
-            return Err(format!("score.floor must be in [0, 1] (got {})", s.floor));
+            return Err(InvalidSetting::new("score.floor", s.floor, "must be in [0, 1]"));
         }
         let r = &self.reward_gates;
         for (name, b) in [("interhand_tips", r.interhand_tips), ("inter_wrist", r.inter_wrist), ("wrist_dir_far", r.wrist_dir_far)] {
             if !(b.lo_m.is_finite() && b.hi_m.is_finite() && b.lo_m >= 0.0 && b.hi_m > b.lo_m) {
-                return Err(format!("reward_gates.{name}: needs 0 <= lo_m < hi_m (got lo_m = {}, hi_m = {})", b.lo_m, b.hi_m));
+                return Err(InvalidSetting::new(
+                    format!("reward_gates.{name} [lo_m, hi_m]"),
+                    format!("[{}, {}]", b.lo_m, b.hi_m),
+                    "needs 0 <= lo_m < hi_m",
+                ));
             }
         }
         if !(r.edge_level > 0.5 && r.edge_level < 1.0) {
-            return Err(format!("reward_gates.edge_level must be in (0.5, 1) (got {})", r.edge_level));
+            return Err(InvalidSetting::new("reward_gates.edge_level", r.edge_level, "must be in (0.5, 1)"));
         }
         Ok(())
     }

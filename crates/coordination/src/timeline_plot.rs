@@ -12,17 +12,26 @@ const SIZE: (u32, u32) = (1200, 520);
 /// A drawn curve: legend label, the value it plots, colour, line width (px).
 type Curve = (&'static str, fn(&GateOutput) -> f64, RGBColor, u32);
 
-fn draw_err<E: std::fmt::Debug>(e: E) -> String {
-    format!("drawing the gate plot: {e:?}")
+/// Why the gate plot was not written.
+#[derive(Debug, thiserror::Error)]
+pub enum GatePlotError {
+    /// plotters' error, kept as its text (its types are generic over the backend).
+    #[error("{}: drawing the gate plot: {message}", path.display())]
+    Draw { path: std::path::PathBuf, message: String },
+    #[error("{}: encoding the gate plot", path.display())]
+    Encode { path: std::path::PathBuf, source: png::EncodingError },
+    #[error("{}: cannot write the gate plot", path.display())]
+    Write { path: std::path::PathBuf, source: std::io::Error },
 }
 
 /// Draws `gate` (one output per frame at `fps`) and writes it to `path` as PNG.
-pub fn plot_gate_timeline(path: &Path, title: &str, gate: &[GateOutput], fps: f64) -> Result<(), String> {
+pub fn plot_gate_timeline(path: &Path, title: &str, gate: &[GateOutput], fps: f64) -> Result<(), GatePlotError> {
+    let draw_err = |e: &dyn std::fmt::Debug| GatePlotError::Draw { path: path.to_path_buf(), message: format!("{e:?}") };
     let (w, h) = SIZE;
     let mut rgb = vec![0u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        root.fill(&WHITE).map_err(draw_err)?;
+        root.fill(&WHITE).map_err(|e| draw_err(&e))?;
         let t_end = (gate.len().max(2) - 1) as f64 / fps;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 22))
@@ -30,8 +39,8 @@ pub fn plot_gate_timeline(path: &Path, title: &str, gate: &[GateOutput], fps: f6
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(0.0..t_end, 0.0..1.05)
-            .map_err(draw_err)?;
-        chart.configure_mesh().x_desc("time (s)").y_desc("gate").draw().map_err(draw_err)?;
+            .map_err(|e| draw_err(&e))?;
+        chart.configure_mesh().x_desc("time (s)").y_desc("gate").draw().map_err(|e| draw_err(&e))?;
         let t = |k: usize| k as f64 / fps;
         let series: [Curve; 4] = [
             ("g^M raw", |o| o.g_manip, RGBColor(240, 170, 160), 1),
@@ -42,7 +51,7 @@ pub fn plot_gate_timeline(path: &Path, title: &str, gate: &[GateOutput], fps: f6
         for (label, value, color, width) in series {
             chart
                 .draw_series(LineSeries::new(gate.iter().enumerate().map(|(k, o)| (t(k), value(o))), color.stroke_width(width)))
-                .map_err(draw_err)?
+                .map_err(|e| draw_err(&e))?
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(width)));
         }
@@ -52,16 +61,16 @@ pub fn plot_gate_timeline(path: &Path, title: &str, gate: &[GateOutput], fps: f6
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()
-            .map_err(draw_err)?;
-        root.present().map_err(draw_err)?;
+            .map_err(|e| draw_err(&e))?;
+        root.present().map_err(|e| draw_err(&e))?;
     }
     let mut bytes = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(|e| format!("encoding {}: {e}", path.display()))?;
-        writer.write_image_data(&rgb).map_err(|e| format!("encoding {}: {e}", path.display()))?;
+        let mut writer = enc.write_header().map_err(|source| GatePlotError::Encode { path: path.to_path_buf(), source })?;
+        writer.write_image_data(&rgb).map_err(|source| GatePlotError::Encode { path: path.to_path_buf(), source })?;
     }
-    bodyhand_fileio::write_atomic(path, &bytes).map_err(|e| format!("{}: cannot write the gate plot: {e}", path.display()))
+    bodyhand_fileio::write_atomic(path, &bytes).map_err(|source| GatePlotError::Write { path: path.to_path_buf(), source })
 }

@@ -18,6 +18,7 @@
 pub mod align;
 pub mod config;
 pub mod descriptors;
+pub mod error;
 pub mod geometric;
 pub mod pipeline;
 pub mod plots;
@@ -29,6 +30,7 @@ pub mod select;
 pub mod shard;
 
 pub use config::{CurateConfig, CurateConfigError};
+pub use error::CurateError;
 pub use pipeline::{
     curate_corpus, finish_corpus, funnel, list_clips, list_clips_or_none, rejected_by_reason, repaired_count, select_corpus,
     worker_threads, write_decisions, ClipResult, Curator, FunnelRow, SELECTION, STAGES,

@@ -7,6 +7,7 @@
 use crate::align;
 use crate::config::CurateConfig;
 use crate::descriptors::{self, Descriptor, GROUPS};
+use crate::error::CurateError;
 use crate::geometric;
 use crate::quality;
 use crate::record::{Decision, Verdict};
@@ -52,7 +53,7 @@ impl<'a> Curator<'a> {
         Ok(f.hex())
     }
 
-    pub fn new(robot: &'a Robot, cfg: CurateConfig) -> Result<Curator<'a>, String> {
+    pub fn new(robot: &'a Robot, cfg: CurateConfig) -> Result<Curator<'a>, CurateError> {
         Replay::new(robot, &cfg.robot)?;
         let joint_adrs = robot.body_joints.iter().map(|j| j.qpos_adr).collect();
         Ok(Curator { robot, chains: Chains::new(robot), cfg, joint_adrs })
@@ -62,24 +63,34 @@ impl<'a> Curator<'a> {
         Replay::new(self.robot, &self.cfg.robot).expect("checked in Curator::new")
     }
 
-    fn check(&self, clip: &RetargetedClip) -> Result<Vec<usize>, String> {
+    fn check(&self, clip: &RetargetedClip) -> Result<Vec<usize>, CurateError> {
         if clip.meta.robot != self.robot.name {
-            return Err(format!("clip '{}' is for robot '{}', not '{}'", clip.meta.name, clip.meta.robot, self.robot.name));
+            return Err(CurateError::OtherRobot {
+                clip: clip.meta.name.clone(),
+                clip_robot: clip.meta.robot.clone(),
+                robot: self.robot.name.clone(),
+            });
         }
         if clip.meta.nq != self.robot.nq() || clip.qpos.iter().any(|q| q.len() != self.robot.nq()) {
-            return Err(format!("clip '{}' has nq {}, robot '{}' has {}", clip.meta.name, clip.meta.nq, self.robot.name, self.robot.nq()));
+            return Err(CurateError::Nq {
+                clip: clip.meta.name.clone(),
+                nq: clip.meta.nq,
+                robot: self.robot.name.clone(),
+                robot_nq: self.robot.nq(),
+            });
         }
         if !(clip.meta.fps > 0.0) || clip.frames() < 4 {
-            return Err(format!("clip '{}' needs fps > 0 and at least 4 frames", clip.meta.name));
+            return Err(CurateError::TooShort { clip: clip.meta.name.clone() });
         }
         clip.meta
             .effectors
             .iter()
             .map(|n| {
-                self.robot
-                    .effector(n)
-                    .map(|e| e.site_id)
-                    .ok_or(format!("clip '{}' names effector '{n}', unknown to robot '{}'", clip.meta.name, self.robot.name))
+                self.robot.effector(n).map(|e| e.site_id).ok_or_else(|| CurateError::UnknownEffector {
+                    clip: clip.meta.name.clone(),
+                    effector: n.clone(),
+                    robot: self.robot.name.clone(),
+                })
             })
             .collect()
     }
@@ -123,7 +134,7 @@ impl<'a> Curator<'a> {
     /// the foot-height alignment the curated clips get, so they compare with a curated
     /// corpus; returns the alignment decision too (a rejected alignment leaves the
     /// clip unshifted).
-    pub fn describe(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Descriptor>, Decision), String> {
+    pub fn describe(&self, replay: &mut Replay, mut clip: RetargetedClip) -> Result<(Vec<Descriptor>, Decision), CurateError> {
         self.check(&clip)?;
         let fps = clip.meta.fps;
         let mut trace = replay.foot_trace(&clip.qpos);
@@ -139,7 +150,7 @@ impl<'a> Curator<'a> {
         &self,
         replay: &mut Replay,
         mut clip: RetargetedClip,
-    ) -> Result<(Vec<Decision>, Option<(RetargetedClip, Vec<Descriptor>)>), String> {
+    ) -> Result<(Vec<Decision>, Option<(RetargetedClip, Vec<Descriptor>)>), CurateError> {
         let sites = self.check(&clip)?;
         let name = clip.meta.name.clone();
         let fps = clip.meta.fps;
@@ -235,17 +246,17 @@ pub fn repaired_count(results: &[ClipResult]) -> BTreeMap<String, usize> {
 }
 
 /// The retargeted clips of a directory (`*.retarget.npz`), sorted by name.
-pub fn list_clips(dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn list_clips(dir: &Path) -> Result<Vec<PathBuf>, CurateError> {
     let v = list_clips_or_none(dir)?;
     if v.is_empty() {
-        return Err(format!("{}: no *.retarget.npz clips", dir.display()));
+        return Err(CurateError::NoClips { dir: dir.to_path_buf() });
     }
     Ok(v)
 }
 
 /// [`list_clips`], empty when the directory holds none.
-pub fn list_clips_or_none(dir: &Path) -> Result<Vec<PathBuf>, String> {
-    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: cannot read input directory: {e}", dir.display()))?;
+pub fn list_clips_or_none(dir: &Path) -> Result<Vec<PathBuf>, CurateError> {
+    let rd = std::fs::read_dir(dir).map_err(|source| CurateError::ReadDir { dir: dir.to_path_buf(), source })?;
     let mut v: Vec<PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(".retarget.npz")))
@@ -262,8 +273,8 @@ pub fn list_clips_or_none(dir: &Path) -> Result<Vec<PathBuf>, String> {
 /// temporaries, which the rerun removes; a clip written without its record is redone.
 /// The folder is stamped ([`FINGERPRINT_FILE`]) with what its contents depend on, so a
 /// rerun with another robot, configuration or retargeted input is refused.
-pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, String> {
-    let fingerprint = cur.fingerprint(files).map_err(|e| e.to_string())?;
+pub fn curate_corpus(cur: &Curator, files: &[PathBuf], out: &Path, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, CurateError> {
+    let fingerprint = cur.fingerprint(files).map_err(CurateError::Fingerprint)?;
     curate_files(cur, files, &fingerprint, out, true, tick)
 }
 
@@ -273,7 +284,7 @@ pub(crate) fn subfolders(out: &Path) -> (PathBuf, PathBuf) {
 }
 
 /// Claims `out` for a curator of fingerprint `fingerprint`.
-pub(crate) fn claim(out: &Path, fingerprint: &str) -> Result<(), String> {
+pub(crate) fn claim(out: &Path, fingerprint: &str) -> Result<(), CurateError> {
     bodyhand_fileio::claim_folder(
         out,
         FINGERPRINT_FILE,
@@ -281,14 +292,14 @@ pub(crate) fn claim(out: &Path, fingerprint: &str) -> Result<(), String> {
         "its clips were curated with another robot, curation configuration or retargeted input",
         "curate into a new --out folder or empty this one",
     )
-    .map_err(|e| e.to_string())
+    .map_err(CurateError::Claim)
 }
 
 /// Removes what killed writers left in `out` and its subfolders.
-pub(crate) fn clean(out: &Path) -> Result<(), String> {
+pub(crate) fn clean(out: &Path) -> Result<(), CurateError> {
     let (clips_dir, rec_dir) = subfolders(out);
     for d in [out, &clips_dir, &rec_dir] {
-        bodyhand_fileio::remove_stale_temporaries(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        bodyhand_fileio::remove_stale_temporaries(d).map_err(|source| CurateError::Write { file: d.to_path_buf(), source })?;
     }
     Ok(())
 }
@@ -302,16 +313,16 @@ pub(crate) fn curate_files(
     out: &Path,
     clean_first: bool,
     tick: impl Fn() + Sync,
-) -> Result<Vec<ClipResult>, String> {
+) -> Result<Vec<ClipResult>, CurateError> {
     let (clips_dir, rec_dir) = subfolders(out);
     for d in [&clips_dir, &rec_dir] {
-        std::fs::create_dir_all(d).map_err(|e| format!("{}: cannot create directory: {e}", d.display()))?;
+        std::fs::create_dir_all(d).map_err(|source| CurateError::CreateDir { dir: d.clone(), source })?;
     }
     if clean_first {
         clean(out)?;
     }
     claim(out, fingerprint)?;
-    let results: Result<Vec<ClipResult>, String> = files
+    let results: Result<Vec<ClipResult>, CurateError> = files
         .par_iter()
         .map_init(
             || cur.replay(),
@@ -325,15 +336,16 @@ pub(crate) fn curate_files(
                         return Ok(ClipResult { resumed: true, ..prev });
                     }
                 }
-                let clip = RetargetedClip::load(path).map_err(|e| e.to_string())?;
+                let clip = RetargetedClip::load(path)?;
                 let frames = clip.frames();
                 let hours = frames as f64 / clip.meta.fps / 3600.0;
                 let mirrored = clip.meta.flags.mirrored || clip.meta.mirror_of.is_some();
-                let (decisions, curated) = cur.curate(replay, clip).map_err(|e| format!("{}: {e}", path.display()))?;
+                let (decisions, curated) =
+                    cur.curate(replay, clip).map_err(|e| CurateError::InClip { file: path.clone(), source: Box::new(e) })?;
                 let (output, descriptors) = match curated {
                     Some((c, desc)) => {
                         let p = clips_dir.join(&fname);
-                        c.save(&p).map_err(|e| format!("{}: cannot write curated clip: {e}", p.display()))?;
+                        c.save(&p).map_err(|source| CurateError::Write { file: p.clone(), source })?;
                         (Some(p.display().to_string()), desc)
                     }
                     None => (None, Vec::new()),
@@ -350,7 +362,8 @@ pub(crate) fn curate_files(
                     mirrored,
                     descriptors,
                 };
-                bodyhand_fileio::write_json_atomic(&rec_path, &r).map_err(|e| format!("{}: {e}", rec_path.display()))?;
+                bodyhand_fileio::write_json_atomic(&rec_path, &r)
+                    .map_err(|source| CurateError::Write { file: rec_path.clone(), source })?;
                 tick();
                 Ok(r)
             },
@@ -414,7 +427,7 @@ pub fn finish_corpus(
     input: &Path,
     out: &Path,
     target: Option<Target>,
-) -> Result<serde_json::Value, String> {
+) -> Result<serde_json::Value, CurateError> {
     let (coverage_ratio, non_constant) = select_corpus(results, &cur.cfg.selection, target);
     write_decisions(results, out)?;
     let plots = crate::plots::write_plots(results, &cur.cfg, out)?;
@@ -435,17 +448,17 @@ pub fn finish_corpus(
         "resumed": results.iter().filter(|r| r.resumed).count(),
     });
     let report = out.join("report.json");
-    bodyhand_fileio::write_json_atomic(&report, &summary).map_err(|e| format!("{}: {e}", report.display()))?;
+    bodyhand_fileio::write_json_atomic(&report, &summary).map_err(|source| CurateError::Write { file: report.clone(), source })?;
     Ok(summary)
 }
 
 /// Writes every decision as JSON Lines into `out/decisions.jsonl`.
-pub fn write_decisions(results: &[ClipResult], out: &Path) -> Result<(), String> {
+pub fn write_decisions(results: &[ClipResult], out: &Path) -> Result<(), CurateError> {
     let mut lines = Vec::new();
     for d in results.iter().flat_map(|r| &r.decisions) {
-        lines.extend(serde_json::to_vec(d).map_err(|e| e.to_string())?);
+        lines.extend(serde_json::to_vec(d).expect("a decision serializes"));
         lines.push(b'\n');
     }
     let p = out.join("decisions.jsonl");
-    bodyhand_fileio::write_atomic(&p, &lines).map_err(|e| format!("{}: {e}", p.display()))
+    bodyhand_fileio::write_atomic(&p, &lines).map_err(|source| CurateError::Write { file: p, source })
 }

@@ -5,6 +5,7 @@
 
 use crate::config::CurateConfig;
 use crate::descriptors::GROUPS;
+use crate::error::CurateError;
 use crate::pipeline::{ClipResult, SELECTION};
 use crate::select::coverage;
 use plotters::coord::Shift;
@@ -26,13 +27,19 @@ const GROUP_COLORS: [RGBColor; 8] = [
 const PASSED: RGBColor = RGBColor(70, 130, 200);
 const REJECTED: RGBColor = RGBColor(210, 70, 50);
 
-fn draw_err<E: std::fmt::Debug>(e: E) -> String {
-    format!("drawing: {e:?}")
+/// A plotters failure, kept as its text: plotters' error types are generic over the
+/// drawing backend.
+#[derive(Debug, thiserror::Error)]
+#[error("drawing: {0}")]
+pub struct DrawError(String);
+
+fn draw_err<E: std::fmt::Debug>(e: E) -> DrawError {
+    DrawError(format!("{e:?}"))
 }
 
 /// Renders into a temporary file next to `path`, then renames it into place, so a
 /// failed drawing leaves no partial PNG.
-fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> Result<(), String>) -> Result<PathBuf, String> {
+fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> Result<(), DrawError>) -> Result<PathBuf, CurateError> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("plot.png");
     let tmp = path.with_file_name(format!(".{}.tmp.png", name.trim_end_matches(".png")));
     let drawn = (|| {
@@ -43,19 +50,19 @@ fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> Result<(), 
     })();
     if let Err(e) = drawn {
         let _ = std::fs::remove_file(&tmp);
-        return Err(format!("{}: {e}", path.display()));
+        return Err(CurateError::Plot { file: path.to_path_buf(), source: e });
     }
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))?;
+    std::fs::rename(&tmp, path).map_err(|source| CurateError::Write { file: path.to_path_buf(), source })?;
     Ok(path.to_path_buf())
 }
 
 /// Writes `dir/coverage.png` and `dir/scores.png`; returns their paths.
-pub fn write_plots(results: &[ClipResult], cfg: &CurateConfig, dir: &Path) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create directory: {e}", dir.display()))?;
+pub fn write_plots(results: &[ClipResult], cfg: &CurateConfig, dir: &Path) -> Result<Vec<PathBuf>, CurateError> {
+    std::fs::create_dir_all(dir).map_err(|source| CurateError::CreateDir { dir: dir.to_path_buf(), source })?;
     Ok(vec![coverage_plot(results, &dir.join("coverage.png"))?, scores_plot(results, cfg, &dir.join("scores.png"))?])
 }
 
-fn coverage_plot(results: &[ClipResult], path: &Path) -> Result<PathBuf, String> {
+fn coverage_plot(results: &[ClipResult], path: &Path) -> Result<PathBuf, CurateError> {
     let cands: Vec<&ClipResult> = results.iter().filter(|r| r.output.is_some() && !r.descriptors.is_empty()).collect();
     let input: Vec<Vec<f64>> = cands.iter().map(|r| r.descriptors.iter().map(|d| d.value).collect()).collect();
     let kept: Vec<&[f64]> = cands.iter().zip(&input).filter(|(r, _)| r.passed(SELECTION)).map(|(_, v)| v.as_slice()).collect();
@@ -173,7 +180,7 @@ fn stage_figure(results: &[ClipResult], stage: &str, figure: &str, scale: f64) -
         .collect()
 }
 
-fn scores_plot(results: &[ClipResult], cfg: &CurateConfig, path: &Path) -> Result<PathBuf, String> {
+fn scores_plot(results: &[ClipResult], cfg: &CurateConfig, path: &Path) -> Result<PathBuf, CurateError> {
     let step_ratio: Vec<(f64, bool)> = results
         .iter()
         .flat_map(|r| &r.decisions)
@@ -228,7 +235,7 @@ fn scores_plot(results: &[ClipResult], cfg: &CurateConfig, path: &Path) -> Resul
     })
 }
 
-fn histogram(area: &Area, h: &Histogram) -> Result<(), String> {
+fn histogram(area: &Area, h: &Histogram) -> Result<(), DrawError> {
     let (mut lo, mut hi) = h.values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v.0), hi.max(v.0)));
     if let Some(l) = h.limit {
         (lo, hi) = (lo.min(l), hi.max(l));

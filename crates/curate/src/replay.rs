@@ -4,6 +4,7 @@
 //! and effector errors.
 
 use crate::config::RobotParts;
+use crate::error::CurateError;
 use bodyhand_robot::geometry::{geom_lowest_z, subtree_collision_geoms};
 use bodyhand_robot::mujoco_rs::prelude::*;
 use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
@@ -45,12 +46,12 @@ impl FootTrace {
 }
 
 impl Replay {
-    pub fn new(robot: &Robot, parts: &RobotParts) -> Result<Replay, String> {
+    pub fn new(robot: &Robot, parts: &RobotParts) -> Result<Replay, CurateError> {
         let model = robot.model.clone();
         let body = |name: &str| {
             model
                 .name_to_id(MjtObjBase::mjOBJ_BODY, name)
-                .ok_or_else(|| format!("body '{name}' (curation config) does not exist in robot '{}'", robot.name))
+                .ok_or_else(|| CurateError::UnknownBody { body: name.to_string(), robot: robot.name.clone() })
         };
         let feet: Vec<usize> = if parts.foot_bodies.is_empty() {
             robot.foot_bodies()
@@ -58,14 +59,14 @@ impl Replay {
             parts.foot_bodies.iter().map(|n| body(n)).collect::<Result<_, _>>()?
         };
         if feet.is_empty() {
-            return Err(format!("robot '{}' has no ground-contact effector and the curation config names no foot bodies", robot.name));
+            return Err(CurateError::NoFeet { robot: robot.name.clone() });
         }
         let mut foot_geoms = Vec::new();
         for b in feet {
             let geoms = subtree_collision_geoms(&model, b);
             if geoms.is_empty() {
                 let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("?");
-                return Err(format!("foot body '{name}' of robot '{}' has no collision geom", robot.name));
+                return Err(CurateError::FootWithoutGeom { body: name.to_string(), robot: robot.name.clone() });
             }
             foot_geoms.push(geoms);
         }

@@ -10,6 +10,7 @@
 //! the order one process would hold them, for [`crate::finish_corpus`] to select over,
 //! which makes the merged folder the one a single `curate` run makes.
 
+use crate::error::CurateError;
 use crate::pipeline::{claim, clean, curate_files, list_clips, list_clips_or_none, subfolders, ClipResult, Curator};
 use bodyhand_retarget::shard::{clip_name, Shard};
 use serde::{Deserialize, Serialize};
@@ -34,13 +35,13 @@ pub fn record_file(shard: Shard) -> String {
 /// owns into `out`, resuming what an earlier run of it finished, and writes its record.
 /// Other shards may be writing into `out` at the same time; their temporaries are left
 /// for [`merge_shards`]. A shard may own no clip (it still records that it finished).
-pub fn curate_shard(cur: &Curator, input: &Path, out: &Path, shard: Shard, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, String> {
+pub fn curate_shard(cur: &Curator, input: &Path, out: &Path, shard: Shard, tick: impl Fn() + Sync) -> Result<Vec<ClipResult>, CurateError> {
     let files = shard.select(&list_clips_or_none(input)?);
-    let fingerprint = cur.fingerprint_dirs(&[input]).map_err(|e| e.to_string())?;
+    let fingerprint = cur.fingerprint_dirs(&[input]).map_err(CurateError::Fingerprint)?;
     let results = curate_files(cur, &files, &fingerprint, out, false, tick)?;
     let record = ShardRecord { shard: shard.to_string(), fingerprint, clips: results.iter().map(|r| r.clip.clone()).collect() };
     let path = out.join(record_file(shard));
-    bodyhand_fileio::write_json_atomic(&path, &record).map_err(|e| format!("{}: {e}", path.display()))?;
+    bodyhand_fileio::write_json_atomic(&path, &record).map_err(|source| CurateError::Write { file: path.clone(), source })?;
     Ok(results)
 }
 
@@ -50,25 +51,28 @@ pub fn curate_shard(cur: &Curator, input: &Path, out: &Path, shard: Shard, tick:
 /// nothing, while a shard has not finished or when one ran with another curator
 /// fingerprint than `cur` has now (robot, curation configuration or retargeted input);
 /// then removes what killed shards left half-written.
-pub fn merge_shards(cur: &Curator, input: &Path, out: &Path, count: usize) -> Result<Vec<ClipResult>, String> {
+pub fn merge_shards(cur: &Curator, input: &Path, out: &Path, count: usize) -> Result<Vec<ClipResult>, CurateError> {
     if count == 0 {
-        return Err(format!("{}: merging 0 shards", out.display()));
+        return Err(CurateError::NoShards { out: out.to_path_buf() });
     }
-    let fingerprint = cur.fingerprint_dirs(&[input]).map_err(|e| e.to_string())?;
+    let fingerprint = cur.fingerprint_dirs(&[input]).map_err(CurateError::Fingerprint)?;
     for index in 0..count {
         let shard = Shard { index, count };
         let path = out.join(record_file(shard));
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| format!("{}: shard {shard} has not finished (no {}: {e})", out.display(), path.display()))?;
-        let record: ShardRecord = serde_json::from_str(&text).map_err(|e| format!("{}: not a curate shard record: {e}", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|source| CurateError::ShardUnfinished {
+            out: out.to_path_buf(),
+            shard: shard.to_string(),
+            record: path.clone(),
+            source,
+        })?;
+        let record: ShardRecord = serde_json::from_str(&text).map_err(|source| CurateError::ShardRecord { file: path.clone(), source })?;
         if record.fingerprint != fingerprint {
-            return Err(format!(
-                "{}: shard {shard} was curated with another robot, curation configuration or retargeted input than this merge \
-                 (fingerprint {} there, {} now); rerun it with the merge's settings",
-                path.display(),
-                &record.fingerprint[..record.fingerprint.len().min(12)],
-                &fingerprint[..12]
-            ));
+            return Err(CurateError::ShardFingerprint {
+                file: path,
+                shard: shard.to_string(),
+                there: record.fingerprint.chars().take(12).collect(),
+                now: fingerprint.chars().take(12).collect(),
+            });
         }
     }
     claim(out, &fingerprint)?;
@@ -84,12 +88,11 @@ pub fn merge_shards(cur: &Curator, input: &Path, out: &Path, count: usize) -> Re
             .ok()
             .and_then(|b| serde_json::from_slice(&b).ok())
             .filter(|r: &ClipResult| r.output.as_ref().is_none_or(|o| Path::new(o).is_file()))
-            .ok_or_else(|| {
-                format!(
-                    "{}: clip {name} has no finished record although shard {owner} has finished ({} changed since?); rerun shard {owner}",
-                    out.display(),
-                    input.display()
-                )
+            .ok_or_else(|| CurateError::MissingRecord {
+                out: out.to_path_buf(),
+                clip: name.to_string(),
+                owner: owner.to_string(),
+                input: input.to_path_buf(),
             })?;
         results.push(ClipResult { resumed: false, ..r });
     }

@@ -1,12 +1,15 @@
 //! Durable file output. In: bytes or a serializable value and a destination path.
 //! Out: the file, complete or not at all — written to a temporary file in the same
 //! directory, flushed, then renamed over the destination, so a killed run never leaves
-//! a half-written artifact behind.
+//! a half-written artifact behind. Also the one error type every configuration file's
+//! validation returns ([`InvalidSetting`]).
 
 pub mod folder;
 pub mod npz;
+pub mod setting;
 
 pub use folder::{claim_folder, Fingerprint};
+pub use setting::InvalidSetting;
 
 use std::io::Write;
 use std::path::Path;

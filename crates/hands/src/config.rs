@@ -3,6 +3,7 @@
 //! The vector set names fingers; a hand with fewer fingers uses the vectors among its own.
 //! See `assets/robots/ao29/hands.toml` for the documented reference.
 
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_robot::FINGER_NAMES;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -137,43 +138,61 @@ impl HandsConfig {
         let text = std::fs::read_to_string(path).map_err(|e| bad(path, format!("cannot read hand retargeting config: {e}")))?;
         let cfg: HandsConfig =
             toml::from_str(&text).map_err(|e| bad(path, format!("invalid hand retargeting TOML: {}", e.message().trim())))?;
-        cfg.validate().map_err(|m| bad(path, m))?;
+        cfg.validate().map_err(|m| bad(path, m.to_string()))?;
         Ok(cfg)
     }
 
     /// Checks ranges and finger names; the message names the offending key.
-    pub fn validate(&self) -> Result<(), String> {
-        let finger = |n: &str, key: &str| -> Result<usize, String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let finger = |n: &str, key: &str| -> Result<usize, InvalidSetting> {
             FINGER_NAMES
                 .iter()
                 .position(|f| *f == n)
-                .ok_or_else(|| format!("{key}: unknown finger '{n}' (expected one of {FINGER_NAMES:?})"))
+                .ok_or_else(|| InvalidSetting::new(key, format!("'{n}'"), format!("is not a finger (expected one of {FINGER_NAMES:?})")))
         };
         for n in &self.vectors.palm_to_tip {
             finger(n, "vectors.palm_to_tip")?;
         }
         for n in &self.vectors.thumb_to_finger {
             if finger(n, "vectors.thumb_to_finger")? == 0 {
-                return Err("vectors.thumb_to_finger: 'thumb' cannot pair with itself".into());
+                return Err(InvalidSetting::new("vectors.thumb_to_finger", "'thumb'", "cannot pair the thumb with itself"));
             }
         }
         for [a, b] in &self.vectors.finger_to_finger {
             let (i, j) = (finger(a, "vectors.finger_to_finger")?, finger(b, "vectors.finger_to_finger")?);
             if i == 0 || j == 0 || i == j {
-                return Err(format!("vectors.finger_to_finger: pair ['{a}', '{b}'] must name two different non-thumb fingers"));
+                return Err(InvalidSetting::new(
+                    "vectors.finger_to_finger",
+                    format!("['{a}', '{b}']"),
+                    "must name two different non-thumb fingers",
+                ));
             }
         }
         let count = self.vectors.palm_to_tip.len() + self.vectors.thumb_to_finger.len() + self.vectors.finger_to_finger.len();
         if count == 0 || count > crate::objective::MAX_VECTORS {
-            return Err(format!("vectors: {count} vectors configured; 1..={} are supported", crate::objective::MAX_VECTORS));
+            return Err(InvalidSetting::new("vectors (count)", count, format!("must be in 1..={}", crate::objective::MAX_VECTORS)));
         }
-        let positive =
-            |v: f64, key: &str| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be positive and finite, got {v}")) };
-        let non_negative =
-            |v: f64, key: &str| if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(format!("{key} must be >= 0 and finite, got {v}")) };
+        let positive = |v: f64, key: &str| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(InvalidSetting::new(key, v, "must be positive and finite"))
+            }
+        };
+        let non_negative = |v: f64, key: &str| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(InvalidSetting::new(key, v, "must be >= 0 and finite"))
+            }
+        };
         for c in &self.couplings {
             if !(c.ratio.is_finite() && c.offset.is_finite()) || c.joint == c.source {
-                return Err(format!("coupling of '{}': ratio and offset must be finite and the source another joint", c.joint));
+                return Err(InvalidSetting::new(
+                    format!("couplings (joint '{}')", c.joint),
+                    format!("ratio {}, offset {}, source '{}'", c.ratio, c.offset, c.source),
+                    "needs a finite ratio and offset and another joint as the source",
+                ));
             }
         }
         positive(self.weights.far, "weights.far")?;
@@ -183,7 +202,11 @@ impl HandsConfig {
         positive(self.thresholds.enter_m, "thresholds.enter_m")?;
         positive(self.thresholds.exit_m, "thresholds.exit_m")?;
         if self.thresholds.exit_m < self.thresholds.enter_m {
-            return Err("thresholds.exit_m must be >= thresholds.enter_m (hysteresis)".into());
+            return Err(InvalidSetting::new(
+                "thresholds.exit_m",
+                self.thresholds.exit_m,
+                format!("must be >= thresholds.enter_m = {} (hysteresis)", self.thresholds.enter_m),
+            ));
         }
         non_negative(self.thresholds.thumb_target_m, "thresholds.thumb_target_m")?;
         non_negative(self.thresholds.finger_target_m, "thresholds.finger_target_m")?;
@@ -192,12 +215,16 @@ impl HandsConfig {
         non_negative(self.regularization.gamma, "regularization.gamma")?;
         non_negative(self.regularization.rest, "regularization.rest")?;
         if self.solver.max_iterations == 0 || self.solver.max_iterations > crate::solver::MAX_ITERATIONS {
-            return Err(format!("solver.max_iterations must be in 1..={}", crate::solver::MAX_ITERATIONS));
+            return Err(InvalidSetting::new(
+                "solver.max_iterations",
+                self.solver.max_iterations,
+                format!("must be in 1..={}", crate::solver::MAX_ITERATIONS),
+            ));
         }
         non_negative(self.solver.relative_tolerance, "solver.relative_tolerance")?;
         positive(self.solver.initial_damping, "solver.initial_damping")?;
         if !(self.filter.alpha > 0.0 && self.filter.alpha <= 1.0) {
-            return Err(format!("filter.alpha must be in (0, 1], got {}", self.filter.alpha));
+            return Err(InvalidSetting::new("filter.alpha", self.filter.alpha, "must be in (0, 1]"));
         }
         Ok(())
     }

@@ -9,6 +9,7 @@
 
 use crate::kinematics::{add, cross, mat_vec, norm, sub};
 use bodyhand_motion::canonical::HandFrame;
+use bodyhand_motion::timing::CONTROL_DT;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -314,7 +315,7 @@ impl PinchSequence {
         let phase: [f64; 6] = std::array::from_fn(|_| rng.gen_range(0.0..std::f64::consts::TAU));
         let mut out = Vec::with_capacity(n);
         for t in 0..n {
-            let time = t as f64 * 0.02;
+            let time = t as f64 * CONTROL_DT;
             let mut pair = [HandFrame { keypoints: [[0.0; 3]; 21], wrist_quat: [1.0, 0.0, 0.0, 0.0] }; 2];
             for h in 0..2 {
                 let side = if h == 0 { 1.0 } else { -1.0 };

@@ -66,7 +66,7 @@ fn finger_index(name: &str) -> usize {
 impl HandRetargeter {
     /// Retargeter for `robot.hands[hand_index]`.
     pub fn new(robot: &Robot, hand_index: usize, cfg: &HandsConfig) -> Result<HandRetargeter, KinematicsError> {
-        cfg.validate().map_err(KinematicsError)?;
+        cfg.validate().map_err(|e| KinematicsError(e.to_string()))?;
         let hand = robot
             .hands
             .get(hand_index)

@@ -1,6 +1,7 @@
 //! The training configuration: one TOML file holds the task, the policy, every PPO
 //! hyperparameter and the runner's schedule. Defaults follow rsl_rl.
 
+use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -218,18 +219,18 @@ impl TrainConfig {
         let p = path.display().to_string();
         let table = load_table(path, 0)?;
         let cfg: TrainConfig = toml::Value::Table(table).try_into().map_err(|source| ConfigError::Parse { path: p.clone(), source })?;
-        cfg.validate().map_err(|msg| ConfigError::Invalid { path: p, msg })?;
+        cfg.validate().map_err(|e| ConfigError::Invalid { path: p, msg: e.to_string() })?;
         Ok(cfg)
     }
 
     /// Parses and validates; `origin` names the source in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let cfg: TrainConfig = toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
-        cfg.validate().map_err(|msg| ConfigError::Invalid { path: origin.to_string(), msg })?;
+        cfg.validate().map_err(|e| ConfigError::Invalid { path: origin.to_string(), msg: e.to_string() })?;
         Ok(cfg)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         let a = &self.algorithm;
         let r = &self.runner;
         let p = &self.policy;
@@ -237,11 +238,11 @@ impl TrainConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} must be a positive number, got {v}"))
+                Err(InvalidSetting::new(name, v, "must be a positive number"))
             }
         };
         if self.task.num_envs == 0 {
-            return Err("task.num_envs must be at least 1".into());
+            return Err(InvalidSetting::new("task.num_envs", self.task.num_envs, "must be at least 1"));
         }
         finite_pos("algorithm.clip_param", a.clip_param)?;
         finite_pos("algorithm.learning_rate", a.learning_rate)?;
@@ -252,52 +253,64 @@ impl TrainConfig {
         finite_pos("algorithm.lr_max", a.lr_max)?;
         finite_pos("policy.init_noise_std", p.init_noise_std)?;
         if a.lr_min > a.lr_max {
-            return Err(format!("algorithm.lr_min ({}) exceeds lr_max ({})", a.lr_min, a.lr_max));
+            return Err(InvalidSetting::new("algorithm.lr_min", a.lr_min, format!("must not exceed algorithm.lr_max = {}", a.lr_max)));
         }
         for (name, v) in [("gamma", a.gamma), ("lam", a.lam)] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("algorithm.{name} must lie in [0, 1], got {v}"));
+                return Err(InvalidSetting::new(format!("algorithm.{name}"), v, "must lie in [0, 1]"));
             }
         }
         for (name, v) in [("adam_beta1", a.adam_beta1), ("adam_beta2", a.adam_beta2)] {
             if !(0.0..1.0).contains(&v) {
-                return Err(format!("algorithm.{name} must lie in [0, 1), got {v}"));
+                return Err(InvalidSetting::new(format!("algorithm.{name}"), v, "must lie in [0, 1)"));
             }
         }
-        if !(a.value_loss_coef >= 0.0 && a.entropy_coef >= 0.0) {
-            return Err("algorithm.value_loss_coef and entropy_coef must be non-negative".into());
+        for (name, v) in [("value_loss_coef", a.value_loss_coef), ("entropy_coef", a.entropy_coef)] {
+            if !(v >= 0.0) {
+                return Err(InvalidSetting::new(format!("algorithm.{name}"), v, "must be non-negative"));
+            }
         }
-        if a.num_learning_epochs == 0 || a.num_mini_batches == 0 {
-            return Err("algorithm.num_learning_epochs and num_mini_batches must be at least 1".into());
+        for (name, v) in [("num_learning_epochs", a.num_learning_epochs), ("num_mini_batches", a.num_mini_batches)] {
+            if v == 0 {
+                return Err(InvalidSetting::new(format!("algorithm.{name}"), v, "must be at least 1"));
+            }
         }
         let batch = self.task.num_envs * r.num_steps_per_env;
         if r.num_steps_per_env == 0 || batch < a.num_mini_batches {
-            return Err(format!(
-                "a rollout of {} envs x {} steps cannot be split into {} minibatches",
-                self.task.num_envs, r.num_steps_per_env, a.num_mini_batches
+            return Err(InvalidSetting::new(
+                "runner.num_steps_per_env",
+                r.num_steps_per_env,
+                format!("with {} envs cannot be split into {} minibatches", self.task.num_envs, a.num_mini_batches),
             ));
         }
-        if r.save_interval == 0 || r.return_window == 0 {
-            return Err("runner.save_interval and return_window must be at least 1".into());
+        for (name, v) in [("save_interval", r.save_interval), ("return_window", r.return_window)] {
+            if v == 0 {
+                return Err(InvalidSetting::new(format!("runner.{name}"), v, "must be at least 1"));
+            }
         }
         let log_std0 = p.init_noise_std.ln();
         if !(p.log_std_min < p.log_std_max && log_std0 >= p.log_std_min && log_std0 <= p.log_std_max) {
-            return Err(format!(
-                "policy: log(init_noise_std) = {:.3} must lie inside [log_std_min, log_std_max] = [{}, {}]",
-                log_std0, p.log_std_min, p.log_std_max
+            return Err(InvalidSetting::new(
+                "log(policy.init_noise_std)",
+                format!("{log_std0:.3}"),
+                format!("must lie inside [log_std_min, log_std_max] = [{}, {}]", p.log_std_min, p.log_std_max),
             ));
         }
         if p.actor_hidden_dims.contains(&0)
             || p.critic_hidden_dims.contains(&0)
             || p.actor_heads.iter().any(|h| h.size == 0 || h.hidden_dims.contains(&0))
         {
-            return Err("policy hidden layer and head sizes must be positive".into());
+            return Err(InvalidSetting::new("policy hidden layer and head sizes", "0", "must be positive"));
         }
         if !p.actor_heads.is_empty() && p.actor_hidden_dims.is_empty() {
-            return Err("policy.actor_heads need a trunk: actor_hidden_dims must not be empty".into());
+            return Err(InvalidSetting::new(
+                "policy.actor_hidden_dims",
+                "[]",
+                "must not be empty when policy.actor_heads are set (the heads need a trunk)",
+            ));
         }
         if r.success_return.is_nan() {
-            return Err("runner.success_return is NaN".into());
+            return Err(InvalidSetting::new("runner.success_return", "NaN", "must be a number"));
         }
         Ok(())
     }

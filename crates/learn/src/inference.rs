@@ -166,33 +166,48 @@ pub struct ActorScratch {
     values: Vec<f32>,
 }
 
-fn tensor_values(t: &TensorProto) -> std::result::Result<Vec<f32>, String> {
+/// Why a tensor's values cannot be read.
+#[derive(Debug, thiserror::Error)]
+enum TensorProblem {
+    #[error("its data is stored in an external file")]
+    External,
+    #[error("{kind} raw_data of {bytes} bytes")]
+    RawLength { kind: &'static str, bytes: usize },
+    #[error("it holds data type {0}, not float32/float64")]
+    DataType(i32),
+    #[error("negative dimension in {0:?}")]
+    NegativeDim(Vec<i64>),
+    #[error("dims {dims:?} need {need} values, it has {has}")]
+    Count { dims: Vec<i64>, need: i64, has: usize },
+}
+
+fn tensor_values(t: &TensorProto) -> std::result::Result<Vec<f32>, TensorProblem> {
     if t.data_location == EXTERNAL {
-        return Err("its data is stored in an external file".into());
+        return Err(TensorProblem::External);
     }
     let values: Vec<f32> = match t.data_type {
         FLOAT if !t.raw_data.is_empty() => {
             if !t.raw_data.len().is_multiple_of(4) {
-                return Err(format!("float32 raw_data of {} bytes", t.raw_data.len()));
+                return Err(TensorProblem::RawLength { kind: "float32", bytes: t.raw_data.len() });
             }
             t.raw_data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
         }
         FLOAT => t.float_data.clone(),
         DOUBLE if !t.raw_data.is_empty() => {
             if !t.raw_data.len().is_multiple_of(8) {
-                return Err(format!("float64 raw_data of {} bytes", t.raw_data.len()));
+                return Err(TensorProblem::RawLength { kind: "float64", bytes: t.raw_data.len() });
             }
             t.raw_data.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32).collect()
         }
         DOUBLE => t.double_data.iter().map(|&v| v as f32).collect(),
-        other => return Err(format!("it holds data type {other}, not float32/float64")),
+        other => return Err(TensorProblem::DataType(other)),
     };
     if t.dims.iter().any(|&d| d < 0) {
-        return Err(format!("negative dimension in {:?}", t.dims));
+        return Err(TensorProblem::NegativeDim(t.dims.clone()));
     }
     let numel: i64 = t.dims.iter().product();
     if numel as usize != values.len() {
-        return Err(format!("dims {:?} need {numel} values, it has {}", t.dims, values.len()));
+        return Err(TensorProblem::Count { dims: t.dims.clone(), need: numel, has: values.len() });
     }
     Ok(values)
 }

@@ -187,14 +187,14 @@ impl NormState {
 impl Runner {
     /// A runner for a task of the built-in registry (`tasks::make_env`).
     pub fn new(cfg: TrainConfig) -> Result<Self> {
-        cfg.validate().map_err(RunnerError::Config)?;
+        cfg.validate().map_err(|e| RunnerError::Config(e.to_string()))?;
         let env = tasks::make_env(&cfg.task)?;
         Self::with_env(cfg, env)
     }
 
     /// A runner over an environment built by the caller (tasks defined in other crates).
     pub fn with_env(cfg: TrainConfig, mut env: Box<dyn Env>) -> Result<Self> {
-        cfg.validate().map_err(RunnerError::Config)?;
+        cfg.validate().map_err(|e| RunnerError::Config(e.to_string()))?;
         let spec = env.spec().clone();
         if !cfg.policy.actor_heads.is_empty() {
             let total: usize = cfg.policy.actor_heads.iter().map(|h| h.size).sum();

@@ -5,6 +5,7 @@
 use crate::geometry::RobotGeometry;
 use crate::reference::FrameGeometry;
 use crate::sim::Randomization;
+use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -173,32 +174,34 @@ impl PlantConfig {
         let bad = |message: String| PlantConfigError { file: path.to_path_buf(), message };
         let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
         let cfg: PlantConfig = toml::from_str(&text).map_err(|e| bad(e.message().trim().to_string()))?;
-        cfg.validate().map_err(bad)?;
+        cfg.validate().map_err(|e| bad(e.to_string()))?;
         Ok(cfg)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         if self.substeps == 0 {
-            return Err("substeps must be at least 1".into());
+            return Err(InvalidSetting::new("substeps", self.substeps, "must be at least 1"));
         }
         if !(self.harness.strength >= 0.0) {
-            return Err(format!("harness.strength must be >= 0, got {}", self.harness.strength));
+            return Err(InvalidSetting::new("harness.strength", self.harness.strength, "must be >= 0"));
         }
-        if self.harness.frequency_hz <= 0.0 || self.harness.rotational_frequency_hz <= 0.0 {
-            return Err("harness frequencies must be positive".into());
+        for (n, x) in [("frequency_hz", self.harness.frequency_hz), ("rotational_frequency_hz", self.harness.rotational_frequency_hz)] {
+            if !(x > 0.0) {
+                return Err(InvalidSetting::new(format!("harness.{n}"), x, "must be positive"));
+            }
         }
         for (n, x) in [
             ("root_error_per_height", self.termination.root_error_per_height),
             ("distal_height_error_per_height", self.termination.distal_height_error_per_height),
         ] {
             if !(x > 0.0) {
-                return Err(format!("termination.{n} must be positive, got {x}"));
+                return Err(InvalidSetting::new(format!("termination.{n}"), x, "must be positive"));
             }
         }
         let r = &self.randomization;
         for (n, x) in [("friction", r.friction), ("link_mass", r.link_mass), ("pd_gains", r.pd_gains)] {
             if !(0.0..0.9).contains(&x) {
-                return Err(format!("randomization.{n} must be in [0, 0.9), got {x}"));
+                return Err(InvalidSetting::new(format!("randomization.{n}"), x, "must be in [0, 0.9)"));
             }
         }
         let w = &self.reward;
@@ -211,11 +214,11 @@ impl PlantConfig {
             ("l_temporal", w.l_temporal),
         ] {
             if x > 0.0 {
-                return Err(format!("reward.{n} is a cost weight and must be <= 0, got {x}"));
+                return Err(InvalidSetting::new(format!("reward.{n}"), x, "is a cost weight and must be <= 0"));
             }
         }
         if self.max_episode_steps < 10 {
-            return Err("max_episode_steps must be at least 10".into());
+            return Err(InvalidSetting::new("max_episode_steps", self.max_episode_steps, "must be at least 10"));
         }
         Ok(())
     }
@@ -235,6 +238,6 @@ mod tests {
     fn positive_cost_weight_is_refused() {
         let mut c = PlantConfig::default();
         c.reward.l_residual = 0.1;
-        assert!(c.validate().unwrap_err().contains("l_residual"));
+        assert_eq!(c.validate().unwrap_err().key, "reward.l_residual");
     }
 }

@@ -444,7 +444,7 @@ impl PlantEnv {
         self.terminated = st.terminated;
         self.state.copy_from_sim(&self.sim);
         self.robot_geometry = RobotGeometry::read(&self.sim, &self.model.sites, self.model.robot.root_qpos_adr);
-        self.controller.restore(&st.controller).map_err(StateError::Mismatch)?;
+        self.controller.restore(&st.controller)?;
         self.noise_rng = st.noise_rng.to_rng()?;
         Ok(())
     }

@@ -43,12 +43,12 @@ pub enum PlantError {
     RootEffector { profile: PathBuf },
 
     // The live reference's calibration and body IK.
-    #[error("{0}")]
-    Calibration(String),
+    #[error(transparent)]
+    Calibration(#[from] bodyhand_calibrate::UnknownCanonicalJoint),
     #[error("the calibration has no '{name}' effector")]
     CalibrationEffector { name: String },
-    #[error("{0}")]
-    BodyIk(String),
+    #[error(transparent)]
+    BodyIk(#[from] bodyhand_retarget::SetupError),
 
     // A clip that cannot be a plant reference (named by the clip's name).
     #[error("{clip}")]
@@ -82,8 +82,8 @@ pub enum PlantError {
     // Training tasks and trained runs.
     #[error("[task] table of the {task} task")]
     TaskTable { task: &'static str, source: Box<toml::de::Error> },
-    #[error("[task] table of the {task} task: {problem}")]
-    TaskInvalid { task: &'static str, problem: String },
+    #[error("[task] table of the {task} task")]
+    TaskInvalid { task: &'static str, source: bodyhand_fileio::InvalidSetting },
     #[error("{file}: cannot read")]
     Read { file: PathBuf, source: std::io::Error },
     #[error("{file}")]
@@ -100,6 +100,8 @@ pub enum PlantError {
     // `--tracker`.
     #[error("--tracker {spec}: neither 'reference' nor an existing ONNX file")]
     TrackerSpec { spec: String },
-    #[error("{0}")]
-    LearnedTracker(String),
+    #[error(transparent)]
+    TrackerInterface(#[from] crate::control::tracker_observation::TrackerInterfaceError),
+    #[error(transparent)]
+    PolicySize(#[from] crate::control::controller::PolicySizeError),
 }

@@ -2,6 +2,7 @@
 //! skipped; every output is written atomically), with a manifest.
 
 use crate::clip::RetargetedClip;
+use crate::error::ParseError;
 use crate::export::{export_beyondmimic, export_soma_csv};
 use crate::pipeline::Retargeter;
 use bodyhand_motion::canonical::HumanClip;
@@ -17,14 +18,26 @@ pub enum Export {
 }
 
 impl std::str::FromStr for Export {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ParseError;
+    fn from_str(s: &str) -> Result<Self, ParseError> {
         match s {
             "beyondmimic" => Ok(Export::Beyondmimic),
             "soma-csv" => Ok(Export::SomaCsv),
-            _ => Err(format!("unknown export '{s}' (beyondmimic | soma-csv)")),
+            _ => Err(ParseError::Export(s.to_string())),
         }
     }
+}
+
+/// Why one clip of a batch failed; it goes into the manifest's `failed` as text.
+#[derive(Debug, thiserror::Error)]
+enum ClipFailure {
+    /// The loader's own message (it names the file and the problem).
+    #[error("{0}")]
+    Load(String),
+    #[error("{stem}: export failed: {source}")]
+    Export { stem: String, source: std::io::Error },
+    #[error("{}: {source}", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
 }
 
 /// Frame-wise post-IK errors of one clip, grouped as in Table I (design.md §6.5).
@@ -151,7 +164,7 @@ pub const FINGERPRINT_FILE: &str = "retarget.fingerprint";
 /// Retargets every input into `out_dir`, skipping clips an earlier run finished (and
 /// making any of their exports that are missing).
 /// `load` turns an input path into a canonical clip; `tick` is called per clip.
-pub fn retarget_batch<L, T>(
+pub fn retarget_batch<L, E, T>(
     retargeter: &Retargeter,
     inputs: &[PathBuf],
     out_dir: &Path,
@@ -160,7 +173,8 @@ pub fn retarget_batch<L, T>(
     tick: T,
 ) -> std::io::Result<Manifest>
 where
-    L: Fn(&Path) -> Result<HumanClip, String> + Sync,
+    L: Fn(&Path) -> Result<HumanClip, E> + Sync,
+    E: std::fmt::Display,
     T: Fn() + Sync,
 {
     retarget_batch_shard(retargeter, inputs, out_dir, exports, None, load, tick)
@@ -169,7 +183,7 @@ where
 /// [`retarget_batch`] over the inputs `shard` owns, writing that shard's manifest
 /// ([`crate::shard`]); other shards may be writing into `out_dir` at the same time, so
 /// stale temporaries are left to [`crate::shard::merge_manifests`].
-pub fn retarget_batch_shard<L, T>(
+pub fn retarget_batch_shard<L, E, T>(
     retargeter: &Retargeter,
     inputs: &[PathBuf],
     out_dir: &Path,
@@ -179,7 +193,8 @@ pub fn retarget_batch_shard<L, T>(
     tick: T,
 ) -> std::io::Result<Manifest>
 where
-    L: Fn(&Path) -> Result<HumanClip, String> + Sync,
+    L: Fn(&Path) -> Result<HumanClip, E> + Sync,
+    E: std::fmt::Display,
     T: Fn() + Sync,
 {
     std::fs::create_dir_all(out_dir)?;
@@ -214,7 +229,7 @@ where
                 let r = (|| {
                     let stem = file.trim_end_matches(".retarget.npz");
                     // Exports a killed run did not get to are made from the finished clip.
-                    let write_exports = |clip: &RetargetedClip, only_missing: bool| -> Result<(), String> {
+                    let write_exports = |clip: &RetargetedClip, only_missing: bool| -> Result<(), ClipFailure> {
                         for x in exports {
                             let target = match x {
                                 Export::Beyondmimic => out_dir.join(format!("{stem}.motion.npz")),
@@ -227,7 +242,7 @@ where
                                 Export::Beyondmimic => export_beyondmimic(retargeter.robot, clip, &target),
                                 Export::SomaCsv => export_soma_csv(retargeter.robot, clip, &target),
                             }
-                            .map_err(|e| format!("{stem}: export failed: {e}"))?;
+                            .map_err(|source| ClipFailure::Export { stem: stem.to_string(), source })?;
                         }
                         Ok(())
                     };
@@ -237,14 +252,14 @@ where
                             return Ok(entry(&done, &file, true));
                         }
                     }
-                    let human = load(input)?;
+                    let human = load(input).map_err(|e| ClipFailure::Load(e.to_string()))?;
                     let clip = retargeter.retarget(ik, &human);
-                    clip.save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                    clip.save(&path).map_err(|source| ClipFailure::Write { path: path.clone(), source })?;
                     write_exports(&clip, false)?;
                     Ok(entry(&clip, &file, false))
                 })();
                 tick();
-                r.map_err(|e| (src, e))
+                r.map_err(|e: ClipFailure| (src, e.to_string()))
             },
         )
         .collect();

@@ -1,5 +1,6 @@
 //! Per-frame body IK: Levenberg–Marquardt over the floating base and the body joints.
 
+use crate::error::SetupError;
 use crate::linalg::cholesky_solve;
 use bodyhand_calibrate::{CalibratedTargets, Calibration};
 use bodyhand_robot::mujoco_rs::prelude::*;
@@ -149,9 +150,9 @@ pub(crate) fn rotation_error(r: &[f64; 9], t: &[f64; 9]) -> [f64; 3] {
 }
 
 impl BodyIk {
-    pub fn new(robot: &Robot, calibration: &Calibration, cfg: IkConfig) -> Result<BodyIk, String> {
+    pub fn new(robot: &Robot, calibration: &Calibration, cfg: IkConfig) -> Result<BodyIk, SetupError> {
         let mut effectors = Vec::new();
-        let root = robot.effector("root").ok_or("robot profile has no 'root' effector")?;
+        let root = robot.effector("root").ok_or(SetupError::NoRoot)?;
         effectors.push(IkEffector {
             site: root.site_id as i32,
             position_weight: root.position_weight,
@@ -160,7 +161,7 @@ impl BodyIk {
         for e in &calibration.effectors {
             let r = robot
                 .effector(&e.name)
-                .ok_or_else(|| format!("calibration effector '{}' is not an effector of robot '{}'", e.name, robot.name))?;
+                .ok_or_else(|| SetupError::UnknownEffector { effector: e.name.clone(), robot: robot.name.clone() })?;
             effectors.push(IkEffector {
                 site: r.site_id as i32,
                 position_weight: r.position_weight,
@@ -175,7 +176,7 @@ impl BodyIk {
             .collect();
         let n = 6 + joints.len();
         if n > 64 {
-            return Err(format!("robot '{}' has {} body joints; the IK supports up to 58", robot.name, joints.len()));
+            return Err(SetupError::TooManyJoints { robot: robot.name.clone(), joints: joints.len(), max: 58 });
         }
         let nv = robot.nv();
         let ne = effectors.len();

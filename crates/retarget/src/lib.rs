@@ -13,6 +13,7 @@
 
 mod batch;
 mod clip;
+mod error;
 mod export;
 mod ik;
 mod linalg;
@@ -22,6 +23,7 @@ pub mod shard;
 pub use batch::{retarget_batch, retarget_batch_shard, ClipEntry, ErrorSums, Export, Manifest, FINGERPRINT_FILE};
 pub use clip::ClipError;
 pub use clip::{RetargetMeta, RetargetedClip};
+pub use error::{MergeError, ParseError, SetupError};
 pub use export::{export_beyondmimic, export_soma_csv};
 pub use ik::{BodyIk, IkConfig, IkStats};
 pub use pipeline::{resample_qpos, Retargeter};

@@ -1,6 +1,7 @@
 //! One human clip through calibration targets and body IK into a [`RetargetedClip`].
 
 use crate::clip::{RetargetMeta, RetargetedClip};
+use crate::error::SetupError;
 use crate::ik::{BodyIk, IkConfig};
 use bodyhand_calibrate::{Calibration, TargetGenerator};
 use bodyhand_motion::canonical::HumanClip;
@@ -31,13 +32,13 @@ impl<'a> Retargeter<'a> {
         bodyhand_fileio::Fingerprint::new().part(self.robot.signature()).json(self.calibration).json(&self.cfg).hex()
     }
 
-    pub fn new(robot: &'a Robot, calibration: &'a Calibration, cfg: IkConfig) -> Result<Self, String> {
+    pub fn new(robot: &'a Robot, calibration: &'a Calibration, cfg: IkConfig) -> Result<Self, SetupError> {
         if calibration.robot != robot.name {
-            return Err(format!("calibration is for robot '{}', not '{}'", calibration.robot, robot.name));
+            return Err(SetupError::OtherRobot { calibration: calibration.robot.clone(), robot: robot.name.clone() });
         }
-        let root = robot.effector("root").ok_or("robot profile has no 'root' effector")?;
+        let root = robot.effector("root").ok_or(SetupError::NoRoot)?;
         if root.body_id != robot.root_body {
-            return Err(format!("the 'root' effector's site must be on the root body of robot '{}'", robot.name));
+            return Err(SetupError::RootOffBody { robot: robot.name.clone() });
         }
         let site_in_root = (Vector3::from(robot.model.site_pos()[root.site_id]), uq(robot.model.site_quat()[root.site_id]));
         let mut effector_names = vec!["root".to_string()];

@@ -5,6 +5,7 @@
 //! `manifest.json` a single process would have written.
 
 use crate::batch::Manifest;
+use crate::error::{MergeError, ParseError};
 use std::path::{Path, PathBuf};
 
 /// Shard `index` of `count` (0-based), written `I/N`.
@@ -15,9 +16,9 @@ pub struct Shard {
 }
 
 impl std::str::FromStr for Shard {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Shard, String> {
-        let bad = || format!("shard {s:?}: expected I/N with 0 <= I < N (e.g. 0/4)");
+    type Err = ParseError;
+    fn from_str(s: &str) -> Result<Shard, ParseError> {
+        let bad = || ParseError::Shard(s.to_string());
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
         let (index, count) = (i.trim().parse::<usize>().map_err(|_| bad())?, n.trim().parse::<usize>().map_err(|_| bad())?);
         if count == 0 || index >= count {
@@ -77,29 +78,32 @@ impl Shard {
 /// as `manifest.json`. Refuses, writing nothing, when a shard's manifest is missing, the
 /// shards disagree on robot or calibration, or an entry is not one of `inputs`. `resumed`
 /// is cleared: the merged manifest lists the corpus, not which run made each clip.
-pub fn merge_manifests(out_dir: &Path, count: usize, inputs: &[PathBuf]) -> Result<Manifest, String> {
+pub fn merge_manifests(out_dir: &Path, count: usize, inputs: &[PathBuf]) -> Result<Manifest, MergeError> {
     if count == 0 {
-        return Err(format!("{}: merging 0 shards", out_dir.display()));
+        return Err(MergeError::NoShards { out: out_dir.to_path_buf() });
     }
     let mut merged: Option<Manifest> = None;
     for index in 0..count {
         let shard = Shard { index, count };
         let path = out_dir.join(shard.manifest_file());
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| format!("{}: shard {shard} has not finished (no {}: {e})", out_dir.display(), path.display()))?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| format!("{}: not a retarget manifest: {e}", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|source| MergeError::Unfinished {
+            out: out_dir.to_path_buf(),
+            shard: shard.to_string(),
+            manifest: path.clone(),
+            source,
+        })?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|source| MergeError::NotAManifest { file: path.clone(), source })?;
         match &mut merged {
             None => merged = Some(m),
             Some(all) => {
                 if all.robot != m.robot || all.calibration_mode != m.calibration_mode {
-                    return Err(format!(
-                        "{}: shard {shard} was retargeted for robot '{}' ({:?}), shard 0/{count} for '{}' ({:?})",
-                        path.display(),
-                        m.robot,
-                        m.calibration_mode,
-                        all.robot,
-                        all.calibration_mode
-                    ));
+                    return Err(MergeError::Disagree {
+                        file: path,
+                        shard: shard.to_string(),
+                        this: format!("robot '{}' ({:?})", m.robot, m.calibration_mode),
+                        count,
+                        first: format!("'{}' ({:?})", all.robot, all.calibration_mode),
+                    });
                 }
                 all.clips.extend(m.clips);
                 all.failed.extend(m.failed);
@@ -115,9 +119,11 @@ pub fn merge_manifests(out_dir: &Path, count: usize, inputs: &[PathBuf]) -> Resu
         inputs.iter().enumerate().map(|(i, p)| (p.display().to_string(), i)).collect();
     let mut clips = Vec::with_capacity(m.clips.len());
     for c in m.clips.drain(..) {
-        let i = *by_file
-            .get(&c.file)
-            .ok_or_else(|| format!("{}: clip {} of a shard manifest is not one of the inputs", out_dir.display(), c.file))?;
+        let i = *by_file.get(&c.file).ok_or_else(|| MergeError::NotAnInput {
+            out: out_dir.to_path_buf(),
+            what: "clip",
+            name: c.file.clone(),
+        })?;
         clips.push((i, c));
     }
     clips.sort_by_key(|(i, _)| *i);
@@ -130,17 +136,19 @@ pub fn merge_manifests(out_dir: &Path, count: usize, inputs: &[PathBuf]) -> Resu
         .collect();
     let mut failed = Vec::with_capacity(m.failed.len());
     for f in m.failed.drain(..) {
-        let i = *by_source
-            .get(&f.0)
-            .ok_or_else(|| format!("{}: failed input {} of a shard manifest is not one of the inputs", out_dir.display(), f.0))?;
+        let i = *by_source.get(&f.0).ok_or_else(|| MergeError::NotAnInput {
+            out: out_dir.to_path_buf(),
+            what: "failed input",
+            name: f.0.clone(),
+        })?;
         failed.push((i, f));
     }
     failed.sort_by_key(|(i, _)| *i);
     m.failed = failed.into_iter().map(|(_, f)| f).collect();
     // Every shard has finished: what a killed one left half-written can go.
-    bodyhand_fileio::remove_stale_temporaries(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
-    bodyhand_fileio::write_json_atomic(&out_dir.join("manifest.json"), &m)
-        .map_err(|e| format!("{}: {e}", out_dir.join("manifest.json").display()))?;
+    bodyhand_fileio::remove_stale_temporaries(out_dir).map_err(|source| MergeError::Write { file: out_dir.to_path_buf(), source })?;
+    let file = out_dir.join("manifest.json");
+    bodyhand_fileio::write_json_atomic(&file, &m).map_err(|source| MergeError::Write { file, source })?;
     Ok(m)
 }
 

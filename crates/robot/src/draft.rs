@@ -14,6 +14,7 @@
 //! they say so (thumb, index, middle, ring, little/pinky).
 
 use crate::geometry::{geom_lowest_z, is_collision_geom, subtree_bodies};
+use crate::robot::RobotError;
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::{MjtGeomBase, MjtObjBase};
 use std::fmt::Write as _;
@@ -201,10 +202,10 @@ struct HandDraft {
 }
 
 /// Drafts a profile for `mjcf`, to be written at `out` (paths are made relative to it).
-pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
+pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, RobotError> {
     let mut guessed = Vec::new();
     let mut confirm = Vec::new();
-    let file = |m: String| format!("{}: {m}", mjcf.display());
+    let file = |message: String| RobotError { file: mjcf.to_path_buf(), message };
     let mut model = MjModel::from_xml(mjcf).map_err(|e| file(format!("MuJoCo cannot load the MJCF: {e}")))?;
     let mut scene = mjcf.to_path_buf();
     let has_floor =
@@ -222,7 +223,8 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, String> {
         candidates.sort_by_key(|p| (!p.to_string_lossy().contains("scene"), p.clone()));
         match candidates.first() {
             Some(s) => {
-                let m2 = MjModel::from_xml(s).map_err(|e| format!("{}: MuJoCo cannot load the scene: {e}", s.display()))?;
+                let m2 = MjModel::from_xml(s)
+                    .map_err(|e| RobotError { file: s.clone(), message: format!("MuJoCo cannot load the scene: {e}") })?;
                 if has_floor(&m2) {
                     guessed.push(format!("{} has no floor; the profile uses the scene {} that includes it", mjcf.display(), s.display()));
                     model = m2;

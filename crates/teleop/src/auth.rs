@@ -18,10 +18,21 @@ pub const MIN_KEY_BYTES: usize = 16;
 
 /// A link key file that cannot be used: the file and the problem, on one line.
 #[derive(Debug, thiserror::Error)]
-#[error("{file}: {message}")]
+#[error("{file}: {problem}")]
 pub struct LinkKeyError {
     pub file: std::path::PathBuf,
-    pub message: String,
+    pub problem: KeyProblem,
+}
+
+/// What is wrong with a link key.
+#[derive(Debug, thiserror::Error)]
+pub enum KeyProblem {
+    #[error("cannot read the link key: {0}")]
+    Read(#[from] std::io::Error),
+    #[error("the link key file is empty")]
+    Empty,
+    #[error("link key is {0} bytes; at least {MIN_KEY_BYTES} are required (32 random bytes recommended)")]
+    TooShort(usize),
 }
 
 /// A pre-shared link key, keyed once so that tagging a packet allocates nothing.
@@ -38,17 +49,17 @@ impl std::fmt::Debug for LinkKey {
 
 impl LinkKey {
     /// From raw key bytes; at least [`MIN_KEY_BYTES`].
-    pub fn from_bytes(key: &[u8]) -> Result<LinkKey, String> {
+    pub fn from_bytes(key: &[u8]) -> Result<LinkKey, KeyProblem> {
         if key.len() < MIN_KEY_BYTES {
-            return Err(format!("link key is {} bytes; at least {MIN_KEY_BYTES} are required (32 random bytes recommended)", key.len()));
+            return Err(KeyProblem::TooShort(key.len()));
         }
-        let mac = HmacSha256::new_from_slice(key).map_err(|e| format!("link key: {e}"))?;
+        let mac = HmacSha256::new_from_slice(key).expect("HMAC takes keys of any length");
         Ok(LinkKey { mac })
     }
 
     /// A key file: its text (surrounding whitespace ignored) as hex digits if it is
     /// only hex digits, else its raw bytes.
-    pub fn parse_file_contents(bytes: &[u8]) -> Result<LinkKey, String> {
+    pub fn parse_file_contents(bytes: &[u8]) -> Result<LinkKey, KeyProblem> {
         let text = std::str::from_utf8(bytes).ok().map(str::trim);
         match text {
             Some(t) if !t.is_empty() && t.len() % 2 == 0 && t.bytes().all(|b| b.is_ascii_hexdigit()) => {
@@ -56,15 +67,15 @@ impl LinkKey {
                     (0..t.len()).step_by(2).map(|i| u8::from_str_radix(&t[i..i + 2], 16).expect("checked hex digits")).collect();
                 LinkKey::from_bytes(&key)
             }
-            Some("") => Err("the link key file is empty".into()),
+            Some("") => Err(KeyProblem::Empty),
             _ => LinkKey::from_bytes(bytes),
         }
     }
 
     /// Reads a key file; errors name the file.
     pub fn load(path: &Path) -> Result<LinkKey, LinkKeyError> {
-        let bad = |message: String| LinkKeyError { file: path.to_path_buf(), message };
-        let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read the link key: {e}")))?;
+        let bad = |problem: KeyProblem| LinkKeyError { file: path.to_path_buf(), problem };
+        let bytes = std::fs::read(path).map_err(|e| bad(KeyProblem::Read(e)))?;
         LinkKey::parse_file_contents(&bytes).map_err(bad)
     }
 

@@ -10,6 +10,7 @@
 //! outage); it never runs backwards nor past the newest frame.
 //! Nothing here allocates after construction.
 
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_motion::canonical::HumanFrame;
 use serde::{Deserialize, Serialize};
 
@@ -37,18 +38,18 @@ impl Default for BufferConfig {
 }
 
 impl BufferConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         if !(self.lag_s.is_finite() && self.lag_s >= 0.0 && self.lag_s <= 2.0) {
-            return Err(format!("buffer.lag_s = {} must be in [0, 2] s", self.lag_s));
+            return Err(InvalidSetting::new("buffer.lag_s", self.lag_s, "must be in [0, 2] s"));
         }
         if !(8..=1 << 16).contains(&self.capacity) {
-            return Err(format!("buffer.capacity = {} must be in [8, 65536]", self.capacity));
+            return Err(InvalidSetting::new("buffer.capacity", self.capacity, "must be in [8, 65536]"));
         }
         if !(self.clock_gain.is_finite() && self.clock_gain > 0.0 && self.clock_gain <= 1.0) {
-            return Err(format!("buffer.clock_gain = {} must be in (0, 1]", self.clock_gain));
+            return Err(InvalidSetting::new("buffer.clock_gain", self.clock_gain, "must be in (0, 1]"));
         }
         if !(self.resync_s.is_finite() && self.resync_s > 0.0) {
-            return Err(format!("buffer.resync_s = {} must be positive", self.resync_s));
+            return Err(InvalidSetting::new("buffer.resync_s", self.resync_s, "must be positive"));
         }
         Ok(())
     }
@@ -96,7 +97,7 @@ pub struct ReceiveBuffer {
 
 impl ReceiveBuffer {
     /// `template` only initializes storage; it is never returned as data.
-    pub fn new(cfg: BufferConfig, template: &HumanFrame) -> Result<ReceiveBuffer, String> {
+    pub fn new(cfg: BufferConfig, template: &HumanFrame) -> Result<ReceiveBuffer, InvalidSetting> {
         cfg.validate()?;
         Ok(ReceiveBuffer {
             times: vec![0.0; cfg.capacity],

@@ -6,6 +6,7 @@ use crate::buffer::BufferConfig;
 use crate::link::LinkConfig;
 use crate::protocol::PlausibleBody;
 use crate::safety::SafetyConfig;
+use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -41,36 +42,47 @@ pub struct TeleopConfig {
 }
 
 #[derive(Debug, thiserror::Error)]
-#[error("{file}: {message}")]
+#[error("{file}: {problem}")]
 pub struct ConfigError {
     pub file: PathBuf,
-    pub message: String,
+    pub problem: ConfigProblem,
+}
+
+/// What is wrong with a teleop config's text.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigProblem {
+    #[error("cannot read: {0}")]
+    Read(#[from] std::io::Error),
+    #[error("invalid teleop config: {0}")]
+    Syntax(String),
+    #[error(transparent)]
+    Setting(#[from] InvalidSetting),
 }
 
 impl TeleopConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         self.buffer.validate()?;
         self.link.validate()?;
         self.safety.validate()?;
         self.input.validate()?;
         if !(self.loop_.stream_end_s.is_finite() && self.loop_.stream_end_s >= 0.0) {
-            return Err(format!("loop.stream_end_s = {} must be >= 0", self.loop_.stream_end_s));
+            return Err(InvalidSetting::new("loop.stream_end_s", self.loop_.stream_end_s, "must be >= 0"));
         }
         if self.loop_.max_datagrams_per_tick == 0 {
-            return Err("loop.max_datagrams_per_tick must be at least 1".into());
+            return Err(InvalidSetting::new("loop.max_datagrams_per_tick", self.loop_.max_datagrams_per_tick, "must be at least 1"));
         }
         Ok(())
     }
 
-    pub fn parse(text: &str) -> Result<TeleopConfig, String> {
-        let cfg: TeleopConfig = toml::from_str(text).map_err(|e| format!("invalid teleop config: {}", e.message().trim()))?;
+    pub fn parse(text: &str) -> Result<TeleopConfig, ConfigProblem> {
+        let cfg: TeleopConfig = toml::from_str(text).map_err(|e| ConfigProblem::Syntax(e.message().trim().to_string()))?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     pub fn load(path: &Path) -> Result<TeleopConfig, ConfigError> {
-        let err = |message: String| ConfigError { file: path.to_path_buf(), message };
-        let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
+        let err = |problem: ConfigProblem| ConfigError { file: path.to_path_buf(), problem };
+        let text = std::fs::read_to_string(path).map_err(|e| err(ConfigProblem::Read(e)))?;
         TeleopConfig::parse(&text).map_err(err)
     }
 }

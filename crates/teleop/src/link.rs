@@ -5,6 +5,7 @@
 //! `resume_frames` frames arrive without a stale gap (authority ramps back over
 //! `ramp_up_s`). The monitor starts Lost: nothing has been received yet.
 
+use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -24,12 +25,12 @@ impl Default for LinkConfig {
 }
 
 impl LinkConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("link.{name} = {v} must be a positive number of seconds"))
+                Err(InvalidSetting::new(format!("link.{name}"), v, "must be a positive number of seconds"))
             }
         };
         pos("stale_after_s", self.stale_after_s)?;
@@ -37,10 +38,14 @@ impl LinkConfig {
         pos("lost_after_s", self.lost_after_s)?;
         pos("ramp_up_s", self.ramp_up_s)?;
         if self.lost_after_s <= self.stale_after_s {
-            return Err(format!("link.lost_after_s = {} must exceed link.stale_after_s = {}", self.lost_after_s, self.stale_after_s));
+            return Err(InvalidSetting::new(
+                "link.lost_after_s",
+                self.lost_after_s,
+                format!("must exceed link.stale_after_s = {}", self.stale_after_s),
+            ));
         }
         if self.resume_frames == 0 {
-            return Err("link.resume_frames must be at least 1".into());
+            return Err(InvalidSetting::new("link.resume_frames", self.resume_frames, "must be at least 1"));
         }
         Ok(())
     }
@@ -97,7 +102,7 @@ pub struct LinkMonitor {
 }
 
 impl LinkMonitor {
-    pub fn new(cfg: LinkConfig) -> Result<LinkMonitor, String> {
+    pub fn new(cfg: LinkConfig) -> Result<LinkMonitor, InvalidSetting> {
         cfg.validate()?;
         Ok(LinkMonitor {
             cfg,

@@ -8,7 +8,7 @@
 use crate::command_stream::CommandOut;
 use crate::runtime::{CommandSink, CommandSource};
 use bodyhand_motion::canonical::HumanFrame;
-use bodyhand_plant::control::{Anchor, Controller, ReferenceWindow, ResidualPolicy, RobotState};
+use bodyhand_plant::control::{Anchor, Controller, PolicySizeError, ReferenceWindow, ResidualPolicy, RobotState};
 use bodyhand_plant::geometry::{Mat3, V3};
 use bodyhand_plant::{LivePlant, LiveReference};
 use nalgebra::Vector3;
@@ -24,7 +24,11 @@ pub struct ControlledSource {
 
 impl ControlledSource {
     /// Refuses a policy that does not fit the controller, naming the sizes.
-    pub fn new(reference: LiveReference, controller: Controller, policy: Option<ResidualPolicy>) -> Result<ControlledSource, String> {
+    pub fn new(
+        reference: LiveReference,
+        controller: Controller,
+        policy: Option<ResidualPolicy>,
+    ) -> Result<ControlledSource, PolicySizeError> {
         if let Some(p) = &policy {
             p.check(&controller)?;
         }

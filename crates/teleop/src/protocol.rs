@@ -12,6 +12,7 @@
 //! those of a person ([`check_plausible`]) are the receiver's further checks.
 
 use crate::auth::{LinkKey, MAC_BYTES};
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_motion::canonical;
 
 /// First four bytes of every XR packet.
@@ -417,14 +418,14 @@ impl Default for PlausibleBody {
 }
 
 impl PlausibleBody {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         for (name, v) in [
             ("max_position_m", self.max_position_m),
             ("max_body_extent_m", self.max_body_extent_m),
             ("max_hand_extent_m", self.max_hand_extent_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("input.{name} = {v} must be a positive distance (m)"));
+                return Err(InvalidSetting::new(format!("input.{name}"), v, "must be a positive distance (m)"));
             }
         }
         Ok(())

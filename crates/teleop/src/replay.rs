@@ -9,6 +9,7 @@
 use crate::auth::LinkKey;
 use crate::convert::CanonicalToXr;
 use crate::protocol::{encode_into, OperatorMode, XrPacket, MAX_PACKET_BYTES};
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_motion::canonical::HumanClip;
 use bodyhand_motion::ops::sample;
 use rand::Rng;
@@ -45,21 +46,32 @@ impl Default for ReplayOptions {
 }
 
 impl ReplayOptions {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
-            return Err(format!("packet rate {} Hz must be in (0, 1000]", self.rate_hz));
+            return Err(InvalidSetting::new("packet rate (Hz)", self.rate_hz, "must be in (0, 1000]"));
         }
         if !(self.drop.is_finite() && (0.0..1.0).contains(&self.drop)) {
-            return Err(format!("drop probability {} must be in [0, 1)", self.drop));
+            return Err(InvalidSetting::new("drop probability", self.drop, "must be in [0, 1)"));
         }
         if !(self.jitter_s.is_finite() && (0.0..=1.0).contains(&self.jitter_s)) {
-            return Err(format!("jitter {} s must be in [0, 1]", self.jitter_s));
+            return Err(InvalidSetting::new("jitter (s)", self.jitter_s, "must be in [0, 1]"));
         }
         if !(self.speed.is_finite() && self.speed > 0.0 && self.speed <= 100.0) {
-            return Err(format!("speed {} must be in (0, 100]", self.speed));
+            return Err(InvalidSetting::new("speed", self.speed, "must be in (0, 100]"));
         }
         Ok(())
     }
+}
+
+/// Why a clip cannot be replayed with the given options.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Setting(#[from] InvalidSetting),
+    #[error("clip {clip} has no frames")]
+    NoFrames { clip: String },
+    #[error("clip {clip} is too long to stream ({packets} packets; sequence numbers are 32-bit)")]
+    TooLong { clip: String, packets: usize },
 }
 
 /// One planned datagram.
@@ -85,14 +97,14 @@ pub struct ReplayPlan {
 }
 
 impl ReplayPlan {
-    pub fn new(clip: &HumanClip, opts: &ReplayOptions) -> Result<ReplayPlan, String> {
+    pub fn new(clip: &HumanClip, opts: &ReplayOptions) -> Result<ReplayPlan, ReplayError> {
         opts.validate()?;
         if clip.frames.is_empty() {
-            return Err(format!("clip {} has no frames", clip.name));
+            return Err(ReplayError::NoFrames { clip: clip.name.clone() });
         }
         let samples = (clip.duration() * opts.rate_hz + 1e-6).floor() as usize + 1;
         if samples > u32::MAX as usize {
-            return Err(format!("clip {} is too long to stream", clip.name));
+            return Err(ReplayError::TooLong { clip: clip.name.clone(), packets: samples });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
         let mut packets = Vec::with_capacity(samples);

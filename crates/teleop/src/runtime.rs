@@ -30,6 +30,7 @@ use crate::latency::{LatencyHistogram, LatencySummary};
 use crate::link::{LinkCounters, LinkMonitor, LinkState};
 use crate::protocol::{check_plausible, decode_into, OperatorMode, XrPacket};
 use crate::safety::SafetyFilter;
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_plant::control::{ReferenceWindow, RobotState};
 use serde::Serialize;
@@ -359,9 +360,9 @@ pub struct Runtime {
 /// Why [`Runtime::bind`] could not start a runtime.
 #[derive(Debug, thiserror::Error)]
 pub enum BindError {
-    /// The teleop config does not hold together (the message says which setting).
-    #[error("{0}")]
-    Config(String),
+    /// The teleop config does not hold together.
+    #[error(transparent)]
+    Config(#[from] InvalidSetting),
     #[error("cannot listen on udp://{listen}: {error}")]
     Listen { listen: SocketAddr, error: std::io::Error },
     #[error(transparent)]
@@ -378,12 +379,12 @@ impl Runtime {
         template: &HumanFrame,
         auth: Authentication,
     ) -> Result<Runtime, BindError> {
-        cfg.validate().map_err(BindError::Config)?;
+        cfg.validate()?;
         let socket = UdpSocket::bind(listen).map_err(|error| BindError::Listen { listen, error })?;
         socket.set_nonblocking(true)?;
-        let buffer = ReceiveBuffer::new(cfg.buffer.clone(), template).map_err(BindError::Config)?;
-        let link = LinkMonitor::new(cfg.link.clone()).map_err(BindError::Config)?;
-        let state_link = LinkMonitor::new(cfg.link.clone()).map_err(BindError::Config)?;
+        let buffer = ReceiveBuffer::new(cfg.buffer.clone(), template)?;
+        let link = LinkMonitor::new(cfg.link.clone())?;
+        let state_link = LinkMonitor::new(cfg.link.clone())?;
         let n = safety.len();
         let hold = safety.hold_pose().to_vec();
         Ok(Runtime {

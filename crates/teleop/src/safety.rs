@@ -12,6 +12,7 @@
 //! takes the plant) may jump to its first command, because that plant is placed there;
 //! no other constructor or setter can turn that on.
 
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_robot::Robot;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -36,12 +37,12 @@ impl Default for SafetyConfig {
 }
 
 impl SafetyConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         let rate = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("safety.{name} = {v} must be a positive rate (rad/s)"))
+                Err(InvalidSetting::new(format!("safety.{name}"), v, "must be a positive rate (rad/s)"))
             }
         };
         rate("default_rate_rad_per_s", self.default_rate_rad_per_s)?;
@@ -50,11 +51,26 @@ impl SafetyConfig {
         }
         for (name, v) in [("hold_blend_s", self.hold_blend_s), ("resume_blend_s", self.resume_blend_s)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("safety.{name} = {v} must be a positive number of seconds"));
+                return Err(InvalidSetting::new(format!("safety.{name}"), v, "must be a positive number of seconds"));
             }
         }
         Ok(())
     }
+}
+
+/// A safety filter that cannot be built: a bad setting or limits that do not hold together.
+#[derive(Debug, thiserror::Error)]
+pub enum SafetyError {
+    #[error(transparent)]
+    Setting(#[from] InvalidSetting),
+    #[error("safety: {lower} lower limits but {upper} upper, {rates} rates, {hold} hold positions")]
+    Sizes { lower: usize, upper: usize, rates: usize, hold: usize },
+    #[error("safety: joint {joint} has limits [{lo}, {hi}]")]
+    Limits { joint: usize, lo: f64, hi: f64 },
+    #[error("safety: joint {joint} has rate limit {step} rad/tick")]
+    Rate { joint: usize, step: f64 },
+    #[error("safety.group_rate_rad_per_s names group '{group}', which robot {robot} does not have")]
+    UnknownGroup { group: String, robot: String },
 }
 
 /// Counters since construction. Limit and rate violations count joint values.
@@ -131,23 +147,18 @@ impl SafetyFilter {
         hold_pose: Vec<f64>,
         dt: f64,
         cfg: &SafetyConfig,
-    ) -> Result<SafetyFilter, String> {
+    ) -> Result<SafetyFilter, SafetyError> {
         cfg.validate()?;
         let n = lo.len();
         if hi.len() != n || max_step.len() != n || hold_pose.len() != n {
-            return Err(format!(
-                "safety: {n} lower limits but {} upper, {} rates, {} hold positions",
-                hi.len(),
-                max_step.len(),
-                hold_pose.len()
-            ));
+            return Err(SafetyError::Sizes { lower: n, upper: hi.len(), rates: max_step.len(), hold: hold_pose.len() });
         }
         for i in 0..n {
             if !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i]) {
-                return Err(format!("safety: joint {i} has limits [{}, {}]", lo[i], hi[i]));
+                return Err(SafetyError::Limits { joint: i, lo: lo[i], hi: hi[i] });
             }
             if !(max_step[i].is_finite() && max_step[i] > 0.0) {
-                return Err(format!("safety: joint {i} has rate limit {} rad/tick", max_step[i]));
+                return Err(SafetyError::Rate { joint: i, step: max_step[i] });
             }
         }
         let hold: Vec<f64> =
@@ -175,10 +186,10 @@ impl SafetyFilter {
 
     /// From a robot: limits from each joint's `range`, rates from its group, hold
     /// pose from `default_pos`; joints in profile order, body then hands.
-    pub fn from_robot(robot: &Robot, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, String> {
+    pub fn from_robot(robot: &Robot, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, SafetyError> {
         for g in cfg.group_rate_rad_per_s.keys() {
             if robot.group(g).is_none() {
-                return Err(format!("safety.group_rate_rad_per_s names group '{g}', which robot {} does not have", robot.name));
+                return Err(SafetyError::UnknownGroup { group: g.clone(), robot: robot.name.clone() });
             }
         }
         let nb = robot.body_joints.len();
@@ -208,7 +219,7 @@ impl SafetyFilter {
     /// once, without the blend or the rate limit, because that plant is placed at the
     /// operator's first pose. Needs the plant itself, so a physical robot's path
     /// cannot get this filter.
-    pub fn for_simulated_plant(plant: &bodyhand_plant::LivePlant, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, String> {
+    pub fn for_simulated_plant(plant: &bodyhand_plant::LivePlant, dt: f64, cfg: &SafetyConfig) -> Result<SafetyFilter, SafetyError> {
         let mut f = SafetyFilter::from_robot(plant.robot(), dt, cfg)?;
         f.join = Join::PlaceAtFirst;
         Ok(f)

@@ -1,6 +1,6 @@
 //! The calibration fit recovers known parameters, and refuses unidentifiable pose sets.
 
-use bodyhand_calibrate::{calibrate, fit_triaxial, quat_to_mat, EffectorSample, Mode, PairSet, PosePair, RobotPose};
+use bodyhand_calibrate::{calibrate, fit_triaxial, quat_to_mat, EffectorSample, Mode, PairSet, PoseError, PosePair, RobotPose};
 use bodyhand_motion::canonical::HumanFrame;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -86,11 +86,11 @@ fn robot_pose_with_unknown_joint_or_out_of_range_is_refused() {
     let mut joints = BTreeMap::new();
     joints.insert("l_elbw".to_string(), 0.3);
     let pose = RobotPose { root_pos: [0.0, 0.0, 0.86], root_quat: [1.0, 0.0, 0.0, 0.0], joints };
-    assert!(pose.qpos(&robot).unwrap_err().contains("'l_elbw'"));
+    assert!(matches!(pose.qpos(&robot).unwrap_err(), PoseError::UnknownJoint { joint, .. } if joint == "l_elbw"));
     let mut joints = BTreeMap::new();
     joints.insert("l_knee".to_string(), 5.0);
     let pose = RobotPose { root_pos: [0.0, 0.0, 0.86], root_quat: [1.0, 0.0, 0.0, 0.0], joints };
-    assert!(pose.qpos(&robot).unwrap_err().contains("outside its range"));
+    assert!(matches!(pose.qpos(&robot).unwrap_err(), PoseError::OutOfRange { joint, value, .. } if joint == "l_knee" && value == 5.0));
 }
 
 /// Human poses that are the robot's own poses seen through known scales: the

@@ -67,7 +67,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
                 let b = Bvh::parse(&bytes).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
                 parse += t0.elapsed().as_secs_f64();
                 let t1 = Instant::now();
-                let d = bodyhand_motion::rig::detect_mapping(&b, &name).map_err(anyhow::Error::msg)?;
+                let d = bodyhand_motion::rig::detect_mapping(&b, &name)?;
                 let c = bodyhand_motion::rig::convert(&b, &d.mapping, &name)?;
                 convert += t1.elapsed().as_secs_f64();
                 n = c.clip.frames.len();

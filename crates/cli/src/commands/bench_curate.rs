@@ -62,18 +62,18 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             dir
         }
     };
-    let files = list_clips(&input).map_err(anyhow::Error::msg)?;
+    let files = list_clips(&input)?;
     let out = a.work.join("curated");
     if out.exists() {
         std::fs::remove_dir_all(&out).with_context(|| format!("clearing {}", out.display()))?;
     }
-    let curator = Curator::new(&robot, CurateConfig::default()).map_err(anyhow::Error::msg)?;
+    let curator = Curator::new(&robot, CurateConfig::default())?;
     let threads = worker_threads();
     let pb = ctx.progress(files.len() as u64, "curate");
     let t0 = Instant::now();
-    let mut results = curate_corpus(&curator, &files, &out, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+    let mut results = curate_corpus(&curator, &files, &out, || pb.inc(1))?;
     let (coverage_ratio, _) = select_corpus(&mut results, &curator.cfg.selection, None);
-    write_decisions(&results, &out).map_err(anyhow::Error::msg)?;
+    write_decisions(&results, &out)?;
     let secs = t0.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let hours: f64 = results.iter().map(|r| r.hours).sum();

@@ -83,7 +83,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         ..defaults
     };
     let cfg_tol = cfg.relative_cost_tolerance;
-    let retargeter = Retargeter::new(&robot, &cal, cfg).map_err(anyhow::Error::msg)?;
+    let retargeter = Retargeter::new(&robot, &cal, cfg)?;
     let mut ik = retargeter.solver();
     let files = motion_files(&a.input)?;
     let files = &files[..files.len().min(a.max_clips)];

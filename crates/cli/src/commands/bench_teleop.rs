@@ -79,7 +79,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     // The measured path includes the tag check, as a keyed deployment runs it.
     let mut key = [0u8; 32];
     rand_chacha::ChaCha8Rng::seed_from_u64(a.seed).fill_bytes(&mut key);
-    let key = LinkKey::from_bytes(&key).map_err(anyhow::Error::msg)?;
+    let key = LinkKey::from_bytes(&key)?;
     let opts = ReplayOptions {
         rate_hz: 60.0,
         drop: a.drop,
@@ -90,7 +90,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         key: Some(key.clone()),
         ..ReplayOptions::default()
     };
-    opts.validate().map_err(anyhow::Error::msg)?;
+    opts.validate()?;
     // The command stream goes to a local socket nobody reads (the kernel discards it);
     // the robot's state is the command itself, reached at once (no physics), so the
     // residual runs with its full authority.

@@ -64,7 +64,7 @@ fn author(ctx: &Ctx, robot_path: &std::path::Path, out: &std::path::Path, render
     let seconds = t.elapsed().as_secs_f64();
     bodyhand_fileio::write_json_atomic(out, &pairs).with_context(|| format!("writing {}", out.display()))?;
     let rendered = match render {
-        Some(dir) => render_pairs(&robot, &pairs, dir).map_err(anyhow::Error::msg)?,
+        Some(dir) => render_pairs(&robot, &pairs, dir)?,
         None => vec![],
     };
     let v = json!({
@@ -107,7 +107,7 @@ fn fit(ctx: &Ctx, a: FitArgs) -> Result<()> {
         bodyhand_fileio::write_json_atomic(out, &cal).with_context(|| format!("writing {}", out.display()))?;
     }
     let rendered = match &a.render {
-        Some(dir) => render_pairs(&robot, &pairs, dir).map_err(anyhow::Error::msg)?,
+        Some(dir) => render_pairs(&robot, &pairs, dir)?,
         None => vec![],
     };
     let v = json!({

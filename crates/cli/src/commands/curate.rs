@@ -126,10 +126,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         _ => None,
     };
     if let Some(shard) = a.shard {
-        let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
-        let owned = shard.select(&list_clips_or_none(&input).map_err(anyhow::Error::msg)?).len();
+        let curator = Curator::new(&robot, cfg).with_context(|| format!("robot {}", a.robot.display()))?;
+        let owned = shard.select(&list_clips_or_none(&input)?).len();
         let pb = ctx.progress(owned as u64, "curate");
-        let results = curate_shard(&curator, &input, &out, shard, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+        let results = curate_shard(&curator, &input, &out, shard, || pb.inc(1))?;
         pb.finish_and_clear();
         let passed = results.iter().filter(|r| r.output.is_some()).count();
         let record = out.join(bodyhand_curate::shard::record_file(shard));
@@ -171,9 +171,9 @@ pub fn merge_dir(
     count: usize,
     target: Option<Target>,
 ) -> Result<serde_json::Value> {
-    let curator = Curator::new(robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", robot_path.display()))?;
-    let mut results = merge_shards(&curator, input, out, count).map_err(anyhow::Error::msg)?;
-    finish_corpus(&curator, &mut results, input, out, target).map_err(anyhow::Error::msg)
+    let curator = Curator::new(robot, cfg).with_context(|| format!("robot {}", robot_path.display()))?;
+    let mut results = merge_shards(&curator, input, out, count)?;
+    Ok(finish_corpus(&curator, &mut results, input, out, target)?)
 }
 
 /// Curates every clip of `input` into `out` (clips, records, decisions.jsonl,
@@ -187,12 +187,12 @@ pub fn curate_dir(
     out: &Path,
     target: Option<Target>,
 ) -> Result<serde_json::Value> {
-    let curator = Curator::new(robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", robot_path.display()))?;
-    let files = list_clips(input).map_err(anyhow::Error::msg)?;
+    let curator = Curator::new(robot, cfg).with_context(|| format!("robot {}", robot_path.display()))?;
+    let files = list_clips(input)?;
     let pb = ctx.progress(files.len() as u64, "curate");
-    let mut results = curate_corpus(&curator, &files, out, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+    let mut results = curate_corpus(&curator, &files, out, || pb.inc(1))?;
     pb.finish_and_clear();
-    finish_corpus(&curator, &mut results, input, out, target).map_err(anyhow::Error::msg)
+    Ok(finish_corpus(&curator, &mut results, input, out, target)?)
 }
 
 /// The funnel, coverage and rejection reasons of a [`curate_dir`] summary, one per line.
@@ -219,7 +219,7 @@ pub fn human_summary(summary: &serde_json::Value) -> String {
 fn descriptors(ctx: &Ctx, a: DescriptorArgs) -> Result<()> {
     let robot = Robot::load(&a.robot)?;
     let cfg = load_config(a.config.as_deref())?.for_robot(&robot);
-    let curator = Curator::new(&robot, cfg).map_err(anyhow::Error::msg).with_context(|| format!("robot {}", a.robot.display()))?;
+    let curator = Curator::new(&robot, cfg).with_context(|| format!("robot {}", a.robot.display()))?;
     let clip = RetargetedClip::load(&a.clip)?;
     let mut replay = curator.replay();
     let (desc, align) = curator.describe(&mut replay, clip).map_err(|e| anyhow::anyhow!("{}: {e}", a.clip.display()))?;

@@ -85,7 +85,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let regime = regime_of(&clip, &a.clip);
     if let Some(plot) = &a.plot {
         let title = format!("action gate: {} ({})", clip.name, regime.as_deref().unwrap_or("regime unknown"));
-        plot_gate_timeline(plot, &title, &gate, GATE_FPS).map_err(anyhow::Error::msg)?;
+        plot_gate_timeline(plot, &title, &gate, GATE_FPS)?;
     }
     if let Some(out) = &a.out {
         let per_frame = json!({ "clip": clip.name, "fps": GATE_FPS, "frames": gate });

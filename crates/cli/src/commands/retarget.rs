@@ -92,7 +92,7 @@ pub fn run_batch_labelled(
     shard: Option<Shard>,
     label: &str,
 ) -> Result<Manifest> {
-    let retargeter = Retargeter::new(robot, cal, IkConfig::default()).map_err(anyhow::Error::msg)?;
+    let retargeter = Retargeter::new(robot, cal, IkConfig::default())?;
     let count = shard.map(|s| s.select(files).len()).unwrap_or(files.len());
     let pb = ctx.progress(count as u64, label);
     let manifest = retarget_batch_shard(
@@ -107,7 +107,7 @@ pub fn run_batch_labelled(
                 let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
                 clip.regime = labels.get(stem).cloned();
             }
-            Ok(clip)
+            Ok::<_, String>(clip)
         },
         || pb.inc(1),
     )
@@ -137,7 +137,7 @@ fn summary(m: &Manifest) -> serde_json::Value {
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if let Some(n) = a.merge_shards {
         let files = motion_files(&a.input)?;
-        let m = merge_manifests(&a.out, n, &files).map_err(anyhow::Error::msg)?;
+        let m = merge_manifests(&a.out, n, &files)?;
         let frames: usize = m.clips.iter().map(|c| c.frames).sum();
         let v = json!({ "shards": n, "clips": m.clips.len(), "failed": m.failed.len(), "frames": frames, "manifest": a.out.join("manifest.json").display().to_string() });
         ctx.emit(&v, || {

@@ -59,7 +59,7 @@ pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
 
 fn init(ctx: &Ctx, mjcf: &Path, out: &Path, force: bool) -> Result<()> {
     anyhow::ensure!(mjcf.is_file(), "{}: MJCF file not found", mjcf.display());
-    let draft = draft_profile(mjcf, out).map_err(anyhow::Error::msg)?;
+    let draft = draft_profile(mjcf, out)?;
     let hands_path = out.with_file_name(format!("{}_hands.toml", out.file_stem().and_then(|s| s.to_str()).unwrap_or("robot")));
     for p in std::iter::once(out).chain(draft.hands_toml.as_ref().map(|_| hands_path.as_path())) {
         anyhow::ensure!(force || !p.exists(), "{}: already exists (pass --force to overwrite)", p.display());

@@ -330,21 +330,21 @@ pub fn build_suite_job(
         SuiteJob::Shard(s) => {
             super::retarget::run_batch_labelled(ctx, &robot, &cal, &files, &labels, &source, &retargeted, &[], Some(s), "retarget")?
         }
-        SuiteJob::Merge(n) => merge_manifests(&retargeted, n, &files).map_err(anyhow::Error::msg)?,
+        SuiteJob::Merge(n) => merge_manifests(&retargeted, n, &files)?,
     };
     let curated = out.join("curated");
-    let curator = Curator::new(&robot, curate_cfg).map_err(anyhow::Error::msg)?;
+    let curator = Curator::new(&robot, curate_cfg)?;
     let results = match job {
         SuiteJob::Whole => {
-            let clips = bodyhand_curate::list_clips(&retargeted).map_err(anyhow::Error::msg)?;
+            let clips = bodyhand_curate::list_clips(&retargeted)?;
             let pb = ctx.progress(clips.len() as u64, "curate");
-            let r = curate_corpus(&curator, &clips, &curated, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+            let r = curate_corpus(&curator, &clips, &curated, || pb.inc(1))?;
             pb.finish_and_clear();
             r
         }
         SuiteJob::Shard(s) => {
             let pb = ctx.progress(retarget_manifest.clips.len() as u64, "curate");
-            let r = curate_shard(&curator, &retargeted, &curated, s, || pb.inc(1)).map_err(anyhow::Error::msg)?;
+            let r = curate_shard(&curator, &retargeted, &curated, s, || pb.inc(1))?;
             pb.finish_and_clear();
             let record = json!({
                 "shard": s.to_string(),
@@ -361,9 +361,9 @@ pub fn build_suite_job(
                 curated: record["curated"].as_u64().unwrap_or(0) as usize,
             });
         }
-        SuiteJob::Merge(n) => merge_shards(&curator, &retargeted, &curated, n).map_err(anyhow::Error::msg)?,
+        SuiteJob::Merge(n) => merge_shards(&curator, &retargeted, &curated, n)?,
     };
-    bodyhand_curate::write_decisions(&results, &curated).map_err(anyhow::Error::msg)?;
+    bodyhand_curate::write_decisions(&results, &curated)?;
     let mut motions = Vec::new();
     let mut shortfall = Vec::new();
     for regime in regimes.iter().copied() {

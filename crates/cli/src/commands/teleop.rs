@@ -212,7 +212,7 @@ fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
         mode: a.mode.into(),
         key,
     };
-    opts.validate().map_err(anyhow::Error::msg)?;
+    opts.validate()?;
     let clip = a.source.load(&a.clip)?;
     if clip.frames.is_empty() {
         bail!("{}: the clip has no frames", a.clip.display());

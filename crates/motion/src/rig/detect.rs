@@ -224,8 +224,34 @@ fn is_ankle(c: &str) -> bool {
     (c.contains("foot") || c.contains("ankle")) && !c.contains("toe") && !c.contains("ball") && !c.contains("heel") && !is_helper(c)
 }
 
-/// Builds the mapping; `Err` is one sentence naming what could not be found.
-pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
+/// A BVH skeleton whose body could not be mapped from its names and tree.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: {problem}")]
+pub struct DetectError {
+    pub file: String,
+    pub problem: DetectProblem,
+}
+
+/// What the detector could not find.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DetectProblem {
+    #[error(
+        "cannot find the {side} {what}: no joint name with a side marker looks like a {what} ({joints} joints, e.g. {examples}); pass --mapping (bodyhand motion map-rig writes one to correct)"
+    )]
+    NoAnchor { side: &'static str, what: &'static str, joints: usize, examples: String },
+    #[error("the hands ({hands}) and ankles ({ankles}) do not hang off one spine (their common ancestors are {chest} and {pelvis})")]
+    NoSpine { hands: String, ankles: String, chest: String, pelvis: String },
+    #[error("no head: the chest joint {chest} has no branch besides the arms")]
+    NoHead { chest: String },
+    #[error("no {joint} above the {side} {below} {name}")]
+    NoJointAbove { joint: &'static str, side: &'static str, below: &'static str, name: String },
+    #[error("the {side} ankle {ankle} has no toe joint or End Site")]
+    NoToe { side: &'static str, ankle: String },
+}
+
+/// Builds the mapping; `Err` names the file and what could not be found.
+pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, DetectError> {
+    let fail = |problem: DetectProblem| DetectError { file: source.to_string(), problem };
     let n = bvh.joints.len();
     let children = bvh.children();
     let mut depth = vec![0usize; n];
@@ -238,14 +264,14 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
     let mut explain = Vec::new();
     let mut confidence = 1.0f64;
 
-    let anchor = |side: Side, what: &str, want: &dyn Fn(&str) -> bool| -> Result<usize, String> {
+    let anchor = |side: Side, what: &'static str, want: &dyn Fn(&str) -> bool| -> Result<usize, DetectError> {
         find_anchor(&t, side, want).ok_or_else(|| {
-            format!(
-                "cannot find the {} {what}: no joint name with a side marker looks like a {what} ({} joints, e.g. {}); pass --mapping (bodyhand motion map-rig writes one to correct)",
-                if side == Side::Left { "left" } else { "right" },
-                n,
-                bvh.joints.iter().take(6).map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
-            )
+            fail(DetectProblem::NoAnchor {
+                side: if side == Side::Left { "left" } else { "right" },
+                what,
+                joints: n,
+                examples: bvh.joints.iter().take(6).map(|j| j.name.as_str()).collect::<Vec<_>>().join(", "),
+            })
         })
     };
     let hands = [anchor(Side::Left, "hand", &is_hand)?, anchor(Side::Right, "hand", &is_hand)?];
@@ -256,15 +282,12 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
     let legs = t.lca(ankles[0], ankles[1]);
     let pelvis = if t.is_ancestor(legs, chest) { legs } else { t.lca(legs, chest) };
     if !t.is_ancestor(pelvis, chest) || pelvis == chest || ankles.contains(&pelvis) || hands.contains(&chest) {
-        return Err(format!(
-            "{source}: the hands ({}, {}) and ankles ({}, {}) do not hang off one spine (their common ancestors are {} and {})",
-            t.name(hands[0]),
-            t.name(hands[1]),
-            t.name(ankles[0]),
-            t.name(ankles[1]),
-            t.name(chest),
-            t.name(pelvis)
-        ));
+        return Err(fail(DetectProblem::NoSpine {
+            hands: format!("{}, {}", t.name(hands[0]), t.name(hands[1])),
+            ankles: format!("{}, {}", t.name(ankles[0]), t.name(ankles[1])),
+            chest: t.name(chest).to_string(),
+            pelvis: t.name(pelvis).to_string(),
+        }));
     }
     let mut body: Vec<Option<Source>> = vec![None; 22];
     let mut set = |k: usize, s: Source, why: &str, explain: &mut Vec<String>| {
@@ -329,7 +352,7 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
                 .iter()
                 .filter(|&&c| !in_arm(c))
                 .max_by_key(|&&c| chain_len(&t, c))
-                .ok_or_else(|| format!("{source}: no head: the chest joint {} has no branch besides the arms", t.name(chest)))?;
+                .ok_or_else(|| fail(DetectProblem::NoHead { chest: t.name(chest).to_string() }))?;
             while let Some(&c) = t.children[j].iter().max_by_key(|&&c| chain_len(&t, c)) {
                 if t.children[c].is_empty() && !has_end(&t, c) && is_helper(&core(t.name(c))) {
                     break;
@@ -375,11 +398,11 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
         let knee = t
             .segment_start(ankle, pelvis)
             .filter(|&k| k != pelvis)
-            .ok_or_else(|| format!("{source}: no knee above the {side} ankle {}", t.name(ankle)))?;
+            .ok_or_else(|| fail(DetectProblem::NoJointAbove { joint: "knee", side, below: "ankle", name: t.name(ankle).to_string() }))?;
         let hip = t
             .segment_start(knee, pelvis)
             .filter(|&k| k != pelvis)
-            .ok_or_else(|| format!("{source}: no hip above the {side} knee {}", t.name(knee)))?;
+            .ok_or_else(|| fail(DetectProblem::NoJointAbove { joint: "hip", side, below: "knee", name: t.name(knee).to_string() }))?;
         set(LEG[s][0], joint(&t, hip), "segment start above the knee", &mut explain);
         set(LEG[s][1], joint(&t, knee), "segment start above the ankle", &mut explain);
         set(LEG[s][2], joint(&t, ankle), "joint named foot/ankle with a side marker", &mut explain);
@@ -390,17 +413,16 @@ pub fn detect_mapping(bvh: &Bvh, source: &str) -> Result<Detection, String> {
         match (toe, has_end(&t, ankle)) {
             (Some(c), _) => set(LEG[s][3], joint(&t, c), "child of the ankle (toe base)", &mut explain),
             (None, true) => set(LEG[s][3], end_of(&t, ankle), "the ankle's End Site (no toe joint)", &mut explain),
-            (None, false) => return Err(format!("{source}: the {side} ankle {} has no toe joint or End Site", t.name(ankle))),
+            (None, false) => return Err(fail(DetectProblem::NoToe { side, ankle: t.name(ankle).to_string() })),
         }
         let hand = hands[s];
         let elbow = t
             .segment_start(hand, chest)
             .filter(|&k| k != chest)
-            .ok_or_else(|| format!("{source}: no elbow above the {side} hand {}", t.name(hand)))?;
-        let shoulder = t
-            .segment_start(elbow, chest)
-            .filter(|&k| k != chest)
-            .ok_or_else(|| format!("{source}: no shoulder above the {side} elbow {}", t.name(elbow)))?;
+            .ok_or_else(|| fail(DetectProblem::NoJointAbove { joint: "elbow", side, below: "hand", name: t.name(hand).to_string() }))?;
+        let shoulder = t.segment_start(elbow, chest).filter(|&k| k != chest).ok_or_else(|| {
+            fail(DetectProblem::NoJointAbove { joint: "shoulder", side, below: "elbow", name: t.name(elbow).to_string() })
+        })?;
         match t.segment_start(shoulder, chest).filter(|&k| k != chest) {
             Some(c) => set(ARM[s][0], joint(&t, c), "segment start above the shoulder", &mut explain),
             None => {

@@ -173,10 +173,11 @@ impl RigMapping {
             "auto" => RestPose::Auto,
             s => return Err(bad(format!("rest_pose {s:?}: expected t-pose, from-geometry or auto"))),
         };
-        let body = read_table(&raw.body, &BODY_JOINTS, "body").map_err(bad)?;
-        let left = raw.left_hand.as_ref().map(|t| read_hand(t, "left_hand")).transpose().map_err(bad)?.unwrap_or_default();
-        let right = raw.right_hand.as_ref().map(|t| read_hand(t, "right_hand")).transpose().map_err(bad)?.unwrap_or_default();
-        let head_top = raw.head_top.as_ref().map(|v| read_source(v, "head_top")).transpose().map_err(bad)?;
+        let entry = |e: EntryError| bad(e.to_string());
+        let body = read_table(&raw.body, &BODY_JOINTS, "body").map_err(entry)?;
+        let left = raw.left_hand.as_ref().map(|t| read_hand(t, "left_hand")).transpose().map_err(entry)?.unwrap_or_default();
+        let right = raw.right_hand.as_ref().map(|t| read_hand(t, "right_hand")).transpose().map_err(entry)?.unwrap_or_default();
+        let head_top = raw.head_top.as_ref().map(|v| read_source(v, "head_top")).transpose().map_err(entry)?;
         Ok(RigMapping {
             name: raw.name,
             path: path.to_path_buf(),
@@ -286,10 +287,25 @@ impl Source {
 
 /// A hand section: per finger all four keypoints or none; `wrist` may be given (it is the
 /// body's wrist) and is otherwise ignored.
-fn read_hand(t: &toml::Table, section: &str) -> std::result::Result<[Option<[Source; 4]>; 5], String> {
+/// An entry of a rig mapping's tables that cannot be read.
+#[derive(Debug, thiserror::Error)]
+enum EntryError {
+    #[error("[{section}] names {name:?}, which is not a canonical name (expected one of {expected})")]
+    NotCanonical { section: String, name: String, expected: String },
+    #[error("[{section}] names part of the {finger} ({missing} missing): give all four of {finger}1..4 or none")]
+    PartialFinger { section: String, finger: &'static str, missing: String },
+    #[error("[{section}] lacks {name:?} (every one of the {count} entries is required)")]
+    Missing { section: String, name: String, count: usize },
+    #[error("{what}: expected {{ between = [\"A\", \"B\"], t = 0..2 }}")]
+    Between { what: String },
+    #[error("{what}: expected a BVH joint name, \"Joint/end\" or {{ between = [A, B], t }}")]
+    Source { what: String },
+}
+
+fn read_hand(t: &toml::Table, section: &str) -> std::result::Result<[Option<[Source; 4]>; 5], EntryError> {
     for k in t.keys() {
         if !HAND_KEYPOINTS.contains(&k.as_str()) {
-            return Err(format!("[{section}] names {k:?}, which is not a canonical name (expected one of {})", HAND_KEYPOINTS.join(", ")));
+            return Err(EntryError::NotCanonical { section: section.to_string(), name: k.clone(), expected: HAND_KEYPOINTS.join(", ") });
         }
     }
     let mut out: [Option<[Source; 4]>; 5] = Default::default();
@@ -301,10 +317,7 @@ fn read_hand(t: &toml::Table, section: &str) -> std::result::Result<[Option<[Sou
         }
         if present.len() != 4 {
             let missing: Vec<&str> = keys.iter().filter(|k| !t.contains_key(k.as_str())).map(|k| k.as_str()).collect();
-            return Err(format!(
-                "[{section}] names part of the {finger} ({}): give all four of {finger}1..4 or none",
-                missing.join(", ") + " missing"
-            ));
+            return Err(EntryError::PartialFinger { section: section.to_string(), finger, missing: missing.join(", ") });
         }
         let srcs: Vec<Source> =
             keys.iter().map(|k| read_source(&t[k.as_str()], &format!("[{section}] {k}"))).collect::<std::result::Result<_, _>>()?;
@@ -313,7 +326,7 @@ fn read_hand(t: &toml::Table, section: &str) -> std::result::Result<[Option<[Sou
     Ok(out)
 }
 
-fn read_source(v: &toml::Value, what: &str) -> std::result::Result<Source, String> {
+fn read_source(v: &toml::Value, what: &str) -> std::result::Result<Source, EntryError> {
     match v {
         toml::Value::String(s) if !s.trim().is_empty() => Ok(Source::parse(s)),
         toml::Value::Table(t) => {
@@ -323,24 +336,24 @@ fn read_source(v: &toml::Value, what: &str) -> std::result::Result<Source, Strin
                 (Some(ab), Some(tv), 2) if (0.0..=2.0).contains(&tv) => {
                     Ok(Source::Between { a: Box::new(read_source(&ab[0], what)?), b: Box::new(read_source(&ab[1], what)?), t: tv })
                 }
-                _ => Err(format!("{what}: expected {{ between = [\"A\", \"B\"], t = 0..2 }}")),
+                _ => Err(EntryError::Between { what: what.to_string() }),
             }
         }
-        _ => Err(format!("{what}: expected a BVH joint name, \"Joint/end\" or {{ between = [A, B], t }}")),
+        _ => Err(EntryError::Source { what: what.to_string() }),
     }
 }
 
-fn read_table(t: &toml::Table, names: &[&str], section: &str) -> std::result::Result<Vec<Source>, String> {
+fn read_table(t: &toml::Table, names: &[&str], section: &str) -> std::result::Result<Vec<Source>, EntryError> {
     for k in t.keys() {
         if !names.contains(&k.as_str()) {
-            return Err(format!("[{section}] names {k:?}, which is not a canonical name (expected one of {})", names.join(", ")));
+            return Err(EntryError::NotCanonical { section: section.to_string(), name: k.clone(), expected: names.join(", ") });
         }
     }
     names
         .iter()
         .map(|n| match t.get(*n) {
             Some(v) => read_source(v, &format!("[{section}] {n}")),
-            None => Err(format!("[{section}] lacks {n:?} (every one of the {} entries is required)", names.len())),
+            None => Err(EntryError::Missing { section: section.to_string(), name: n.to_string(), count: names.len() }),
         })
         .collect()
 }

@@ -9,6 +9,6 @@ mod mapping;
 mod neutral_hand;
 
 pub use convert::{convert, convert_with, parse_axis, to_canonical, unit_scale, Conversion, ConvertOptions, RestKind, UpAxisChoice};
-pub use detect::{detect_mapping, Detection};
+pub use detect::{detect_mapping, DetectError, DetectProblem, Detection};
 pub use mapping::{detect_rig, load_rig_dir, LengthUnit, RestPose, RigMapping, Source, UpAxis, FINGERS};
 pub use neutral_hand::neutral_open_hand;

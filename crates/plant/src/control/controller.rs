@@ -12,6 +12,7 @@ use crate::control::state::RobotState;
 use crate::control::tracker::{BodyTracker, TrackerInfo};
 use crate::control::window::ReferenceWindow;
 use bodyhand_coordination::{merge_commands, GateMultipliers, MergeLayout};
+use bodyhand_learn::env::StateError;
 use bodyhand_learn::inference::{ActorScratch, DeployedActor};
 use bodyhand_robot::Robot;
 use rand_chacha::ChaCha8Rng;
@@ -237,13 +238,13 @@ impl Controller {
     }
 
     /// Restores a state saved by [`Controller::save`] on a controller of the same robot.
-    pub fn restore(&mut self, s: &ControllerState) -> Result<(), String> {
+    pub fn restore(&mut self, s: &ControllerState) -> Result<(), StateError> {
         let n = self.merged.len();
         if s.a_body.len() != self.nb
             || s.q_hand.len() != n - self.nb
             || [&s.u, &s.merged, &s.applied, &s.prev_applied, &s.targets].iter().any(|v| v.len() != n)
         {
-            return Err("controller state does not match this robot".into());
+            return Err(StateError::Mismatch("controller state does not match this robot".into()));
         }
         self.a_body.copy_from_slice(&s.a_body);
         self.q_hand.copy_from_slice(&s.q_hand);
@@ -277,6 +278,16 @@ impl Clone for Controller {
     }
 }
 
+/// A residual policy whose network sizes do not fit the controller it should drive.
+#[derive(Debug, thiserror::Error)]
+#[error("the policy has {inputs} inputs / {outputs} outputs, this robot's residual needs {needs_inputs} / {needs_outputs}")]
+pub struct PolicySizeError {
+    pub inputs: usize,
+    pub outputs: usize,
+    pub needs_inputs: usize,
+    pub needs_outputs: usize,
+}
+
 /// An exported residual actor with its per-thread buffers (deterministic raw heads u).
 pub struct ResidualPolicy {
     pub actor: Arc<DeployedActor>,
@@ -293,13 +304,10 @@ impl ResidualPolicy {
 
     /// Whether the actor fits `controller`'s observation and residual sizes; the error
     /// names the first mismatch.
-    pub fn check(&self, controller: &Controller) -> Result<(), String> {
+    pub fn check(&self, controller: &Controller) -> Result<(), PolicySizeError> {
         let (o, a) = (controller.observation_dim(), controller.residual_dim());
         if self.actor.obs_dim != o || self.actor.action_dim != a {
-            return Err(format!(
-                "the policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}",
-                self.actor.obs_dim, self.actor.action_dim
-            ));
+            return Err(PolicySizeError { inputs: self.actor.obs_dim, outputs: self.actor.action_dim, needs_inputs: o, needs_outputs: a });
         }
         Ok(())
     }

@@ -9,8 +9,10 @@
 
 use crate::control::state::RobotState;
 use crate::control::tracker::{BodyTracker, TrackerInfo};
-use crate::control::tracker_observation::TrackerObservation;
+use crate::control::tracker_observation::{InterfaceProblem, TrackerInterfaceError, TrackerObservation};
 use crate::control::window::ReferenceWindow;
+use crate::error::PlantError;
+use bodyhand_learn::env::StateError;
 use bodyhand_learn::inference::{ActorScratch, DeployedActor};
 use bodyhand_robot::Robot;
 use std::path::Path;
@@ -31,23 +33,28 @@ pub struct LearnedTracker {
 }
 
 impl LearnedTracker {
-    pub fn load(path: &Path, robot: &Robot) -> Result<LearnedTracker, String> {
-        let actor = DeployedActor::load(path).map_err(|e| format!("{e:#}"))?;
+    pub fn load(path: &Path, robot: &Robot) -> Result<LearnedTracker, PlantError> {
+        let actor = DeployedActor::load(path)?;
         let meta = actor.metadata_props().to_vec();
-        Self::new(actor, &meta, path, robot)
+        Ok(Self::new(actor, &meta, path, robot)?)
     }
 
     /// The tracker of `actor`, declared by its ONNX `metadata_props` (`meta`); `path`
     /// names it in errors and reports.
-    pub fn new(actor: DeployedActor, meta: &[(String, String)], path: &Path, robot: &Robot) -> Result<LearnedTracker, String> {
+    pub fn new(
+        actor: DeployedActor,
+        meta: &[(String, String)],
+        path: &Path,
+        robot: &Robot,
+    ) -> Result<LearnedTracker, TrackerInterfaceError> {
         let interface = TrackerObservation::from_metadata(meta, path, robot)?;
         let n = interface.joints.len();
         let total = interface.dim();
         if total != actor.obs_dim {
-            return Err(format!("{}: the observation terms add up to {total} values, the network takes {}", path.display(), actor.obs_dim));
+            return Err(InterfaceProblem::ObservationSize { terms: total, network: actor.obs_dim }.of(path));
         }
         if actor.action_dim != n {
-            return Err(format!("{}: the network has {} outputs for {n} joints", path.display(), actor.action_dim));
+            return Err(InterfaceProblem::ActionSize { outputs: actor.action_dim, joints: n }.of(path));
         }
         let body = robot.body_joints.iter().map(|j| (j.default_pos, j.action_scale, j.qpos_adr)).collect();
         let scratch = actor.scratch();
@@ -112,10 +119,10 @@ impl BodyTracker for LearnedTracker {
         self.last_offset.iter().copied().chain(self.last_raw.iter().map(|a| *a as f64)).collect()
     }
 
-    fn load_state(&mut self, state: &[f64]) -> Result<(), String> {
+    fn load_state(&mut self, state: &[f64]) -> Result<(), StateError> {
         let n = self.last_raw.len();
         if state.len() != 2 * n {
-            return Err(format!("tracker '{}': {} state values, {} expected", self.info.name, state.len(), 2 * n));
+            return Err(StateError::Mismatch(format!("tracker '{}': {} state values, {} expected", self.info.name, state.len(), 2 * n)));
         }
         self.last_offset.copy_from_slice(&state[..n]);
         for (r, s) in self.last_raw.iter_mut().zip(&state[n..]) {

@@ -29,9 +29,9 @@ pub mod tracker_observation;
 pub mod window;
 
 pub use actuation::{actuate, Anchor};
-pub use controller::{Controller, ControllerState, ResidualPolicy};
+pub use controller::{Controller, ControllerState, PolicySizeError, ResidualPolicy};
 pub use learned_tracker::LearnedTracker;
 pub use state::RobotState;
 pub use tracker::{BodyTracker, ReferenceTracker, TrackerInfo};
-pub use tracker_observation::{Term as TrackerTerm, TrackerObservation};
+pub use tracker_observation::{InterfaceProblem, Term as TrackerTerm, TrackerInterfaceError, TrackerObservation};
 pub use window::{ClipWindow, ReferenceFrame, ReferenceWindow, HORIZON};

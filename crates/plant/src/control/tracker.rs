@@ -9,6 +9,7 @@
 
 use crate::control::state::RobotState;
 use crate::control::window::ReferenceWindow;
+use bodyhand_learn::env::StateError;
 use bodyhand_robot::{JointInfo, Robot};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -40,11 +41,11 @@ pub trait BodyTracker: Send + Sync {
     }
 
     /// Restores what [`BodyTracker::save_state`] returned.
-    fn load_state(&mut self, state: &[f64]) -> Result<(), String> {
+    fn load_state(&mut self, state: &[f64]) -> Result<(), StateError> {
         if state.is_empty() {
             Ok(())
         } else {
-            Err(format!("tracker '{}' keeps no state, {} values given", self.info().name, state.len()))
+            Err(StateError::Mismatch(format!("tracker '{}' keeps no state, {} values given", self.info().name, state.len())))
         }
     }
 }
@@ -92,5 +93,5 @@ pub fn load(spec: &str, robot: &Robot) -> Result<Box<dyn BodyTracker>, crate::er
     if !path.is_file() {
         return Err(crate::error::PlantError::TrackerSpec { spec: spec.to_string() });
     }
-    Ok(Box::new(crate::control::learned_tracker::LearnedTracker::load(path, robot).map_err(crate::error::PlantError::LearnedTracker)?))
+    Ok(Box::new(crate::control::learned_tracker::LearnedTracker::load(path, robot)?))
 }

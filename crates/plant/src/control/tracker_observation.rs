@@ -31,7 +31,7 @@ use crate::geometry::{v, Mat3};
 use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
 use bodyhand_robot::Robot;
 use nalgebra::Vector3;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Term {
@@ -112,21 +112,64 @@ pub struct TrackerObservation {
     pub offset_reference: bool,
 }
 
-fn list<'a>(meta: &'a [(String, String)], key: &str, file: &Path) -> Result<Vec<&'a str>, String> {
+/// A learned tracker's ONNX file whose declared interface this robot cannot run.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {problem}", file.display())]
+pub struct TrackerInterfaceError {
+    pub file: PathBuf,
+    pub problem: InterfaceProblem,
+}
+
+/// What in a tracker's `metadata_props` (or network sizes) does not fit.
+#[derive(Debug, thiserror::Error)]
+pub enum InterfaceProblem {
+    #[error("the tracker's metadata has no '{0}'")]
+    MissingKey(String),
+    #[error("metadata '{0}' is not a list of numbers")]
+    NotNumbers(String),
+    #[error("metadata '{key}' has {values} values for {joints} joints")]
+    ListLength { key: String, values: usize, joints: usize },
+    #[error("the tracker drives joint '{joint}', which {robot} does not have among its body joints")]
+    UnknownJoint { joint: String, robot: String },
+    #[error("the tracker was trained with Kp {trained} on '{joint}', the robot's actuator has {actual}")]
+    Stiffness { joint: String, trained: f64, actual: f64 },
+    #[error("action_scale of '{joint}' must be positive, got {value}")]
+    ActionScale { joint: String, value: f64 },
+    #[error("anchor body '{0}' is not the robot's root body; only root-anchored trackers are supported")]
+    Anchor(String),
+    #[error("action_offset '{0}' is neither 'default' nor 'reference'")]
+    ActionOffset(String),
+    #[error("future_offsets '{value}' must be frame offsets 1..{max}")]
+    FutureOffsets { value: String, max: usize },
+    #[error("unknown observation term '{0}'")]
+    UnknownTerm(String),
+    #[error("the observation terms add up to {terms} values, the network takes {network}")]
+    ObservationSize { terms: usize, network: usize },
+    #[error("the network has {outputs} outputs for {joints} joints")]
+    ActionSize { outputs: usize, joints: usize },
+}
+
+impl InterfaceProblem {
+    pub fn of(self, file: &Path) -> TrackerInterfaceError {
+        TrackerInterfaceError { file: file.to_path_buf(), problem: self }
+    }
+}
+
+fn list<'a>(meta: &'a [(String, String)], key: &str, file: &Path) -> Result<Vec<&'a str>, TrackerInterfaceError> {
     meta.iter()
         .find(|(k, _)| k == key)
         .map(|(_, v)| v.split(',').map(str::trim).filter(|s| !s.is_empty()).collect())
-        .ok_or_else(|| format!("{}: the tracker's metadata has no '{key}'", file.display()))
+        .ok_or_else(|| InterfaceProblem::MissingKey(key.to_string()).of(file))
 }
 
-fn floats(meta: &[(String, String)], key: &str, n: usize, file: &Path) -> Result<Vec<f64>, String> {
+fn floats(meta: &[(String, String)], key: &str, n: usize, file: &Path) -> Result<Vec<f64>, TrackerInterfaceError> {
     let v = list(meta, key, file)?;
     let parsed: Result<Vec<f64>, _> = v.iter().map(|s| s.parse::<f64>()).collect();
-    let parsed = parsed.map_err(|_| format!("{}: metadata '{key}' is not a list of numbers", file.display()))?;
+    let parsed = parsed.map_err(|_| InterfaceProblem::NotNumbers(key.to_string()).of(file))?;
     match parsed.len() {
         1 => Ok(vec![parsed[0]; n]),
         k if k == n => Ok(parsed),
-        k => Err(format!("{}: metadata '{key}' has {k} values for {n} joints", file.display())),
+        k => Err(InterfaceProblem::ListLength { key: key.to_string(), values: k, joints: n }.of(file)),
     }
 }
 
@@ -148,7 +191,7 @@ impl TrackerObservation {
     }
 
     /// The interface an ONNX file declares in `meta`; `path` names it in errors.
-    pub fn from_metadata(meta: &[(String, String)], path: &Path, robot: &Robot) -> Result<TrackerObservation, String> {
+    pub fn from_metadata(meta: &[(String, String)], path: &Path, robot: &Robot) -> Result<TrackerObservation, TrackerInterfaceError> {
         let names = list(meta, "joint_names", path)?;
         let n = names.len();
         let mut joints = Vec::with_capacity(n);
@@ -156,38 +199,32 @@ impl TrackerObservation {
         let scales = floats(meta, "action_scale", n, path)?;
         let stiffness = meta.iter().any(|(k, _)| k == "joint_stiffness").then(|| floats(meta, "joint_stiffness", n, path)).transpose()?;
         for (i, name) in names.iter().enumerate() {
-            let b = robot.body_joints.iter().position(|j| j.name == *name).ok_or_else(|| {
-                format!("{}: the tracker drives joint '{name}', which {} does not have among its body joints", path.display(), robot.name)
-            })?;
+            let b = robot
+                .body_joints
+                .iter()
+                .position(|j| j.name == *name)
+                .ok_or_else(|| InterfaceProblem::UnknownJoint { joint: name.to_string(), robot: robot.name.clone() }.of(path))?;
             let j = &robot.body_joints[b];
             if let Some(kp) = &stiffness {
                 if (kp[i] - j.kp).abs() > 0.02 * j.kp.abs().max(1e-9) {
-                    return Err(format!(
-                        "{}: the tracker was trained with Kp {} on '{name}', the robot's actuator has {}",
-                        path.display(),
-                        kp[i],
-                        j.kp
-                    ));
+                    return Err(InterfaceProblem::Stiffness { joint: name.to_string(), trained: kp[i], actual: j.kp }.of(path));
                 }
             }
             if !(scales[i].is_finite() && scales[i] > 0.0) {
-                return Err(format!("{}: action_scale of '{name}' must be positive, got {}", path.display(), scales[i]));
+                return Err(InterfaceProblem::ActionScale { joint: name.to_string(), value: scales[i] }.of(path));
             }
             joints.push(PolicyJoint { body: b, qpos_adr: j.qpos_adr, dof_adr: j.dof_adr, default: defaults[i], scale: scales[i] });
         }
         let anchor = meta.iter().find(|(k, _)| k == "anchor_body_name").map(|(_, v)| v.trim().to_string());
         if let Some(a) = &anchor {
             if robot.model.name_to_id(MjtObjBase::mjOBJ_BODY, a) != Some(robot.root_body) {
-                return Err(format!(
-                    "{}: anchor body '{a}' is not the robot's root body; only root-anchored trackers are supported",
-                    path.display()
-                ));
+                return Err(InterfaceProblem::Anchor(a.clone()).of(path));
             }
         }
         let offset_reference = match meta.iter().find(|(k, _)| k == "action_offset").map(|(_, v)| v.trim()) {
             None | Some("default") => false,
             Some("reference") => true,
-            Some(o) => return Err(format!("{}: action_offset '{o}' is neither 'default' nor 'reference'", path.display())),
+            Some(o) => return Err(InterfaceProblem::ActionOffset(o.to_string()).of(path)),
         };
         let future: Vec<usize> = match meta.iter().find(|(k, _)| k == "future_offsets") {
             None => Vec::new(),
@@ -195,11 +232,11 @@ impl TrackerObservation {
                 .split(',')
                 .map(|s| s.trim().parse::<usize>().ok().filter(|k| (1..HORIZON).contains(k)))
                 .collect::<Option<Vec<_>>>()
-                .ok_or_else(|| format!("{}: future_offsets '{v}' must be frame offsets 1..{}", path.display(), HORIZON - 1))?,
+                .ok_or_else(|| InterfaceProblem::FutureOffsets { value: v.clone(), max: HORIZON - 1 }.of(path))?,
         };
         let terms = list(meta, "observation_names", path)?
             .iter()
-            .map(|t| Term::parse(t).ok_or_else(|| format!("{}: unknown observation term '{t}'", path.display())))
+            .map(|t| Term::parse(t).ok_or_else(|| InterfaceProblem::UnknownTerm(t.to_string()).of(path)))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(TrackerObservation { terms, future, joints, offset_reference })
     }

@@ -9,6 +9,7 @@
 //! in proportion to the bin's recent failure rate (BeyondMimic's adaptive sampling), mixed
 //! with frame-uniform starts so no part of the corpus is forgotten.
 
+use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -33,20 +34,28 @@ impl Default for HarnessCurriculum {
 }
 
 impl HarnessCurriculum {
-    pub fn validate(&self) -> Result<(), String> {
-        let unit =
-            |name: &str, x: f64| if (0.0..=1.0).contains(&x) { Ok(()) } else { Err(format!("harness.{name} must be in [0, 1], got {x}")) };
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let unit = |name: &str, x: f64| {
+            if (0.0..=1.0).contains(&x) {
+                Ok(())
+            } else {
+                Err(InvalidSetting::new(format!("harness.{name}"), x, "must be in [0, 1]"))
+            }
+        };
         unit("initial_max", self.initial_max)?;
         unit("zero_share", self.zero_share)?;
         unit("step", self.step)?;
-        if !(self.lower_below >= 0.0 && self.raise_above.is_finite()) {
-            return Err(format!(
-                "harness.lower_below and raise_above must be non-negative falls per minute, got {} and {}",
-                self.lower_below, self.raise_above
-            ));
+        for (name, x) in [("lower_below", self.lower_below), ("raise_above", self.raise_above)] {
+            if !(x >= 0.0 && x.is_finite()) {
+                return Err(InvalidSetting::new(format!("harness.{name}"), x, "must be a non-negative number of falls per minute"));
+            }
         }
         if self.lower_below > self.raise_above {
-            return Err(format!("harness.lower_below ({}) must not exceed harness.raise_above ({})", self.lower_below, self.raise_above));
+            return Err(InvalidSetting::new(
+                "harness.lower_below",
+                self.lower_below,
+                format!("must not exceed harness.raise_above = {}", self.raise_above),
+            ));
         }
         Ok(())
     }

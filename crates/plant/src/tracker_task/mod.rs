@@ -18,6 +18,7 @@ pub mod vec_env;
 use crate::control::{TrackerObservation, TrackerTerm};
 use crate::error::PlantError;
 use crate::training::{default_robot, load_training_corpus};
+use bodyhand_fileio::InvalidSetting;
 use bodyhand_learn::config::TaskConfig;
 use bodyhand_robot::Robot;
 use curriculum::{HarnessCurriculum, StartSampling};
@@ -90,19 +91,19 @@ impl TrackerTaskConfig {
     pub fn parse(task: &TaskConfig) -> Result<TrackerTaskConfig, PlantError> {
         let cfg: TrackerTaskConfig =
             toml::Value::Table(task.params.clone()).try_into().map_err(|e| PlantError::TaskTable { task: TASK, source: Box::new(e) })?;
-        cfg.validate().map_err(|problem| PlantError::TaskInvalid { task: TASK, problem })?;
+        cfg.validate().map_err(|source| PlantError::TaskInvalid { task: TASK, source })?;
         Ok(cfg)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         for t in &self.observation {
-            TrackerTerm::parse(t).ok_or_else(|| format!("observation: unknown term '{t}'"))?;
+            TrackerTerm::parse(t).ok_or_else(|| InvalidSetting::new("observation", format!("'{t}'"), "is not a known term"))?;
         }
         if let Some(k) = self.future_offsets.iter().find(|k| !(1..crate::control::HORIZON).contains(k)) {
-            return Err(format!("future_offsets: {k} is not a frame offset in 1..{}", crate::control::HORIZON - 1));
+            return Err(InvalidSetting::new("future_offsets", k, format!("is not a frame offset in 1..{}", crate::control::HORIZON - 1)));
         }
         if !(0.0..=1.0).contains(&self.randomization_scale) {
-            return Err(format!("randomization_scale must be in [0, 1], got {}", self.randomization_scale));
+            return Err(InvalidSetting::new("randomization_scale", self.randomization_scale, "must be in [0, 1]"));
         }
         self.harness.validate()
     }

@@ -28,11 +28,11 @@ fn bad_configs_are_rejected_with_one_line() {
         ("[safety]\nhold_blend_s = 0.0\n", "hold_blend_s"),
         ("[link]\nstale_afer_s = 0.2\n", "stale_afer_s"),
     ] {
-        let e = TeleopConfig::parse(text).unwrap_err();
+        let e = TeleopConfig::parse(text).unwrap_err().to_string();
         assert!(e.contains(needle) && !e.contains('\n'), "{e}");
     }
     let robot = Robot::load(Path::new(ROOT).join("assets/robots/ao29/ao29.toml")).unwrap();
     let cfg = TeleopConfig::parse("[safety.group_rate_rad_per_s]\ntail = 1.0\n").unwrap();
     let e = SafetyFilter::from_robot(&robot, CONTROL_DT, &cfg.safety).unwrap_err();
-    assert!(e.contains("tail"), "{e}");
+    assert!(matches!(&e, bodyhand_teleop::SafetyError::UnknownGroup { group, .. } if group == "tail"), "{e}");
 }
