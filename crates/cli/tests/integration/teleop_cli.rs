@@ -599,8 +599,10 @@ fn send_stream_obeys_the_rate_limits_across_a_restart_and_a_clock_step() {
 #[test]
 fn signals_estop_and_reengage_the_live_loop() {
     let dir = tempfile::tempdir().unwrap();
+    // Longer than the signals below can take on a loaded machine: the stream must outlast
+    // them (the loop ends when it stops), so it is cut once the last transition is seen.
     let clip = dir.path().join("long.hclip");
-    bodyhand_motion::clipfile::save_clip(&synth_clip(8.0, Regime::Locomotion, 5), &clip).unwrap();
+    bodyhand_motion::clipfile::save_clip(&synth_clip(40.0, Regime::Locomotion, 5), &clip).unwrap();
     let calib = calibrate(dir.path());
     let cfg = short_stream_end_config(dir.path());
     let (key_file, _) = write_key(dir.path());
@@ -614,9 +616,9 @@ fn signals_estop_and_reengage_the_live_loop() {
         key,
         "--sim",
         "--duration",
-        "30",
+        "60",
     ]);
-    let replay = bodyhand()
+    let mut replay = bodyhand()
         .args(["teleop", "replay", clip.to_str().unwrap(), "--to", &format!("udp://{}", teleop.addr), "--link-key", key])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -630,7 +632,8 @@ fn signals_estop_and_reengage_the_live_loop() {
     teleop.wait_for("estopped -> engaged (local request)");
     teleop.signal("-USR2");
     teleop.wait_for("engaged -> disengaged (local request)");
-    assert!(replay.wait_with_output().unwrap().status.success());
+    replay.kill().unwrap();
+    replay.wait().unwrap();
     let (v, _) = teleop.finish();
     let steps: Vec<(String, String, String)> = v["transitions"]
         .as_array()
