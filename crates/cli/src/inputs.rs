@@ -58,7 +58,9 @@ pub struct MotionSource {
     /// Directory of rig mappings tried when the joint names and tree give no mapping.
     #[arg(long, default_value = "assets/rigs")]
     pub rigs: PathBuf,
-    /// SMPL-family body model .npz for AMASS / GRAB parameter files.
+    /// SMPL-family body model .npz for AMASS / GRAB parameter files, or a directory of
+    /// them (the one whose path names the file's gender, e.g. SMPLX_FEMALE.npz or
+    /// smplh/male/model.npz; `neutral` for a file without a gender).
     #[arg(long)]
     pub body_model: Option<PathBuf>,
     /// BVH length unit: m, cm, mm, inch, cmu (inch / 0.45) or metres per unit
@@ -161,6 +163,13 @@ impl MotionSource {
         Ok((bvh, choice, conv))
     }
 
+    /// Loads an SMPL-family parameter file with `--body-model` (a model file, or a
+    /// directory holding one per gender).
+    pub fn convert_smpl(&self, path: &Path) -> Result<bodyhand_motion::smpl::SmplConversion> {
+        let model = self.body_model.as_ref().ok_or_else(|| InputError::BodyModel { file: path.to_path_buf() })?;
+        Ok(bodyhand_motion::smpl::load_smpl_clip(path, model)?)
+    }
+
     pub fn load(&self, path: &Path) -> Result<HumanClip> {
         if bodyhand_motion::clipfile::is_clip_file(path) {
             return Ok(bodyhand_motion::clipfile::load_clip(path)?);
@@ -168,10 +177,7 @@ impl MotionSource {
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         match ext.as_str() {
             "bvh" => Ok(self.convert_bvh(path)?.2.clip),
-            "npz" => {
-                let model = self.body_model.as_ref().ok_or_else(|| InputError::BodyModel { file: path.to_path_buf() })?;
-                Ok(bodyhand_motion::smpl::load_smpl_clip(path, model)?.clip)
-            }
+            "npz" => Ok(self.convert_smpl(path)?.clip),
             _ => Err(InputError::Format { file: path.to_path_buf() }),
         }
     }

@@ -163,6 +163,50 @@ impl<R: Read + Seek> NpzArchive<R> {
     }
 }
 
+impl<R: Read + Seek> NpzArchive<R> {
+    /// The pickle stream of an object array (`descr` `'|O'`, as `np.savez` writes a dict
+    /// or a list), up to `max_bytes`; `Ok(None)` when absent or not an object array. The
+    /// bytes are not unpickled here: a reader decodes only the types it knows.
+    pub fn object_pickle(&mut self, name: &str, max_bytes: u64) -> std::io::Result<Option<Vec<u8>>> {
+        let file = format!("{name}.npy");
+        let mut entry = match self.zip.by_name(&file) {
+            Ok(e) => e,
+            Err(zip::result::ZipError::FileNotFound) => return Ok(None),
+            Err(zip::result::ZipError::Io(e)) => return Err(e),
+            Err(e) => return Err(invalid_data(e)),
+        };
+        let mut pre = [0u8; 10];
+        entry.read_exact(&mut pre).map_err(|_| invalid_data(format!("array {name:?}: truncated .npy header")))?;
+        if &pre[..6] != b"\x93NUMPY" {
+            return Err(invalid_data(format!("array {name:?}: no NUMPY magic")));
+        }
+        let len = match pre[6] {
+            1 => u16::from_le_bytes([pre[8], pre[9]]) as usize,
+            2 | 3 => {
+                let mut b = [0u8; 2];
+                entry.read_exact(&mut b)?;
+                u32::from_le_bytes([pre[8], pre[9], b[0], b[1]]) as usize
+            }
+            v => return Err(invalid_data(format!("array {name:?}: unknown .npy version {v}"))),
+        };
+        if len > MAX_HEADER_BYTES {
+            return Err(invalid_data(format!("array {name:?}: .npy header of {len} bytes")));
+        }
+        let mut header = vec![0u8; len];
+        entry.read_exact(&mut header)?;
+        let header = String::from_utf8_lossy(&header);
+        if !(header.contains("'descr': '|O'") || header.contains("'descr': 'O'")) {
+            return Ok(None);
+        }
+        let mut body = Vec::new();
+        entry.by_ref().take(max_bytes + 1).read_to_end(&mut body)?;
+        if body.len() as u64 > max_bytes {
+            return Err(invalid_data(format!("array {name:?}: object array over {max_bytes} bytes")));
+        }
+        Ok(Some(body))
+    }
+}
+
 /// Reading side: arrays by name, with their shapes.
 pub struct NpzIn<R: Read + Seek> {
     archive: NpzArchive<R>,

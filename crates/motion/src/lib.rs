@@ -9,6 +9,7 @@ pub mod canonical;
 pub mod clipfile;
 pub mod error;
 pub mod ops;
+pub mod pickle;
 pub mod rig;
 pub mod smpl;
 pub mod synth;

@@ -7,17 +7,29 @@
 //! integer dtype. Joints: J_regressor · (v_template + shapedirs · betas), then rigid forward
 //! kinematics with the axis-angle poses (no pose blend shapes, no skinning).
 //!
-//! Parameter layouts:
-//! - AMASS: `poses` (N, 3J), `trans` (N,3), `betas` (B) or (1,B), `mocap_framerate` or
-//!   `mocap_frame_rate` (scalar). J = 52 for SMPL+H (156 values), 55 for SMPL-X (165).
+//! Parameter layouts (told apart by their keys):
+//! - AMASS SMPL+H / SMPL-X: `poses` (N, 3J), `trans` (N,3), `betas` (B), (1,B) or
+//!   (N,B), `mocap_framerate` or `mocap_frame_rate` (scalar); optional `gender` (`<U` or
+//!   `|S` string), `surface_model_type` (checked against J), `num_betas`. J = 52 for
+//!   SMPL+H (156 values), 55 for SMPL-X (165), 24 for SMPL (72).
+//! - AMASS split keys (SMPL-X stage-ii files, and SMPL+H files processed that way):
+//!   `root_orient` (N,3), `pose_body` (N,63), `pose_hand` (N,90), `pose_jaw` (N,3),
+//!   `pose_eye` (N,6), `trans`; SMPL-X when `surface_model_type` says so or jaw/eye poses
+//!   are present, else SMPL+H. A missing hand/jaw/eye block is the rest pose.
 //! - GRAB: GRAB's `.npz` keeps `body` / `lhand` / `rhand` as pickled dicts (object arrays),
 //!   which only Python can read. Flatten the body's parameter dict first:
-//!   `np.savez(out, framerate=d['framerate'], **{'body.params.'+k: v for k, v in d['body'].item()['params'].items()})`.
+//!   `np.savez(out, framerate=d['framerate'], gender=d['gender'], **{'body.params.'+k: v for k, v in d['body'].item()['params'].items()})`.
 //!   Read keys (each also accepted without the `body.params.` prefix): `fullpose` (N,165),
 //!   or `global_orient` (N,3) + `body_pose` (N,63) + `left_hand_pose` (N,45) +
-//!   `right_hand_pose` (N,45) (jaw and eyes zero); `transl` (N,3); optional `betas`;
-//!   `framerate` (scalar). The lhand/rhand MANO dicts are not needed: the body's SMPL-X
-//!   hand poses carry the same articulation.
+//!   `right_hand_pose` (N,45) (jaw and eyes zero; 24-value PCA hand poses are refused:
+//!   `fullpose` carries them decoded); `transl` (N,3); optional `betas`; `framerate`
+//!   (scalar). The lhand/rhand MANO dicts are not needed: the body's SMPL-X hand poses
+//!   carry the same articulation.
+//!
+//! The body model: a file, or a directory holding one per gender ([`find_body_model`]).
+//! Checks, as for BVH: the shaped model's height must be 1.0-2.3 m, the root's speed
+//! plausible for metres, and a hand whose pose never changes (AMASS subsets without hand
+//! capture) is the neutral open hand with its fingers masked.
 //!
 //! Hand poses are taken as full axis-angle rotations (the flat-hand-mean convention AMASS
 //! and GRAB store); a model's `hands_mean` is not added.
@@ -32,6 +44,7 @@
 
 use crate::canonical::{ClipFlags, HandFrame, HumanClip, HumanFrame};
 use crate::error::{MotionError, Result};
+use crate::pickle::{unpickle, Py};
 use crate::rig::neutral_open_hand;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
@@ -106,6 +119,32 @@ impl Npz {
             self.err(format!("has no array {name:?} (it has: {})", have.join(", ")))
         })
     }
+    /// An object array's pickle, decoded (GRAB's dict entries); `None` if absent or not
+    /// an object array.
+    fn pickled(&mut self, name: &str) -> Result<Option<Py>> {
+        // GRAB's body dicts are a few MB; contact maps of large objects more.
+        let raw = self.arch.object_pickle(name, 1 << 30).map_err(|e| self.err(e.to_string()))?;
+        match raw {
+            None => Ok(None),
+            Some(b) => unpickle(&b).map(Some).map_err(|e| self.err(format!("array {name:?}: {e}"))),
+        }
+    }
+
+    /// A string array's first entry (numpy `<U` or `|S`; 0-d as `np.savez` writes a str),
+    /// trimmed and lower-cased; `None` if absent or not a string array.
+    fn get_string(&mut self, name: &str) -> Result<Option<String>> {
+        use npyz::{DType, TypeChar};
+        let path = self.path.clone();
+        // An object array (GRAB keeps some strings that way) has no npyz dtype: not a string.
+        let Ok(Some(f)) = self.arch.by_name(name) else { return Ok(None) };
+        let DType::Plain(ts) = f.dtype() else { return Ok(None) };
+        if !matches!(ts.type_char(), TypeChar::UnicodeStr | TypeChar::ByteStr) {
+            return Ok(None);
+        }
+        let v: Vec<String> = f.into_vec::<String>().map_err(|e| MotionError::file(&path, format!("array {name:?}: {e}")))?;
+        Ok(v.first().map(|s| s.trim().to_ascii_lowercase()))
+    }
+
     fn names(&self) -> Vec<String> {
         self.arch.array_names().map(str::to_string).collect()
     }
@@ -219,8 +258,30 @@ pub struct SmplParams {
     /// N × 3 root translations (model units: metres).
     pub trans: Vec<f64>,
     pub betas: Vec<f64>,
-    /// "amass" or "grab".
+    /// "amass" (`poses`), "amass-split" (`root_orient` / `pose_body` / ...) or "grab".
     pub layout: &'static str,
+    /// `gender` as the file writes it (lower case), if it has one.
+    pub gender: Option<String>,
+    /// The body model the poses are for: the file's `surface_model_type`, else the one
+    /// its joint count says (24 smpl, 52 smplh, 55 smplx).
+    pub surface_model: String,
+    /// What the reader decided on the way (betas averaged, keys missing, ...), for `--explain`.
+    pub notes: Vec<String>,
+}
+
+/// Slots of the SMPL-X pose vector (joints, 3 values each): root 0, body 1-21, jaw 22,
+/// eyes 23-24, left hand 25-39, right hand 40-54. SMPL+H: root, body, hands 22-51.
+const SMPLX_SLOTS: [(&str, usize, usize); 5] =
+    [("pose_body", 3, 63), ("pose_jaw", 66, 3), ("pose_eye", 69, 6), ("pose_hand", 75, 90), ("root_orient", 0, 3)];
+const SMPLH_SLOTS: [(&str, usize, usize); 3] = [("pose_body", 3, 63), ("pose_hand", 66, 90), ("root_orient", 0, 3)];
+
+fn surface_for_joints(j: usize) -> &'static str {
+    match j {
+        24 => "smpl",
+        52 => "smplh",
+        55 => "smplx",
+        _ => "unknown",
+    }
 }
 
 impl SmplParams {
@@ -228,23 +289,80 @@ impl SmplParams {
         self.trans.len() / 3
     }
 
-    /// Reads an AMASS or (flattened) GRAB file, telling them apart by their keys.
+    /// Reads an AMASS (SMPL+H or SMPL-X, `poses` or the split `root_orient` / `pose_body`
+    /// / `pose_hand` / `pose_jaw` / `pose_eye` keys) or (flattened) GRAB file, telling them
+    /// apart by their keys.
     pub fn load(path: &Path) -> Result<SmplParams> {
         let mut z = Npz::open(path)?;
         let names = z.names();
         let has = |n: &str| names.iter().any(|x| x == n);
-        let params = if has("poses") {
-            let (poses, ps) = z.need("poses")?;
+        let mut notes = Vec::new();
+        let gender = z.get_string("gender")?;
+        let declared = z.get_string("surface_model_type")?;
+        let (layout, poses, ps, trans, ts, fps) = if has("poses") || has("root_orient") {
             let (trans, ts) = z.need("trans")?;
-            let betas = z.get("betas")?.map(|b| b.0).unwrap_or_default();
             let fps = match z.get("mocap_framerate")?.or(z.get("mocap_frame_rate")?) {
                 Some((v, _)) if v.len() == 1 => v[0],
                 _ => return Err(z.err("has no scalar mocap_framerate / mocap_frame_rate")),
             };
-            check_frames(&z, &ps, &ts)?;
-            SmplParams { fps, joints_per_frame: ps[1] as usize / 3, poses, trans, betas, layout: "amass" }
+            if has("poses") {
+                let (poses, ps) = z.need("poses")?;
+                ("amass", poses, ps, trans, ts, fps)
+            } else {
+                let n = ts.first().copied().unwrap_or(0) as usize;
+                let smplx = match declared.as_deref() {
+                    Some(s) => s.starts_with("smplx"),
+                    None => has("pose_jaw") || has("pose_eye"),
+                };
+                let (slots, width): (&[(&str, usize, usize)], usize) = if smplx { (&SMPLX_SLOTS, 165) } else { (&SMPLH_SLOTS, 156) };
+                let mut out = vec![0.0; n * width];
+                for &(key, start, w) in slots {
+                    let Some((v, s)) = z.get(key)? else {
+                        if matches!(key, "root_orient" | "pose_body") {
+                            return Err(z.err(format!("split AMASS layout without {key:?}")));
+                        }
+                        notes.push(format!("no {key}: zero (rest) rotations"));
+                        continue;
+                    };
+                    if s.len() != 2 || s[0] as usize != n || s[1] as usize != w {
+                        return Err(z.err(format!("{key} has shape {s:?}, expected ({n}, {w})")));
+                    }
+                    for f in 0..n {
+                        out[f * width + start..f * width + start + w].copy_from_slice(&v[f * w..(f + 1) * w]);
+                    }
+                }
+                ("amass-split", out, vec![n as u64, width as u64], trans, ts, fps)
+            }
         } else {
+            // GRAB as distributed: `body` a pickled {'params': {...}, 'vtemp': ...} dict.
+            let body = match z.pickled("body")? {
+                Some(v) => {
+                    let params = v.item().get("params").cloned();
+                    if params.is_none() {
+                        return Err(z.err("its pickled `body` entry has no 'params' dict"));
+                    }
+                    if let Some(Py::Str(t)) = v.item().get("vtemp") {
+                        notes.push(format!("GRAB subject template {t} is not read: the body model's own template (and height)"));
+                    }
+                    params
+                }
+                None => None,
+            };
             let mut grab = |k: &str| -> Result<Option<(Vec<f64>, Vec<u64>)>> {
+                if let Some(p) = &body {
+                    return match p.get(k) {
+                        Some(Py::Array { shape, data }) => {
+                            if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+                                return Err(z.err(format!("body params {k:?} has a non-finite value at flat index {i}")));
+                            }
+                            Ok(Some((data.clone(), shape.iter().map(|&d| d as u64).collect())))
+                        }
+                        Some(Py::Float(x)) => Ok(Some((vec![*x], vec![]))),
+                        Some(Py::Int(x)) => Ok(Some((vec![*x as f64], vec![]))),
+                        _ if k == "framerate" => z.get(k),
+                        _ => Ok(None),
+                    };
+                }
                 match z.get(&format!("body.params.{k}"))? {
                     Some(v) => Ok(Some(v)),
                     None => z.get(k),
@@ -261,12 +379,12 @@ impl SmplParams {
             } else {
                 None
             };
-            let betas = grab("betas")?.map(|b| b.0).unwrap_or_default();
             let fps = grab("framerate")?;
             let Some((trans, ts)) = trans else {
-                let hint =
-                    if has("body") { " (its `body` entry is a pickled dict; flatten it as the smpl module's doc shows)" } else { "" };
-                return Err(z.err(format!("neither AMASS (poses, trans) nor flattened GRAB (transl, fullpose) parameters{hint}")));
+                let hint = if has("body") { " (its `body` entry holds no transl)" } else { "" };
+                return Err(
+                    z.err(format!("neither AMASS (poses or root_orient, trans) nor flattened GRAB (transl, fullpose) parameters{hint}"))
+                );
             };
             let fps = match fps {
                 Some((v, _)) if v.len() == 1 => v[0],
@@ -281,6 +399,12 @@ impl SmplParams {
                     for ((p, w), name) in parts.iter().zip(widths).zip(["global_orient", "body_pose", "left_hand_pose", "right_hand_pose"])
                     {
                         let Some((v, s)) = p else { return Err(z.err(format!("GRAB layout without fullpose needs {name}"))) };
+                        if name.ends_with("hand_pose") && s.len() == 2 && s[1] as usize != w {
+                            return Err(z.err(format!(
+                                "{name} has {} values per frame: PCA hand components, which need the body model's hand basis; use fullpose",
+                                s[1]
+                            )));
+                        }
                         if s.len() != 2 || s[0] as usize != n || s[1] as usize != w {
                             return Err(z.err(format!("{name} has shape {s:?}, expected ({n}, {w})")));
                         }
@@ -299,14 +423,64 @@ impl SmplParams {
                 }
                 _ => unreachable!("parts is Some whenever fullpose is None"),
             };
-            check_frames(&z, &ps, &ts)?;
-            SmplParams { fps, joints_per_frame: ps[1] as usize / 3, poses, trans, betas, layout: "grab" }
+            ("grab", poses, ps, trans, ts, fps)
         };
-        if !(params.fps.is_finite() && params.fps > 0.0) {
-            return Err(z.err(format!("frame rate {} is not positive", params.fps)));
+        check_frames(&z, &ps, &ts)?;
+        let joints_per_frame = ps[1] as usize / 3;
+        let betas = read_betas(&mut z, ps[0] as usize, &mut notes)?;
+        let surface_model = match declared {
+            Some(d) => {
+                let d = d.trim().to_string();
+                let implied = surface_for_joints(joints_per_frame);
+                if implied != "unknown" && !d.starts_with(implied) {
+                    return Err(z.err(format!("surface_model_type is {d:?}, but the poses have {joints_per_frame} joints ({implied})")));
+                }
+                d
+            }
+            None => surface_for_joints(joints_per_frame).to_string(),
+        };
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(z.err(format!("frame rate {fps} is not positive")));
         }
-        Ok(params)
+        Ok(SmplParams { fps, joints_per_frame, poses, trans, betas, layout, gender, surface_model, notes })
     }
+}
+
+/// `betas` as (B), (1, B) or one row per frame (N, B; rows that differ are averaged),
+/// cut to `num_betas` when the file has it; none: the mean shape.
+fn read_betas(z: &mut Npz, frames: usize, notes: &mut Vec<String>) -> Result<Vec<f64>> {
+    let mut grab = |k: &str| -> Result<Option<(Vec<f64>, Vec<u64>)>> {
+        match z.get(k)? {
+            Some(v) => Ok(Some(v)),
+            None => z.get(&format!("body.params.{k}")),
+        }
+    };
+    let Some((v, s)) = grab("betas")? else {
+        notes.push("no betas: the body model's mean shape".into());
+        return Ok(Vec::new());
+    };
+    let mut betas = match s.as_slice() {
+        [] | [_] | [1, _] => v,
+        [rows, b] if *rows as usize == frames && *rows > 0 && *b > 0 => {
+            let (rows, b) = (*rows as usize, *b as usize);
+            let first = &v[..b];
+            if v.chunks(b).all(|r| r.iter().zip(first).all(|(x, y)| (x - y).abs() <= 1e-9)) {
+                first.to_vec()
+            } else {
+                notes.push(format!("betas differ between frames: their mean over {rows} frames"));
+                (0..b).map(|k| v.chunks(b).map(|r| r[k]).sum::<f64>() / rows as f64).collect()
+            }
+        }
+        _ => return Err(z.err(format!("betas have shape {s:?}, expected (B), (1, B) or ({frames}, B)"))),
+    };
+    if let Some((n, _)) = grab("num_betas")? {
+        if let Some(&n) = n.first() {
+            if n >= 0.0 && (n as usize) < betas.len() {
+                betas.truncate(n as usize);
+            }
+        }
+    }
+    Ok(betas)
 }
 
 fn check_frames(z: &Npz, ps: &[u64], ts: &[u64]) -> Result<()> {
@@ -322,12 +496,32 @@ fn check_frames(z: &Npz, ps: &[u64], ts: &[u64]) -> Result<()> {
     Ok(())
 }
 
-/// A converted SMPL clip and the world up axis found in the parameter file.
+/// Subject heights (m) a clip is accepted with, as for BVH (rig::convert).
+pub const PLAUSIBLE_HEIGHT_M: (f64, f64) = (1.0, 2.3);
+/// Root speeds (m/s, 95th percentile over the clip) above this mean `trans` is not in
+/// metres (or the file is corrupt): a sprinter peaks near 12 m/s.
+pub const MAX_ROOT_SPEED_M_S: f64 = 15.0;
+/// A hand whose pose values each vary by less than this (rad) over the clip was not
+/// captured: AMASS stores the same relaxed hand in every frame of a body-only subset.
+pub const STILL_HAND_RAD: f64 = 1e-6;
+
+/// A converted SMPL clip and what the conversion found.
 #[derive(Debug, Clone)]
 pub struct SmplConversion {
     pub clip: HumanClip,
     /// "+z" (AMASS) or "+y".
     pub world_up: String,
+    pub layout: &'static str,
+    pub gender: Option<String>,
+    pub surface_model: String,
+    /// The body model file used (chosen by gender when a directory was given).
+    pub body_model: String,
+    /// 95th percentile of the root speed (m/s).
+    pub root_speed_p95: f64,
+    /// Per hand (left, right): articulated in the file (a still hand is replaced by the
+    /// neutral open hand and masked, as a BVH without finger joints).
+    pub hands_captured: [bool; 2],
+    pub notes: Vec<String>,
 }
 
 fn exp_map(v: &[f64]) -> UnitQuaternion<f64> {
@@ -395,7 +589,27 @@ pub fn smpl_to_canonical(params: &SmplParams, model: &BodyModel, source: &str) -
     let world = if a == 2 { UnitQuaternion::identity() } else { c_model };
     let c_inv = c_model.inverse();
     let height = model.height(&params.betas);
+    if !(PLAUSIBLE_HEIGHT_M.0..=PLAUSIBLE_HEIGHT_M.1).contains(&height) {
+        return Err(MotionError::Invalid(format!(
+            "{source}: implausible subject height {height:.3} m from body model {} with the file's {} betas (expected {}-{} m; is it the model the file was fitted with?)",
+            model.path,
+            params.betas.len(),
+            PLAUSIBLE_HEIGHT_M.0,
+            PLAUSIBLE_HEIGHT_M.1
+        )));
+    }
+    let root_speed_p95 = root_speed_p95(&params.trans, params.fps);
+    if root_speed_p95 > MAX_ROOT_SPEED_M_S {
+        return Err(MotionError::Invalid(format!(
+            "{source}: the root moves at {root_speed_p95:.1} m/s (95th percentile over the clip; at most {MAX_ROOT_SPEED_M_S} expected): trans is not in metres, or the frame rate {} is wrong",
+            params.fps
+        )));
+    }
     let hands = model.hand_joints();
+    let hands_captured: [bool; 2] = std::array::from_fn(|side| match hands {
+        None => false,
+        Some(h) => hand_moves(&params.poses, nj, h[side], n),
+    });
     let frames: Vec<HumanFrame> = (0..n)
         .into_par_iter()
         .map_init(
@@ -413,7 +627,7 @@ pub fn smpl_to_canonical(params: &SmplParams, model: &BodyModel, source: &str) -
                 let hands: [HandFrame; 2] = std::array::from_fn(|side| {
                     let wrist = 20 + side;
                     let wq = world * rot[wrist] * c_inv;
-                    match hands {
+                    match hands.filter(|_| hands_captured[side]) {
                         None => neutral_open_hand(side, &(world * pos[wrist]), &wq, height),
                         Some(h) => {
                             let h0 = h[side];
@@ -454,15 +668,130 @@ pub fn smpl_to_canonical(params: &SmplParams, model: &BodyModel, source: &str) -
         source: source.to_string(),
         mapping: format!("{} body model {}", params.layout, model.path),
         regime: None,
-        flags: ClipFlags { no_fingers_in_source: hands.is_none(), mirrored: false, finger_mask: [hands.is_some(); 10] },
+        flags: ClipFlags {
+            no_fingers_in_source: !hands_captured[0] && !hands_captured[1],
+            mirrored: false,
+            finger_mask: std::array::from_fn(|k| hands_captured[k / 5]),
+        },
         mirror_of: None,
     };
-    Ok(SmplConversion { clip, world_up: if a == 2 { "+z".into() } else { "+y".into() } })
+    let mut notes = params.notes.clone();
+    for (side, name) in ["left", "right"].iter().enumerate() {
+        if hands.is_some() && !hands_captured[side] {
+            notes.push(format!("{name} hand pose is the same in every frame (not captured): the neutral open hand"));
+        }
+    }
+    Ok(SmplConversion {
+        clip,
+        world_up: if a == 2 { "+z".into() } else { "+y".into() },
+        layout: params.layout,
+        gender: params.gender.clone(),
+        surface_model: params.surface_model.clone(),
+        body_model: model.path.clone(),
+        root_speed_p95,
+        hands_captured,
+        notes,
+    })
 }
 
-/// Loads a parameter file and converts it with the body model at `model_path`.
+/// Whether any of a hand's 15 joints' pose values varies by more than [`STILL_HAND_RAD`].
+fn hand_moves(poses: &[f64], nj: usize, first_joint: usize, frames: usize) -> bool {
+    if frames < 2 {
+        return true;
+    }
+    (first_joint * 3..(first_joint + 15) * 3).any(|k| {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for f in 0..frames {
+            let v = poses[f * nj * 3 + k];
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        hi - lo > STILL_HAND_RAD
+    })
+}
+
+/// 95th percentile of the frame-to-frame root speed (m/s); 0 for a one-frame clip.
+fn root_speed_p95(trans: &[f64], fps: f64) -> f64 {
+    let mut v: Vec<f64> = trans
+        .chunks(3)
+        .zip(trans.chunks(3).skip(1))
+        .map(|(a, b)| ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt() * fps)
+        .collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * 0.95).round() as usize]
+}
+
+/// Loads a parameter file and converts it with the body model at `model_path`: a model
+/// `.npz`, or a directory of them from which the one for the file's gender and surface
+/// model is taken ([`find_body_model`]).
 pub fn load_smpl_clip(params_path: &Path, model_path: &Path) -> Result<SmplConversion> {
-    let model = BodyModel::load(model_path)?;
     let params = SmplParams::load(params_path)?;
+    let model_file = if model_path.is_dir() {
+        find_body_model(model_path, params.gender.as_deref(), &params.surface_model, params.joints_per_frame)?
+    } else {
+        model_path.to_path_buf()
+    };
+    let model = BodyModel::load(&model_file)?;
     smpl_to_canonical(&params, &model, &params_path.display().to_string())
+}
+
+/// The body model in `dir` (searched two levels deep: `SMPLX_MALE.npz`,
+/// `smplh/female/model.npz`, `male/model.npz` all fit) for a file's gender (`neutral`
+/// when it has none) and surface model: the `.npz` whose path, split into words, has the
+/// gender as a word, preferring one that also names the surface model; a file with the
+/// wrong joint count is skipped. Model files are read only as far as their joint count.
+pub fn find_body_model(dir: &Path, gender: Option<&str>, surface: &str, joints: usize) -> Result<std::path::PathBuf> {
+    let want = gender.unwrap_or("neutral").to_ascii_lowercase();
+    let mut files = Vec::new();
+    let mut stack = vec![(dir.to_path_buf(), 0usize)];
+    while let Some((d, depth)) = stack.pop() {
+        let entries = std::fs::read_dir(&d).map_err(|e| MotionError::io(&d, e))?;
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() && depth < 2 {
+                stack.push((p, depth + 1));
+            } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("npz")) {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    let words = |p: &Path| -> Vec<String> {
+        let rel = p.strip_prefix(dir).unwrap_or(p).with_extension("");
+        rel.to_string_lossy().split(|c: char| !c.is_ascii_alphanumeric()).map(|w| w.to_ascii_lowercase()).collect()
+    };
+    let mut best: Option<(usize, std::path::PathBuf)> = None;
+    for f in &files {
+        let w = words(f);
+        if !w.contains(&want) {
+            continue;
+        }
+        let score = usize::from(w.iter().any(|x| x == surface));
+        if best.as_ref().is_some_and(|(s, _)| *s >= score) {
+            continue;
+        }
+        if model_joint_count(f).is_some_and(|j| j == joints) {
+            best = Some((score, f.clone()));
+        }
+    }
+    best.map(|b| b.1).ok_or_else(|| {
+        MotionError::file(
+            dir,
+            format!(
+                "no {want} {surface} body model with {joints} joints among its {} .npz files (looked for the word {want:?} in their paths)",
+                files.len()
+            ),
+        )
+    })
+}
+
+/// The joint count of a body model file (its `kintree_table`'s columns), if readable.
+fn model_joint_count(path: &Path) -> Option<usize> {
+    let mut arch = bodyhand_fileio::npz::NpzArchive::open(path).ok()?;
+    let f = arch.by_name("kintree_table").ok()??;
+    let s = f.shape().to_vec();
+    (s.len() == 2).then(|| s[1] as usize)
 }

@@ -102,8 +102,28 @@ fn load_any(path: &Path, source: &MotionSource) -> Result<(HumanClip, Value)> {
         return Ok((load_clip(path)?, json!({"format": "canonical clip"})));
     }
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if ext == "npz" {
+        let c = source.convert_smpl(path)?;
+        let info = json!({
+            "format": "smpl parameters",
+            "layout": c.layout,
+            "surface_model": c.surface_model,
+            "gender": c.gender,
+            "body_model": c.body_model,
+            "rig_family": format!("smpl ({})", c.surface_model),
+            "rig_confidence": 1.0,
+            "unit_detected": "m",
+            "up_axis_detected": c.world_up,
+            "rest_pose": "t-pose",
+            "root_speed_p95_m_s": c.root_speed_p95,
+            "hands_captured": c.hands_captured,
+            "finger_mask": c.clip.flags.finger_mask,
+            "explain": c.notes,
+        });
+        return Ok((c.clip, info));
+    }
     if ext != "bvh" {
-        return Ok((source.load(path)?, json!({"format": if ext == "npz" { "smpl parameters" } else { "unknown" }})));
+        return Ok((source.load(path)?, json!({"format": "unknown"})));
     }
     let (bvh, choice, c) = source.convert_bvh(path)?;
     let choice_name = |u: UpAxisChoice| match u {
@@ -207,6 +227,23 @@ fn inspect(ctx: &Ctx, file: &Path, source: &MotionSource, explain: bool) -> Resu
             v["inter_wrist_mean_m"].as_f64().unwrap_or(0.0),
             v["inter_wrist_min_m"].as_f64().unwrap_or(0.0),
         );
+        if v["source"]["format"] == "smpl parameters" {
+            let src = &v["source"];
+            s += &format!(
+                "\n  SMPL: layout {}, {} poses, gender {}, body model {}; world up {}, root speed p95 {:.2} m/s",
+                src["layout"].as_str().unwrap_or("?"),
+                src["surface_model"].as_str().unwrap_or("?"),
+                src["gender"].as_str().unwrap_or("none"),
+                src["body_model"].as_str().unwrap_or("?"),
+                src["up_axis_detected"].as_str().unwrap_or("?"),
+                src["root_speed_p95_m_s"].as_f64().unwrap_or(0.0),
+            );
+            if explain {
+                for l in src["explain"].as_array().into_iter().flatten() {
+                    s += &format!("\n    {}", l.as_str().unwrap_or(""));
+                }
+            }
+        }
         if v["source"]["format"] == "bvh" {
             let src = &v["source"];
             s += &format!(
