@@ -35,6 +35,17 @@ pub struct IkConfig {
     /// move the errors by micrometres). [`BodyIk::solve`] (the live loop) keeps the
     /// step-size test only.
     pub relative_cost_tolerance: f64,
+    /// With `relative_cost_tolerance`: the relative test stops a frame only once the last
+    /// accepted step also moved every effector site by less than this (m). The cost is
+    /// a sum over effectors, so a 1% total change can hide a wrist still converging by
+    /// millimetres while root and ankles have settled; 0 turns the check off.
+    pub effector_step_tolerance: f64,
+    /// Hold a body joint that sits at a limit, with the cost's gradient pushing it past
+    /// the limit, out of the step (a projected Newton step on the box constraints).
+    /// Without it the step keeps proposing to cross the limit and the projection undoes
+    /// it, so frames whose solution rests on limits (common on real mocap) converge
+    /// slowly and take the iteration cap.
+    pub hold_joints_at_limits: bool,
     /// Warm-start each frame from a constant-velocity prediction of the last two
     /// solutions instead of the last one (offline clips; see `Retargeter::retarget`).
     /// Off by default: on real 30 fps clips it lands in worse solutions (wrist errors
@@ -53,6 +64,8 @@ impl Default for IkConfig {
             smoothness_reference_fps: 120.0,
             cold_start_iterations: 500,
             relative_cost_tolerance: 1e-2,
+            effector_step_tolerance: 0.0,
+            hold_joints_at_limits: true,
             predict_warm_start: false,
         }
     }
@@ -105,6 +118,7 @@ pub struct BodyIk {
     cold_anchor: Vec<f64>,
     target_rot: Vec<[f64; 9]>,
     target_pos: Vec<[f64; 3]>,
+    site_before: Vec<[f64; 3]>,
 }
 
 fn quat_to_rowmajor(q: [f64; 4]) -> [f64; 9] {
@@ -200,6 +214,7 @@ impl BodyIk {
             cold_anchor: vec![0.0; robot.nq()],
             target_rot: vec![[0.0; 9]; ne],
             target_pos: vec![[0.0; 3]; ne],
+            site_before: vec![[0.0; 3]; ne],
         })
     }
 
@@ -318,6 +333,9 @@ impl BodyIk {
         for _ in 0..max_iterations {
             iterations += 1;
             self.build_normal_equations(prev);
+            if self.cfg.hold_joints_at_limits {
+                self.hold_bound_joints();
+            }
             for i in 0..n {
                 self.h[i * n + i] += lambda * (1.0 + self.h[i * n + i]);
             }
@@ -331,6 +349,13 @@ impl BodyIk {
             let step = self.g.iter().map(|v| v * v).sum::<f64>().sqrt();
             // trial step
             self.q_save.copy_from_slice(self.data.qpos());
+            let check_effectors = relative_cost_tolerance > 0.0 && self.cfg.effector_step_tolerance > 0.0;
+            if check_effectors {
+                let sx = self.data.site_xpos();
+                for (k, e) in self.effectors.iter().enumerate() {
+                    self.site_before[k] = sx[e.site as usize];
+                }
+            }
             self.dq_full.iter_mut().for_each(|v| *v = 0.0);
             for a in 0..6 {
                 self.dq_full[self.root_dof + a] = self.g[a];
@@ -352,7 +377,9 @@ impl BodyIk {
                 cost = trial;
                 lambda = (lambda * 0.3).max(1e-7);
                 self.data.com_pos();
-                if step < self.cfg.step_tolerance || improvement < 1e-12 * (1.0 + cost) || improvement < relative_cost_tolerance * cost {
+                let relative_stop = improvement < relative_cost_tolerance * cost
+                    && (!check_effectors || self.max_effector_move() < self.cfg.effector_step_tolerance);
+                if step < self.cfg.step_tolerance || improvement < 1e-12 * (1.0 + cost) || relative_stop {
                     break;
                 }
             } else {
@@ -375,6 +402,38 @@ impl BodyIk {
             ori_err[k] = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
         }
         IkStats { iterations, cost }
+    }
+
+    /// Removes from the normal equations every body joint at a limit whose descent
+    /// direction (-g) points past it: its row and column become the identity's, its
+    /// gradient 0, so the step leaves it where it is.
+    fn hold_bound_joints(&mut self) {
+        let n = self.n;
+        let q = self.data.qpos();
+        for j in &self.joints {
+            let (v, g) = (q[j.qpos], self.g[j.col]);
+            let span = 1e-9 * (1.0 + j.range[1].abs().max(j.range[0].abs()));
+            if (v <= j.range[0] + span && g > 0.0) || (v >= j.range[1] - span && g < 0.0) {
+                let c = j.col;
+                for a in 0..n {
+                    self.h[a * n + c] = 0.0;
+                    self.h[c * n + a] = 0.0;
+                }
+                self.h[c * n + c] = 1.0;
+                self.g[c] = 0.0;
+            }
+        }
+    }
+
+    /// The largest distance an effector site moved from `site_before` (m).
+    fn max_effector_move(&self) -> f64 {
+        let sx = self.data.site_xpos();
+        let mut m2: f64 = 0.0;
+        for (k, e) in self.effectors.iter().enumerate() {
+            let (p, b) = (sx[e.site as usize], self.site_before[k]);
+            m2 = m2.max((p[0] - b[0]).powi(2) + (p[1] - b[1]).powi(2) + (p[2] - b[2]).powi(2));
+        }
+        m2.sqrt()
     }
 
     /// H = Σ w² JᵀJ + regularizers, g = Σ w² Jᵀe + regularizer gradients, at the

@@ -30,6 +30,13 @@ pub struct Args {
     /// The solver's relative cost tolerance (0: the step-size test only, as before).
     #[arg(long)]
     relative_cost_tolerance: Option<f64>,
+    /// The solver's effector step tolerance in m (0: off; see IkConfig::effector_step_tolerance).
+    #[arg(long)]
+    effector_step_tolerance: Option<f64>,
+    /// Let the step push body joints past their limits (and the projection pull them
+    /// back), as before IkConfig::hold_joints_at_limits.
+    #[arg(long)]
+    no_hold_at_limits: bool,
     #[command(flatten)]
     source: MotionSource,
 }
@@ -80,9 +87,12 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let cfg = IkConfig {
         predict_warm_start: a.predict,
         relative_cost_tolerance: a.relative_cost_tolerance.unwrap_or(defaults.relative_cost_tolerance),
+        effector_step_tolerance: a.effector_step_tolerance.unwrap_or(defaults.effector_step_tolerance),
+        hold_joints_at_limits: !a.no_hold_at_limits,
         ..defaults
     };
     let cfg_tol = cfg.relative_cost_tolerance;
+    let cfg_eff_tol = cfg.effector_step_tolerance;
     let retargeter = Retargeter::new(&robot, &cal, cfg).map_err(anyhow::Error::msg)?;
     let mut ik = retargeter.solver();
     let files = motion_files(&a.input)?;
@@ -137,6 +147,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "frames_per_cpu_s": cpu_fps,
         "prediction": a.predict,
         "relative_cost_tolerance": cfg_tol,
+        "effector_step_tolerance_m": cfg_eff_tol,
+        "hold_joints_at_limits": !a.no_hold_at_limits,
         "root_mm": root_mm / frames.max(1) as f64,
         "wrist_mm": wrist_mm / n_wrist.max(1) as f64,
         "ankle_mm": ankle_mm / n_ankle.max(1) as f64,
