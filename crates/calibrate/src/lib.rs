@@ -33,7 +33,7 @@ mod targets;
 
 pub use author::{author_pairs, canonical_human_poses, PoseFit};
 pub use pairs::{PairSet, PosePair, RobotPose, RobotPoseFk};
-pub use render::render_pairs;
+pub use render::{render_pairs, render_strip, RenderError, StripFrame};
 pub use rotation::{mat_to_quat, quat_to_mat, rotation_angle};
 pub use solve::{calibrate, CalibError, Calibration, EffectorCalibration, Mode, RootCalibration};
 pub use solve::{fit_ground_contact, fit_scalar, fit_triaxial, EffectorSample, GroupFit};

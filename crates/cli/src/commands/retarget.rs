@@ -41,8 +41,49 @@ pub struct Args {
     /// --input has finished; refuses while one is missing).
     #[arg(long, value_name = "N", conflicts_with = "compare")]
     merge_shards: Option<usize>,
+    /// Also draw each retargeted clip as a PNG strip (human skeleton beside the robot, a
+    /// few frames, front and side views): the PNG for a single input file, a folder with
+    /// one `<clip>.png` per clip for a directory.
+    #[arg(long, conflicts_with_all = ["compare", "merge_shards"])]
+    strip: Option<PathBuf>,
+    /// Frames (columns) of each strip, evenly spaced over the clip.
+    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u16).range(1..=24))]
+    strip_frames: u16,
     #[command(flatten)]
     source: MotionSource,
+}
+
+/// Draws the strip of every clip in `m` (read back from `out`): into `strip` itself for a
+/// single-file input, else `strip/<clip>.png`. Returns the files written.
+fn draw_strips(robot: &Robot, m: &Manifest, out: &Path, strip: &Path, single: bool, columns: usize) -> Result<Vec<PathBuf>> {
+    if !single {
+        std::fs::create_dir_all(strip).with_context(|| format!("{}: cannot create the strip folder", strip.display()))?;
+    }
+    let mut written = Vec::new();
+    for c in &m.clips {
+        let clip = bodyhand_retarget::RetargetedClip::load(&out.join(&c.file))?;
+        let t = clip.frames().min(clip.human.frames.len());
+        if t == 0 {
+            continue;
+        }
+        let picks: Vec<usize> = (0..columns).map(|k| if columns == 1 { 0 } else { k * (t - 1) / (columns - 1) }).collect();
+        let frames: Vec<bodyhand_calibrate::StripFrame> = picks
+            .iter()
+            .map(|&f| bodyhand_calibrate::StripFrame {
+                time_s: f as f64 / clip.meta.fps,
+                human: &clip.human.frames[f],
+                qpos: &clip.qpos[f],
+            })
+            .collect();
+        let path = if single { strip.to_path_buf() } else { strip.join(format!("{}.png", c.name.replace(['/', ' '], "_"))) };
+        let title = format!(
+            "{}: human (red) and {} (blue); post-IK root {:.1} mm, wrist {:.1} mm, ankle {:.1} mm",
+            c.name, robot.name, c.root_mm, c.wrist_mm, c.ankle_mm
+        );
+        bodyhand_calibrate::render_strip(robot, &title, &frames, &path)?;
+        written.push(path);
+    }
+    Ok(written)
 }
 
 /// Retargets `files` with `cal` into `out`, with a progress bar.
@@ -199,6 +240,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let cal = calibration.expect("loaded above when not comparing");
     let m = run_batch_shard(ctx, &robot, &cal, &files, &input_dir, &a.source, &a.out, &a.export, a.shard, "retarget")?;
     let mut v = summary(&m);
+    if let Some(strip) = &a.strip {
+        let written = draw_strips(&robot, &m, &a.out, strip, a.input.is_file(), a.strip_frames as usize)?;
+        v["strips"] = json!(written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
+    }
     let manifest = a.out.join(a.shard.map(|s| s.manifest_file()).unwrap_or_else(|| "manifest.json".into()));
     if let Some(s) = a.shard {
         v["shard"] = json!(s.to_string());

@@ -151,3 +151,60 @@ fn retarget_with_a_broken_calibration_file_fails_cleanly() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
 }
+
+/// Pixels of a PNG close to the strip's human red and robot blue, and its size.
+fn strip_colours(path: &Path) -> (u32, u32, usize, usize) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let step = info.color_type.samples();
+    let near = |p: &[u8], c: [u8; 3]| p.iter().zip(c).all(|(a, b)| (*a as i32 - b as i32).abs() < 30);
+    let (mut red, mut blue) = (0, 0);
+    for p in buf[..info.buffer_size()].chunks(step) {
+        red += usize::from(near(&p[..3], [200, 60, 40]));
+        blue += usize::from(near(&p[..3], [40, 90, 200]));
+    }
+    (info.width, info.height, red, blue)
+}
+
+#[test]
+fn retarget_strip_draws_the_human_beside_the_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../motion/tests/fixtures/real");
+    let calib = dir.path().join("calib.json");
+    assert!(bodyhand().args(["calibrate", "--out", calib.to_str().unwrap()]).output().unwrap().status.success());
+    // One file: the strip is the named PNG; four columns, front and side rows.
+    let png = dir.path().join("walk.png");
+    let v = json(
+        &bodyhand()
+            .args(["retarget", "--calib", calib.to_str().unwrap(), "--json", "--strip-frames", "4", "--strip", png.to_str().unwrap()])
+            .args(["--input", real.join("cmu_walk.bvh").to_str().unwrap(), "--out", dir.path().join("one").to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(v["strips"][0], png.display().to_string());
+    let (w, h, red, blue) = strip_colours(&png);
+    assert_eq!((w, h), (4 * 340, 2 * 340 + 40));
+    assert!(red > 2000 && blue > 2000, "human {red} and robot {blue} pixels");
+    // A folder of clips: one PNG per clip in the --strip folder.
+    let input = dir.path().join("clips");
+    std::fs::create_dir_all(&input).unwrap();
+    for f in ["mixamo_freebvh.bvh", "biovision_mocapbank.bvh"] {
+        std::fs::copy(real.join(f), input.join(f)).unwrap();
+    }
+    let strips = dir.path().join("strips");
+    let v = json(
+        &bodyhand()
+            .args(["retarget", "--calib", calib.to_str().unwrap(), "--json", "--strip", strips.to_str().unwrap()])
+            .args(["--input", input.to_str().unwrap(), "--out", dir.path().join("many").to_str().unwrap()])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(v["strips"].as_array().unwrap().len(), 2, "{v}");
+    for name in ["mixamo_freebvh.png", "biovision_mocapbank.png"] {
+        let (w, _, red, blue) = strip_colours(&strips.join(name));
+        assert_eq!(w, 6 * 340);
+        assert!(red > 2000 && blue > 2000, "{name}: human {red} and robot {blue} pixels");
+    }
+}
