@@ -7,6 +7,7 @@ mod common;
 mod curate_cli;
 mod gate_cli;
 mod plant_cli;
+mod plant_reference_rates;
 mod retarget_cli;
 mod robot_cli;
 mod shard_cli;
