@@ -28,7 +28,7 @@ pub enum InputError {
     Format { file: PathBuf },
     #[error("{}: cannot read directory", dir.display())]
     ReadDir { dir: PathBuf, source: std::io::Error },
-    #[error("{}: no motion files (.bvh, .hclip, .clip.json)", dir.display())]
+    #[error("{}: no motion files (.bvh, .hclip, .clip.json, SMPL .npz)", dir.display())]
     NoMotionFiles { dir: PathBuf },
 }
 
@@ -184,7 +184,7 @@ impl MotionSource {
 }
 
 /// The motion files named by `input`: the file itself, or a directory's motion files
-/// (sorted), ignoring manifests and derived outputs.
+/// (sorted: BVH, canonical clips, SMPL `.npz`), ignoring manifests and derived outputs.
 pub fn motion_files(input: &Path) -> Result<Vec<PathBuf>> {
     if input.is_file() {
         return Ok(vec![input.to_path_buf()]);
@@ -194,7 +194,10 @@ pub fn motion_files(input: &Path) -> Result<Vec<PathBuf>> {
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             let n = p.file_name().and_then(|s| s.to_str()).unwrap_or("");
-            n.ends_with(".bvh") || n.ends_with(".hclip") || n.ends_with(".clip.json")
+            // SMPL parameter files too (an AMASS subject folder), but not retargeted clips
+            // or AMASS's per-subject shape.npz (betas and gender only).
+            let smpl = n.ends_with(".npz") && !n.ends_with(".retarget.npz") && n != "shape.npz";
+            n.ends_with(".bvh") || n.ends_with(".hclip") || n.ends_with(".clip.json") || smpl
         })
         .collect();
     v.sort();
