@@ -36,13 +36,16 @@ pub enum AuthorError {
     NoFeet { robot: String },
 }
 
-/// A pair sheet (`calibrate --render`) that could not be written.
+/// A picture (`calibrate --render`'s pair sheets, `retarget --strip`) that could not be
+/// written.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     #[error("{}: cannot write", path.display())]
     Write { path: PathBuf, source: std::io::Error },
     #[error("pair '{pair}'")]
     Pose { pair: String, source: PoseError },
+    #[error("{}: no frames to draw", path.display())]
+    NoFrames { path: PathBuf },
     /// plotters' error, kept as its text (its types are generic over the backend).
     #[error("{}: drawing: {message}", path.display())]
     Draw { path: PathBuf, message: String },
