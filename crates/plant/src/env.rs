@@ -16,7 +16,7 @@ use crate::reference::{PlantReference, PlantSites};
 use crate::reward::{RewardContext, RewardTerms};
 use crate::sim::{Sim, SimState};
 use bodyhand_coordination::{GateChannel, GateMultipliers, MergeLayout, RewardGates};
-use bodyhand_hands::{BimanualRetargeter, HandKinematics, HandsConfig};
+use bodyhand_hands::{HandKinematics, HandsConfig};
 use bodyhand_learn::env::StateError;
 use bodyhand_robot::Robot;
 use rand::SeedableRng;
@@ -81,10 +81,13 @@ impl Clone for PlantModel {
 
 impl PlantModel {
     /// The plant with the reference tracker; [`PlantModel::with_tracker`] swaps it.
-    pub fn new(robot: Arc<Robot>, hands_cfg: &HandsConfig, cfg: PlantConfig) -> Result<PlantModel, PlantError> {
-        crate::setup::require_hands(&robot)?;
+    /// `hands_cfg` may be None for a robot without hands.
+    pub fn new(robot: Arc<Robot>, hands_cfg: Option<&HandsConfig>, cfg: PlantConfig) -> Result<PlantModel, PlantError> {
         let sites = PlantSites::new(&robot)?;
-        let hand_kinematics = BimanualRetargeter::new(&robot, hands_cfg)?.hands.iter().map(|h| h.kinematics().clone()).collect();
+        let hand_kinematics = match crate::reference::hand_retargeter(&robot, hands_cfg)? {
+            Some(bi) => bi.hands.iter().map(|h| h.kinematics().clone()).collect(),
+            None => Vec::new(),
+        };
         let layout = merge_layout(&robot);
         let height = bodyhand_robot::standing_height(&robot);
         let leg_channels = layout

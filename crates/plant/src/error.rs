@@ -27,18 +27,10 @@ pub enum PlantError {
     Io(#[from] std::io::Error),
 
     // The robot lacks what the plant needs.
-    #[error(
-        "{profile}: the plant (eval, train, teleop) needs a robot with a left and a right hand; this profile declares {count} (calibrate and retarget work without)"
-    )]
-    HandCount { profile: PathBuf, count: usize },
-    #[error(
-        "{profile}: the plant (eval, train, teleop) compares five fingertips per hand; the {side} hand has no {finger} (calibrate, retarget and hands work with fewer)"
-    )]
-    Fingertip { profile: PathBuf, side: String, finger: &'static str },
+    #[error("{profile}: the robot has hands but no hand-retargeting config was given")]
+    NoHandsConfig { profile: PathBuf },
     #[error("{profile}: the plant needs an effector named '{name}'")]
     Effector { profile: PathBuf, name: String },
-    #[error("{profile}: the plant needs a {side} hand")]
-    Hand { profile: PathBuf, side: String },
     #[error("{profile}: no 'root' effector")]
     RootEffector { profile: PathBuf },
 

@@ -176,6 +176,11 @@ fn sat(x: Option<f64>) -> String {
     x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "N/A".into())
 }
 
+/// A fingertip column: "n/a" for a robot with no fingertip pair to compare.
+fn tips(x: Option<f64>) -> String {
+    x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "n/a".into())
+}
+
 /// Table III (geometry and saturation) as Markdown: one row per condition, overall or
 /// for one regime.
 pub fn geometry_table(reports: &[ConditionReport], regime: Option<&str>) -> String {
@@ -189,14 +194,14 @@ pub fn geometry_table(reports: &[ConditionReport], regime: Option<&str>) -> Stri
             },
         };
         s += &format!(
-            "| {} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {:.1} |\n",
+            "| {} | {:.3} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.1} |\n",
             r.name,
             m.root_xy_m,
             m.root_ori_deg,
             m.wrist_dist_cm,
             m.wrist_rot_deg,
-            m.interhand_tips_cm,
-            m.thumb_tips_cm,
+            tips(m.interhand_tips_cm),
+            tips(m.thumb_tips_cm),
             sat(m.raw_sat_pct),
             100.0 * m.success_rate
         );

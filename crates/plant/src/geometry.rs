@@ -53,6 +53,38 @@ pub fn inter_wrist(p: &[V3; 2], r: &[Mat3; 2]) -> (Vector3<f64>, Mat3) {
     (rl_t * (v(p[1]) - v(p[0])), rl_t * r[1])
 }
 
+/// The fingertips a robot has, [hand][finger slot] (hand 0 = left; slots thumb, index,
+/// middle, ring, little, as `bodyhand_robot::FINGER_NAMES`). The fingertip metrics, the
+/// reward's fingertip terms and the critic's hand geometry run over these fingers only
+/// (design.md §12.4); a hand-less robot has none, and those metrics are N/A.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FingerSet {
+    pub has: [[bool; 5]; 2],
+}
+
+impl FingerSet {
+    /// From fingertip sites by slot ([`bodyhand_robot::NO_SITE`] where a finger is missing).
+    pub fn of_sites(tips: &[[usize; 5]; 2]) -> FingerSet {
+        FingerSet { has: tips.map(|h| h.map(|s| s != bodyhand_robot::NO_SITE)) }
+    }
+
+    /// No fingertip at all (a hand-less robot).
+    pub fn is_empty(&self) -> bool {
+        !self.has.iter().flatten().any(|h| *h)
+    }
+
+    /// The finger slots both hands have, ascending: the inter-hand fingertip pairs.
+    pub fn shared(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..5).filter(|&f| self.has[0][f] && self.has[1][f])
+    }
+
+    /// (hand, finger) of every within-hand thumb pair: each other finger of a hand that
+    /// has a thumb, left hand first, fingers ascending.
+    pub fn thumb_pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..2).flat_map(move |h| (1..5).filter(move |&f| self.has[h][0] && self.has[h][f]).map(move |f| (h, f)))
+    }
+}
+
 /// The robot's task-space state after a control step.
 #[derive(Debug, Clone, Copy)]
 pub struct RobotGeometry {
@@ -60,8 +92,10 @@ pub struct RobotGeometry {
     pub root_rot: Mat3,
     pub wrist_pos: [V3; 2],
     pub wrist_rot: [Mat3; 2],
-    /// [hand][finger], hand 0 = left.
+    /// [hand][finger], hand 0 = left; zero where the robot has no such finger.
     pub tips: [[V3; 5]; 2],
+    /// Which `tips` the robot has.
+    pub fingers: FingerSet,
     /// Head, left wrist, right wrist, left ankle, right ankle.
     pub distal: [V3; 5],
 }
@@ -76,7 +110,8 @@ impl RobotGeometry {
             root_rot: quat_to_mat([q[a + 3], q[a + 4], q[a + 5], q[a + 6]]),
             wrist_pos: [sim.site_pos(sites.left_wrist), sim.site_pos(sites.right_wrist)],
             wrist_rot: [mat_from_mj(&sim.site_mat(sites.left_wrist)), mat_from_mj(&sim.site_mat(sites.right_wrist))],
-            tips: [sites.tips[0].map(|s| sim.site_pos(s)), sites.tips[1].map(|s| sim.site_pos(s))],
+            tips: sites.tips.map(|h| h.map(|s| if s == bodyhand_robot::NO_SITE { [0.0; 3] } else { sim.site_pos(s) })),
+            fingers: sites.fingers,
             distal: sites.distal().map(|s| sim.site_pos(s)),
         }
     }

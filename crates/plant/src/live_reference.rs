@@ -40,7 +40,8 @@ pub struct LiveReference {
     robot: Arc<Robot>,
     generator: TargetGenerator,
     ik: BodyIk,
-    hands: BimanualRetargeter,
+    /// None for a hand-less robot.
+    hands: Option<BimanualRetargeter>,
     reports: Vec<StepReport>,
     gate: ActionGate,
     targets: CalibratedTargets,
@@ -67,7 +68,7 @@ impl LiveReference {
     pub fn new(
         robot: Arc<Robot>,
         calibration: &Calibration,
-        hands_cfg: &HandsConfig,
+        hands_cfg: Option<&HandsConfig>,
         gate_cfg: &GateConfig,
     ) -> Result<LiveReference, PlantError> {
         let generator = calibration.target_generator().map_err(PlantError::Calibration)?;
@@ -75,7 +76,7 @@ impl LiveReference {
         // rate-scaled, lighter weight made the warm-started solve take more iterations
         // (bench teleop p99 1.32 ms against 0.57 ms) for no measurable tracking gain.
         let ik = BodyIk::new(&robot, calibration, IkConfig::default()).map_err(PlantError::BodyIk)?;
-        let hands = BimanualRetargeter::new(&robot, hands_cfg)?;
+        let hands = crate::reference::hand_retargeter(&robot, hands_cfg)?;
         let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };
         let root = robot.effector("root").ok_or_else(|| PlantError::RootEffector { profile: robot.profile_path.clone() })?;
         let site_in_root = (Vector3::from(robot.model.site_pos()[root.site_id]), {
@@ -90,7 +91,7 @@ impl LiveReference {
                 .ok_or_else(|| PlantError::CalibrationEffector { name: name.to_string() })
         };
         let wrist_targets = [wrist("left_wrist")?, wrist("right_wrist")?];
-        let beta = hands.hands.iter().map(|h| h.beta()).sum::<f64>() / hands.hands.len().max(1) as f64;
+        let beta = crate::reference::mean_beta(hands.as_ref());
         let sites = PlantSites::new(&robot)?;
         let mut kinematics = ReferenceKinematics::new(&robot, &sites)?;
         let targets = generator.new_targets();
@@ -114,7 +115,7 @@ impl LiveReference {
             .collect();
         debug_assert_eq!(q0.len(), nq);
         Ok(LiveReference {
-            reports: vec![idle; hands.hands.len()],
+            reports: vec![idle; hands.as_ref().map_or(0, |h| h.hands.len())],
             gate: ActionGate::new(gate_cfg),
             ring,
             before: q0.clone(),
@@ -149,7 +150,9 @@ impl LiveReference {
     pub fn reset(&mut self) {
         self.filled = false;
         self.gate.reset();
-        self.hands.reset();
+        if let Some(h) = &mut self.hands {
+            h.reset();
+        }
     }
 
     pub fn robot(&self) -> &Arc<Robot> {
@@ -182,8 +185,10 @@ impl LiveReference {
                 // from the clip's (median hand length; here over the first window).
                 self.first_hands.clear();
                 self.first_hands.extend(window.iter().map(|f| f.hands));
-                self.hands.calibrate_to_subject(&self.first_hands);
-                self.beta = self.hands.hands.iter().map(|h| h.beta()).sum::<f64>() / self.hands.hands.len().max(1) as f64;
+                if let Some(h) = &mut self.hands {
+                    h.calibrate_to_subject(&self.first_hands);
+                }
+                self.beta = crate::reference::mean_beta(self.hands.as_ref());
             }
             for k in 0..HORIZON {
                 self.solve(k, &window[PAST + k], k == 0);
@@ -204,7 +209,9 @@ impl LiveReference {
                 &mut self.ring[k].qvel_ref,
             );
         }
-        self.hands.step(&window[PAST].hands, &mut self.q_hand, &mut self.reports);
+        if let Some(h) = &mut self.hands {
+            h.step(&window[PAST].hands, &mut self.q_hand, &mut self.reports);
+        }
         let g = self.gate.step(window);
         self.gate_now = g.multipliers();
     }

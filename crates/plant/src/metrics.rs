@@ -9,8 +9,13 @@
 //! compare the robot's with those of the fingertip targets (the human's β-scaled
 //! wrist-to-fingertip offsets at the calibrated wrists), so both inter-hand columns are
 //! measured in the same calibrated space.
+//!
+//! Both fingertip columns run over the fingers the robot has ([`FingerSet`]): the
+//! inter-hand one over the fingers both hands have, the thumb one over each other finger
+//! of a hand with a thumb. Where there is no such pair (a hand-less robot) the column is
+//! None: `null` in JSON, "n/a" in the tables, never a 0.
 
-use crate::geometry::{dist, geodesic, inter_wrist, Mat3, RobotGeometry, V3};
+use crate::geometry::{dist, geodesic, inter_wrist, FingerSet, Mat3, RobotGeometry, V3};
 use crate::reference::FrameGeometry;
 use serde::{Deserialize, Serialize};
 
@@ -31,20 +36,28 @@ pub fn inter_wrist_errors(robot_pos: &[V3; 2], robot_rot: &[Mat3; 2], ref_pos: &
     ((pr - pt).norm(), geodesic(&rr, &rt).to_degrees())
 }
 
-/// Mean over the five fingers of |robot − target| corresponding left/right fingertip distance (m).
-pub fn interhand_tip_error(robot_tips: &[[V3; 5]; 2], tip_targets: &[[V3; 5]; 2]) -> f64 {
-    (0..5).map(|f| (dist(robot_tips[0][f], robot_tips[1][f]) - dist(tip_targets[0][f], tip_targets[1][f])).abs()).sum::<f64>() / 5.0
+/// Mean over the fingers both hands have of |robot − target| corresponding left/right
+/// fingertip distance (m); None when the hands share no finger.
+pub fn interhand_tip_error(robot_tips: &[[V3; 5]; 2], tip_targets: &[[V3; 5]; 2], fingers: &FingerSet) -> Option<f64> {
+    let n = fingers.shared().count();
+    (n > 0).then(|| {
+        fingers.shared().map(|f| (dist(robot_tips[0][f], robot_tips[1][f]) - dist(tip_targets[0][f], tip_targets[1][f])).abs()).sum::<f64>()
+            / n as f64
+    })
 }
 
-/// Mean over both hands and the four fingers of |robot − β·human| thumb-to-fingertip distance (m).
-pub fn thumb_tip_error(robot_tips: &[[V3; 5]; 2], human_thumb_dist: &[[f64; 4]; 2]) -> f64 {
-    let mut s = 0.0;
-    for h in 0..2 {
-        for f in 1..5 {
-            s += (dist(robot_tips[h][0], robot_tips[h][f]) - human_thumb_dist[h][f - 1]).abs();
-        }
+/// Mean over the thumb pairs (each other finger of a hand with a thumb, both hands) of
+/// |robot − β·human| thumb-to-fingertip distance (m); None without a thumb pair.
+pub fn thumb_tip_error(robot_tips: &[[V3; 5]; 2], human_thumb_dist: &[[f64; 4]; 2], fingers: &FingerSet) -> Option<f64> {
+    let n = fingers.thumb_pairs().count();
+    if n == 0 {
+        return None;
     }
-    s / 8.0
+    let mut s = 0.0;
+    for (h, f) in fingers.thumb_pairs() {
+        s += (dist(robot_tips[h][0], robot_tips[h][f]) - human_thumb_dist[h][f - 1]).abs();
+    }
+    Some(s / n as f64)
 }
 
 /// Raw residual saturation of one tick: entries with |tanh(u)| > 0.99 among the active channels.
@@ -60,8 +73,9 @@ pub struct FrameErrors {
     pub root_ori_rad: f64,
     pub wrist_dist_m: f64,
     pub wrist_rot_deg: f64,
-    pub interhand_tips_m: f64,
-    pub thumb_tips_m: f64,
+    /// None: no fingertip pair to compare (see the module doc).
+    pub interhand_tips_m: Option<f64>,
+    pub thumb_tips_m: Option<f64>,
 }
 
 impl FrameErrors {
@@ -73,20 +87,20 @@ impl FrameErrors {
             root_ori_rad: geodesic(&robot.root_rot, &reference.root_rot),
             wrist_dist_m,
             wrist_rot_deg,
-            interhand_tips_m: interhand_tip_error(&robot.tips, &reference.tip_targets),
-            thumb_tips_m: thumb_tip_error(&robot.tips, human_thumb_dist),
+            interhand_tips_m: interhand_tip_error(&robot.tips, &reference.tip_targets, &robot.fingers),
+            thumb_tips_m: thumb_tip_error(&robot.tips, human_thumb_dist, &robot.fingers),
         }
     }
 
-    /// (name, value) in the `eval --json` units (m, deg, cm).
-    pub fn named(&self) -> [(&'static str, f64); 6] {
+    /// (name, value) in the `eval --json` units (m, deg, cm); None where N/A.
+    pub fn named(&self) -> [(&'static str, Option<f64>); 6] {
         [
-            ("root_xy_m", self.root_xy_m),
-            ("root_ori_deg", self.root_ori_rad.to_degrees()),
-            ("wrist_dist_cm", 100.0 * self.wrist_dist_m),
-            ("wrist_rot_deg", self.wrist_rot_deg),
-            ("interhand_tips_cm", 100.0 * self.interhand_tips_m),
-            ("thumb_tips_cm", 100.0 * self.thumb_tips_m),
+            ("root_xy_m", Some(self.root_xy_m)),
+            ("root_ori_deg", Some(self.root_ori_rad.to_degrees())),
+            ("wrist_dist_cm", Some(100.0 * self.wrist_dist_m)),
+            ("wrist_rot_deg", Some(self.wrist_rot_deg)),
+            ("interhand_tips_cm", self.interhand_tips_m.map(|x| 100.0 * x)),
+            ("thumb_tips_cm", self.thumb_tips_m.map(|x| 100.0 * x)),
         ]
     }
 }
@@ -98,8 +112,9 @@ pub struct EpisodeMetrics {
     pub root_ori_deg: f64,
     pub wrist_dist_cm: f64,
     pub wrist_rot_deg: f64,
-    pub interhand_tips_cm: f64,
-    pub thumb_tips_cm: f64,
+    /// None where the robot has no fingertip pair to compare (a hand-less robot).
+    pub interhand_tips_cm: Option<f64>,
+    pub thumb_tips_cm: Option<f64>,
     /// None where no residual channel is active (Residual Off).
     pub raw_sat_pct: Option<f64>,
     /// The episode reached the end of its motion without a termination.
@@ -125,7 +140,9 @@ pub struct MetricAccumulator {
     wrist_dist: f64,
     wrist_rot: f64,
     tips: f64,
+    tips_frames: usize,
     thumb: f64,
+    thumb_frames: usize,
     body_pos: f64,
     mpjpe_global: f64,
     mpjpe_local: f64,
@@ -141,8 +158,14 @@ impl MetricAccumulator {
         self.root_ori += e.root_ori_rad;
         self.wrist_dist += e.wrist_dist_m;
         self.wrist_rot += e.wrist_rot_deg;
-        self.tips += e.interhand_tips_m;
-        self.thumb += e.thumb_tips_m;
+        if let Some(x) = e.interhand_tips_m {
+            self.tips += x;
+            self.tips_frames += 1;
+        }
+        if let Some(x) = e.thumb_tips_m {
+            self.thumb += x;
+            self.thumb_frames += 1;
+        }
         self.body_pos += (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>() / 5.0 / height;
         let rel = |p: V3, root: V3| [p[0] - root[0], p[1] - root[1], p[2] - root[2]];
         let global = dist(robot.root_pos, reference.root_pos) + (0..5).map(|i| dist(robot.distal[i], reference.ref_distal[i])).sum::<f64>();
@@ -166,8 +189,8 @@ impl MetricAccumulator {
             root_ori_deg: (self.root_ori / n).to_degrees(),
             wrist_dist_cm: 100.0 * self.wrist_dist / n,
             wrist_rot_deg: self.wrist_rot / n,
-            interhand_tips_cm: 100.0 * self.tips / n,
-            thumb_tips_cm: 100.0 * self.thumb / n,
+            interhand_tips_cm: (self.tips_frames > 0).then(|| 100.0 * self.tips / self.tips_frames as f64),
+            thumb_tips_cm: (self.thumb_frames > 0).then(|| 100.0 * self.thumb / self.thumb_frames as f64),
             raw_sat_pct: (self.sat_den > 0).then(|| 100.0 * self.sat as f64 / self.sat_den as f64),
             success,
             body_pos_err_per_height: self.body_pos / n,
@@ -213,6 +236,11 @@ impl EpisodeMetrics {
 pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
     let n = items.len().max(1) as f64;
     let m = |f: fn(&AggregateMetrics) -> f64| items.iter().map(f).sum::<f64>() / n;
+    // Columns that may be N/A: the mean of the items that have them (None if none does).
+    let mo = |f: fn(&AggregateMetrics) -> Option<f64>| {
+        let k = items.iter().filter_map(f).count();
+        (k > 0).then(|| items.iter().filter_map(f).sum::<f64>() / k as f64)
+    };
     let sats: Vec<f64> = items.iter().filter_map(|e| e.raw_sat_pct).collect();
     // Falls per minute pool the time: total falls over total simulated minutes.
     let falls: usize = items.iter().map(|e| e.falls).sum();
@@ -222,8 +250,8 @@ pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
         root_ori_deg: m(|e| e.root_ori_deg),
         wrist_dist_cm: m(|e| e.wrist_dist_cm),
         wrist_rot_deg: m(|e| e.wrist_rot_deg),
-        interhand_tips_cm: m(|e| e.interhand_tips_cm),
-        thumb_tips_cm: m(|e| e.thumb_tips_cm),
+        interhand_tips_cm: mo(|e| e.interhand_tips_cm),
+        thumb_tips_cm: mo(|e| e.thumb_tips_cm),
         raw_sat_pct: (!sats.is_empty()).then(|| sats.iter().sum::<f64>() / sats.len() as f64),
         success_rate: m(|e| e.success_rate),
         tracking_success: m(|e| e.tracking_success),
@@ -245,8 +273,9 @@ pub struct AggregateMetrics {
     pub root_ori_deg: f64,
     pub wrist_dist_cm: f64,
     pub wrist_rot_deg: f64,
-    pub interhand_tips_cm: f64,
-    pub thumb_tips_cm: f64,
+    /// None where the robot has no fingertip pair to compare (a hand-less robot).
+    pub interhand_tips_cm: Option<f64>,
+    pub thumb_tips_cm: Option<f64>,
     pub raw_sat_pct: Option<f64>,
     pub success_rate: f64,
     /// Share of episodes that tracked their motion to the end (= success_rate; the

@@ -7,7 +7,7 @@
 use crate::control::observation::{write_body_reference, ObsWriter, BODY_REFERENCE_PER_FRAME};
 use crate::control::ReferenceWindow;
 use crate::env::PlantEnv;
-use crate::geometry::{dist, inter_wrist, v};
+use crate::geometry::{dist, inter_wrist, v, FingerSet};
 use bodyhand_learn::env::Segment;
 
 pub use crate::control::observation::{actor_layout, dim, ACTOR_FUTURE};
@@ -15,15 +15,19 @@ pub use crate::control::observation::{actor_layout, dim, ACTOR_FUTURE};
 /// Future offsets only the critic sees.
 pub const CRITIC_FUTURE: [usize; 6] = [1, 2, 4, 5, 7, 8];
 /// Robot and reference inter-wrist transforms (2 × (3 + 6)), and the robot's and the
-/// reference's inter-hand (5 × 2) and within-hand thumb (2 × 4 × 2) fingertip distances.
-const HAND_GEOMETRY: usize = 2 * 9 + 5 * 2 + 2 * 4 * 2;
+/// reference's inter-hand fingertip distance of each finger both hands have (× 2) and
+/// within-hand thumb distance of each thumb pair (× 2); ao29 (five fingers a hand):
+/// 18 + 10 + 16.
+pub fn hand_geometry_len(fingers: &FingerSet) -> usize {
+    2 * 9 + 2 * fingers.shared().count() + 2 * fingers.thumb_pairs().count()
+}
 
-pub fn critic_layout(nb: usize, nh: usize) -> Vec<Segment> {
+pub fn critic_layout(nb: usize, nh: usize, fingers: &FingerSet) -> Vec<Segment> {
     let mut out = actor_layout(nb, nh);
     let mut offset = dim(&out);
     for (name, len) in [
         ("future_body_reference", BODY_REFERENCE_PER_FRAME * CRITIC_FUTURE.len()),
-        ("hand_geometry", HAND_GEOMETRY),
+        ("hand_geometry", hand_geometry_len(fingers)),
         ("root_lin_vel", 3),
         ("reward_gates", 3),
     ] {
@@ -66,15 +70,13 @@ impl PlantEnv {
         w.push_rot6(&rotr);
         w.push3(pg);
         w.push_rot6(&rotg);
-        for f in 0..5 {
+        for f in rg.fingers.shared() {
             w.push(dist(rg.tips[0][f], rg.tips[1][f]));
             w.push(dist(g.tip_targets[0][f], g.tip_targets[1][f]));
         }
-        for h in 0..2 {
-            for f in 1..5 {
-                w.push(dist(rg.tips[h][0], rg.tips[h][f]));
-                w.push(r.human_thumb_dist[tc][h][f - 1]);
-            }
+        for (h, f) in rg.fingers.thumb_pairs() {
+            w.push(dist(rg.tips[h][0], rg.tips[h][f]));
+            w.push(r.human_thumb_dist[tc][h][f - 1]);
         }
         let d = self.model.robot.root_dof_adr;
         for k in 0..3 {
@@ -84,6 +86,6 @@ impl PlantEnv {
         w.push(gates.interhand_tips);
         w.push(gates.inter_wrist);
         w.push(gates.wrist_dir_far);
-        debug_assert_eq!(actor + w.written(), dim(&critic_layout(self.model.body_dof(), self.model.hand_dof())));
+        debug_assert_eq!(actor + w.written(), dim(&critic_layout(self.model.body_dof(), self.model.hand_dof(), &self.model.sites.fingers)));
     }
 }

@@ -16,7 +16,7 @@
 //! controller (`control`), not here.
 
 use crate::error::PlantError;
-use crate::geometry::{dist, quat_to_mat, Mat3, V3};
+use crate::geometry::{dist, quat_to_mat, FingerSet, Mat3, V3};
 use bodyhand_calibrate::EffectorTarget;
 use bodyhand_coordination::{gate_clip, reward_gates, GateConfig, GateMultipliers, RewardGates};
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
@@ -25,7 +25,7 @@ use bodyhand_motion::ops;
 use bodyhand_motion::timing::{CONTROL_DT, CONTROL_HZ};
 use bodyhand_retarget::RetargetedClip;
 use bodyhand_robot::mujoco_rs::prelude::{MjData, MjModel};
-use bodyhand_robot::Robot;
+use bodyhand_robot::{Robot, NO_SITE};
 use std::sync::Arc;
 
 /// The robot sites the plant reads every step, resolved once from the profile.
@@ -37,7 +37,10 @@ pub struct PlantSites {
     pub left_ankle: usize,
     pub right_ankle: usize,
     /// [hand][finger]: thumb, index, middle, ring, little; hand 0 = left.
+    /// [`bodyhand_robot::NO_SITE`] where the robot has no such hand or finger.
     pub tips: [[usize; 5]; 2],
+    /// Which fingertips the robot has (from `tips`).
+    pub fingers: FingerSet,
 }
 
 impl PlantSites {
@@ -50,21 +53,18 @@ impl PlantSites {
                 .map(|e| e.site_id)
                 .ok_or_else(|| PlantError::Effector { profile: robot.profile_path.clone(), name: name.to_string() })
         };
-        let hand = |side: &str| {
-            robot
-                .hands
-                .iter()
-                .find(|h| h.side == side)
-                .map(|h| h.tip_sites)
-                .ok_or_else(|| PlantError::Hand { profile: robot.profile_path.clone(), side: side.to_string() })
-        };
+        // Any hands the profile declares (none, one or two; 3 to 5 fingers each): the
+        // fingertip terms run over the fingers that are there.
+        let hand = |side: &str| robot.hands.iter().find(|h| h.side == side).map(|h| h.tip_sites).unwrap_or([NO_SITE; 5]);
+        let tips = [hand("left"), hand("right")];
         Ok(PlantSites {
             head: eff("head")?,
             left_wrist: eff("left_wrist")?,
             right_wrist: eff("right_wrist")?,
             left_ankle: eff("left_ankle")?,
             right_ankle: eff("right_ankle")?,
-            tips: [hand("left")?, hand("right")?],
+            fingers: FingerSet::of_sites(&tips),
+            tips,
         })
     }
 
@@ -116,7 +116,7 @@ impl PlantReference {
     pub fn build(
         robot: &Robot,
         sites: &PlantSites,
-        hands_cfg: &HandsConfig,
+        hands_cfg: Option<&HandsConfig>,
         gate_cfg: &GateConfig,
         clip: &RetargetedClip,
     ) -> Result<PlantReference, PlantError> {
@@ -145,10 +145,7 @@ impl PlantReference {
                 .ok_or_else(|| PlantError::ClipEffector { clip: clip.meta.name.clone(), name: name.to_string() })
         };
         let (lw, rw) = (wi("left_wrist")?, wi("right_wrist")?);
-        let beta = {
-            let bi = BimanualRetargeter::new(robot, hands_cfg)?;
-            bi.hands.iter().map(|h| h.beta()).sum::<f64>() / bi.hands.len().max(1) as f64
-        };
+        let beta = mean_beta(hand_retargeter(robot, hands_cfg)?.as_ref());
         let mut fk = ReferenceKinematics::new(robot, sites)?;
         let mut geometry = Vec::with_capacity(t);
         let mut human_thumb_dist = Vec::with_capacity(t);
@@ -241,10 +238,31 @@ impl ReferenceKinematics {
     }
 }
 
+/// The hand retargeter of `robot` (None for a hand-less robot, which needs no config).
+pub fn hand_retargeter(robot: &Robot, cfg: Option<&HandsConfig>) -> Result<Option<BimanualRetargeter>, PlantError> {
+    if robot.hands.is_empty() {
+        return Ok(None);
+    }
+    let cfg = cfg.ok_or_else(|| PlantError::NoHandsConfig { profile: robot.profile_path.clone() })?;
+    Ok(Some(BimanualRetargeter::new(robot, cfg)?))
+}
+
+/// The hand-size ratio β of the fingertip references: the mean over the robot's hands;
+/// 1 without hands (it then scales nothing the plant compares).
+pub fn mean_beta(hands: Option<&BimanualRetargeter>) -> f64 {
+    match hands {
+        Some(bi) => bi.hands.iter().map(|h| h.beta()).sum::<f64>() / bi.hands.len().max(1) as f64,
+        None => 1.0,
+    }
+}
+
 /// The DexPilot hand commands for a 50 Hz human sequence, run from its first frame
-/// (hand size calibrated to the subject as `bodyhand hands` does).
-pub fn hand_commands(robot: &Robot, cfg: &HandsConfig, human: &[HumanFrame]) -> Result<Vec<Vec<f64>>, PlantError> {
-    let mut bi = BimanualRetargeter::new(robot, cfg)?;
+/// (hand size calibrated to the subject as `bodyhand hands` does); empty rows for a
+/// hand-less robot.
+pub fn hand_commands(robot: &Robot, cfg: Option<&HandsConfig>, human: &[HumanFrame]) -> Result<Vec<Vec<f64>>, PlantError> {
+    let Some(mut bi) = hand_retargeter(robot, cfg)? else {
+        return Ok(vec![Vec::new(); human.len()]);
+    };
     let hands: Vec<[HandFrame; 2]> = human.iter().map(|f| f.hands).collect();
     bi.calibrate_to_subject(&hands);
     let idle = StepReport { held: None, iterations: 0, accepted: 0, initial_cost: 0.0, final_cost: 0.0, close: [false; 5] };

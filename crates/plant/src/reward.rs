@@ -140,16 +140,30 @@ pub fn reward(c: &RewardContext) -> (f64, RewardTerms) {
     let wrist_root_ori = w.w_wrist_root_ori * rho(e_wo, w.sigma_wrist_root_ori_rad);
     let wrist_dir = w.w_wrist_dir * c.gates.wrist_dir_far * rho(e_dir, w.sigma_wrist_dir);
 
-    let mut e_thumb = 0.0;
-    for h in 0..2 {
-        for f in 1..5 {
-            e_thumb += (dist(r.tips[h][0], r.tips[h][f]) - c.human_thumb_dist[h][f - 1]).powi(2) / 8.0;
+    // The fingertip terms over the fingers the robot has (as the metrics); a robot with
+    // no such pair has no such term (0, not a free full reward).
+    let thumb_pairs = r.fingers.thumb_pairs().count();
+    let thumb_tips = if thumb_pairs == 0 {
+        0.0
+    } else {
+        let mut e_thumb = 0.0;
+        for (h, f) in r.fingers.thumb_pairs() {
+            e_thumb += (dist(r.tips[h][0], r.tips[h][f]) - c.human_thumb_dist[h][f - 1]).powi(2) / thumb_pairs as f64;
         }
-    }
-    let thumb_tips = w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m);
-    let e_tips =
-        (0..5).map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.tip_targets[0][f], g.tip_targets[1][f])).powi(2)).sum::<f64>() / 5.0;
-    let interhand_tips = w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m);
+        w.w_thumb_tips * rho(e_thumb, w.sigma_thumb_tips_m)
+    };
+    let shared = r.fingers.shared().count();
+    let interhand_tips = if shared == 0 {
+        0.0
+    } else {
+        let e_tips = r
+            .fingers
+            .shared()
+            .map(|f| (dist(r.tips[0][f], r.tips[1][f]) - dist(g.tip_targets[0][f], g.tip_targets[1][f])).powi(2))
+            .sum::<f64>()
+            / shared as f64;
+        w.w_interhand_tips * c.gates.interhand_tips * rho(e_tips, w.sigma_interhand_tips_m)
+    };
     let (pr, rr) = inter_wrist(&r.wrist_pos, &r.wrist_rot);
     let (pg, rg) = inter_wrist(&g.wrist_pos, &g.wrist_rot);
     let inter_wrist_pos = w.w_inter_wrist_pos * c.gates.inter_wrist * rho((pr - pg).norm_squared(), w.sigma_inter_wrist_pos_m);

@@ -15,7 +15,8 @@ pub const DEFAULT_GATE_CONFIG: &str = "configs/gate.toml";
 
 pub struct PlantSetup {
     pub model: Arc<PlantModel>,
-    pub hands_cfg: HandsConfig,
+    /// The hand-retargeting config; None for a hand-less robot.
+    pub hands_cfg: Option<HandsConfig>,
     pub gate_cfg: GateConfig,
     pub plant_cfg_path: Option<PathBuf>,
     pub gate_cfg_path: Option<PathBuf>,
@@ -28,9 +29,19 @@ fn pick(explicit: Option<&Path>, default: &str) -> Option<PathBuf> {
 }
 
 pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Path>) -> Result<PlantSetup, PlantError> {
+    load_setup_with_hands(profile, plant_cfg, gate_cfg, None)
+}
+
+/// [`load_setup`] with the hand-retargeting config given (`--hands-config`) instead of
+/// the profile's.
+pub fn load_setup_with_hands(
+    profile: &Path,
+    plant_cfg: Option<&Path>,
+    gate_cfg: Option<&Path>,
+    hands_cfg: Option<&Path>,
+) -> Result<PlantSetup, PlantError> {
     let robot = Arc::new(Robot::load(profile)?);
-    require_hands(&robot)?;
-    let hands_cfg = HandsConfig::load(&robot.hands_config)?;
+    let hands_cfg = hands_config(&robot, hands_cfg)?;
     let plant_cfg_path = pick(plant_cfg, DEFAULT_PLANT_CONFIG);
     let gate_cfg_path = pick(gate_cfg, DEFAULT_GATE_CONFIG);
     let cfg = match &plant_cfg_path {
@@ -41,26 +52,16 @@ pub fn load_setup(profile: &Path, plant_cfg: Option<&Path>, gate_cfg: Option<&Pa
         Some(p) => GateConfig::load(p)?,
         None => GateConfig::default(),
     };
-    let model = Arc::new(PlantModel::new(robot, &hands_cfg, cfg)?);
+    let model = Arc::new(PlantModel::new(robot, hands_cfg.as_ref(), cfg)?);
     Ok(PlantSetup { model, hands_cfg, gate_cfg: gate, plant_cfg_path, gate_cfg_path })
 }
 
-/// The plant, its metrics and reward compare the robot's hands with the human's: a
-/// robot without hands is refused here, in one line (calibration and retargeting do
-/// not need hands).
-pub fn require_hands(robot: &Robot) -> Result<(), PlantError> {
-    if robot.hands.len() != 2 {
-        return Err(PlantError::HandCount { profile: robot.profile_path.clone(), count: robot.hands.len() });
+/// The hand-retargeting config of `robot`: `explicit` if given, else the profile's
+/// (`[hands] config`, or `hands.toml` next to the profile); None for a robot without
+/// hands, which the plant runs with its hand metrics N/A.
+pub fn hands_config(robot: &Robot, explicit: Option<&Path>) -> Result<Option<HandsConfig>, PlantError> {
+    if robot.hands.is_empty() {
+        return Ok(None);
     }
-    // The metrics and reward compare all five fingertips with the human's.
-    for h in &robot.hands {
-        if let Some(f) = h.tip_sites.iter().position(|s| *s == bodyhand_robot::NO_SITE) {
-            return Err(PlantError::Fingertip {
-                profile: robot.profile_path.clone(),
-                side: h.side.to_string(),
-                finger: bodyhand_robot::FINGER_NAMES[f],
-            });
-        }
-    }
-    Ok(())
+    Ok(Some(HandsConfig::for_robot(robot, explicit)?))
 }

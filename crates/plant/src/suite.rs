@@ -85,7 +85,7 @@ impl SuiteManifest {
 /// Builds the plant references of every suite motion, in parallel.
 pub fn load_references(
     model: &PlantModel,
-    hands_cfg: &HandsConfig,
+    hands_cfg: Option<&HandsConfig>,
     gate_cfg: &GateConfig,
     dir: &Path,
     suite: &SuiteManifest,

@@ -190,7 +190,8 @@ pub(crate) fn load_training_corpus(
 ) -> Result<(PlantSetup, Vec<Arc<PlantReference>>), PlantError> {
     let setup = load_setup(robot, plant_config, gate_config)?;
     let suite = SuiteManifest::load(corpus).map_err(|e| PlantError::TrainingCorpus { task, source: Box::new(e) })?;
-    let refs = load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, corpus, &suite)?.into_iter().map(Arc::new).collect();
+    let refs =
+        load_references(&setup.model, setup.hands_cfg.as_ref(), &setup.gate_cfg, corpus, &suite)?.into_iter().map(Arc::new).collect();
     Ok((setup, refs))
 }
 
@@ -204,6 +205,33 @@ pub fn make_residual_task(task: &TaskConfig) -> Result<ResidualTask, PlantError>
     env.curriculum = cfg.curriculum;
     env.schedule = cfg.curriculum.at(0.0);
     Ok(ResidualTask { env, setup, task: cfg, constant_gates, references: refs })
+}
+
+/// Sizes the residual policy's output heads for the robot the task trains on. The
+/// bundled configs write ao29's sizes (29 body, 32 hand joints); a two-head policy gets
+/// the profile's body and hand command joint counts (the hand head dropped for a robot
+/// without hand joints), a single head their sum. Any other head list is left as written
+/// for the runner to check against the action size.
+pub fn fit_policy_heads(cfg: &mut bodyhand_learn::TrainConfig) -> Result<(), PlantError> {
+    if cfg.task.name != TASK || cfg.policy.actor_heads.is_empty() {
+        return Ok(());
+    }
+    let task = parse_task(&cfg.task)?;
+    let robot = bodyhand_robot::Robot::load(&task.robot)?;
+    let (nb, nh) = (robot.body_joints.len(), robot.hand_joints.len());
+    let heads = &mut cfg.policy.actor_heads;
+    match heads.len() {
+        1 => heads[0].size = nb + nh,
+        2 => {
+            heads[0].size = nb;
+            heads[1].size = nh;
+            if nh == 0 {
+                heads.pop();
+            }
+        }
+        _ => {}
+    }
+    Ok(())
 }
 
 /// A trained residual run folder as `eval` and `teleop --policy` use it: the exported

@@ -115,7 +115,7 @@ impl PlantVecEnv {
         assert!(!references.is_empty(), "PlantVecEnv needs at least one reference");
         let (nb, nh) = (model.body_dof(), model.hand_dof());
         let actor = actor_layout(nb, nh);
-        let critic = critic_layout(nb, nh);
+        let critic = critic_layout(nb, nh, &model.sites.fingers);
         let robot = &model.robot;
         let mut action_names: Vec<String> = robot.body_joints.iter().map(|j| format!("residual/{}", j.name)).collect();
         action_names.extend(robot.hand_joints.iter().map(|j| format!("residual/{}", j.name)));

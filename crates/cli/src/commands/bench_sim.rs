@@ -34,7 +34,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
     let setup = load_setup(&a.robot, None, None)?;
     let refs: Vec<PlantReference> = match &a.suite {
-        Some(dir) => load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, dir, &SuiteManifest::load(dir)?)?,
+        Some(dir) => load_references(&setup.model, setup.hands_cfg.as_ref(), &setup.gate_cfg, dir, &SuiteManifest::load(dir)?)?,
         None => {
             let tmp = tempfile::tempdir()?;
             ctx.info("bench sim: building a 5-motion suite (one per regime)");
@@ -42,7 +42,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
                 super::suite::SuiteSpec { per_regime: 1, seed: a.seed ^ 0xBE7C, seconds: 12.0, spare: 2.0, regimes: &[], mirror: false };
             let m =
                 super::suite::build_suite(ctx, &a.robot, std::path::Path::new("assets/calibration/ao29_pairs.json"), tmp.path(), &spec)?;
-            load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, tmp.path(), &m)?
+            load_references(&setup.model, setup.hands_cfg.as_ref(), &setup.gate_cfg, tmp.path(), &m)?
         }
     };
     let refs: Vec<_> = refs.into_iter().map(Arc::new).collect();

@@ -189,7 +189,7 @@ fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Valu
         &SuiteSpec { per_regime: 1, seed: 9001 + a.seed, seconds: a.seconds.max(12.0), spare: 2.0, regimes: &[], mirror: false },
     )?;
     let setup = bodyhand_plant::load_setup(&a.robot, None, None)?;
-    let refs: Vec<_> = bodyhand_plant::suite::load_references(&setup.model, &setup.hands_cfg, &setup.gate_cfg, &suite_dir, &suite)?
+    let refs: Vec<_> = bodyhand_plant::suite::load_references(&setup.model, setup.hands_cfg.as_ref(), &setup.gate_cfg, &suite_dir, &suite)?
         .into_iter()
         .map(std::sync::Arc::new)
         .collect();

@@ -6,7 +6,7 @@
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_plant::eval::{evaluate, geometry_table, tracking_table, Condition, ConditionReport, EvalOptions};
-use bodyhand_plant::load_setup;
+use bodyhand_plant::setup::load_setup_with_hands;
 use bodyhand_plant::suite::{load_references, SuiteManifest};
 use bodyhand_plant::training::{TrainedRun, Variant, CONDITIONS, RESIDUAL_OFF};
 
@@ -144,7 +144,9 @@ fn record_episode(
                 rec.log_robot(name, &bodies)?;
                 rec.log_robot_points(name, "fingertips", &tips)?;
                 for (key, v) in errors.named() {
-                    rec.log_error(name, key, v)?;
+                    if let Some(v) = v {
+                        rec.log_error(name, key, v)?;
+                    }
                 }
                 Ok(())
             };
@@ -188,6 +190,10 @@ pub struct Args {
     /// Action-gate configuration (default: the learned runs' own, else configs/gate.toml).
     #[arg(long)]
     gate_config: Option<PathBuf>,
+    /// Hand-retargeting configuration (default: the profile's `[hands] config`, else
+    /// hands.toml next to the profile; not read for a robot without hands).
+    #[arg(long)]
+    hands_config: Option<PathBuf>,
     /// Body tracker: `reference` (PD targets at the retargeted posture) or a learned
     /// tracker's ONNX file.
     #[arg(long, default_value = "reference")]
@@ -227,7 +233,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let (run_plant, run_gate) = run_configs(&names, &a.runs)?;
     let plant_config = a.plant_config.clone().or(run_plant);
     let gate_config = a.gate_config.clone().or(run_gate);
-    let setup = load_setup(&a.robot, plant_config.as_deref(), gate_config.as_deref())?;
+    let setup = load_setup_with_hands(&a.robot, plant_config.as_deref(), gate_config.as_deref(), a.hands_config.as_deref())?;
     let tracker = bodyhand_plant::control::tracker::load(&a.tracker, &setup.model.robot)?;
     let mut model = (*setup.model).clone().with_tracker(tracker);
     if let Some(h) = a.harness {
@@ -237,7 +243,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         model.cfg.harness.strength = h;
     }
     ctx.info(format!("eval: {} motions from {}", suite.motions.len(), a.suite.display()));
-    let refs = load_references(&model, &setup.hands_cfg, &setup.gate_cfg, &a.suite, &suite)?;
+    let refs = load_references(&model, setup.hands_cfg.as_ref(), &setup.gate_cfg, &a.suite, &suite)?;
     let refs: Vec<_> = refs.into_iter().map(Arc::new).collect();
     let opt = EvalOptions { replicas: a.replicas, seed: a.seed, randomize: !a.no_randomize };
     let record_index = match &a.record_motion {

@@ -440,12 +440,13 @@ fn provenance(path: &Option<PathBuf>) -> serde_json::Value {
 pub struct LiveSetup {
     pub robot: Arc<Robot>,
     pub model: PlantModel,
-    pub hands_cfg: HandsConfig,
+    /// None for a hand-less robot.
+    pub hands_cfg: Option<HandsConfig>,
     pub gate_cfg: GateConfig,
     pub run: Option<TrainedRun>,
     pub plant_config: Option<PathBuf>,
     pub gate_config: Option<PathBuf>,
-    pub hands_config: PathBuf,
+    pub hands_config: Option<PathBuf>,
 }
 
 /// Resolves the live setup: explicit flags first, then the policy run's own
@@ -462,7 +463,6 @@ pub fn live_setup(
     harness: Option<f64>,
 ) -> Result<LiveSetup> {
     let robot = Arc::new(Robot::load(robot)?);
-    bodyhand_plant::setup::require_hands(&robot)?;
     let run = policy.map(TrainedRun::load).transpose()?;
     let plant_config = plant_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.plant_config.clone()));
     let gate_config = gate_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.gate_config.clone()));
@@ -480,10 +480,10 @@ pub fn live_setup(
         Some(p) => GateConfig::load(p)?,
         None => GateConfig::default(),
     };
-    let hands_config = hands_config.map(Path::to_path_buf).unwrap_or_else(|| robot.hands_config.clone());
-    let hands_cfg = HandsConfig::load(&hands_config)?;
-    let mut model =
-        PlantModel::new(robot.clone(), &hands_cfg, plant_cfg)?.with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
+    let hands_cfg = bodyhand_plant::setup::hands_config(&robot, hands_config)?;
+    let hands_config = hands_cfg.as_ref().map(|_| hands_config.map(Path::to_path_buf).unwrap_or_else(|| robot.hands_config.clone()));
+    let mut model = PlantModel::new(robot.clone(), hands_cfg.as_ref(), plant_cfg)?
+        .with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
     if let Some(r) = &run {
         model.layout = r.layout(&model.layout);
     }
@@ -494,7 +494,7 @@ impl LiveSetup {
     /// The live command source for `calibration`: the reference builder, the controller
     /// (with the run's constant gates where its variant fixes them) and the policy.
     pub fn source(&self, calibration: &Calibration) -> Result<ControlledSource> {
-        let reference = LiveReference::new(self.robot.clone(), calibration, &self.hands_cfg, &self.gate_cfg)?;
+        let reference = LiveReference::new(self.robot.clone(), calibration, self.hands_cfg.as_ref(), &self.gate_cfg)?;
         let mut controller = self.model.controller();
         controller.gate_override = self.run.as_ref().and_then(|r| r.overrides().action);
         let policy = self.run.as_ref().map(|r| ResidualPolicy::new(r.actor.clone()));
@@ -510,7 +510,7 @@ impl LiveSetup {
             "policy": self.run.as_ref().map(|r| json!({"dir": r.dir.display().to_string(), "variant": r.variant.name()})),
             "plant_config": provenance(&self.plant_config),
             "gate_config": provenance(&self.gate_config),
-            "hands_config": self.hands_config.display().to_string(),
+            "hands_config": self.hands_config.as_ref().map(|p| p.display().to_string()),
         })
     }
 }
@@ -705,7 +705,9 @@ impl TickRecorder {
                 if let Some(w) = reference {
                     let f = w.frame(0);
                     for (k, v) in FrameErrors::of(&robot, f.geometry, f.human_thumb_dist).named() {
-                        self.rec.log_error("robot", k, v)?;
+                        if let Some(v) = v {
+                            self.rec.log_error("robot", k, v)?;
+                        }
                     }
                 }
             }

@@ -139,6 +139,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             if let Some(m) = a.max_iterations {
                 cfg.runner.max_iterations = m;
             }
+            bodyhand_plant::training::fit_policy_heads(&mut cfg)?;
             let mut measured = None;
             let r = Runner::resume_with(dir, Some(cfg), |c| {
                 let (env, extra) = make_env(ctx, c, &a.out)?;
@@ -157,6 +158,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             if let Some(m) = a.max_iterations {
                 cfg.runner.max_iterations = m;
             }
+            bodyhand_plant::training::fit_policy_heads(&mut cfg)?;
             let (env, measured) = make_env(ctx, &cfg, &a.out)?;
             extra = measured;
             Runner::with_env(cfg, env)?

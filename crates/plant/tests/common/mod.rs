@@ -38,5 +38,5 @@ pub fn reference(setup: &PlantSetup, regime: Regime, seconds: f64, seed: u64) ->
     let rt = Retargeter::new(robot, &cal, IkConfig::default()).unwrap();
     let mut ik = rt.solver();
     let clip = rt.retarget(&mut ik, &human);
-    Arc::new(PlantReference::build(robot, &setup.model.sites, &setup.hands_cfg, &setup.gate_cfg, &clip).unwrap())
+    Arc::new(PlantReference::build(robot, &setup.model.sites, setup.hands_cfg.as_ref(), &setup.gate_cfg, &clip).unwrap())
 }

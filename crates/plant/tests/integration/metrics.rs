@@ -1,6 +1,6 @@
 //! Each metric of design.md §12.4-12.5 against a hand-computed case.
 
-use bodyhand_plant::geometry::{geodesic, Mat3};
+use bodyhand_plant::geometry::{geodesic, FingerSet, Mat3};
 use bodyhand_plant::metrics::*;
 use nalgebra::{Rotation3, Vector3};
 
@@ -49,7 +49,8 @@ fn fingertip_distance_errors() {
         human[0][f] = [0.0, 0.01, 0.0];
         human[1][f] = [0.0, -0.01, 0.0]; // 2 cm apart
     }
-    assert!((interhand_tip_error(&robot, &human) - 0.08).abs() < 1e-12);
+    let all = FingerSet { has: [[true; 5]; 2] };
+    assert!((interhand_tip_error(&robot, &human, &all).unwrap() - 0.08).abs() < 1e-12);
     // Thumb-to-finger: the robot's thumb is 3 cm from every fingertip, the human's 1 cm.
     let mut r = [[[0.0; 3]; 5]; 2];
     for h in 0..2 {
@@ -57,7 +58,31 @@ fn fingertip_distance_errors() {
             r[h][f] = [0.03, 0.0, 0.0];
         }
     }
-    assert!((thumb_tip_error(&r, &[[0.01; 4]; 2]) - 0.02).abs() < 1e-12);
+    assert!((thumb_tip_error(&r, &[[0.01; 4]; 2], &all).unwrap() - 0.02).abs() < 1e-12);
+
+    // Three fingers a hand (thumb, index, middle): the means run over those fingers only,
+    // so a ring or little finger that is not there cannot move them.
+    let three = FingerSet { has: [[true, true, true, false, false]; 2] };
+    let (mut robot3, mut r3) = (robot, r);
+    for h in 0..2 {
+        for f in 3..5 {
+            robot3[h][f] = [9.0, 9.0, 9.0];
+            r3[h][f] = [9.0, 9.0, 9.0];
+        }
+    }
+    assert!((interhand_tip_error(&robot3, &human, &three).unwrap() - 0.08).abs() < 1e-12);
+    assert!((thumb_tip_error(&r3, &[[0.01; 4]; 2], &three).unwrap() - 0.02).abs() < 1e-12);
+    assert_eq!(three.shared().collect::<Vec<_>>(), [0, 1, 2]);
+    assert_eq!(three.thumb_pairs().count(), 4);
+    // A left hand with no thumb: no thumb pair on that side; the hands share the index and middle only.
+    let odd = FingerSet { has: [[false, true, true, false, false], [true, true, true, true, true]] };
+    assert_eq!(odd.shared().collect::<Vec<_>>(), [1, 2]);
+    assert_eq!(odd.thumb_pairs().collect::<Vec<_>>(), [(1, 1), (1, 2), (1, 3), (1, 4)]);
+    // No hands: N/A, never a 0.
+    let none = FingerSet::default();
+    assert!(none.is_empty());
+    assert_eq!(interhand_tip_error(&robot, &human, &none), None);
+    assert_eq!(thumb_tip_error(&r, &[[0.01; 4]; 2], &none), None);
 }
 
 #[test]

@@ -81,12 +81,15 @@ fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
     let on = evaluate(&setup.model, &refs, &off, &opt, || {});
     eprintln!(
         "harness 1: success {:.2}, root xy {:.3} m, wrist dist {:.2} cm, inter-hand tips {:.2} cm",
-        on.overall.success_rate, on.overall.root_xy_m, on.overall.wrist_dist_cm, on.overall.interhand_tips_cm
+        on.overall.success_rate,
+        on.overall.root_xy_m,
+        on.overall.wrist_dist_cm,
+        on.overall.interhand_tips_cm.unwrap()
     );
     assert_eq!(on.overall.success_rate, 1.0);
     assert!(on.overall.raw_sat_pct.is_none(), "Residual Off has no saturation");
     // Direct composition is not perfect where the method says it fails (design.md §1).
-    assert!(on.per_regime["close-bimanual"].interhand_tips_cm > 0.5);
+    assert!(on.per_regime["close-bimanual"].interhand_tips_cm.unwrap() > 0.5);
     assert!(on.per_regime["close-bimanual"].wrist_dist_cm > 0.3);
     let mut weak = (*setup.model).clone();
     weak.cfg.harness.strength = 0.0;
@@ -103,7 +106,8 @@ fn observations_are_finite_and_sized_by_their_layouts() {
     let mut env = PlantEnv::new(setup.model.clone(), r.clone());
     env.reset(r.clone(), 100, 9, true);
     let (nb, nh) = (setup.model.body_dof(), setup.model.hand_dof());
-    let (mut a, mut c) = (vec![f32::NAN; dim(&actor_layout(nb, nh))], vec![f32::NAN; dim(&critic_layout(nb, nh))]);
+    let (mut a, mut c) =
+        (vec![f32::NAN; dim(&actor_layout(nb, nh))], vec![f32::NAN; dim(&critic_layout(nb, nh, &setup.model.sites.fingers))]);
     for _ in 0..5 {
         env.step(None);
         env.write_actor_obs(&mut a);
@@ -111,7 +115,7 @@ fn observations_are_finite_and_sized_by_their_layouts() {
         assert!(a.iter().chain(&c).all(|x| x.is_finite()));
     }
     // The critic starts with the clean actor inputs.
-    let names: Vec<_> = critic_layout(nb, nh).iter().map(|s| s.name.clone()).collect();
+    let names: Vec<_> = critic_layout(nb, nh, &setup.model.sites.fingers).iter().map(|s| s.name.clone()).collect();
     assert!(names.contains(&"hand_geometry".to_string()));
 }
 
@@ -150,7 +154,7 @@ fn live_reference_reproduces_the_clip_cache_bit_for_bit() {
     let setup = common::setup();
     let r = common::reference(&setup, Regime::CloseBimanual, 6.0, 3);
     let cal = common::calibration(&setup);
-    let mut live = LiveReference::new(setup.model.robot.clone(), &cal, &setup.hands_cfg, &setup.gate_cfg).unwrap();
+    let mut live = LiveReference::new(setup.model.robot.clone(), &cal, setup.hands_cfg.as_ref(), &setup.gate_cfg).unwrap();
     let last = r.frames() as isize - 1;
     let mut window = Vec::with_capacity(25);
     for t in 0..r.frames() {
@@ -164,13 +168,4 @@ fn live_reference_reproduces_the_clip_cache_bit_for_bit() {
         // The ring's future frames are the window's.
         assert_eq!(live.frame(9).human, &window[24]);
     }
-}
-
-/// Body and hand sizes come from the profile; a robot without hands is refused by the
-/// plant with one line that says why (the hand-less test robot `mini`).
-#[test]
-fn a_robot_without_hands_is_refused_in_one_line() {
-    let mini = common::root().join("crates/robot/tests/mini.toml");
-    let err = bodyhand_plant::load_setup(&mini, None, None).err().expect("mini has no hands").to_string();
-    assert!(err.contains("mini.toml") && err.contains("needs a robot with a left and a right hand") && !err.contains('\n'), "{err}");
 }

@@ -28,7 +28,7 @@ fn actor_params(cfg: &TrainConfig) -> usize {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     ActorCritic::new(
         dim(&actor_layout(BODY_DOF, HAND_DOF)),
-        dim(&critic_layout(BODY_DOF, HAND_DOF)),
+        dim(&critic_layout(BODY_DOF, HAND_DOF, &bodyhand_plant::geometry::FingerSet { has: [[true; 5]; 2] })),
         RESIDUAL_DIM,
         &cfg.policy,
         &mut rng,
