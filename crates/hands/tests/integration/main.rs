@@ -6,3 +6,4 @@ mod kinematics;
 mod retargeter;
 mod synth_clips;
 mod three_finger;
+mod three_finger_robot;

@@ -5,6 +5,7 @@
 mod common;
 
 mod metrics;
+mod other_robots;
 mod plant;
 mod residual;
 mod tracker;
