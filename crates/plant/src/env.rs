@@ -7,7 +7,7 @@
 //! termination, the per-episode metrics, and observations (written by `observation`).
 
 use crate::config::PlantConfig;
-use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, ReferenceTracker, RobotState};
+use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, HandCouplings, ReferenceTracker, RobotState};
 use crate::error::PlantError;
 use crate::geometry::RobotGeometry;
 use crate::harness::Harness;
@@ -54,6 +54,9 @@ pub struct PlantModel {
     pub robot: Arc<Robot>,
     pub sites: PlantSites,
     pub hand_kinematics: Vec<HandKinematics>,
+    /// The hand config's declared couplings, simulated (empty for ao29: its MJCF's
+    /// equalities couple its passive joints).
+    pub couplings: HandCouplings,
     pub layout: MergeLayout,
     pub cfg: PlantConfig,
     pub height: f64,
@@ -69,6 +72,7 @@ impl Clone for PlantModel {
             robot: self.robot.clone(),
             sites: self.sites.clone(),
             hand_kinematics: self.hand_kinematics.clone(),
+            couplings: self.couplings.clone(),
             layout: self.layout.clone(),
             cfg: self.cfg.clone(),
             height: self.height,
@@ -88,6 +92,7 @@ impl PlantModel {
             Some(bi) => bi.hands.iter().map(|h| h.kinematics().clone()).collect(),
             None => Vec::new(),
         };
+        let couplings = HandCouplings::new(&robot, hands_cfg.map(|c| c.couplings.as_slice()).unwrap_or_default());
         let layout = merge_layout(&robot);
         let height = bodyhand_robot::standing_height(&robot);
         let leg_channels = layout
@@ -98,7 +103,7 @@ impl PlantModel {
             .collect();
         let mass = Sim::new(&robot).body_mass_total();
         let tracker = Box::new(ReferenceTracker::new(&robot));
-        Ok(PlantModel { robot, sites, hand_kinematics, layout, cfg, height, mass, leg_channels, tracker })
+        Ok(PlantModel { robot, sites, hand_kinematics, couplings, layout, cfg, height, mass, leg_channels, tracker })
     }
 
     pub fn with_tracker(mut self, tracker: Box<dyn BodyTracker>) -> PlantModel {
@@ -380,7 +385,7 @@ impl PlantEnv {
         let harness = self.harness();
         let window = ClipWindow::new(&reference, t);
         let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
-        actuate(&mut self.sim, robot, &harness, &anchor, body_targets, hand_targets, model.cfg.substeps);
+        actuate(&mut self.sim, robot, &harness, &model.couplings, &anchor, body_targets, hand_targets, model.cfg.substeps);
         if self.sim.diverged() {
             self.terminated = true;
             return false;

@@ -6,7 +6,7 @@
 //! terminations, so a live run and an offline `bodyhand eval` read the same numbers.
 
 use crate::config::PlantConfig;
-use crate::control::{actuate, Anchor, ReferenceFrame, RobotState};
+use crate::control::{actuate, Anchor, HandCouplings, ReferenceFrame, RobotState};
 use crate::error::PlantError;
 use crate::geometry::{quat_to_mat, RobotGeometry};
 use crate::harness::Harness;
@@ -21,6 +21,7 @@ pub struct LivePlant {
     robot: Arc<Robot>,
     pub sim: Sim,
     harness: Harness,
+    couplings: HandCouplings,
     substeps: usize,
     sites: PlantSites,
     cfg: PlantConfig,
@@ -42,6 +43,7 @@ impl LivePlant {
             robot,
             sim,
             harness,
+            couplings: HandCouplings::default(),
             substeps: cfg.substeps,
             sites,
             cfg: cfg.clone(),
@@ -55,6 +57,12 @@ impl LivePlant {
         p.sim.forward();
         p.state.copy_from_sim(&p.sim);
         Ok(p)
+    }
+
+    /// The hand config's declared couplings to simulate (as the training plant does).
+    pub fn with_couplings(mut self, couplings: HandCouplings) -> LivePlant {
+        self.couplings = couplings;
+        self
     }
 
     pub fn harness_strength(&self) -> f64 {
@@ -99,7 +107,7 @@ impl LivePlant {
     /// One control tick: body and hand position targets (profile order), the harness
     /// pulling the root to `anchor`.
     pub fn step(&mut self, body: &[f64], hand: &[f64], anchor: &Anchor) {
-        actuate(&mut self.sim, &self.robot, &self.harness, anchor, body, hand, self.substeps);
+        actuate(&mut self.sim, &self.robot, &self.harness, &self.couplings, anchor, body, hand, self.substeps);
         self.state.copy_from_sim(&self.sim);
     }
 
@@ -111,7 +119,7 @@ impl LivePlant {
         let pos = [q[a], q[a + 1], q[a + 2]];
         let rot = quat_to_mat([q[a + 3], q[a + 4], q[a + 5], q[a + 6]]);
         let anchor = Anchor { pos, rot: &rot, vel: Vector3::zeros(), ang_vel: Vector3::zeros() };
-        actuate(&mut self.sim, &self.robot, &self.harness, &anchor, body, hand, self.substeps);
+        actuate(&mut self.sim, &self.robot, &self.harness, &self.couplings, &anchor, body, hand, self.substeps);
         self.state.copy_from_sim(&self.sim);
     }
 

@@ -173,6 +173,9 @@ impl Sim {
     pub fn set_dof_damping(&mut self, dof: usize, value: f64) {
         self.physics.dof_damping_mut()[dof] = value;
     }
+    pub fn qfrc_applied_mut(&mut self) -> &mut [f64] {
+        self.physics.qfrc_applied_mut()
+    }
     pub fn xfrc_applied_mut(&mut self, body: usize) -> &mut [f64] {
         &mut self.physics.xfrc_applied_mut()[6 * body..6 * body + 6]
     }

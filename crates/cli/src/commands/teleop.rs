@@ -576,7 +576,7 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             (r, format!("udp://{to}"), serde_json::Value::Null, sink.recorder, state)
         }
         None => {
-            let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?;
+            let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?.with_couplings(setup.model.couplings.clone());
             // The simulated robot is placed at the operator's first pose; a physical one
             // always blends there from where it stands.
             let safety = SafetyFilter::for_simulated_plant(&plant, CONTROL_DT, &cfg.safety)

@@ -1,7 +1,7 @@
 //! One actuation step of the plant, the same for the training environment and the live
 //! plant: joint position targets into the position actuators (clamped to their control
-//! ranges), then the physics substeps, with the support harness's wrench rewritten
-//! before each.
+//! ranges), then the physics substeps, with the support harness's wrench and the hand
+//! config's joint couplings ([`HandCouplings`]) rewritten before each.
 //!
 //! MuJoCo's split step: the state is always left after `step1`, so the controls and the
 //! harness wrench set here feed `step2`, and after the last substep the kinematics (site
@@ -29,13 +29,100 @@ impl<'a> Anchor<'a> {
     }
 }
 
+/// The hand config's declared couplings (`[[coupling]]`: q_joint = offset + ratio ·
+/// q_source, for passive joints the MJCF ties by no joint equality), simulated: before
+/// each substep a spring-damper τ = k_p e − k_d ė on e = q_joint − (offset + ratio ·
+/// q_source) acts on the passive joint, and −ratio · τ on its source — the generalized
+/// forces a joint equality's constraint would exert, so the fingertips move as the
+/// hand retargeter's kinematic model says. k_p = I ω², k_d = 2 I ω (critically damped),
+/// I the pair's effective inertia at the model's reference pose, 1 / (w_joint + ratio² ·
+/// w_source) with w MuJoCo's diagonal inverse inertia (`dof_invweight0`), and ω = 2π ·
+/// 10 Hz, which explicit 5 ms substeps integrate stably (ω·dt ≈ 0.31).
+#[derive(Debug, Clone, Default)]
+pub struct HandCouplings {
+    joints: Vec<CoupledJoint>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct CoupledJoint {
+    qpos: usize,
+    dof: usize,
+    source_qpos: usize,
+    source_dof: usize,
+    ratio: f64,
+    offset: f64,
+    kp: f64,
+    kd: f64,
+}
+
+/// Natural frequency of the simulated couplings (Hz).
+pub const COUPLING_HZ: f64 = 10.0;
+
+impl HandCouplings {
+    /// Resolves the couplings by joint name (the hands crate has checked them against the
+    /// hand chains); a joint or source the model lacks is skipped.
+    pub fn new(robot: &Robot, couplings: &[bodyhand_hands::Coupling]) -> HandCouplings {
+        use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+        let m = &robot.model;
+        let omega = 2.0 * std::f64::consts::PI * COUPLING_HZ;
+        let joints = couplings
+            .iter()
+            .filter_map(|c| {
+                let j = m.name_to_id(MjtObjBase::mjOBJ_JOINT, &c.joint)?;
+                let s = m.name_to_id(MjtObjBase::mjOBJ_JOINT, &c.source)?;
+                let (dof, source_dof) = (m.jnt_dofadr()[j] as usize, m.jnt_dofadr()[s] as usize);
+                let w = m.dof_invweight0()[dof] + c.ratio * c.ratio * m.dof_invweight0()[source_dof];
+                let inertia = if w > 0.0 { 1.0 / w } else { 0.0 };
+                Some(CoupledJoint {
+                    qpos: m.jnt_qposadr()[j] as usize,
+                    dof,
+                    source_qpos: m.jnt_qposadr()[s] as usize,
+                    source_dof,
+                    ratio: c.ratio,
+                    offset: c.offset,
+                    kp: inertia * omega * omega,
+                    kd: 2.0 * inertia * omega,
+                })
+            })
+            .collect();
+        HandCouplings { joints }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.joints.is_empty()
+    }
+
+    /// Writes the coupling forces of the current state into `qfrc_applied`.
+    fn apply(&self, sim: &mut Sim) {
+        if self.joints.is_empty() {
+            return;
+        }
+        for c in &self.joints {
+            let f = sim.qfrc_applied_mut();
+            f[c.dof] = 0.0;
+            f[c.source_dof] = 0.0;
+        }
+        for c in &self.joints {
+            let (q, v) = (sim.qpos(), sim.qvel());
+            let e = q[c.qpos] - (c.offset + c.ratio * q[c.source_qpos]);
+            let de = v[c.dof] - c.ratio * v[c.source_dof];
+            let tau = -c.kp * e - c.kd * de;
+            let f = sim.qfrc_applied_mut();
+            f[c.dof] += tau;
+            f[c.source_dof] -= c.ratio * tau;
+        }
+    }
+}
+
 /// Writes the body and hand joint position targets (rad, profile order) into the
 /// actuators and advances the physics by `substeps`, the harness pulling the root to
-/// `anchor`.
+/// `anchor` and the couplings holding the passive hand joints.
+#[allow(clippy::too_many_arguments)]
 pub fn actuate(
     sim: &mut Sim,
     robot: &Robot,
     harness: &Harness,
+    couplings: &HandCouplings,
     anchor: &Anchor,
     body_targets: &[f64],
     hand_targets: &[f64],
@@ -47,6 +134,7 @@ pub fn actuate(
     }
     for _ in 0..substeps {
         harness.apply(sim, robot.root_body, robot.root_qpos_adr, anchor);
+        couplings.apply(sim);
         sim.step2();
         sim.step1();
     }

@@ -28,7 +28,7 @@ pub mod tracker;
 pub mod tracker_observation;
 pub mod window;
 
-pub use actuation::{actuate, Anchor};
+pub use actuation::{actuate, Anchor, HandCouplings};
 pub use controller::{Controller, ControllerState, ResidualPolicy};
 pub use learned_tracker::LearnedTracker;
 pub use state::RobotState;

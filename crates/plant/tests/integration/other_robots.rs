@@ -3,7 +3,8 @@
 //! written by the tests, profiles drafted by `robot init`'s library, calibrated from the
 //! robot's own T-pose seen as a stretched human, and run motions of their own
 //! bodies seen the same way (as the retarget crate's `mini` test). Each runs plant episodes (Residual Off and a trained residual);
-//! the three-finger robot trains a residual for two iterations; the hand-less robot's
+//! the three-finger robot's declared hand couplings are simulated and it trains a
+//! residual for two iterations; the hand-less robot's
 //! fingertip metrics are N/A (null in the JSON, "n/a" in the table), never a 0.
 
 use crate::common;
@@ -228,6 +229,33 @@ fn three_finger_robot_with_14_body_dof_runs_the_plant_and_trains_a_residual() {
     let mut env = PlantEnv::new(model.clone(), refs[0].clone());
     env.step(None);
     assert!(env.terms.thumb_tips > 0.0 && env.terms.interhand_tips >= 0.0, "{:?}", env.terms);
+
+    // The hand config's declared couplings (the drafted config couples the index DIPs,
+    // which no MJCF equality ties) are simulated: the passive joints follow their sources,
+    // which they do not without them.
+    let hands_cfg = setup.hands_cfg.as_ref().unwrap();
+    assert!(!hands_cfg.couplings.is_empty() && !model.couplings.is_empty());
+    let coupling_error = |model: Arc<bodyhand_plant::PlantModel>| {
+        use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+        let m = &model.robot.model;
+        let adr = |n: &str| m.jnt_qposadr()[m.name_to_id(MjtObjBase::mjOBJ_JOINT, n).unwrap()] as usize;
+        let mut env = PlantEnv::new(model.clone(), refs[0].clone());
+        let mut worst = 0.0f64;
+        for _ in 0..60 {
+            env.step(None);
+            let q = env.sim.qpos();
+            for c in &hands_cfg.couplings {
+                worst = worst.max((q[adr(&c.joint)] - c.offset - c.ratio * q[adr(&c.source)]).abs());
+            }
+        }
+        worst
+    };
+    let coupled = coupling_error(model.clone());
+    let mut free = (**model).clone();
+    free.couplings = bodyhand_plant::control::HandCouplings::default();
+    let uncoupled = coupling_error(Arc::new(free));
+    eprintln!("coupling error over 60 steps: simulated {coupled:.4} rad, not simulated {uncoupled:.4} rad");
+    assert!(coupled < 0.1 && uncoupled > 5.0 * coupled, "simulated {coupled}, not simulated {uncoupled}");
 
     // Two residual iterations with heads of the profile's sizes; the exported actor
     // drives the plant through eval's learned-condition path.
