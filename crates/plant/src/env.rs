@@ -7,7 +7,7 @@
 //! termination, the per-episode metrics, and observations (written by `observation`).
 
 use crate::config::PlantConfig;
-use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, ReferenceTracker, RobotState};
+use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, HandCouplings, ReferenceTracker, RobotState};
 use crate::error::PlantError;
 use crate::geometry::RobotGeometry;
 use crate::harness::Harness;
@@ -16,7 +16,7 @@ use crate::reference::{PlantReference, PlantSites};
 use crate::reward::{RewardContext, RewardTerms};
 use crate::sim::{Sim, SimState};
 use bodyhand_coordination::{GateChannel, GateMultipliers, MergeLayout, RewardGates};
-use bodyhand_hands::{BimanualRetargeter, HandKinematics, HandsConfig};
+use bodyhand_hands::{HandKinematics, HandsConfig};
 use bodyhand_learn::env::StateError;
 use bodyhand_robot::Robot;
 use rand::SeedableRng;
@@ -54,6 +54,9 @@ pub struct PlantModel {
     pub robot: Arc<Robot>,
     pub sites: PlantSites,
     pub hand_kinematics: Vec<HandKinematics>,
+    /// The hand config's declared couplings, simulated (empty for ao29: its MJCF's
+    /// equalities couple its passive joints).
+    pub couplings: HandCouplings,
     pub layout: MergeLayout,
     pub cfg: PlantConfig,
     pub height: f64,
@@ -69,6 +72,7 @@ impl Clone for PlantModel {
             robot: self.robot.clone(),
             sites: self.sites.clone(),
             hand_kinematics: self.hand_kinematics.clone(),
+            couplings: self.couplings.clone(),
             layout: self.layout.clone(),
             cfg: self.cfg.clone(),
             height: self.height,
@@ -81,10 +85,14 @@ impl Clone for PlantModel {
 
 impl PlantModel {
     /// The plant with the reference tracker; [`PlantModel::with_tracker`] swaps it.
-    pub fn new(robot: Arc<Robot>, hands_cfg: &HandsConfig, cfg: PlantConfig) -> Result<PlantModel, PlantError> {
-        crate::setup::require_hands(&robot)?;
+    /// `hands_cfg` may be None for a robot without hands.
+    pub fn new(robot: Arc<Robot>, hands_cfg: Option<&HandsConfig>, cfg: PlantConfig) -> Result<PlantModel, PlantError> {
         let sites = PlantSites::new(&robot)?;
-        let hand_kinematics = BimanualRetargeter::new(&robot, hands_cfg)?.hands.iter().map(|h| h.kinematics().clone()).collect();
+        let hand_kinematics = match crate::reference::hand_retargeter(&robot, hands_cfg)? {
+            Some(bi) => bi.hands.iter().map(|h| h.kinematics().clone()).collect(),
+            None => Vec::new(),
+        };
+        let couplings = HandCouplings::new(&robot, hands_cfg.map(|c| c.couplings.as_slice()).unwrap_or_default());
         let layout = merge_layout(&robot);
         let height = bodyhand_robot::standing_height(&robot);
         let leg_channels = layout
@@ -95,7 +103,7 @@ impl PlantModel {
             .collect();
         let mass = Sim::new(&robot).body_mass_total();
         let tracker = Box::new(ReferenceTracker::new(&robot));
-        Ok(PlantModel { robot, sites, hand_kinematics, layout, cfg, height, mass, leg_channels, tracker })
+        Ok(PlantModel { robot, sites, hand_kinematics, couplings, layout, cfg, height, mass, leg_channels, tracker })
     }
 
     pub fn with_tracker(mut self, tracker: Box<dyn BodyTracker>) -> PlantModel {
@@ -377,7 +385,7 @@ impl PlantEnv {
         let harness = self.harness();
         let window = ClipWindow::new(&reference, t);
         let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
-        actuate(&mut self.sim, robot, &harness, &anchor, body_targets, hand_targets, model.cfg.substeps);
+        actuate(&mut self.sim, robot, &harness, &model.couplings, &anchor, body_targets, hand_targets, model.cfg.substeps);
         if self.sim.diverged() {
             self.terminated = true;
             return false;

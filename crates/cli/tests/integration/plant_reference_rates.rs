@@ -45,7 +45,7 @@ fn plant_references_from_30_60_100_hz_agree_with_the_120_hz_one() {
     let human120 = bodyhand_motion::rig::to_canonical(&synth.to_bvh().unwrap(), &mapping, "synth").unwrap();
     let build = |human: &bodyhand_motion::canonical::HumanClip, ik: &mut bodyhand_retarget::BodyIk| {
         let clip = rt.retarget(ik, human);
-        PlantReference::build(robot, &setup.model.sites, &setup.hands_cfg, &setup.gate_cfg, &clip).unwrap()
+        PlantReference::build(robot, &setup.model.sites, setup.hands_cfg.as_ref(), &setup.gate_cfg, &clip).unwrap()
     };
     let reference = build(&human120, &mut ik);
     let joints: Vec<usize> = robot.body_joints.iter().map(|j| j.qpos_adr).collect();
