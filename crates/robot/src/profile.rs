@@ -142,6 +142,10 @@ pub struct GroupSpec {
     /// or "manipulation" (m^M).
     #[serde(default = "default_gate")]
     pub gate: String,
+    /// Fastest the live safety filter lets these joints' commands move (rad/s); absent:
+    /// the teleop configuration's `safety.default_rate_rad_per_s`.
+    #[serde(default)]
+    pub max_rate_rad_per_s: Option<f64>,
 }
 
 fn default_gate() -> String {

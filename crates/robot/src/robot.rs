@@ -48,6 +48,8 @@ pub struct Group {
     pub range: std::ops::Range<usize>,
     pub residual_bound: f64,
     pub gate: String,
+    /// The profile's command rate limit for the group (rad/s), if it sets one.
+    pub max_rate_rad_per_s: Option<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -205,6 +207,9 @@ impl Robot {
             if !(g.residual_bound >= 0.0 && g.residual_bound.is_finite()) {
                 return Err(err(path, format!("group '{}': residual_bound must be finite and >= 0", g.name)));
             }
+            if let Some(r) = g.max_rate_rad_per_s.filter(|r| !(r.is_finite() && *r > 0.0)) {
+                return Err(err(path, format!("group '{}': max_rate_rad_per_s = {r} must be a positive rate", g.name)));
+            }
             for j in &g.joints {
                 if let Some(other) = seen.insert(j.as_str(), g.name.as_str()) {
                     return Err(err(path, format!("joint '{j}' is in two groups ('{other}' and '{}')", g.name)));
@@ -293,6 +298,7 @@ impl Robot {
                     range: start..list.len(),
                     residual_bound: g.residual_bound,
                     gate: g.gate.clone(),
+                    max_rate_rad_per_s: g.max_rate_rad_per_s,
                 });
             }
         }

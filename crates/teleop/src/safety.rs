@@ -20,9 +20,12 @@ use std::collections::BTreeMap;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyConfig {
-    /// Rate limit (rad/s) of joints in groups not named in `group_rate_rad_per_s`.
+    /// Rate limit (rad/s) of joints whose group neither this table nor the robot profile
+    /// (`max_rate_rad_per_s` of a `[[group]]`) gives a rate.
     pub default_rate_rad_per_s: f64,
-    /// Rate limit (rad/s) per profile group name; per tick it is this times 0.02 s.
+    /// Rate limit (rad/s) per profile group name, over the profile's own; per tick it is
+    /// this times 0.02 s. A name the robot has no group for is an error (a typo would
+    /// otherwise leave a group at another rate).
     pub group_rate_rad_per_s: BTreeMap<String, f64>,
     /// Duration (s) of the blend from the last command to the safe hold pose.
     pub hold_blend_s: f64,
@@ -197,9 +200,10 @@ impl SafetyFilter {
         let mut rate = vec![cfg.default_rate_rad_per_s; joints.len()];
         for g in &robot.groups {
             let offset = if g.kind == bodyhand_robot::GroupKind::Body { 0 } else { nb };
-            if let Some(r) = cfg.group_rate_rad_per_s.get(&g.name) {
+            // The teleop configuration's rate for the group wins over the profile's.
+            if let Some(r) = cfg.group_rate_rad_per_s.get(&g.name).copied().or(g.max_rate_rad_per_s) {
                 for i in g.range.clone() {
-                    rate[offset + i] = *r;
+                    rate[offset + i] = r;
                 }
             }
         }

@@ -244,8 +244,10 @@ fn rate_limits_per_tick() -> Vec<f64> {
     let default = safety["default_rate_rad_per_s"].as_float().unwrap();
     let nb = robot.body_joints.len();
     let mut rate = vec![default; nb + robot.hand_joints.len()];
+    // The config's table for a group, else the profile's rate for it, else the default.
     for g in &robot.groups {
-        if let Some(r) = safety.get("group_rate_rad_per_s").and_then(|t| t.get(&g.name)).and_then(|v| v.as_float()) {
+        let from_config = safety.get("group_rate_rad_per_s").and_then(|t| t.get(&g.name)).and_then(|v| v.as_float());
+        if let Some(r) = from_config.or(g.max_rate_rad_per_s) {
             let offset = if g.kind == bodyhand_robot::GroupKind::Body { 0 } else { nb };
             for i in g.range.clone() {
                 rate[offset + i] = r;

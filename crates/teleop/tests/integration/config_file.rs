@@ -1,23 +1,42 @@
-//! The shipped configs/teleop.toml parses, matches the built-in defaults outside the
-//! robot-specific rate table, and fits the bundled robot; bad values are one-line errors.
+//! The shipped configs/teleop.toml parses, is the built-in default (the rate limits per
+//! joint group live in the robot profile, which a config's table overrides), and fits the
+//! bundled robot; bad values are one-line errors.
 
 use bodyhand_robot::Robot;
 use bodyhand_teleop::config::TeleopConfig;
-use bodyhand_teleop::safety::SafetyFilter;
+use bodyhand_teleop::safety::{SafetyConfig, SafetyFilter};
 use bodyhand_teleop::CONTROL_DT;
 use std::path::Path;
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
 
 #[test]
-fn shipped_config_is_the_default_plus_ao29_rates() {
+fn shipped_config_is_the_default_and_rates_come_from_the_profile() {
     let cfg = TeleopConfig::load(&Path::new(ROOT).join("configs/teleop.toml")).unwrap();
-    let mut d = TeleopConfig::default();
-    d.safety.group_rate_rad_per_s = cfg.safety.group_rate_rad_per_s.clone();
-    assert_eq!(cfg, d);
+    assert_eq!(cfg, TeleopConfig::default());
     let robot = Robot::load(Path::new(ROOT).join("assets/robots/ao29/ao29.toml")).unwrap();
     let f = SafetyFilter::from_robot(&robot, CONTROL_DT, &cfg.safety).unwrap();
-    assert!((f.max_step()[0] - 10.0 * CONTROL_DT).abs() < 1e-15);
+    let nb = robot.body_joints.len();
+    for g in &robot.groups {
+        let offset = if g.kind == bodyhand_robot::GroupKind::Body { 0 } else { nb };
+        let rate = g.max_rate_rad_per_s.expect("ao29's profile gives every group a rate");
+        for i in g.range.clone() {
+            assert!((f.max_step()[offset + i] - rate * CONTROL_DT).abs() < 1e-15, "group {}", g.name);
+        }
+    }
+    // A config's table wins for the groups it names; the others keep the profile's rate.
+    let mut over = SafetyConfig::default();
+    over.group_rate_rad_per_s.insert("legs".into(), 2.0);
+    let f = SafetyFilter::from_robot(&robot, CONTROL_DT, &over).unwrap();
+    let legs = robot.group("legs").unwrap().range.clone();
+    let arms = robot.group("arms").unwrap().range.clone();
+    assert!((f.max_step()[legs.start] - 2.0 * CONTROL_DT).abs() < 1e-15);
+    assert!((f.max_step()[arms.start] - 10.0 * CONTROL_DT).abs() < 1e-15);
+    // Without a profile rate, a group moves at the config's default rate.
+    let mut bare = Robot::load(Path::new(ROOT).join("assets/robots/ao29/ao29.toml")).unwrap();
+    bare.groups.iter_mut().for_each(|g| g.max_rate_rad_per_s = None);
+    let f = SafetyFilter::from_robot(&bare, CONTROL_DT, &SafetyConfig::default()).unwrap();
+    assert!(f.max_step().iter().all(|s| (s - SafetyConfig::default().default_rate_rad_per_s * CONTROL_DT).abs() < 1e-15));
 }
 
 #[test]
