@@ -39,8 +39,6 @@ pub enum CurateError {
     CreateDir { dir: PathBuf, source: std::io::Error },
     #[error("{}: cannot write", file.display())]
     Write { file: PathBuf, source: std::io::Error },
-    #[error("{}: cannot read", file.display())]
-    Read { file: PathBuf, source: std::io::Error },
     /// The output folder belongs to another curation (its fingerprint says so) or
     /// cannot be claimed; the message says which and what to do.
     #[error(transparent)]
