@@ -72,8 +72,9 @@ pub fn render_pairs(robot: &Robot, pairs: &PairSet, dir: &Path) -> Result<Vec<Pa
                     .build_cartesian_2d(-1.0f64..1.0, -0.05f64..2.1)
                     .map_err(|e| draw(&e))?;
                 chart.configure_mesh().x_labels(5).y_labels(6).draw().map_err(|e| draw(&e))?;
-                // front view looks along -x: screen right is -y
-                let proj = |v: &[f64; 3]| if side { (v[0], v[2]) } else { (-v[1], v[2]) };
+                // front view: the viewer stands at +x facing the subject, so the subject's
+                // left (+y) is on screen right, as in the strips
+                let proj = |v: &[f64; 3]| if side { (v[0], v[2]) } else { (v[1], v[2]) };
                 for (a, b) in segs {
                     chart.draw_series(LineSeries::new([proj(a), proj(b)], color.stroke_width(2))).map_err(|e| draw(&e))?;
                 }
