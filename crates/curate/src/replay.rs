@@ -91,18 +91,28 @@ impl Replay {
     pub fn foot_trace(&mut self, qpos: &[Vec<f64>]) -> FootTrace {
         let nf = self.feet();
         let mut tr = FootTrace { low: vec![Vec::with_capacity(qpos.len()); nf], centre: vec![Vec::with_capacity(qpos.len()); nf] };
+        let (mut low, mut centre) = (vec![0.0; nf], vec![[0.0; 3]; nf]);
         for q in qpos {
-            self.set(q);
+            self.foot_sample(q, &mut low, &mut centre);
             for k in 0..nf {
-                let mut low = f64::INFINITY;
-                for &g in &self.foot_geoms[k] {
-                    low = low.min(geom_lowest_z(&self.model, g, self.data.geom_xpos()[g], self.data.geom_xmat()[g]));
-                }
-                tr.low[k].push(low);
-                tr.centre[k].push(self.data.geom_xpos()[self.foot_geoms[k][0]]);
+                tr.low[k].push(low[k]);
+                tr.centre[k].push(centre[k]);
             }
         }
         tr
+    }
+
+    /// One frame of [`FootTrace`] at pose `q`: per foot, the sole height and centre.
+    pub fn foot_sample(&mut self, q: &[f64], low: &mut [f64], centre: &mut [[f64; 3]]) {
+        self.set(q);
+        for k in 0..self.feet() {
+            let mut l = f64::INFINITY;
+            for &g in &self.foot_geoms[k] {
+                l = l.min(geom_lowest_z(&self.model, g, self.data.geom_xpos()[g], self.data.geom_xmat()[g]));
+            }
+            low[k] = l;
+            centre[k] = self.data.geom_xpos()[self.foot_geoms[k][0]];
+        }
     }
 
     /// Deepest penetration (m, ≥ 0) between two robot collision geoms at pose `q`; the

@@ -11,6 +11,13 @@
 //! gate run on the current frame. When the window does not continue the ring (first
 //! tick, a buffer resync), the ring is solved afresh.
 //!
+//! The curated clips evaluation and training replay are height-aligned (curation's
+//! foot-height stage: one root-height shift puts the double-support soles on the floor).
+//! The live reference applies the same shift, estimated by the same rule over the last
+//! ten seconds of retargeted frames (`bodyhand_curate::align::StreamingAlign`): set on
+//! the first tick from the ring's ten frames where they stand, then re-estimated every
+//! half second and followed at a bounded rate, so the commanded root never jumps.
+//!
 //! Allocation-free per tick: every buffer is sized in `new`.
 //!
 //! [`PlantReference`]: crate::reference::PlantReference
@@ -21,6 +28,9 @@ use crate::error::PlantError;
 use crate::reference::{FrameGeometry, PlantSites, ReferenceKinematics};
 use bodyhand_calibrate::{CalibratedTargets, Calibration, TargetGenerator};
 use bodyhand_coordination::{ActionGate, GateConfig, GateMultipliers, PAST, WINDOW};
+use bodyhand_curate::align::StreamingAlign;
+use bodyhand_curate::config::{AlignConfig, RobotParts};
+use bodyhand_curate::replay::Replay;
 use bodyhand_hands::{BimanualRetargeter, HandsConfig, StepReport};
 use bodyhand_motion::canonical::HumanFrame;
 use bodyhand_retarget::{BodyIk, IkConfig};
@@ -30,10 +40,77 @@ use std::sync::Arc;
 
 struct LiveFrame {
     human: HumanFrame,
+    /// The retargeted posture as solved (the next frame's warm start).
     q_ref: Vec<f64>,
+    /// `q_ref` with the floor alignment's root-height shift: what the controller reads.
+    q_out: Vec<f64>,
     qvel_ref: Vec<f64>,
+    /// Task-space reference, shifted with `q_out`.
     geometry: FrameGeometry,
     thumb: [[f64; 4]; 2],
+    /// The shift `q_out` and `geometry` carry.
+    applied: f64,
+}
+
+/// Frames of retargeted motion the live floor alignment estimates over (10 s at 50 Hz).
+const ALIGN_WINDOW: usize = 500;
+/// Ticks between re-estimates of the shift.
+const ALIGN_EVERY: usize = 25;
+/// Fastest change of the applied shift (m/s): a few millimetres take a fraction of a
+/// second, well under the tracking bandwidth.
+const ALIGN_RATE_M_S: f64 = 0.02;
+
+/// Curation's foot-height alignment for the live stream.
+struct FloorAlign {
+    replay: Replay,
+    estimator: StreamingAlign,
+    low: Vec<f64>,
+    centre: Vec<[f64; 3]>,
+    /// The shift applied now and the one it moves toward (None: no estimate yet).
+    shift: f64,
+    target: Option<f64>,
+    since_estimate: usize,
+}
+
+impl FloorAlign {
+    fn new(robot: &Robot, parts: &RobotParts, cfg: &AlignConfig) -> Option<FloorAlign> {
+        // A robot curation cannot align (no feet) is not aligned live either.
+        let replay = Replay::new(robot, parts).ok()?;
+        let feet = replay.feet();
+        let estimator = StreamingAlign::new(cfg, 1.0 / crate::reward::CONTROL_DT, feet, ALIGN_WINDOW);
+        Some(FloorAlign {
+            replay,
+            estimator,
+            low: vec![0.0; feet],
+            centre: vec![[0.0; 3]; feet],
+            shift: 0.0,
+            target: None,
+            since_estimate: 0,
+        })
+    }
+
+    fn push(&mut self, q: &[f64]) {
+        self.replay.foot_sample(q, &mut self.low, &mut self.centre);
+        self.estimator.push(&self.low, &self.centre);
+        self.since_estimate += 1;
+    }
+
+    /// Re-estimates when due (`now`: at once) and moves the applied shift one tick.
+    fn advance(&mut self, now: bool) {
+        if now || self.since_estimate >= ALIGN_EVERY {
+            self.since_estimate = 0;
+            if let Some(t) = self.estimator.estimate() {
+                if self.target.is_none() {
+                    self.shift = t;
+                }
+                self.target = Some(t);
+            }
+        }
+        if let Some(t) = self.target {
+            let step = ALIGN_RATE_M_S * crate::reward::CONTROL_DT;
+            self.shift += (t - self.shift).clamp(-step, step);
+        }
+    }
 }
 
 pub struct LiveReference {
@@ -62,6 +139,7 @@ pub struct LiveReference {
     ik_iterations: usize,
     /// The first window's hands, to size β to the operator (preallocated).
     first_hands: Vec<[bodyhand_motion::canonical::HandFrame; 2]>,
+    floor: Option<FloorAlign>,
 }
 
 impl LiveReference {
@@ -108,9 +186,11 @@ impl LiveReference {
             .map(|_| LiveFrame {
                 human: template.clone(),
                 q_ref: q0.clone(),
+                q_out: q0.clone(),
                 qvel_ref: vec![0.0; nv],
                 geometry: rest_geometry.0,
                 thumb: rest_geometry.1,
+                applied: 0.0,
             })
             .collect();
         debug_assert_eq!(q0.len(), nq);
@@ -132,6 +212,7 @@ impl LiveReference {
             beta,
             ik_iterations: 0,
             first_hands: Vec::with_capacity(WINDOW),
+            floor: FloorAlign::new(&robot, &RobotParts::default(), &AlignConfig::default()),
             robot,
             generator,
             ik,
@@ -146,9 +227,24 @@ impl LiveReference {
         self.generator = self.generator.for_subject(height);
     }
 
+    /// The floor alignment with curation's settings other than the defaults
+    /// (configs/curate.toml's `[robot]` and `[align]`), or None to turn it off.
+    pub fn set_floor_alignment(&mut self, settings: Option<(&RobotParts, &AlignConfig)>) {
+        self.floor = settings.and_then(|(parts, cfg)| FloorAlign::new(&self.robot, parts, cfg));
+    }
+
+    /// The root-height shift (m) the reference carries now (0 before any estimate).
+    pub fn floor_shift(&self) -> f64 {
+        self.floor.as_ref().map_or(0.0, |f| f.shift)
+    }
+
     /// Starts over (a new operator session): the next tick solves from cold.
     pub fn reset(&mut self) {
         self.filled = false;
+        if let Some(f) = &mut self.floor {
+            f.estimator.reset();
+            (f.shift, f.target, f.since_estimate) = (0.0, None, 0);
+        }
         self.gate.reset();
         if let Some(h) = &mut self.hands {
             h.reset();
@@ -179,6 +275,10 @@ impl LiveReference {
             for k in 0..HORIZON - 1 {
                 self.ring[k].human.clone_from(&window[PAST + k]);
             }
+            if let Some(f) = &mut self.floor {
+                f.push(&self.ring[HORIZON - 1].q_ref);
+                f.advance(false);
+            }
         } else {
             if !self.filled {
                 // β from the operator's measured hands, as the offline reference sizes it
@@ -194,7 +294,19 @@ impl LiveReference {
                 self.solve(k, &window[PAST + k], k == 0);
             }
             self.before.copy_from_slice(&self.ring[0].q_ref);
+            if let Some(f) = &mut self.floor {
+                // A jump breaks the foot speeds across it; the shift found so far stays.
+                f.estimator.reset();
+                for slot in &self.ring {
+                    f.push(&slot.q_ref);
+                }
+                f.advance(true);
+            }
             self.filled = true;
+        }
+        let shift = self.floor_shift();
+        for slot in &mut self.ring {
+            shift_frame(slot, self.robot.root_qpos_adr + 2, shift);
         }
         // `q` and `prev` are free between solves: they carry the neighbours.
         for k in 0..HORIZON {
@@ -242,8 +354,10 @@ impl LiveReference {
         let slot = &mut self.ring[k];
         slot.human.clone_from(frame);
         slot.q_ref.copy_from_slice(&self.q);
+        slot.q_out.copy_from_slice(&self.q);
         slot.geometry = geometry;
         slot.thumb = thumb;
+        slot.applied = 0.0;
     }
 }
 
@@ -253,7 +367,7 @@ impl ReferenceWindow for LiveReference {
         let f = &self.ring[k.min(HORIZON - 1)];
         ReferenceFrame {
             human: &f.human,
-            q_ref: &f.q_ref,
+            q_ref: &f.q_out,
             qvel_ref: &f.qvel_ref,
             q_hand: &self.q_hand,
             gate: self.gate_now,
@@ -261,6 +375,24 @@ impl ReferenceWindow for LiveReference {
             human_thumb_dist: &f.thumb,
         }
     }
+}
+
+/// Moves a ring frame's output posture and world-frame targets to root-height shift
+/// `shift`, as curation's `shift_height` moves a clip's posture and targets.
+fn shift_frame(slot: &mut LiveFrame, root_z: usize, shift: f64) {
+    let d = shift - slot.applied;
+    if d == 0.0 {
+        return;
+    }
+    slot.q_out[root_z] += d;
+    let g = &mut slot.geometry;
+    g.root_pos[2] += d;
+    for h in 0..2 {
+        g.wrist_pos[h][2] += d;
+        g.tip_targets[h].iter_mut().for_each(|p| p[2] += d);
+    }
+    g.ref_distal.iter_mut().for_each(|p| p[2] += d);
+    slot.applied = shift;
 }
 
 /// Largest body-joint displacement (m) between the window's second-newest frame and the

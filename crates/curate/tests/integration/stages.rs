@@ -124,6 +124,48 @@ fn floating_clip_is_realigned_to_the_floor() {
     assert!((out.targets[0].root.pos[2] - clip.targets[0].root.pos[2] - d.figures["shift_m"]).abs() < 1e-12);
 }
 
+/// The live loop's streaming alignment gives the clip alignment's shift: over the whole
+/// clip when its window holds it, over the trailing frames when the window is shorter,
+/// and none before it has seen enough double support.
+#[test]
+fn streaming_alignment_gives_the_clip_alignment_of_its_window() {
+    use bodyhand_curate::align::{align, StreamingAlign};
+    use bodyhand_curate::replay::FootTrace;
+    let robot = robot();
+    let cfg = CurateConfig::default();
+    let mut clip = clean_clip(&robot, "float", FPS, 3.0);
+    let z = robot.root_qpos_adr + 2;
+    // Floating 3 cm, then 1.5 cm over the last third.
+    let n = clip.frames();
+    for (f, q) in clip.qpos.iter_mut().enumerate() {
+        q[z] += if f < n * 2 / 3 { 0.03 } else { 0.015 };
+    }
+    let mut replay = Replay::new(&robot, &cfg.robot).unwrap();
+    let trace = replay.foot_trace(&clip.qpos);
+    let (whole, shift) = align(&trace, FPS, &cfg.align);
+    assert_eq!(whole.verdict, Verdict::Repaired, "{whole:#?}");
+    let (feet, window) = (trace.low.len(), n / 3 - 2);
+    let mut all = StreamingAlign::new(&cfg.align, FPS, feet, n);
+    let mut tail = StreamingAlign::new(&cfg.align, FPS, feet, window);
+    assert_eq!(all.estimate(), None, "no frames, no shift");
+    let (mut low, mut centre) = (vec![0.0; feet], vec![[0.0; 3]; feet]);
+    for f in 0..n {
+        replay.foot_sample(&clip.qpos[f], &mut low, &mut centre);
+        assert_eq!(low[0], trace.low[0][f]);
+        all.push(&low, &centre);
+        tail.push(&low, &centre);
+    }
+    assert_eq!(all.estimate(), Some(shift));
+    let last = |v: &Vec<f64>| v[n - window..].to_vec();
+    let trimmed =
+        FootTrace { low: trace.low.iter().map(last).collect(), centre: trace.centre.iter().map(|c| c[n - window..].to_vec()).collect() };
+    let (_, tail_shift) = align(&trimmed, FPS, &cfg.align);
+    assert_eq!(tail.estimate(), Some(tail_shift));
+    assert!((tail_shift - shift).abs() > 0.005, "the window sees the settled part: {tail_shift} vs {shift}");
+    assert!(shift < -0.028 && shift > -0.032, "{shift}");
+    assert!(tail_shift < -0.013 && tail_shift > -0.018, "{tail_shift}");
+}
+
 #[test]
 fn penetration_one_shift_cannot_remove_is_rejected() {
     let robot = robot();

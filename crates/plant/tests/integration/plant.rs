@@ -195,3 +195,46 @@ fn live_reference_reproduces_the_clip_cache_bit_for_bit() {
         assert_eq!(live.frame(9).human, &window[24]);
     }
 }
+
+/// The live reference carries curation's foot-height alignment: by the end of a clip its
+/// root-height shift is the one curation finds for the postures it solved, the shift
+/// moves the commanded root and nothing else, and it never steps faster than its rate.
+#[test]
+fn live_reference_aligns_the_feet_to_the_floor_as_curation_does() {
+    use bodyhand_curate::align::align;
+    use bodyhand_curate::replay::Replay;
+    use bodyhand_curate::CurateConfig;
+    use bodyhand_plant::{LiveReference, ReferenceWindow};
+    let setup = common::setup();
+    let robot = &setup.model.robot;
+    let r = common::reference(&setup, Regime::LowActivity, 6.0, 5);
+    let cal = common::calibration(&setup);
+    let mut live = LiveReference::new(robot.clone(), &cal, setup.hands_cfg.as_ref(), &setup.gate_cfg).unwrap();
+    let mut plain = LiveReference::new(robot.clone(), &cal, setup.hands_cfg.as_ref(), &setup.gate_cfg).unwrap();
+    plain.set_floor_alignment(None);
+    let z = robot.root_qpos_adr + 2;
+    let last = r.frames() as isize - 1;
+    let (mut window, mut solved, mut shifts) = (Vec::with_capacity(25), Vec::new(), Vec::new());
+    for t in 0..r.frames() {
+        window.clear();
+        window.extend((0..25).map(|k| r.human[(t as isize + k as isize - 15).clamp(0, last) as usize].clone()));
+        live.update(&window);
+        plain.update(&window);
+        let (a, b) = (live.frame(0), plain.frame(0));
+        let s = live.floor_shift();
+        assert!((a.q_ref[z] - b.q_ref[z] - s).abs() < 1e-12, "frame {t}: the root carries the shift");
+        assert!(a.q_ref.iter().zip(b.q_ref).enumerate().all(|(i, (x, y))| i == z || x == y), "frame {t}: only the root height");
+        assert!((a.geometry.wrist_pos[0][2] - b.geometry.wrist_pos[0][2] - s).abs() < 1e-12);
+        assert_eq!(a.geometry.wrist_pos[0][0], b.geometry.wrist_pos[0][0]);
+        solved.push(b.q_ref.to_vec());
+        shifts.push(s);
+    }
+    let cfg = CurateConfig::default();
+    let mut replay = Replay::new(robot, &cfg.robot).unwrap();
+    let (d, offline) = align(&replay.foot_trace(&solved), 50.0, &cfg.align);
+    assert!(!d.rejected(), "{d:#?}");
+    let end = *shifts.last().unwrap();
+    assert!((end - offline).abs() < 1e-3, "live shift {:.2} mm, curation's {:.2} mm", end * 1e3, offline * 1e3);
+    assert!(shifts.windows(2).all(|w| (w[1] - w[0]).abs() <= 0.02 * 0.02 + 1e-12), "bounded rate");
+    assert!(offline.abs() > 1e-3, "the clip needs a shift ({:.2} mm): the test would pass unaligned", offline * 1e3);
+}
