@@ -154,6 +154,10 @@ pub struct RunnerConfig {
     pub return_window: usize,
     /// Stop as soon as the success return is reached.
     pub stop_when_solved: bool,
+    /// A run folder whose checkpoint's networks and normalizers this run starts from
+    /// (a warm start: `Runner::warm_start`); none: the configured initialization.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
 }
 
 impl Default for RunnerConfig {
@@ -168,6 +172,7 @@ impl Default for RunnerConfig {
             success_return: f64::INFINITY,
             return_window: 100,
             stop_when_solved: false,
+            init_from: None,
         }
     }
 }

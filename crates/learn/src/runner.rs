@@ -73,6 +73,8 @@ pub enum RunnerError {
     RunnerState { file: String, source: serde_json::Error },
     #[error("{file}: runner state does not match {num_envs} environments of this task")]
     RunnerStateSize { file: String, num_envs: usize },
+    #[error("{file}: runner.init_from: {problem}")]
+    WarmStart { file: String, problem: String },
     #[error("{file}: normalizer of size {saved} in the checkpoint, {expected} expected")]
     NormalizerSize { file: String, saved: usize, expected: usize },
     #[error("{file}: bad RNG seed")]
@@ -185,11 +187,14 @@ impl NormState {
 }
 
 impl Runner {
-    /// A runner for a task of the built-in registry (`tasks::make_env`).
+    /// A runner for a task of the built-in registry (`tasks::make_env`), warm-started
+    /// when the config says `runner.init_from`.
     pub fn new(cfg: TrainConfig) -> Result<Self> {
         cfg.validate().map_err(|e| RunnerError::Config(e.to_string()))?;
         let env = tasks::make_env(&cfg.task)?;
-        Self::with_env(cfg, env)
+        let mut r = Self::with_env(cfg, env)?;
+        r.warm_start()?;
+        Ok(r)
     }
 
     /// A runner over an environment built by the caller (tasks defined in other crates).
@@ -533,6 +538,41 @@ impl Runner {
         r.solved = st.solved;
         r.log = st.log;
         Ok(r)
+    }
+
+    /// A warm start (`runner.init_from`): the networks (actor, critic, action noise) and
+    /// the observation normalizers of another run's checkpoint, with this run's fresh
+    /// optimizer, environments, counters and learning rate. The other run must be of the
+    /// same task with the same policy architecture. A no-op without `init_from`; a
+    /// resumed run has its own networks and does not call it.
+    pub fn warm_start(&mut self) -> Result<()> {
+        let Some(dir) = self.cfg.runner.init_from.clone() else { return Ok(()) };
+        let path = dir.join(CHECKPOINT_FILE);
+        let s = checkpoint::Sections::read(&path)?;
+        let p = s.path().to_string();
+        let theirs = checkpoint_config(&dir)?;
+        let problem = |problem: String| RunnerError::WarmStart { file: p.clone(), problem };
+        if theirs.task.name != self.cfg.task.name {
+            return Err(problem(format!("a run of task {}, this is {}", theirs.task.name, self.cfg.task.name)));
+        }
+        if theirs.policy != self.cfg.policy {
+            return Err(problem("its [policy] (network sizes, heads, noise bounds) differs from this config's".into()));
+        }
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec()))
+            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
+        self.ppo.net = self
+            .ppo
+            .net
+            .clone()
+            .try_load_record(record)
+            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
+        let st: RunnerState =
+            serde_json::from_slice(s.get("runner.json")?).map_err(|source| RunnerError::RunnerState { file: p.clone(), source })?;
+        st.obs_norm.restore(&mut self.obs_norm, &p)?;
+        st.critic_norm.restore(&mut self.critic_norm, &p)?;
+        self.obs_norm.apply(&self.step_out.obs, &mut self.norm_obs);
+        self.critic_norm.apply(&self.step_out.critic_obs, &mut self.norm_critic_obs);
+        Ok(())
     }
 
     /// Metadata shipped with the exported policy.

@@ -161,7 +161,13 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             bodyhand_plant::training::fit_policy_heads(&mut cfg)?;
             let (env, measured) = make_env(ctx, &cfg, &a.out)?;
             extra = measured;
-            Runner::with_env(cfg, env)?
+            let mut r = Runner::with_env(cfg, env)?;
+            if let Some(from) = r.cfg.runner.init_from.clone() {
+                r.warm_start()?;
+                ctx.info(format!("warm start: the networks and normalizers of {}", from.display()));
+                extra.insert("init_from".into(), json!(from));
+            }
+            r
         }
     };
     let net = runner.ppo.inference_net();

@@ -210,6 +210,49 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
     assert!(format!("{err:#}").contains("differs"), "{err:#}");
 }
 
+/// A warm start takes another run's networks and normalizers and nothing else: at its
+/// first step it acts exactly as that run's final policy, then trains with its own
+/// optimizer, counters and environments; a run with another architecture is refused.
+#[test]
+fn warm_start_continues_from_another_runs_networks() {
+    let dir = tempfile::tempdir().unwrap();
+    let never = AtomicBool::new(false);
+    let mut cfg = cartpole_config(16, 16, 4);
+    cfg.runner.save_interval = 2;
+    let mut first = Runner::new(cfg.clone()).unwrap();
+    first.train(&dir.path().join("first"), &never, None).unwrap();
+
+    let mut next_cfg = cfg.clone();
+    next_cfg.runner.init_from = Some(dir.path().join("first"));
+    next_cfg.runner.seed = 99;
+    next_cfg.algorithm.learning_rate *= 0.5;
+    let mut next = Runner::new(next_cfg.clone()).unwrap();
+    assert_eq!(next.iteration, 0);
+    assert_eq!(next.env_steps, 0);
+    assert_eq!(next.flat_parameters(), first.flat_parameters());
+    assert_eq!(
+        (&next.obs_norm.mean, &next.obs_norm.var, next.obs_norm.count),
+        (&first.obs_norm.mean, &first.obs_norm.var, first.obs_norm.count)
+    );
+    assert_eq!(next.ppo.learning_rate, next_cfg.algorithm.learning_rate);
+    let obs: Vec<f32> = (0..next.spec.obs_dim).map(|k| 0.1 * k as f32 - 0.2).collect();
+    assert_eq!(next.act_deterministic(&obs), first.act_deterministic(&obs));
+    let cold = Runner::new(cfg.clone()).unwrap();
+    assert_ne!(cold.flat_parameters(), first.flat_parameters(), "the warm start is not the initialization");
+    next.train(&dir.path().join("next"), &never, None).unwrap();
+    assert_ne!(next.flat_parameters(), first.flat_parameters(), "it trains on");
+    // Resuming the warm-started run needs its own checkpoint only.
+    std::fs::remove_dir_all(dir.path().join("first")).unwrap();
+    let resumed = Runner::resume(&dir.path().join("next"), None).unwrap();
+    assert_eq!(resumed.flat_parameters(), next.flat_parameters());
+
+    let mut other = cfg.clone();
+    other.policy.actor_hidden_dims = vec![8];
+    other.runner.init_from = Some(dir.path().join("next"));
+    let err = Runner::new(other).err().expect("another architecture must be refused");
+    assert!(format!("{err:#}").contains("[policy]"), "{err:#}");
+}
+
 // ---------------------------------------------------------------- ONNX
 
 #[test]

@@ -25,11 +25,26 @@ pub struct HarnessCurriculum {
     /// simulated minutes) are at most this, raised when they exceed `raise_above`.
     pub lower_below: f64,
     pub raise_above: f64,
+    /// Whose falls move h_max.
+    pub signal: FallSignal,
+}
+
+/// The episodes whose falls per minute steer h_max.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallSignal {
+    /// Every environment's, the zero-strength share included.
+    #[default]
+    All,
+    /// Only those of environments with some harness (strength > 0): the zero share falls
+    /// at a rate h_max does not change, and counted in, it can hold h_max up while the
+    /// supported robots no longer fall. Every environment's once h_max is 0.
+    Supported,
 }
 
 impl Default for HarnessCurriculum {
     fn default() -> Self {
-        HarnessCurriculum { initial_max: 1.0, zero_share: 0.25, step: 0.02, lower_below: 2.0, raise_above: 5.0 }
+        HarnessCurriculum { initial_max: 1.0, zero_share: 0.25, step: 0.02, lower_below: 2.0, raise_above: 5.0, signal: FallSignal::All }
     }
 }
 
@@ -58,6 +73,15 @@ impl HarnessCurriculum {
             ));
         }
         Ok(())
+    }
+
+    /// The falls per minute that steer h_max, from those of every environment and those
+    /// of the supported ones (None: no such steps this iteration).
+    pub fn signal_of(&self, all: Option<f64>, supported: Option<f64>) -> Option<f64> {
+        match self.signal {
+            FallSignal::Supported if supported.is_some() => supported,
+            FallSignal::All | FallSignal::Supported => all,
+        }
     }
 
     /// The next h_max after an iteration with these falls per minute (None: nothing ran).

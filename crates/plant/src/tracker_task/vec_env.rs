@@ -23,6 +23,14 @@ struct Slot {
     steps: u64,
     /// Episodes that ended since the last rollout: (clip, start, failed).
     ended: Vec<(usize, usize, bool)>,
+    /// Of `steps` and of the failures in `ended`: those at harness strength 0.
+    unsupported: Unsupported,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+struct Unsupported {
+    steps: u64,
+    failed: u64,
 }
 
 pub struct TrackerVecEnv {
@@ -44,6 +52,9 @@ struct SlotState {
     term_sums: [f64; 9],
     steps: u64,
     ended: Vec<(usize, usize, bool)>,
+    /// Absent from checkpoints written before it was counted.
+    #[serde(default)]
+    unsupported: Unsupported,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -91,7 +102,14 @@ impl TrackerVecEnv {
         let frames: Vec<usize> = references.iter().map(|r| r.frames()).collect();
         let sampler = StartSampler::new(cfg.start_sampling, &frames, 1.0 / crate::reward::CONTROL_DT);
         let mut slots = Vec::with_capacity(num_envs);
-        slots.push(Slot { env: probe, rng: ChaCha8Rng::seed_from_u64(0), term_sums: [0.0; 9], steps: 0, ended: Vec::new() });
+        slots.push(Slot {
+            env: probe,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            term_sums: [0.0; 9],
+            steps: 0,
+            ended: Vec::new(),
+            unsupported: Unsupported::default(),
+        });
         while slots.len() < num_envs {
             slots.push(Slot {
                 env: TrackerEnv::new(model.clone(), references[0].clone(), cfg),
@@ -99,6 +117,7 @@ impl TrackerVecEnv {
                 term_sums: [0.0; 9],
                 steps: 0,
                 ended: Vec::new(),
+                unsupported: Unsupported::default(),
             });
         }
         TrackerVecEnv {
@@ -219,6 +238,10 @@ impl Env for TrackerVecEnv {
                     *s += t;
                 }
                 slot.steps += 1;
+                if slot.env.plant.harness_strength() == 0.0 {
+                    slot.unsupported.steps += 1;
+                    slot.unsupported.failed += failed as u64;
+                }
                 *rew = r as f32;
                 *done = failed || truncated;
                 *timeout = truncated;
@@ -238,6 +261,7 @@ impl Env for TrackerVecEnv {
         let mut sums = [0.0; 9];
         let (mut steps, mut ended, mut failed) = (0u64, 0u64, 0u64);
         let mut harness_sum = 0.0;
+        let mut unsupported = Unsupported::default();
         for s in &mut self.slots {
             for (a, b) in sums.iter_mut().zip(&s.term_sums) {
                 *a += b;
@@ -249,22 +273,30 @@ impl Env for TrackerVecEnv {
                 failed += f as u64;
             }
             harness_sum += s.env.plant.harness_strength();
+            unsupported.steps += s.unsupported.steps;
+            unsupported.failed += s.unsupported.failed;
             s.term_sums = [0.0; 9];
             s.steps = 0;
             s.ended.clear();
+            s.unsupported = Unsupported::default();
         }
         self.sampler.refresh();
         let rate = (ended > 0).then(|| failed as f64 / ended as f64);
         let minutes = steps as f64 * crate::reward::CONTROL_DT / 60.0;
         let falls_per_min = (steps > 0).then(|| failed as f64 / minutes);
+        let per_min = |failed: u64, steps: u64| (steps > 0).then(|| failed as f64 / (steps as f64 * crate::reward::CONTROL_DT / 60.0));
+        let falls_unsupported = per_min(unsupported.failed, unsupported.steps);
+        let falls_supported = per_min(failed - unsupported.failed, steps - unsupported.steps);
         let used_max = self.harness_max;
-        self.harness_max = self.curriculum.next_max(self.harness_max, falls_per_min);
+        self.harness_max = self.curriculum.next_max(self.harness_max, self.curriculum.signal_of(falls_per_min, falls_supported));
         self.last_failure_rate = rate;
         let mut out: Vec<(String, f64)> =
             TrackingTerms::NAMES.iter().zip(sums).map(|(n, v)| (format!("reward_{n}"), v / steps.max(1) as f64)).collect();
         out.push(("reward_total".into(), sums.iter().sum::<f64>() / steps.max(1) as f64));
         out.push(("termination_rate".into(), rate.unwrap_or(0.0)));
         out.push(("falls_per_min".into(), falls_per_min.unwrap_or(0.0)));
+        out.push(("falls_per_min_unsupported".into(), falls_unsupported.unwrap_or(0.0)));
+        out.push(("falls_per_min_supported".into(), falls_supported.unwrap_or(0.0)));
         out.push(("harness_max".into(), used_max));
         out.push(("harness_mean".into(), harness_sum / self.slots.len() as f64));
         out.push(("start_failure_mean".into(), self.sampler.mean_failure()));
@@ -275,7 +307,7 @@ impl Env for TrackerVecEnv {
         let keys = |k: &[&str]| k.iter().map(|s| s.to_string()).collect();
         vec![
             ("harness curriculum (strength)".into(), keys(&["harness_max", "harness_mean", "termination_rate"])),
-            ("falls per simulated minute".into(), keys(&["falls_per_min"])),
+            ("falls per simulated minute".into(), keys(&["falls_per_min", "falls_per_min_unsupported", "falls_per_min_supported"])),
         ]
     }
 
@@ -293,6 +325,7 @@ impl Env for TrackerVecEnv {
                     term_sums: s.term_sums,
                     steps: s.steps,
                     ended: s.ended.clone(),
+                    unsupported: s.unsupported,
                 })
                 .collect(),
         };
@@ -311,6 +344,7 @@ impl Env for TrackerVecEnv {
             slot.term_sums = s.term_sums;
             slot.steps = s.steps;
             slot.ended = s.ended.clone();
+            slot.unsupported = s.unsupported;
             Ok(())
         })?;
         self.harness_max = st.harness_max;

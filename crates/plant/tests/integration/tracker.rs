@@ -140,3 +140,34 @@ fn resumed_tracker_training_continues_bit_for_bit() {
         );
     }
 }
+
+/// The harness curriculum's signal: every environment's falls, or only the supported
+/// ones' (every one's again once nothing is supported); the log splits the falls by
+/// support, and with every reset at strength 0 all of them are unsupported.
+#[test]
+fn harness_curriculum_steers_on_the_falls_its_config_names() {
+    use bodyhand_plant::tracker_task::curriculum::{FallSignal, HarnessCurriculum};
+    let all = HarnessCurriculum::default();
+    let supported = HarnessCurriculum { signal: FallSignal::Supported, ..all };
+    assert_eq!(all.signal_of(Some(3.0), Some(1.0)), Some(3.0));
+    assert_eq!(supported.signal_of(Some(3.0), Some(1.0)), Some(1.0));
+    assert_eq!(supported.signal_of(Some(3.0), None), Some(3.0));
+    // 3 falls/min sits between lower_below (2) and raise_above (5): h_max holds on every
+    // environment's falls and is lowered on the supported ones' 1 fall/min.
+    assert_eq!(all.next_max(0.4, all.signal_of(Some(3.0), Some(1.0))), 0.4);
+    assert!((supported.next_max(0.4, supported.signal_of(Some(3.0), Some(1.0))) - 0.38).abs() < 1e-12);
+
+    let setup = common::setup();
+    let refs = references(&setup);
+    let mut cfg = config(3, 3);
+    let harness = cfg.task.params.get_mut("harness").and_then(|h| h.as_table_mut()).unwrap();
+    harness.insert("zero_share".into(), toml::Value::Float(1.0));
+    harness.insert("signal".into(), toml::Value::String("supported".into()));
+    let mut runner = Runner::with_env(cfg.clone(), env(&setup, &refs, &cfg)).unwrap();
+    runner.train(&tempfile::tempdir().unwrap().path().join("run"), &AtomicBool::new(false), None).unwrap();
+    for row in &runner.log {
+        assert_eq!(row.env.get("falls_per_min_unsupported"), row.env.get("falls_per_min"), "iteration {}", row.iteration);
+        assert_eq!(row.env.get("falls_per_min_supported"), Some(&0.0));
+        assert_eq!(row.env.get("harness_mean"), Some(&0.0));
+    }
+}
