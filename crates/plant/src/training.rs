@@ -233,6 +233,17 @@ pub fn fit_policy_heads(cfg: &mut bodyhand_learn::TrainConfig) -> Result<(), Pla
         return Ok(());
     }
     let task = parse_task(&cfg.task)?;
+    // The variant names the ablation; the architecture is [policy]'s, so the two must agree.
+    if task.variant == Variant::SingleHead && cfg.policy.actor_heads.len() != 1 {
+        return Err(PlantError::TaskInvalid {
+            task: TASK,
+            source: bodyhand_fileio::InvalidSetting::new(
+                "variant",
+                "single-head",
+                format!("needs exactly one [[policy.actor_heads]], the config has {}", cfg.policy.actor_heads.len()),
+            ),
+        });
+    }
     let robot = bodyhand_robot::Robot::load(&task.robot)?;
     let (nb, nh) = (robot.body_joints.len(), robot.hand_joints.len());
     let heads = &mut cfg.policy.actor_heads;

@@ -38,9 +38,36 @@ fn actor_params(cfg: &TrainConfig) -> usize {
     .actor_parameter_count()
 }
 
+/// The ablation set, on the harnessed reference tracker (configs/) and on the learned
+/// tracker with the harness off (configs/learned_tracker/): each differs from its Full
+/// only in its variant; the learned set trains on the committed tracker, harness 0, a
+/// five-regime corpus.
 #[test]
 fn ablation_configs_differ_from_full_only_in_their_variant() {
-    let full = config("residual.toml");
+    for dir in ["", "learned_tracker/"] {
+        ablation_set_differs_only_in_variant(dir);
+    }
+    let full = config("learned_tracker/residual.toml");
+    let task = parse_task(&full.task).unwrap();
+    assert_eq!(task.tracker, "assets/trackers/ao29/policy.onnx");
+    assert!(common::root().join(&task.tracker).is_file());
+    let plant = bodyhand_plant::PlantConfig::load(&common::root().join(task.plant_config.as_ref().unwrap())).unwrap();
+    assert_eq!(plant.harness.strength, 0.0);
+    assert_eq!(full.algorithm, config("residual.toml").algorithm, "the same optimization as the harnessed set");
+    let reference = config("learned_tracker/residual_reference_harnessed.toml");
+    let rt = parse_task(&reference.task).unwrap();
+    assert_eq!((rt.tracker.as_str(), rt.corpus.clone()), ("reference", task.corpus.clone()));
+    assert_eq!(reference.runner, full.runner, "the comparison row: same budget and seed");
+    // A single-head variant over a two-head policy would be a mislabelled Full.
+    let mut mislabelled = full.clone();
+    mislabelled.task.params.insert("variant".into(), toml::Value::String("single-head".into()));
+    let err = bodyhand_plant::training::fit_policy_heads(&mut mislabelled).unwrap_err();
+    let why = std::error::Error::source(&err).map(|s| s.to_string()).unwrap_or_default();
+    assert!(why.contains("exactly one"), "{err}: {why}");
+}
+
+fn ablation_set_differs_only_in_variant(dir: &str) {
+    let full = config(&format!("{dir}residual.toml"));
     let two = actor_params(&full);
     for (file, variant) in [
         ("residual_const_reward_gate.toml", Variant::ConstRewardGate),
@@ -48,8 +75,12 @@ fn ablation_configs_differ_from_full_only_in_their_variant() {
         ("residual_single_head.toml", Variant::SingleHead),
         ("residual_upper_body_only.toml", Variant::UpperBodyOnly),
     ] {
-        let c = config(file);
-        assert_eq!(parse_task(&c.task).unwrap().variant, variant, "{file}");
+        let file = format!("{dir}{file}");
+        let c = config(&file);
+        let (mut a, mut b) = (parse_task(&c.task).unwrap(), parse_task(&full.task).unwrap());
+        assert_eq!(a.variant, variant, "{file}");
+        (a.variant, b.variant) = (Variant::Full, Variant::Full);
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{file}: the same task but for the variant");
         assert_eq!(c.algorithm, full.algorithm, "{file}: same optimization");
         assert_eq!(c.runner, full.runner, "{file}: same budget and seeds");
         assert_eq!(c.task.num_envs, full.task.num_envs);
