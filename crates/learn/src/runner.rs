@@ -499,14 +499,7 @@ impl Runner {
         };
         let env = make_env(&cfg).map_err(RunnerError::MakeEnv)?;
         let mut r = Runner::with_env(cfg, env)?;
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec()))
-            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
-        r.ppo.net = r
-            .ppo
-            .net
-            .clone()
-            .try_load_record(record)
-            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
+        r.load_network(&s, &p)?;
         let optim = std::mem::replace(&mut r.ppo.optim, crate::ppo::adam(&r.cfg.algorithm));
         r.ppo.optim = optim
             .from_bytes(Bytes::from_bytes_vec(s.get("optimizer.bpk")?.to_vec()))
@@ -558,20 +551,21 @@ impl Runner {
         if theirs.policy != self.cfg.policy {
             return Err(problem("its [policy] (network sizes, heads, noise bounds) differs from this config's".into()));
         }
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec()))
-            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
-        self.ppo.net = self
-            .ppo
-            .net
-            .clone()
-            .try_load_record(record)
-            .map_err(|e| RunnerError::NetworkRecord { file: p.clone(), message: e.to_string() })?;
+        self.load_network(&s, &p)?;
         let st: RunnerState =
             serde_json::from_slice(s.get("runner.json")?).map_err(|source| RunnerError::RunnerState { file: p.clone(), source })?;
         st.obs_norm.restore(&mut self.obs_norm, &p)?;
         st.critic_norm.restore(&mut self.critic_norm, &p)?;
         self.obs_norm.apply(&self.step_out.obs, &mut self.norm_obs);
         self.critic_norm.apply(&self.step_out.critic_obs, &mut self.norm_critic_obs);
+        Ok(())
+    }
+
+    /// The actor-critic's weights from a checkpoint's `model.bpk` (`file` names it in errors).
+    fn load_network(&mut self, s: &checkpoint::Sections, file: &str) -> Result<()> {
+        let bad = |e: &dyn std::fmt::Display| RunnerError::NetworkRecord { file: file.to_string(), message: e.to_string() };
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec())).map_err(|e| bad(&e))?;
+        self.ppo.net = self.ppo.net.clone().try_load_record(record).map_err(|e| bad(&e))?;
         Ok(())
     }
 
