@@ -75,6 +75,10 @@ fn estimate_shift(trace: &FootTrace, fps: f64, cfg: &AlignConfig, scratch: &mut 
     }
 }
 
+fn shift_figures(shift: f64, support: usize, penetration: f64, floor: f64) -> [(&'static str, f64); 4] {
+    [("shift_m", shift), ("support_frames", support as f64), ("penetration_after_m", penetration), ("support_floor_m", floor)]
+}
+
 /// [`align`] with caller-owned buffers.
 pub fn align_with(trace: &FootTrace, fps: f64, cfg: &AlignConfig, scratch: &mut AlignScratch) -> (Decision, f64) {
     match estimate_shift(trace, fps, cfg, scratch) {
@@ -85,12 +89,12 @@ pub fn align_with(trace: &FootTrace, fps: f64, cfg: &AlignConfig, scratch: &mut 
             let figs = [("support_frames", support as f64), ("needed_frames", need as f64), ("support_floor_m", floor)];
             (Decision::new(STAGE, Verdict::Rejected, "no_reliable_support", &figs), 0.0)
         }
-        Outcome::Penetration { shift, support, penetration, floor } | Outcome::Shift { shift, support, penetration, floor } => {
-            let figs =
-                [("shift_m", shift), ("support_frames", support as f64), ("penetration_after_m", penetration), ("support_floor_m", floor)];
-            if penetration > cfg.max_penetration_m {
-                return (Decision::new(STAGE, Verdict::Rejected, "penetration", &figs), 0.0);
-            }
+        Outcome::Penetration { shift, support, penetration, floor } => {
+            let figs = shift_figures(shift, support, penetration, floor);
+            (Decision::new(STAGE, Verdict::Rejected, "penetration", &figs), 0.0)
+        }
+        Outcome::Shift { shift, support, penetration, floor } => {
+            let figs = shift_figures(shift, support, penetration, floor);
             let verdict = if shift.abs() > 5e-4 { Verdict::Repaired } else { Verdict::Kept };
             (Decision::new(STAGE, verdict, if verdict == Verdict::Kept { "ok" } else { "height_shifted" }, &figs), shift)
         }

@@ -282,9 +282,8 @@ impl Env for TrackerVecEnv {
         }
         self.sampler.refresh();
         let rate = (ended > 0).then(|| failed as f64 / ended as f64);
-        let minutes = steps as f64 * crate::reward::CONTROL_DT / 60.0;
-        let falls_per_min = (steps > 0).then(|| failed as f64 / minutes);
         let per_min = |failed: u64, steps: u64| (steps > 0).then(|| failed as f64 / (steps as f64 * crate::reward::CONTROL_DT / 60.0));
+        let falls_per_min = per_min(failed, steps);
         let falls_unsupported = per_min(unsupported.failed, unsupported.steps);
         let falls_supported = per_min(failed - unsupported.failed, steps - unsupported.steps);
         let used_max = self.harness_max;
