@@ -122,6 +122,14 @@ impl ActorCritic {
         ActorCritic { actor, actor_heads, critic, log_std, log_std_min: cfg.log_std_min, log_std_max: cfg.log_std_max }
     }
 
+    /// Sets every action component's noise standard deviation to `std` (a new parameter:
+    /// the optimizer has no state for it yet).
+    pub fn reset_noise_std(&mut self, std: f64) {
+        let old = self.log_std.val();
+        let n = old.dims()[0];
+        self.log_std = Param::from_tensor(tensor(vec![std.ln(); n], [n], &old.device(), old.dtype()));
+    }
+
     pub fn action_dim(&self) -> usize {
         self.log_std.val().dims()[0]
     }

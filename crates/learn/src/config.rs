@@ -158,6 +158,11 @@ pub struct RunnerConfig {
     /// (a warm start: `Runner::warm_start`); none: the configured initialization.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub init_from: Option<std::path::PathBuf>,
+    /// On a warm start, restart the exploration noise at this standard deviation instead
+    /// of keeping the one the other run learned (an entropy bonus can have grown it past
+    /// what the task tolerates); none keeps it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warm_start_noise_std: Option<f64>,
 }
 
 impl Default for RunnerConfig {
@@ -173,6 +178,7 @@ impl Default for RunnerConfig {
             return_window: 100,
             stop_when_solved: false,
             init_from: None,
+            warm_start_noise_std: None,
         }
     }
 }
@@ -257,6 +263,23 @@ impl TrainConfig {
         finite_pos("algorithm.lr_min", a.lr_min)?;
         finite_pos("algorithm.lr_max", a.lr_max)?;
         finite_pos("policy.init_noise_std", p.init_noise_std)?;
+        if let Some(std) = r.warm_start_noise_std {
+            finite_pos("runner.warm_start_noise_std", std)?;
+            if r.init_from.is_none() {
+                return Err(InvalidSetting::new(
+                    "runner.warm_start_noise_std",
+                    std,
+                    "needs runner.init_from (it only applies to a warm start)",
+                ));
+            }
+            if !(std.ln() >= p.log_std_min && std.ln() <= p.log_std_max) {
+                return Err(InvalidSetting::new(
+                    "runner.warm_start_noise_std",
+                    std,
+                    format!("its log must lie inside [log_std_min, log_std_max] = [{}, {}]", p.log_std_min, p.log_std_max),
+                ));
+            }
+        }
         if a.lr_min > a.lr_max {
             return Err(InvalidSetting::new("algorithm.lr_min", a.lr_min, format!("must not exceed algorithm.lr_max = {}", a.lr_max)));
         }

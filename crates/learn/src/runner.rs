@@ -552,6 +552,9 @@ impl Runner {
             return Err(problem("its [policy] (network sizes, heads, noise bounds) differs from this config's".into()));
         }
         self.load_network(&s, &p)?;
+        if let Some(std) = self.cfg.runner.warm_start_noise_std {
+            self.ppo.net.reset_noise_std(std);
+        }
         let st: RunnerState =
             serde_json::from_slice(s.get("runner.json")?).map_err(|source| RunnerError::RunnerState { file: p.clone(), source })?;
         st.obs_norm.restore(&mut self.obs_norm, &p)?;

@@ -246,6 +246,23 @@ fn warm_start_continues_from_another_runs_networks() {
     let resumed = Runner::resume(&dir.path().join("next"), None).unwrap();
     assert_eq!(resumed.flat_parameters(), next.flat_parameters());
 
+    // With a noise restart the actor's weights are the other run's and every action's
+    // noise is the configured one; that needs a warm start and a std inside the bounds.
+    let mut quiet = cfg.clone();
+    quiet.runner.init_from = Some(dir.path().join("next"));
+    quiet.runner.warm_start_noise_std = Some(0.2);
+    let quiet = Runner::new(quiet).unwrap();
+    assert_eq!(quiet.act_deterministic(&obs), resumed.act_deterministic(&obs));
+    let stds = quiet.ppo.net.std();
+    assert!(stds.iter().all(|s| (s - 0.2).abs() < 1e-6), "{stds:?}");
+    assert!(resumed.ppo.net.std().iter().all(|s| (s - 0.2).abs() > 1e-3), "the run it came from had another noise");
+    let mut cold_quiet = cfg.clone();
+    cold_quiet.runner.warm_start_noise_std = Some(0.2);
+    assert!(cold_quiet.validate().unwrap_err().to_string().contains("runner.init_from"));
+    let mut too_loud = quiet.cfg.clone();
+    too_loud.runner.warm_start_noise_std = Some(100.0);
+    assert!(too_loud.validate().unwrap_err().to_string().contains("log_std_max"));
+
     let mut other = cfg.clone();
     other.policy.actor_hidden_dims = vec![8];
     other.runner.init_from = Some(dir.path().join("next"));
