@@ -11,6 +11,7 @@ use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_calibrate::Calibration;
 use bodyhand_coordination::GateConfig;
+use bodyhand_curate::CurateConfig;
 use bodyhand_hands::HandsConfig;
 use bodyhand_plant::control::{ReferenceWindow, ResidualPolicy};
 use bodyhand_plant::metrics::FrameErrors;
@@ -77,6 +78,11 @@ pub struct LiveArgs {
     /// Support-harness strength of the --sim plant (0 = off; default: the plant config's).
     #[arg(long)]
     pub harness: Option<f64>,
+    /// The curation config the policy's clips were curated with: the live reference's
+    /// foot-height alignment uses its `[robot]` and `[align]` (default: curation's
+    /// built-in settings, as `curate` without `--config`).
+    #[arg(long)]
+    pub curate_config: Option<PathBuf>,
     /// Where the XR stream arrives: udp://HOST:PORT.
     #[arg(long, required = true)]
     pub listen: Option<String>,
@@ -447,6 +453,9 @@ pub struct LiveSetup {
     pub plant_config: Option<PathBuf>,
     pub gate_config: Option<PathBuf>,
     pub hands_config: Option<PathBuf>,
+    /// The curation settings the live floor alignment uses, and their file; None: the
+    /// built-in ones.
+    pub curate: Option<(PathBuf, CurateConfig)>,
 }
 
 /// Resolves the live setup: explicit flags first, then the policy run's own
@@ -487,14 +496,24 @@ pub fn live_setup(
     if let Some(r) = &run {
         model.layout = r.layout(&model.layout);
     }
-    Ok(LiveSetup { robot, model, hands_cfg, gate_cfg, run, plant_config, gate_config, hands_config })
+    Ok(LiveSetup { robot, model, hands_cfg, gate_cfg, run, plant_config, gate_config, hands_config, curate: None })
 }
 
 impl LiveSetup {
+    /// Aligns the live reference to the floor with the settings of `cfg` (loaded from
+    /// `path`) instead of curation's built-in ones.
+    pub fn with_curate_config(mut self, path: &Path, cfg: CurateConfig) -> LiveSetup {
+        self.curate = Some((path.to_path_buf(), cfg.for_robot(&self.robot)));
+        self
+    }
+
     /// The live command source for `calibration`: the reference builder, the controller
     /// (with the run's constant gates where its variant fixes them) and the policy.
     pub fn source(&self, calibration: &Calibration) -> Result<ControlledSource> {
-        let reference = LiveReference::new(self.robot.clone(), calibration, self.hands_cfg.as_ref(), &self.gate_cfg)?;
+        let mut reference = LiveReference::new(self.robot.clone(), calibration, self.hands_cfg.as_ref(), &self.gate_cfg)?;
+        if let Some((_, c)) = &self.curate {
+            reference.set_floor_alignment(Some((&c.robot, &c.align)));
+        }
         let mut controller = self.model.controller();
         controller.gate_override = self.run.as_ref().and_then(|r| r.overrides().action);
         let policy = self.run.as_ref().map(|r| ResidualPolicy::new(r.actor.clone()));
@@ -511,6 +530,7 @@ impl LiveSetup {
             "plant_config": provenance(&self.plant_config),
             "gate_config": provenance(&self.gate_config),
             "hands_config": self.hands_config.as_ref().map(|p| p.display().to_string()),
+            "curate_config": self.curate.as_ref().map(|(p, _)| p.display().to_string()),
         })
     }
 }
@@ -526,6 +546,7 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
         bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
     }
     let cfg = load_config(&a.config)?;
+    let curate = a.curate_config.as_deref().map(CurateConfig::load).transpose()?;
     let send = a.send.as_deref().map(|s| parse_udp("--send", s)).transpose()?;
     if !a.sim && send.is_none() {
         bail!("teleop needs an output: --sim (MuJoCo plant) or --send udp://HOST:PORT");
@@ -542,6 +563,10 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
         a.hands_config.as_deref(),
         a.harness,
     )?;
+    let setup = match (&a.curate_config, curate) {
+        (Some(p), Some(c)) => setup.with_curate_config(p, c),
+        _ => setup,
+    };
     if let Some(r) = &setup.run {
         ctx.info(format!(
             "[teleop] residual {} ({}), with its run's configurations: plant {}, gate {}",

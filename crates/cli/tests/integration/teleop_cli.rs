@@ -418,6 +418,7 @@ fn bad_input_gives_one_line_errors() {
         // No key and no explicit keyless mode: refused, saying why.
         (with(&[]), "--allow-unauthenticated".into()),
         (with(&["--link-key", "missing.key"]), "missing.key".into()),
+        (with(&["--allow-unauthenticated", "--curate-config", "missing_curate.toml"]), "missing_curate.toml".into()),
         (send.iter().map(|s| s.to_string()).chain(["--link-key".into(), short.into()]).collect(), "at least 16".into()),
         (send.iter().map(|s| s.to_string()).chain(["--link-key".into(), empty.into()]).collect(), "empty".into()),
     ] {
@@ -679,8 +680,13 @@ fn live_teleop_steps_the_plant_with_sim() {
         assert!(!out.status.success() && err.contains("--features rerun") && err.trim().lines().count() == 1, "{err}");
         assert!(!rrd.exists());
     }
+    // The live floor alignment takes curation's settings from the file the clips were
+    // curated with.
+    let curate = root().join("configs/curate.toml");
+    args.extend(["--curate-config", curate.to_str().unwrap()]);
     let (v, err) = replay_into_sim(&clip, &args, &[]);
     assert!(err.contains("warning: --allow-unauthenticated"), "{err}");
+    assert_eq!(v["curate_config"], curate.to_str().unwrap());
     assert_eq!(v["authenticated"], false);
     assert_eq!(v["output"], "sim");
     assert_eq!(v["sim"]["control_steps"], v["ticks"]);
