@@ -56,11 +56,16 @@ pub struct HarnessConfig {
     pub damping_ratio: f64,
     /// Natural frequency of the rotational weld at strength 1 (Hz).
     pub rotational_frequency_hz: f64,
+    /// Whether the weld also holds the root's horizontal position to the reference's.
+    /// False leaves the robot free to fall behind or aside (it holds height and
+    /// orientation only): a curriculum then catches falls without carrying the robot
+    /// along, which is the part of locomotion a tracker has to learn.
+    pub horizontal: bool,
 }
 
 impl Default for HarnessConfig {
     fn default() -> Self {
-        HarnessConfig { strength: 1.0, frequency_hz: 1.5, damping_ratio: 1.0, rotational_frequency_hz: 1.5 }
+        HarnessConfig { strength: 1.0, frequency_hz: 1.5, damping_ratio: 1.0, rotational_frequency_hz: 1.5, horizontal: true }
     }
 }
 

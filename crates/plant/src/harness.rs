@@ -15,6 +15,8 @@ pub struct Harness {
     c: f64,
     kr: f64,
     cr: f64,
+    /// 1 when the weld holds the horizontal position too, else 0 (HarnessConfig::horizontal).
+    horizontal: f64,
     pub strength: f64,
 }
 
@@ -38,6 +40,7 @@ impl Harness {
             c: 2.0 * cfg.damping_ratio * mass * w,
             kr: inertia * wr * wr,
             cr: 2.0 * cfg.damping_ratio * inertia * wr,
+            horizontal: if cfg.horizontal { 1.0 } else { 0.0 },
             strength: cfg.strength,
         }
     }
@@ -45,7 +48,8 @@ impl Harness {
     /// Writes the root DoFs' damping for the current strength.
     pub fn set_damping(&self, sim: &mut Sim, root_dof_adr: usize) {
         for k in 0..3 {
-            sim.set_dof_damping(root_dof_adr + k, self.strength * self.c);
+            let axis = if k < 2 { self.horizontal } else { 1.0 };
+            sim.set_dof_damping(root_dof_adr + k, axis * self.strength * self.c);
             sim.set_dof_damping(root_dof_adr + 3 + k, self.strength * self.cr);
         }
     }
@@ -61,7 +65,9 @@ impl Harness {
         let q = sim.qpos();
         let p = Vector3::new(q[a], q[a + 1], q[a + 2]);
         let rot: Mat3 = quat_to_mat([q[a + 3], q[a + 4], q[a + 5], q[a + 6]]);
-        let force = s * (self.k * (Vector3::from(anchor.pos) - p) + self.c * anchor.vel);
+        let mut force = s * (self.k * (Vector3::from(anchor.pos) - p) + self.c * anchor.vel);
+        force.x *= self.horizontal;
+        force.y *= self.horizontal;
         let err = nalgebra::Rotation3::from_matrix_unchecked(anchor.rot * rot.transpose()).scaled_axis();
         let torque = s * (self.kr * err + self.cr * anchor.ang_vel);
         let x = sim.xfrc_applied_mut(root_body);

@@ -124,6 +124,38 @@ fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
     assert!(free.overall.success_rate < 1.0, "the reference tracker alone cannot walk");
 }
 
+/// The harness without its horizontal part holds the pelvis up and upright but leaves it
+/// free to fall behind: on a walk the reference tracker's root strays many times further
+/// from the reference's than under the full harness, which carries it along.
+#[test]
+fn a_harness_without_its_horizontal_part_holds_the_robot_up_but_not_along() {
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::Locomotion, 8.0, 6);
+    let run = |strength: f64, horizontal: bool| {
+        let mut m = (*setup.model).clone();
+        m.cfg.harness.strength = strength;
+        m.cfg.harness.horizontal = horizontal;
+        let mut env = PlantEnv::new(std::sync::Arc::new(m), r.clone());
+        env.reset(r.clone(), 0, 5, false);
+        let (mut xy, mut z) = (0.0f64, 0.0f64);
+        for _ in 0..150 {
+            let out = env.step(None);
+            let (g, q) = (&r.geometry[env.t], env.robot_geometry.root_pos);
+            xy = xy.max(((q[0] - g.root_pos[0]).powi(2) + (q[1] - g.root_pos[1]).powi(2)).sqrt());
+            z = z.max((q[2] - g.root_pos[2]).abs());
+            if out.terminated {
+                break;
+            }
+        }
+        (xy, z)
+    };
+    let (full, vertical, none) = (run(1.0, true), run(1.0, false), run(0.0, true));
+    eprintln!("largest root errors (xy, z) m: full {full:.3?}, vertical only {vertical:.3?}, none {none:.3?}");
+    assert!(full.0 < 0.05, "the full harness carries the robot along: {full:?}");
+    assert!(vertical.0 > 3.0 * full.0, "without the horizontal part the robot falls behind: {vertical:?} vs {full:?}");
+    assert!(vertical.1 < 0.5 * none.1, "the vertical part still holds the pelvis up: {vertical:?} vs {none:?}");
+}
+
 #[test]
 fn observations_are_finite_and_sized_by_their_layouts() {
     use bodyhand_plant::observation::{actor_layout, critic_layout, dim};
