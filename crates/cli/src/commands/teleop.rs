@@ -546,7 +546,7 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
         bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
     }
     let cfg = load_config(&a.config)?;
-    let curate = a.curate_config.as_deref().map(CurateConfig::load).transpose()?;
+    let curate = a.curate_config.as_deref().map(|p| CurateConfig::load(p).map(|c| (p, c))).transpose()?;
     let send = a.send.as_deref().map(|s| parse_udp("--send", s)).transpose()?;
     if !a.sim && send.is_none() {
         bail!("teleop needs an output: --sim (MuJoCo plant) or --send udp://HOST:PORT");
@@ -563,9 +563,9 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
         a.hands_config.as_deref(),
         a.harness,
     )?;
-    let setup = match (&a.curate_config, curate) {
-        (Some(p), Some(c)) => setup.with_curate_config(p, c),
-        _ => setup,
+    let setup = match curate {
+        Some((p, c)) => setup.with_curate_config(p, c),
+        None => setup,
     };
     if let Some(r) = &setup.run {
         ctx.info(format!(
