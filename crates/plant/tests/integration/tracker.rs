@@ -179,9 +179,9 @@ fn harness_curriculum_steers_on_the_falls_its_config_names() {
 fn harness_zero_stages_chain_from_the_committed_run() {
     let base = TrainConfig::load(&common::root().join("configs/tracker.toml")).unwrap();
     let stage = |f: &str| TrainConfig::load(&common::root().join("configs/tracker_h0").join(f)).unwrap();
-    let stages = [stage("stage1_h0.toml"), stage("stage2_noise.toml"), stage("stage3_no_pushes.toml")];
+    let stages = [stage("stage1_h0.toml"), stage("stage2_noise.toml"), stage("stage3_no_pushes.toml"), stage("stage4_pushes.toml")];
     let from: Vec<_> = stages.iter().map(|c| c.runner.init_from.clone().unwrap()).collect();
-    assert_eq!(from, ["runs/tracker", "runs/tracker_h0_1", "runs/tracker_h0_2"].map(std::path::PathBuf::from));
+    assert_eq!(from, ["runs/tracker", "runs/tracker_h0_1", "runs/tracker_h0_2", "runs/tracker_h0_3"].map(std::path::PathBuf::from));
     for c in &stages {
         assert_eq!(c.policy, base.policy, "a warm start needs the same [policy]");
         let task = TrackerTaskConfig::parse(&c.task).unwrap();
@@ -189,6 +189,6 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         assert_eq!(task.corpus, TrackerTaskConfig::parse(&base.task).unwrap().corpus);
     }
     let pushes = |c: &TrainConfig| TrackerTaskConfig::parse(&c.task).unwrap().pushes.enabled;
-    assert_eq!(stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(), [None, Some(0.3), Some(0.3)]);
-    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false]);
+    assert_eq!(stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(), [None, Some(0.3), Some(0.3), Some(0.3)]);
+    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true]);
 }
