@@ -84,9 +84,69 @@ impl TerminationConfig {
     /// (head, wrists, ankles) is off the reference posture's height, by more than the
     /// thresholds times the robot's standing `height`.
     pub fn failed(&self, robot: &RobotGeometry, reference: &FrameGeometry, height: f64) -> bool {
+        self.cause(robot, reference, height).is_some()
+    }
+
+    /// Which termination this frame meets, if any (see [`TerminationCause`] for the order
+    /// in which an ending that meets several is named).
+    pub fn cause(&self, robot: &RobotGeometry, reference: &FrameGeometry, height: f64) -> Option<TerminationCause> {
+        let root_limit = self.root_error_per_height * height;
+        let distal_limit = self.distal_height_error_per_height * height;
         let root_err = crate::geometry::dist(robot.root_pos, reference.root_pos);
         let distal_err = (0..5).map(|i| (robot.distal[i][2] - reference.ref_distal[i][2]).abs()).fold(0.0, f64::max);
-        root_err > self.root_error_per_height * height || distal_err > self.distal_height_error_per_height * height
+        // Written as the failure test, so a NaN error is no failure.
+        let failed = root_err > root_limit || distal_err > distal_limit;
+        if !failed {
+            return None;
+        }
+        let root_height_err = (robot.root_pos[2] - reference.root_pos[2]).abs();
+        Some(if root_height_err > root_limit {
+            TerminationCause::RootHeight
+        } else if distal_err > distal_limit {
+            TerminationCause::DistalHeight
+        } else {
+            TerminationCause::RootPosition
+        })
+    }
+}
+
+/// Why an episode ended early. One ending may meet several conditions; it is named by
+/// the first of: the root's height alone is off by more than the root limit (the body
+/// went down or up), a distal site's height is off (a hand, foot or head out of the
+/// posture), the root's position is off (its height within the limit, so mostly
+/// sideways). Named by the test that fired, not by a guess at the motion: a body tipping
+/// over about its feet moves its root sideways before it drops, so `root_position`
+/// counts the early phase of such falls together with a robot pushed or walked away from
+/// the reference. The tracker task adds its root-tilt termination (training only); a
+/// diverged simulation ends an episode too.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminationCause {
+    RootHeight,
+    DistalHeight,
+    RootPosition,
+    AnchorTilt,
+    Diverged,
+}
+
+impl TerminationCause {
+    pub const ALL: [TerminationCause; 5] = [
+        TerminationCause::RootHeight,
+        TerminationCause::DistalHeight,
+        TerminationCause::RootPosition,
+        TerminationCause::AnchorTilt,
+        TerminationCause::Diverged,
+    ];
+
+    /// The `eval --json` key.
+    pub fn name(self) -> &'static str {
+        match self {
+            TerminationCause::RootHeight => "root_height",
+            TerminationCause::DistalHeight => "distal_height",
+            TerminationCause::RootPosition => "root_position",
+            TerminationCause::AnchorTilt => "anchor_tilt",
+            TerminationCause::Diverged => "diverged",
+        }
     }
 }
 

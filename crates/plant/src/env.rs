@@ -6,7 +6,7 @@
 //! then hand, or none for Residual Off). Out: physics state, the step's reward and terms,
 //! termination, the per-episode metrics, and observations (written by `observation`).
 
-use crate::config::PlantConfig;
+use crate::config::{PlantConfig, TerminationCause};
 use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, HandCouplings, ReferenceTracker, RobotState};
 use crate::error::PlantError;
 use crate::geometry::RobotGeometry;
@@ -192,6 +192,9 @@ pub struct PlantEnv {
     metrics: MetricAccumulator,
     active: Vec<bool>,
     pub terminated: bool,
+    /// What ended the episode (None while it runs, and after a checkpoint restore of an
+    /// ended one: checkpoints do not keep it).
+    pub termination: Option<TerminationCause>,
     /// Curriculum factor on every cost weight λ (1 = the configured weights).
     pub cost_scale: f64,
     /// Seeded observation noise draws of this tick (regenerated each step).
@@ -222,6 +225,7 @@ impl PlantEnv {
             metrics: MetricAccumulator::default(),
             active,
             terminated: false,
+            termination: None,
             cost_scale: 1.0,
             noise_rng: ChaCha8Rng::seed_from_u64(1),
             corrupt_observations: true,
@@ -264,6 +268,7 @@ impl PlantEnv {
         self.t = t;
         self.steps = 0;
         self.terminated = false;
+        self.termination = None;
         self.sim.clear_dynamics();
         self.sim.set_time(0.0);
         let mut q = r.q_ref[t].clone();
@@ -362,9 +367,10 @@ impl PlantEnv {
         let (reward, terms) = crate::reward::reward(&ctx);
         self.terms = terms;
 
-        let failed = model.cfg.termination.failed(&self.robot_geometry, g, model.height);
-        if failed {
-            self.terminated = true;
+        let cause = model.cfg.termination.cause(&self.robot_geometry, g, model.height);
+        let failed = cause.is_some();
+        if let Some(c) = cause {
+            self.terminate(c);
         }
         let truncated = !failed && (self.remaining() == 0 || self.steps >= model.cfg.max_episode_steps);
         self.controller.prepare(&self.state, &ClipWindow::new(&reference, t + 1));
@@ -387,7 +393,7 @@ impl PlantEnv {
         let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
         actuate(&mut self.sim, robot, &harness, &model.couplings, &anchor, body_targets, hand_targets, model.cfg.substeps);
         if self.sim.diverged() {
-            self.terminated = true;
+            self.terminate(TerminationCause::Diverged);
             return false;
         }
         self.robot_geometry = RobotGeometry::read(&self.sim, &model.sites, robot.root_qpos_adr);
@@ -396,9 +402,10 @@ impl PlantEnv {
         true
     }
 
-    /// Marks the episode as failed (a termination the caller decided).
-    pub fn terminate(&mut self) {
+    /// Marks the episode as failed, for this cause (the first one counts).
+    pub fn terminate(&mut self, cause: TerminationCause) {
         self.terminated = true;
+        self.termination.get_or_insert(cause);
     }
 
     pub(crate) fn harness(&self) -> Harness {
@@ -458,6 +465,6 @@ impl PlantEnv {
     }
 
     pub fn episode_metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish(!self.terminated && self.remaining() == 0, self.terminated)
+        self.metrics.finish(!self.terminated && self.remaining() == 0, self.terminated, self.termination)
     }
 }

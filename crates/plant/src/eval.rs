@@ -241,18 +241,22 @@ pub fn geometry_table(reports: &[ConditionReport], regime: Option<&str>) -> Stri
 /// Table IV (tracking preservation) as Markdown.
 pub fn tracking_table(reports: &[ConditionReport]) -> String {
     let mut s = String::from(
-        "| Condition | Success (%) | MPJPE global (mm) | MPJPE root-rel. (mm) | Root XY (m) | Falls/min | Body pos. err. / height | Root ori. err. (rad) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| Condition | Success (%) | MPJPE global (mm) | MPJPE root-rel. (mm) | Root XY (m) | Falls/min | Ended by root height / distal height / root position | Body pos. err. / height | Root ori. err. (rad) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in reports {
         let m = &r.overall;
+        let t = &m.terminations;
         s += &format!(
-            "| {} | {:.1} | {:.1} | {:.1} | {:.3} | {:.2} | {:.4} | {:.4} |\n",
+            "| {} | {:.1} | {:.1} | {:.1} | {:.3} | {:.2} | {} / {} / {} | {:.4} | {:.4} |\n",
             r.name,
             100.0 * m.tracking_success,
             m.mpjpe_global_mm,
             m.mpjpe_local_mm,
             m.root_xy_m,
             m.falls_per_min,
+            t.root_height,
+            t.distal_height,
+            t.root_position,
             m.body_pos_err_per_height,
             m.root_ori_rad
         );

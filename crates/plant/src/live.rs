@@ -5,7 +5,7 @@
 //! out. Each tick is measured against its reference with the eval metrics and
 //! terminations, so a live run and an offline `bodyhand eval` read the same numbers.
 
-use crate::config::PlantConfig;
+use crate::config::{PlantConfig, TerminationCause};
 use crate::control::{actuate, Anchor, HandCouplings, ReferenceFrame, RobotState};
 use crate::error::PlantError;
 use crate::geometry::{quat_to_mat, RobotGeometry};
@@ -27,7 +27,8 @@ pub struct LivePlant {
     cfg: PlantConfig,
     height: f64,
     metrics: MetricAccumulator,
-    failed: bool,
+    /// The first termination condition a measured tick met (None: none yet).
+    termination: Option<TerminationCause>,
     state: RobotState,
 }
 
@@ -49,7 +50,7 @@ impl LivePlant {
             cfg: cfg.clone(),
             height,
             metrics: MetricAccumulator::default(),
-            failed: false,
+            termination: None,
             state,
         };
         p.harness.set_damping(&mut p.sim, p.robot.root_dof_adr);
@@ -73,7 +74,9 @@ impl LivePlant {
     pub fn measure(&mut self, reference: &ReferenceFrame) {
         let g = self.geometry();
         self.metrics.add(&g, reference.geometry, reference.human_thumb_dist, self.height);
-        self.failed |= self.cfg.termination.failed(&g, reference.geometry, self.height);
+        if self.termination.is_none() {
+            self.termination = self.cfg.termination.cause(&g, reference.geometry, self.height);
+        }
     }
 
     /// The robot's task-space state now.
@@ -84,7 +87,7 @@ impl LivePlant {
     /// The eval metrics over every measured tick; success means no termination
     /// condition was ever met.
     pub fn metrics(&self) -> EpisodeMetrics {
-        self.metrics.finish(!self.failed, self.failed)
+        self.metrics.finish(self.termination.is_none(), self.termination.is_some(), self.termination)
     }
 
     /// Places the robot at a full posture (e.g. the first reference frame), at rest.

@@ -15,6 +15,7 @@
 //! of a hand with a thumb. Where there is no such pair (a hand-less robot) the column is
 //! None: `null` in JSON, "n/a" in the tables, never a 0.
 
+use crate::config::TerminationCause;
 use crate::geometry::{dist, geodesic, inter_wrist, FingerSet, Mat3, RobotGeometry, V3};
 use crate::reference::FrameGeometry;
 use serde::{Deserialize, Serialize};
@@ -129,7 +130,61 @@ pub struct EpisodeMetrics {
     pub mpjpe_local_mm: f64,
     /// The episode ended in a termination (a fall or a lost track).
     pub fell: bool,
+    /// Which termination ended it.
+    #[serde(default)]
+    pub termination: Option<TerminationCause>,
     pub frames: usize,
+}
+
+/// Early endings by [`TerminationCause`] (the `eval --json` `terminations` object).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(default)]
+pub struct TerminationCounts {
+    pub root_height: usize,
+    pub distal_height: usize,
+    pub root_position: usize,
+    pub anchor_tilt: usize,
+    pub diverged: usize,
+}
+
+impl TerminationCounts {
+    pub fn of(cause: Option<TerminationCause>) -> TerminationCounts {
+        let mut c = TerminationCounts::default();
+        if let Some(cause) = cause {
+            *c.get_mut(cause) += 1;
+        }
+        c
+    }
+
+    pub fn get(&self, cause: TerminationCause) -> usize {
+        match cause {
+            TerminationCause::RootHeight => self.root_height,
+            TerminationCause::DistalHeight => self.distal_height,
+            TerminationCause::RootPosition => self.root_position,
+            TerminationCause::AnchorTilt => self.anchor_tilt,
+            TerminationCause::Diverged => self.diverged,
+        }
+    }
+
+    fn get_mut(&mut self, cause: TerminationCause) -> &mut usize {
+        match cause {
+            TerminationCause::RootHeight => &mut self.root_height,
+            TerminationCause::DistalHeight => &mut self.distal_height,
+            TerminationCause::RootPosition => &mut self.root_position,
+            TerminationCause::AnchorTilt => &mut self.anchor_tilt,
+            TerminationCause::Diverged => &mut self.diverged,
+        }
+    }
+
+    pub fn sum(items: impl IntoIterator<Item = TerminationCounts>) -> TerminationCounts {
+        let mut total = TerminationCounts::default();
+        for c in items {
+            for cause in TerminationCause::ALL {
+                *total.get_mut(cause) += c.get(cause);
+            }
+        }
+        total
+    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -181,8 +236,9 @@ impl MetricAccumulator {
         self.sat_den += active;
     }
 
-    /// `success`: reached the motion's end untouched; `fell`: ended by a termination.
-    pub fn finish(&self, success: bool, fell: bool) -> EpisodeMetrics {
+    /// `success`: reached the motion's end untouched; `fell`: ended by a termination,
+    /// for `termination` (None where unknown).
+    pub fn finish(&self, success: bool, fell: bool, termination: Option<TerminationCause>) -> EpisodeMetrics {
         let n = self.n.max(1) as f64;
         EpisodeMetrics {
             root_xy_m: self.root_xy / n,
@@ -198,6 +254,7 @@ impl MetricAccumulator {
             mpjpe_global_mm: 1000.0 * self.mpjpe_global / n,
             mpjpe_local_mm: 1000.0 * self.mpjpe_local / n,
             fell,
+            termination,
             frames: self.n,
         }
     }
@@ -220,6 +277,7 @@ impl EpisodeMetrics {
             mpjpe_global_mm: self.mpjpe_global_mm,
             mpjpe_local_mm: self.mpjpe_local_mm,
             falls: self.fell as usize,
+            terminations: TerminationCounts::of(self.termination),
             minutes: self.frames as f64 * crate::reward::CONTROL_DT / 60.0,
             falls_per_min: if self.frames > 0 {
                 self.fell as usize as f64 / (self.frames as f64 * crate::reward::CONTROL_DT / 60.0)
@@ -260,6 +318,7 @@ pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
         mpjpe_global_mm: m(|e| e.mpjpe_global_mm),
         mpjpe_local_mm: m(|e| e.mpjpe_local_mm),
         falls,
+        terminations: TerminationCounts::sum(items.iter().map(|e| e.terminations)),
         minutes,
         falls_per_min: if minutes > 0.0 { falls as f64 / minutes } else { 0.0 },
         episodes: items.iter().map(|e| e.episodes).sum(),
@@ -286,6 +345,9 @@ pub struct AggregateMetrics {
     pub mpjpe_global_mm: f64,
     pub mpjpe_local_mm: f64,
     pub falls: usize,
+    /// The falls by what ended them.
+    #[serde(default)]
+    pub terminations: TerminationCounts,
     /// Simulated minutes.
     pub minutes: f64,
     pub falls_per_min: f64,

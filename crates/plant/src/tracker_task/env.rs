@@ -7,6 +7,7 @@
 //! action. Out: the actor observation (written by [`TrackerObservation`], the same code
 //! the deployed tracker runs), the critic observation, reward terms, termination.
 
+use crate::config::TerminationCause;
 use crate::control::{ClipWindow, ReferenceWindow, TrackerObservation};
 use crate::env::{EpisodeStart, PlantEnv, PlantEnvState, PlantModel};
 use crate::geometry::{heading_inverse, v};
@@ -263,9 +264,11 @@ impl TrackerEnv {
         self.terms = tracking_reward(&self.reward_cfg, &ctx);
         let up = |m: &crate::geometry::Mat3| m.column(2).into_owned();
         let tilt = up(&self.plant.robot_geometry.root_rot).angle(&up(&g.root_rot));
-        let failed = model.cfg.termination.failed(&self.plant.robot_geometry, g, model.height) || tilt > self.terminations.anchor_tilt_rad;
-        if failed {
-            self.plant.terminate();
+        let cause = model.cfg.termination.cause(&self.plant.robot_geometry, g, model.height);
+        let cause = cause.or((tilt > self.terminations.anchor_tilt_rad).then_some(TerminationCause::AnchorTilt));
+        let failed = cause.is_some();
+        if let Some(c) = cause {
+            self.plant.terminate(c);
         }
         let truncated = !failed && (self.plant.remaining() == 0 || self.plant.steps >= model.cfg.max_episode_steps);
         (self.terms.total(), failed, truncated)

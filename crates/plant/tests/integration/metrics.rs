@@ -109,3 +109,74 @@ fn aggregation_is_motion_equal() {
     assert!((all.success_rate - 0.75).abs() < 1e-12);
     assert_eq!(all.episodes, 3);
 }
+
+/// A standing pose 1.6 m tall: the root at 0.9 m, head, wrists and ankles around it.
+fn posture(root: [f64; 3]) -> (bodyhand_plant::geometry::RobotGeometry, bodyhand_plant::reference::FrameGeometry) {
+    let at = |dx: f64, dy: f64, z: f64| [root[0] + dx, root[1] + dy, z];
+    let distal = [at(0.0, 0.0, root[2] + 0.6), at(0.2, 0.25, root[2]), at(0.2, -0.25, root[2]), at(0.0, 0.1, 0.05), at(0.0, -0.1, 0.05)];
+    let eye = Mat3::identity();
+    let robot = bodyhand_plant::geometry::RobotGeometry {
+        root_pos: root,
+        root_rot: eye,
+        wrist_pos: [distal[1], distal[2]],
+        wrist_rot: [eye; 2],
+        tips: [[[0.0; 3]; 5]; 2],
+        fingers: FingerSet::default(),
+        distal,
+    };
+    let reference = bodyhand_plant::reference::FrameGeometry {
+        root_pos: root,
+        root_rot: eye,
+        wrist_pos: robot.wrist_pos,
+        wrist_rot: [eye; 2],
+        tip_targets: [[[0.0; 3]; 5]; 2],
+        ref_distal: distal,
+    };
+    (robot, reference)
+}
+
+/// Limits are 0.15 x 1.6 m = 0.24 m; each ending is named by the first condition it
+/// meets: root height, then distal height, then root position.
+#[test]
+fn terminations_are_named_by_their_cause() {
+    use bodyhand_plant::config::{TerminationCause, TerminationConfig};
+    let cfg = TerminationConfig::default();
+    let h = 1.6;
+    let (robot, reference) = posture([0.0, 0.0, 0.9]);
+    assert_eq!(cfg.cause(&robot, &reference, h), None);
+    assert!(!cfg.failed(&robot, &reference, h));
+
+    // Pushed 0.3 m sideways, upright: the root position alone.
+    let (pushed, _) = posture([0.3, 0.0, 0.9]);
+    assert_eq!(cfg.cause(&pushed, &reference, h), Some(TerminationCause::RootPosition));
+    // 0.2 m sideways is inside the limit, but a wrist 0.3 m low is not.
+    let (mut stumbling, _) = posture([0.2, 0.0, 0.9]);
+    stumbling.distal[1][2] -= 0.3;
+    assert_eq!(cfg.cause(&stumbling, &reference, h), Some(TerminationCause::DistalHeight));
+    // Down: the root 0.5 m low (with every distal site with it) is a root-height ending.
+    let (down, _) = posture([0.0, 0.0, 0.4]);
+    assert_eq!(cfg.cause(&down, &reference, h), Some(TerminationCause::RootHeight));
+    assert!(cfg.failed(&down, &reference, h) && cfg.failed(&pushed, &reference, h) && cfg.failed(&stumbling, &reference, h));
+    // A NaN error is no termination, as the failure test always read it.
+    let (mut nan, _) = posture([0.0, 0.0, 0.9]);
+    nan.root_pos[0] = f64::NAN;
+    assert_eq!(cfg.cause(&nan, &reference, h), None);
+}
+
+#[test]
+fn termination_counts_sum_over_episodes_and_serialize_by_name() {
+    use bodyhand_plant::config::TerminationCause;
+    let ep = |c: Option<TerminationCause>| {
+        EpisodeMetrics { success: c.is_none(), fell: c.is_some(), termination: c, frames: 50, ..Default::default() }.to_aggregate()
+    };
+    let motion_a = mean_aggregates(&[ep(Some(TerminationCause::RootPosition)), ep(None)]);
+    let motion_b = mean_aggregates(&[ep(Some(TerminationCause::RootPosition)), ep(Some(TerminationCause::RootHeight))]);
+    let all = mean_aggregates(&[motion_a, motion_b]);
+    assert_eq!(all.falls, 3);
+    assert_eq!((all.terminations.root_position, all.terminations.root_height, all.terminations.distal_height), (2, 1, 0));
+    let json = serde_json::to_value(&all).unwrap();
+    assert_eq!(json["terminations"]["root_position"], 2);
+    assert_eq!(json["terminations"]["root_height"], 1);
+    let n: usize = TerminationCause::ALL.iter().map(|c| all.terminations.get(*c)).sum();
+    assert_eq!(n, all.falls);
+}

@@ -122,6 +122,11 @@ fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
     let free = evaluate(&weak, &refs[..1], &Condition::residual_off(&weak), &opt, || {});
     eprintln!("harness 0 (locomotion): success {:.2}", free.overall.success_rate);
     assert!(free.overall.success_rate < 1.0, "the reference tracker alone cannot walk");
+    // Every early ending is counted under the test that ended it.
+    let t = free.overall.terminations;
+    assert!(free.overall.falls > 0);
+    assert_eq!(t.root_height + t.distal_height + t.root_position, free.overall.falls, "{t:?}");
+    assert_eq!(on.overall.terminations, Default::default());
 }
 
 /// The harness without its horizontal part holds the pelvis up and upright but leaves it
