@@ -93,6 +93,16 @@ impl HarnessCurriculum {
         }
     }
 
+    /// The largest strength a reset can draw under this h_max: 0 when every reset is at 0
+    /// (`zero_share` 1), however far the steering has moved h_max. What logs report.
+    pub fn applied_max(&self, h_max: f64) -> f64 {
+        if self.zero_share >= 1.0 {
+            0.0
+        } else {
+            h_max
+        }
+    }
+
     /// A reset's strength from two uniform draws in [0, 1).
     pub fn draw(&self, h_max: f64, u_zero: f64, u: f64) -> f64 {
         if u_zero < self.zero_share {

@@ -296,7 +296,7 @@ impl Env for TrackerVecEnv {
         out.push(("falls_per_min".into(), falls_per_min.unwrap_or(0.0)));
         out.push(("falls_per_min_unsupported".into(), falls_unsupported.unwrap_or(0.0)));
         out.push(("falls_per_min_supported".into(), falls_supported.unwrap_or(0.0)));
-        out.push(("harness_max".into(), used_max));
+        out.push(("harness_max".into(), self.curriculum.applied_max(used_max)));
         out.push(("harness_mean".into(), harness_sum / self.slots.len() as f64));
         out.push(("start_failure_mean".into(), self.sampler.mean_failure()));
         out
@@ -356,7 +356,7 @@ impl Env for TrackerVecEnv {
         let env = &self.slots[0].env;
         let mut m = env.interface.metadata(&env.plant.model.robot);
         m.push(("robot".into(), env.plant.model.robot.name.clone()));
-        m.push(("final_harness_max".into(), format!("{}", self.harness_max)));
+        m.push(("final_harness_max".into(), format!("{}", self.curriculum.applied_max(self.harness_max))));
         m
     }
 }

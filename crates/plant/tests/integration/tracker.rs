@@ -169,7 +169,11 @@ fn harness_curriculum_steers_on_the_falls_its_config_names() {
         assert_eq!(row.env.get("falls_per_min_unsupported"), row.env.get("falls_per_min"), "iteration {}", row.iteration);
         assert_eq!(row.env.get("falls_per_min_supported"), Some(&0.0));
         assert_eq!(row.env.get("harness_mean"), Some(&0.0));
+        // What the log reports as h_max is the strength a reset could get: none.
+        assert_eq!(row.env.get("harness_max"), Some(&0.0), "iteration {}", row.iteration);
     }
+    let every_reset_at_zero = HarnessCurriculum { zero_share: 1.0, ..all };
+    assert_eq!((every_reset_at_zero.applied_max(0.6), all.applied_max(0.6)), (0.0, 0.6));
 }
 
 /// The harness-0 continuation stages (configs/tracker_h0/) are the committed tracker task
