@@ -137,17 +137,6 @@ impl TerminationCause {
         TerminationCause::AnchorTilt,
         TerminationCause::Diverged,
     ];
-
-    /// The `eval --json` key.
-    pub fn name(self) -> &'static str {
-        match self {
-            TerminationCause::RootHeight => "root_height",
-            TerminationCause::DistalHeight => "distal_height",
-            TerminationCause::RootPosition => "root_position",
-            TerminationCause::AnchorTilt => "anchor_tilt",
-            TerminationCause::Diverged => "diverged",
-        }
-    }
 }
 
 impl Default for TerminationConfig {
