@@ -7,7 +7,11 @@
 //! (the benchmark's `falls_per_min`): the share of ended episodes that failed would be
 //! biased early on, when short failing episodes end first. [`StartSampler`]: episode start frames drawn per clip bin
 //! in proportion to the bin's recent failure rate (BeyondMimic's adaptive sampling), mixed
-//! with frame-uniform starts so no part of the corpus is forgotten.
+//! with frame-uniform starts so no part of the corpus is forgotten. A bin's failure rate
+//! is credited either to the bin an episode started in ([`StartCredit::Start`]) or, as
+//! BeyondMimic does, to the bin it failed in ([`StartCredit::Failure`]): a walk that
+//! always falls where it stops then sends starts to just before the stop instead of to
+//! every bin that leads there.
 
 use bodyhand_fileio::InvalidSetting;
 use serde::{Deserialize, Serialize};
@@ -124,11 +128,49 @@ pub struct StartSampling {
     pub decay: f64,
     /// Probability of starting at a clip's first frame.
     pub first_frame_prob: f64,
+    /// Which bin an episode's outcome is credited to.
+    pub credit: StartCredit,
+    /// With [`StartCredit::Failure`]: the share of the next bin's failure rate added to a
+    /// bin's weight, so starts also land one bin ahead of a failure (BeyondMimic's
+    /// one-bin kernel, λ = 0.8).
+    pub lead_weight: f64,
+}
+
+impl StartSampling {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        if !(self.bin_s > 0.0) {
+            return Err(InvalidSetting::new("start_sampling.bin_s", self.bin_s, "must be positive"));
+        }
+        for (name, v) in [("uniform_share", self.uniform_share), ("first_frame_prob", self.first_frame_prob)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(InvalidSetting::new(format!("start_sampling.{name}"), v, "must be in [0, 1]"));
+            }
+        }
+        if !(self.decay > 0.0 && self.decay <= 1.0) {
+            return Err(InvalidSetting::new("start_sampling.decay", self.decay, "must be in (0, 1]"));
+        }
+        if !(self.lead_weight >= 0.0) {
+            return Err(InvalidSetting::new("start_sampling.lead_weight", self.lead_weight, "must be non-negative"));
+        }
+        Ok(())
+    }
+}
+
+/// Where [`StartSampler::record`] credits an episode's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartCredit {
+    /// The start bin gets the episode's outcome (failed or not).
+    #[default]
+    Start,
+    /// Every bin the episode ran through gets "survived", the bin it failed in gets
+    /// "failed": each bin's average is then the rate of failing there once reached.
+    Failure,
 }
 
 impl Default for StartSampling {
     fn default() -> Self {
-        StartSampling { bin_s: 1.0, uniform_share: 0.3, decay: 0.1, first_frame_prob: 0.05 }
+        StartSampling { bin_s: 1.0, uniform_share: 0.3, decay: 0.1, first_frame_prob: 0.05, credit: StartCredit::Start, lead_weight: 0.8 }
     }
 }
 
@@ -159,14 +201,15 @@ impl StartSampler {
     /// Rebuilds the distribution from the failure averages (once per rollout).
     pub fn refresh(&mut self) {
         let total_frames: f64 = self.starts.iter().sum::<usize>() as f64;
-        let total_failure: f64 = self.failure.iter().flatten().sum();
+        let total_failure: f64 =
+            (0..self.failure.len()).flat_map(|c| (0..self.failure[c].len()).map(move |b| (c, b))).map(|(c, b)| self.weight(c, b)).sum();
         self.cumulative.clear();
         let mut acc = 0.0;
         for (c, bins) in self.failure.iter().enumerate() {
-            for (b, f) in bins.iter().enumerate() {
+            for b in 0..bins.len() {
                 let frames = (self.starts[c] - b * self.bin_frames).min(self.bin_frames) as f64;
                 let uniform = frames / total_frames;
-                let adaptive = if total_failure > 0.0 { f / total_failure } else { uniform };
+                let adaptive = if total_failure > 0.0 { self.weight(c, b) / total_failure } else { uniform };
                 acc += self.cfg.uniform_share * uniform + (1.0 - self.cfg.uniform_share) * adaptive;
                 self.cumulative.push(acc);
             }
@@ -190,11 +233,34 @@ impl StartSampler {
         (clip, lo + ((u_frame * n as f64) as usize).min(n - 1))
     }
 
-    /// Records how an episode that started at (clip, frame) ended.
-    pub fn record(&mut self, clip: usize, start: usize, failed: bool) {
-        let bin = (start / self.bin_frames).min(self.failure[clip].len() - 1);
-        let f = &mut self.failure[clip][bin];
-        *f += self.cfg.decay * (if failed { 1.0 } else { 0.0 } - *f);
+    /// A bin's adaptive weight before normalization.
+    fn weight(&self, clip: usize, bin: usize) -> f64 {
+        let bins = &self.failure[clip];
+        match self.cfg.credit {
+            StartCredit::Start => bins[bin],
+            StartCredit::Failure => bins[bin] + self.cfg.lead_weight * bins.get(bin + 1).copied().unwrap_or(0.0),
+        }
+    }
+
+    fn bin_of(&self, clip: usize, frame: usize) -> usize {
+        (frame / self.bin_frames).min(self.failure[clip].len() - 1)
+    }
+
+    /// Records how an episode that started at frame `start` of `clip` and ended at frame
+    /// `end` went.
+    pub fn record(&mut self, clip: usize, start: usize, end: usize, failed: bool) {
+        let decay = self.cfg.decay;
+        let update = |f: &mut f64, failed: bool| *f += decay * (if failed { 1.0 } else { 0.0 } - *f);
+        let first = self.bin_of(clip, start);
+        match self.cfg.credit {
+            StartCredit::Start => update(&mut self.failure[clip][first], failed),
+            StartCredit::Failure => {
+                let last = self.bin_of(clip, end.max(start));
+                for b in first..=last {
+                    update(&mut self.failure[clip][b], failed && b == last);
+                }
+            }
+        }
     }
 
     /// Mean failure average over bins (for the log).
@@ -222,10 +288,10 @@ mod tests {
 
     #[test]
     fn failing_bins_are_sampled_more() {
-        let cfg = StartSampling { bin_s: 1.0, uniform_share: 0.2, decay: 0.5, first_frame_prob: 0.0 };
+        let cfg = StartSampling { bin_s: 1.0, uniform_share: 0.2, decay: 0.5, first_frame_prob: 0.0, ..Default::default() };
         let mut s = StartSampler::new(cfg, &[202, 102], 50.0);
         for _ in 0..10 {
-            s.record(1, 60, true);
+            s.record(1, 60, 90, true);
         }
         s.refresh();
         let hits = (0..1000).filter(|i| s.sample(0.5, (*i as f64 + 0.5) / 1000.0, 0.5).0 == 1).count();
@@ -234,5 +300,56 @@ mod tests {
         let (c, f) = s.sample(0.5, 0.999, 0.999);
         assert_eq!(c, 1);
         assert!((50..100).contains(&f), "{f}");
+    }
+
+    #[test]
+    fn failure_credit_sends_starts_to_the_failing_bin_and_the_one_before() {
+        let cfg = StartSampling {
+            bin_s: 1.0,
+            uniform_share: 0.0,
+            decay: 0.5,
+            first_frame_prob: 0.0,
+            credit: StartCredit::Failure,
+            lead_weight: 0.5,
+        };
+        let mut s = StartSampler::new(cfg, &[302], 50.0);
+        // Episodes from frame 10 that always fail in bin 4 (frames 200-249) and others
+        // from bin 2 that reach the clip's end.
+        for _ in 0..10 {
+            s.record(0, 10, 220, true);
+            s.record(0, 120, 300, false);
+        }
+        s.refresh();
+        let mut hits = [0usize; 7];
+        for i in 0..1000 {
+            let (_, f) = s.sample(0.5, (i as f64 + 0.5) / 1000.0, 0.5);
+            hits[f / 50] += 1;
+        }
+        // Bin 4 carries its own rate, bin 3 half of it, bins 0-2 and 5 (survived) ~none.
+        assert!(hits[4] > 600 && hits[3] > 250, "{hits:?}");
+        assert!(hits[0] + hits[1] + hits[2] + hits[5] < 20, "{hits:?}");
+
+        // Start credit on the same episodes: bin 0 (where the failing ones start) gets
+        // the starts, not the bin they fail in.
+        let mut t = StartSampler::new(StartSampling { credit: StartCredit::Start, ..cfg }, &[302], 50.0);
+        for _ in 0..10 {
+            t.record(0, 10, 220, true);
+            t.record(0, 120, 300, false);
+        }
+        t.refresh();
+        let (_, f) = t.sample(0.5, 0.5, 0.5);
+        assert!(f < 50, "{f}");
+    }
+
+    #[test]
+    fn start_sampling_settings_are_checked() {
+        assert!(StartSampling::default().validate().is_ok());
+        let e = StartSampling { decay: 0.0, ..Default::default() }.validate().unwrap_err();
+        assert!(e.to_string().contains("start_sampling.decay"), "{e}");
+        let e = StartSampling { lead_weight: f64::NAN, ..Default::default() }.validate().unwrap_err();
+        assert!(e.to_string().contains("start_sampling.lead_weight"), "{e}");
+        let parsed: StartSampling = toml::from_str("credit = \"failure\"").unwrap();
+        assert_eq!(parsed.credit, StartCredit::Failure);
+        assert!(toml::from_str::<StartSampling>("credit = \"end\"").is_err());
     }
 }

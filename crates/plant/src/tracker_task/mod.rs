@@ -106,6 +106,7 @@ impl TrackerTaskConfig {
             return Err(InvalidSetting::new("randomization_scale", self.randomization_scale, "must be in [0, 1]"));
         }
         self.pushes.validate()?;
+        self.start_sampling.validate()?;
         self.harness.validate()
     }
 

@@ -21,8 +21,8 @@ struct Slot {
     rng: ChaCha8Rng,
     term_sums: [f64; 9],
     steps: u64,
-    /// Episodes that ended since the last rollout: (clip, start, failed).
-    ended: Vec<(usize, usize, bool)>,
+    /// Episodes that ended since the last rollout: (clip, start frame, end frame, failed).
+    ended: Vec<(usize, usize, usize, bool)>,
     /// Of `steps` and of the failures in `ended`: those at harness strength 0.
     unsupported: Unsupported,
 }
@@ -51,7 +51,9 @@ struct SlotState {
     rng: RngState,
     term_sums: [f64; 9],
     steps: u64,
-    ended: Vec<(usize, usize, bool)>,
+    /// Always empty in a checkpoint (emptied every iteration before the save), so
+    /// checkpoints from when it had no end frame read the same.
+    ended: Vec<(usize, usize, usize, bool)>,
     /// Absent from checkpoints written before it was counted.
     #[serde(default)]
     unsupported: Unsupported,
@@ -246,7 +248,7 @@ impl Env for TrackerVecEnv {
                 *done = failed || truncated;
                 *timeout = truncated;
                 if *done {
-                    slot.ended.push((slot.env.clip, slot.env.episode.frame, failed));
+                    slot.ended.push((slot.env.clip, slot.env.episode.frame, slot.env.plant.t, failed));
                     reset_slot(slot, &shared);
                 }
                 slot.env.write_actor_obs(obs);
@@ -267,8 +269,8 @@ impl Env for TrackerVecEnv {
                 *a += b;
             }
             steps += s.steps;
-            for &(clip, start, f) in &s.ended {
-                self.sampler.record(clip, start, f);
+            for &(clip, start, end, f) in &s.ended {
+                self.sampler.record(clip, start, end, f);
                 ended += 1;
                 failed += f as u64;
             }
