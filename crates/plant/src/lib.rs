@@ -32,6 +32,7 @@ pub mod setup;
 pub mod sim;
 pub mod suite;
 pub mod throughput;
+pub mod trace;
 pub mod tracker_task;
 pub mod training;
 pub mod vec_env;

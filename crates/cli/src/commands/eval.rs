@@ -112,6 +112,38 @@ pub fn run_conditions(
     Ok(reports)
 }
 
+/// Replays replica 0 of motion `motion` under every condition in turn; `visit` sees
+/// (condition index, name, environment) after the reset and after every step.
+fn replay_episode(
+    model: &bodyhand_plant::PlantModel,
+    reference: &Arc<bodyhand_plant::PlantReference>,
+    motion: usize,
+    names: &[String],
+    runs: &std::path::Path,
+    opt: &EvalOptions,
+    mut visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv),
+) -> Result<()> {
+    use bodyhand_plant::env::PlantEnv;
+    use bodyhand_plant::eval::{replica_seed, run_episode};
+    let learned = load_conditions(names, runs, model)?;
+    for (k, (name, l)) in names.iter().zip(&learned).enumerate() {
+        let cond = condition(model, name, l);
+        let mut m = model.clone();
+        m.layout = cond.layout.clone();
+        m.cfg.max_episode_steps = usize::MAX;
+        let mut env = PlantEnv::new(Arc::new(m), reference.clone());
+        env.set_overrides(cond.overrides);
+        env.corrupt_observations = opt.randomize;
+        let (mut obs, mut u) = (vec![0f32; env.actor_dim()], vec![0f32; model.residual_dim()]);
+        let mut scratch = cond.policy.map(|p| p.scratch());
+        let policy = cond.policy.zip(scratch.as_mut());
+        run_episode(&mut env, reference.clone(), replica_seed(opt.seed, motion, 0), opt.into(), policy, &mut obs, &mut u, |env| {
+            visit(k, name, env)
+        });
+    }
+    Ok(())
+}
+
 /// Records replica 0 of motion `motion` under every condition into one rerun file: the
 /// human reference once, each condition's robot and per-frame errors side by side.
 fn record_episode(
@@ -123,61 +155,68 @@ fn record_episode(
     runs: &std::path::Path,
     opt: &EvalOptions,
 ) -> Result<u64> {
-    use bodyhand_plant::env::PlantEnv;
-    use bodyhand_plant::eval::{replica_seed, run_episode};
     use bodyhand_plant::metrics::FrameErrors;
-    let learned = load_conditions(names, runs, model)?;
     let mut rec = bodyhand_record::EpisodeRecording::create(path, "bodyhand_eval")?;
     let mut failure: Option<anyhow::Error> = None;
     let mut bodies = Vec::new();
-    for (k, (name, l)) in names.iter().zip(&learned).enumerate() {
-        let cond = condition(model, name, l);
-        let mut m = model.clone();
-        m.layout = cond.layout.clone();
-        m.cfg.max_episode_steps = usize::MAX;
-        let mut env = PlantEnv::new(Arc::new(m), reference.clone());
-        env.set_overrides(cond.overrides);
-        env.corrupt_observations = opt.randomize;
-        if k == 0 {
+    let mut tree_logged = false;
+    replay_episode(model, reference, motion, names, runs, opt, |k, name, env| {
+        if !tree_logged {
             rec.robot_tree(&env.sim.body_parents());
+            tree_logged = true;
         }
-        let (mut obs, mut u) = (vec![0f32; env.actor_dim()], vec![0f32; model.residual_dim()]);
-        let mut scratch = cond.policy.map(|p| p.scratch());
-        let policy = cond.policy.zip(scratch.as_mut());
-        run_episode(&mut env, reference.clone(), replica_seed(opt.seed, motion, 0), opt.into(), policy, &mut obs, &mut u, |env| {
-            let t = env.t;
-            rec.set_frame(t as i64, t as f64 * bodyhand_plant::reward::CONTROL_DT);
-            let r = &env.reference;
-            env.sim.body_positions(&mut bodies);
-            let tips: Vec<[f64; 3]> = env.robot_geometry.tips.iter().flatten().copied().collect();
-            let errors = FrameErrors::of(&env.robot_geometry, &r.geometry[t], &r.human_thumb_dist[t]);
-            let mut log = || -> Result<()> {
-                if k == 0 {
-                    rec.log_human(&r.human[t])?;
-                    let g = env.overrides().action.unwrap_or(r.gate[t]);
-                    rec.log_signal("gate_manip", g.manip)?;
-                    rec.log_signal("gate_loco", g.loco)?;
-                }
-                rec.log_robot(name, &bodies)?;
-                rec.log_robot_points(name, "fingertips", &tips)?;
-                for (key, v) in errors.named() {
-                    if let Some(v) = v {
-                        rec.log_error(name, key, v)?;
-                    }
-                }
-                Ok(())
-            };
-            if let Err(e) = log() {
-                failure.get_or_insert(e);
+        let t = env.t;
+        rec.set_frame(t as i64, t as f64 * bodyhand_plant::reward::CONTROL_DT);
+        let r = &env.reference;
+        env.sim.body_positions(&mut bodies);
+        let tips: Vec<[f64; 3]> = env.robot_geometry.tips.iter().flatten().copied().collect();
+        let errors = FrameErrors::of(&env.robot_geometry, &r.geometry[t], &r.human_thumb_dist[t]);
+        let mut log = || -> Result<()> {
+            if k == 0 {
+                rec.log_human(&r.human[t])?;
+                let g = env.overrides().action.unwrap_or(r.gate[t]);
+                rec.log_signal("gate_manip", g.manip)?;
+                rec.log_signal("gate_loco", g.loco)?;
             }
-        });
-    }
+            rec.log_robot(name, &bodies)?;
+            rec.log_robot_points(name, "fingertips", &tips)?;
+            for (key, v) in errors.named() {
+                if let Some(v) = v {
+                    rec.log_error(name, key, v)?;
+                }
+            }
+            Ok(())
+        };
+        if let Err(e) = log() {
+            failure.get_or_insert(e);
+        }
+    })?;
     if let Some(e) = failure {
         return Err(e.context(format!("{}: writing the recording", path.display())));
     }
     let frames = rec.frames();
     rec.finish()?;
     Ok(frames)
+}
+
+/// Writes the frame-by-frame CSV trace (`bodyhand_plant::trace`) of replica 0 of motion
+/// `motion` under every condition; returns the number of rows.
+fn trace_episode(
+    path: &std::path::Path,
+    model: &bodyhand_plant::PlantModel,
+    reference: &Arc<bodyhand_plant::PlantReference>,
+    motion: usize,
+    names: &[String],
+    runs: &std::path::Path,
+    opt: &EvalOptions,
+) -> Result<usize> {
+    let mut trace: Option<bodyhand_plant::trace::EpisodeTrace> = None;
+    replay_episode(model, reference, motion, names, runs, opt, |_, name, env| {
+        trace.get_or_insert_with(|| bodyhand_plant::trace::EpisodeTrace::new(env)).push(name, env)
+    })?;
+    let trace = trace.unwrap_or_default();
+    bodyhand_fileio::write_atomic(path, trace.csv().as_bytes()).with_context(|| format!("{}: writing the trace", path.display()))?;
+    Ok(trace.rows().count())
 }
 
 #[derive(clap::Args)]
@@ -237,8 +276,13 @@ pub struct Args {
     /// under every evaluated condition: human reference, robots, per-frame errors.
     #[arg(long)]
     record: Option<PathBuf>,
-    /// The suite motion to record (default: the first).
-    #[arg(long, requires = "record")]
+    /// Write a frame-by-frame CSV of the same episode under every evaluated condition:
+    /// root error (and its along/across-track split), distal height error, tilt, speeds,
+    /// the termination limits and the test that ended it.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// The suite motion to record or trace (default: the first).
+    #[arg(long)]
     record_motion: Option<String>,
 }
 
@@ -248,6 +292,15 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
     if let Some(path) = &a.record {
         bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
+    }
+    if let Some(path) = &a.trace {
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        if !dir.is_dir() {
+            bail!("--trace {}: folder {} does not exist", path.display(), dir.display());
+        }
+    }
+    if a.record_motion.is_some() && a.record.is_none() && a.trace.is_none() {
+        bail!("--record-motion names the episode of --record or --trace; give one of them");
     }
     let suite = SuiteManifest::load(&a.suite)?;
     let names: Vec<String> =
@@ -275,7 +328,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
                 .position(|r| &r.name == n)
                 .with_context(|| format!("--record-motion {n}: no such motion in {}", a.suite.display()))?,
         ),
-        None => a.record.as_ref().map(|_| 0),
+        None => (a.record.is_some() || a.trace.is_some()).then_some(0),
     };
     let reports = run_conditions(ctx, &model, &refs, &names, &a.runs, &opt)?;
     let recording = match (&a.record, record_index) {
@@ -283,6 +336,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             let frames = record_episode(path, &model, &refs[i], i, &names, &a.runs, &opt)?;
             ctx.info(format!("eval: recorded {} ({} conditions, {frames} frames) to {}", refs[i].name, names.len(), path.display()));
             json!({"path": path.display().to_string(), "motion": refs[i].name, "frames": frames})
+        }
+        _ => serde_json::Value::Null,
+    };
+    let trace = match (&a.trace, record_index) {
+        (Some(path), Some(i)) => {
+            let rows = trace_episode(path, &model, &refs[i], i, &names, &a.runs, &opt)?;
+            ctx.info(format!("eval: traced {} ({} conditions, {rows} rows) to {}", refs[i].name, names.len(), path.display()));
+            json!({"path": path.display().to_string(), "motion": refs[i].name, "rows": rows})
         }
         _ => serde_json::Value::Null,
     };
@@ -319,6 +380,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "pushes": pushes,
         "conditions": conditions,
         "recording": recording,
+        "trace": trace,
     });
     if let Some(out) = &a.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;

@@ -11,6 +11,11 @@ fn seeds(dir: &Path) -> HashSet<u64> {
     m["motions"].as_array().unwrap().iter().map(|x| x["seed"].as_u64().unwrap()).collect()
 }
 
+fn motion_names(dir: &Path) -> Vec<String> {
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("suite.json")).unwrap()).unwrap();
+    m["motions"].as_array().unwrap().iter().map(|x| x["name"].as_str().unwrap().to_string()).collect()
+}
+
 #[test]
 fn suite_eval_and_bench_sim_on_a_small_suite() {
     let dir = tempfile::tempdir().unwrap();
@@ -48,6 +53,55 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
         assert!(err.contains("episode.rrd") && err.contains("--features rerun") && err.trim().lines().count() == 1, "{err}");
         assert!(!rrd.exists());
     }
+    // A CSV trace of one walk at harness 0 (the reference tracker falls there): one row
+    // per frame from the reset on, and the row that ends it names the test its own
+    // columns fail.
+    let csv = dir.path().join("walk.csv");
+    let walk = motion_names(&suite).into_iter().find(|n| n.starts_with("locomotion")).unwrap();
+    let r = json(
+        &bodyhand()
+            .args([
+                "eval",
+                "--suite",
+                s,
+                "--replicas",
+                "1",
+                "--harness",
+                "0",
+                "--trace",
+                csv.to_str().unwrap(),
+                "--record-motion",
+                &walk,
+                "--json",
+            ])
+            .output()
+            .unwrap(),
+    );
+    assert_eq!(r["trace"]["motion"], walk.as_str());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header, bodyhand_plant::trace::COLUMNS);
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len() as u64, r["trace"]["rows"].as_u64().unwrap());
+    assert!(rows.iter().enumerate().all(|(i, row)| row.len() == header.len() && row[1] == i.to_string()), "one row per frame");
+    let col = |row: &Vec<&str>, name: &str| row[header.iter().position(|h| *h == name).unwrap()].parse::<f64>().unwrap();
+    let last = rows.last().unwrap();
+    let (root, height, distal) = (col(last, "root_err_m"), col(last, "root_height_err_m"), col(last, "distal_height_err_m"));
+    let (root_limit, distal_limit) = (col(last, "root_limit_m"), col(last, "distal_limit_m"));
+    match last[19] {
+        "root_height" => assert!(height > root_limit, "{last:?}"),
+        "distal_height" => assert!(height <= root_limit && distal > distal_limit, "{last:?}"),
+        "root_position" => assert!(root > root_limit && height <= root_limit && distal <= distal_limit, "{last:?}"),
+        other => panic!("the walk should end on a termination test, got '{other}'"),
+    }
+    let within = |row: &Vec<&str>| {
+        col(row, "root_err_m") <= col(row, "root_limit_m") && col(row, "distal_height_err_m") <= col(row, "distal_limit_m")
+    };
+    assert!(rows[..rows.len() - 1].iter().all(|row| row[19].is_empty() && within(row)));
+    let out = bodyhand().args(["eval", "--suite", s, "--record-motion", &walk]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--trace"));
+
     let out = bodyhand().args(["eval", "--suite", s, "--record", "/nonexistent-dir/e.rrd"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent-dir"));
