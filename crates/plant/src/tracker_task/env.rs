@@ -53,11 +53,38 @@ impl Default for StartPerturbation {
 pub struct TrackerTerminations {
     /// Angle between the robot's and the reference's up axes (rad).
     pub anchor_tilt_rad: f64,
+    /// The root-error limit over height in training instead of the plant's (0.15): set
+    /// below it, training episodes end with a margin before an evaluation's would, so the
+    /// policy learns to keep inside the evaluation's limit rather than at it.
+    pub root_error_per_height: Option<f64>,
 }
 
 impl Default for TrackerTerminations {
     fn default() -> Self {
-        TrackerTerminations { anchor_tilt_rad: 0.8 }
+        TrackerTerminations { anchor_tilt_rad: 0.8, root_error_per_height: None }
+    }
+}
+
+impl TrackerTerminations {
+    pub fn validate(&self) -> Result<(), bodyhand_fileio::InvalidSetting> {
+        if !(self.anchor_tilt_rad > 0.0) {
+            return Err(bodyhand_fileio::InvalidSetting::new("terminations.anchor_tilt_rad", self.anchor_tilt_rad, "must be positive"));
+        }
+        match self.root_error_per_height {
+            Some(r) if !(r > 0.0 && r <= 1.0) => {
+                Err(bodyhand_fileio::InvalidSetting::new("terminations.root_error_per_height", r, "must be in (0, 1]"))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The plant's termination tests with this task's root-error limit.
+    pub fn plant_tests(&self, plant: &crate::config::TerminationConfig) -> crate::config::TerminationConfig {
+        let mut t = *plant;
+        if let Some(r) = self.root_error_per_height {
+            t.root_error_per_height = r;
+        }
+        t
     }
 }
 
@@ -264,7 +291,7 @@ impl TrackerEnv {
         self.terms = tracking_reward(&self.reward_cfg, &ctx);
         let up = |m: &crate::geometry::Mat3| m.column(2).into_owned();
         let tilt = up(&self.plant.robot_geometry.root_rot).angle(&up(&g.root_rot));
-        let cause = model.cfg.termination.cause(&self.plant.robot_geometry, g, model.height);
+        let cause = self.terminations.plant_tests(&model.cfg.termination).cause(&self.plant.robot_geometry, g, model.height);
         let cause = cause.or((tilt > self.terminations.anchor_tilt_rad).then_some(TerminationCause::AnchorTilt));
         let failed = cause.is_some();
         if let Some(c) = cause {

@@ -107,6 +107,7 @@ impl TrackerTaskConfig {
         }
         self.pushes.validate()?;
         self.start_sampling.validate()?;
+        self.terminations.validate()?;
         self.harness.validate()
     }
 

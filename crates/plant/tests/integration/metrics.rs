@@ -161,6 +161,19 @@ fn terminations_are_named_by_their_cause() {
     let (mut nan, _) = posture([0.0, 0.0, 0.9]);
     nan.root_pos[0] = f64::NAN;
     assert_eq!(cfg.cause(&nan, &reference, h), None);
+
+    // The tracker task's training margin: 0.1 x 1.6 m = 0.16 m ends the 0.2 m drift that
+    // the evaluation's limit lets through, and changes nothing else.
+    let training = bodyhand_plant::tracker_task::env::TrackerTerminations { root_error_per_height: Some(0.1), ..Default::default() };
+    let tests = training.plant_tests(&cfg);
+    let (drifted, _) = posture([0.2, 0.0, 0.9]);
+    assert_eq!(cfg.cause(&drifted, &reference, h), None);
+    assert_eq!(tests.cause(&drifted, &reference, h), Some(TerminationCause::RootPosition));
+    assert_eq!(tests.distal_height_error_per_height, cfg.distal_height_error_per_height);
+    assert_eq!(bodyhand_plant::tracker_task::env::TrackerTerminations::default().plant_tests(&cfg), cfg);
+    assert!(bodyhand_plant::tracker_task::env::TrackerTerminations { root_error_per_height: Some(0.0), ..Default::default() }
+        .validate()
+        .is_err());
 }
 
 #[test]
