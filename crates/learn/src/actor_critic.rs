@@ -122,6 +122,37 @@ impl ActorCritic {
         ActorCritic { actor, actor_heads, critic, log_std, log_std_min: cfg.log_std_min, log_std_max: cfg.log_std_max }
     }
 
+    /// This network with its actor's and critic's inputs rearranged: input `i` of the
+    /// result takes the first-layer weights of input `actor_rows[i]` (`critic_rows[i]`) of
+    /// this one, or zeros where that is None, so the new inputs start without any effect
+    /// and the function of the old ones is kept. Every other parameter is copied.
+    pub fn with_inputs(&self, actor_rows: &[Option<usize>], critic_rows: &[Option<usize>]) -> ActorCritic {
+        fn remap(mlp: &Mlp, rows: &[Option<usize>]) -> Mlp {
+            let mut layers = mlp.layers.clone();
+            let first = &mlp.layers[0];
+            let w = first.weight.val();
+            let [_, dout] = w.dims();
+            let (device, dtype) = (w.device(), w.dtype());
+            let old = to_vec(w);
+            let mut new = vec![0.0; rows.len() * dout];
+            for (i, r) in rows.iter().enumerate() {
+                if let Some(j) = *r {
+                    new[i * dout..(i + 1) * dout].copy_from_slice(&old[j * dout..(j + 1) * dout]);
+                }
+            }
+            layers[0] = Linear { weight: Param::from_tensor(tensor(new, [rows.len(), dout], &device, dtype)), bias: first.bias.clone() };
+            Mlp { layers }
+        }
+        ActorCritic {
+            actor: remap(&self.actor, actor_rows),
+            actor_heads: self.actor_heads.clone(),
+            critic: remap(&self.critic, critic_rows),
+            log_std: self.log_std.clone(),
+            log_std_min: self.log_std_min,
+            log_std_max: self.log_std_max,
+        }
+    }
+
     /// Sets every action component's noise standard deviation to `std` (a new parameter:
     /// the optimizer has no state for it yet).
     pub fn reset_noise_std(&mut self, std: f64) {

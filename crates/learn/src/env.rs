@@ -28,6 +28,28 @@ pub struct Segment {
     pub len: usize,
 }
 
+/// For each input of layout `to`, the input of layout `from` that carries the same value
+/// (same segment name, same position in it), or None for a segment `from` lacks. Every
+/// segment of `from` must appear in `to` with its length: an error names the first one
+/// that does not.
+pub fn input_rows(from: &[Segment], to: &[Segment]) -> Result<Vec<Option<usize>>, String> {
+    for f in from {
+        match to.iter().find(|t| t.name == f.name) {
+            None => return Err(format!("observation term '{}' of the checkpoint is not in this run's", f.name)),
+            Some(t) if t.len != f.len => {
+                return Err(format!("observation term '{}' has {} values in the checkpoint, {} in this run", f.name, f.len, t.len))
+            }
+            Some(_) => {}
+        }
+    }
+    let mut rows = Vec::new();
+    for t in to {
+        let f = from.iter().find(|f| f.name == t.name);
+        rows.extend((0..t.len).map(|k| f.map(|f| f.offset + k)));
+    }
+    Ok(rows)
+}
+
 /// Builds a layout from `(name, len)` pairs, offsets accumulated in order.
 pub fn layout(parts: &[(&str, usize)]) -> Vec<Segment> {
     let mut offset = 0;

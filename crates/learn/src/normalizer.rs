@@ -79,6 +79,29 @@ impl Normalizer {
         }
     }
 
+    /// These statistics for a rearranged input (see `input_rows`): component `i` takes
+    /// those of component `rows[i]`; a new component (None) starts from the mean and
+    /// variance of its column in `fresh` (`rows x rows.len()` observations, the run's
+    /// first), or 0 and 1 without any.
+    pub fn with_inputs(&self, rows: &[Option<usize>], fresh: &[f32]) -> Normalizer {
+        let d = rows.len();
+        let n = fresh.len().checked_div(d).unwrap_or(0);
+        let mut out = Normalizer::new(d, self.enabled);
+        out.count = self.count;
+        for (i, r) in rows.iter().enumerate() {
+            match *r {
+                Some(j) => (out.mean[i], out.var[i]) = (self.mean[j], self.var[j]),
+                None if n > 0 => {
+                    let col = || fresh.chunks_exact(d).map(|row| row[i] as f64);
+                    let mean = col().sum::<f64>() / n as f64;
+                    (out.mean[i], out.var[i]) = (mean, col().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64);
+                }
+                None => {}
+            }
+        }
+        out
+    }
+
     /// Per-component scale and offset with normalized = (x - offset) * scale; used to fold
     /// the normalization into an exported network's first layer.
     pub fn affine(&self) -> (Vec<f64>, Vec<f64>) {
@@ -120,5 +143,21 @@ mod tests {
         let mut out = [0.0; 2];
         n.apply(&[3.0, -4.0], &mut out);
         assert_eq!(out, [3.0, -4.0]);
+    }
+
+    #[test]
+    fn rearranged_inputs_keep_old_statistics_and_start_new_ones_from_data() {
+        let mut n = Normalizer::new(2, true);
+        n.update(&[1.0, 10.0, 3.0, 30.0]);
+        // New layout: [new, old 1, old 0].
+        let rows = [None, Some(1), Some(0)];
+        let fresh = [4.0, 0.0, 0.0, 8.0, 0.0, 0.0];
+        let m = n.with_inputs(&rows, &fresh);
+        assert_eq!((m.mean[1], m.var[1]), (n.mean[1], n.var[1]));
+        assert_eq!((m.mean[2], m.var[2]), (n.mean[0], n.var[0]));
+        assert_eq!((m.mean[0], m.var[0]), (6.0, 4.0));
+        assert_eq!(m.count, n.count);
+        let empty = n.with_inputs(&rows, &[]);
+        assert_eq!((empty.mean[0], empty.var[0]), (0.0, 1.0));
     }
 }

@@ -499,7 +499,7 @@ impl Runner {
         };
         let env = make_env(&cfg).map_err(RunnerError::MakeEnv)?;
         let mut r = Runner::with_env(cfg, env)?;
-        r.load_network(&s, &p)?;
+        r.ppo.net = load_network(r.ppo.net.clone(), &s, &p)?;
         let optim = std::mem::replace(&mut r.ppo.optim, crate::ppo::adam(&r.cfg.algorithm));
         r.ppo.optim = optim
             .from_bytes(Bytes::from_bytes_vec(s.get("optimizer.bpk")?.to_vec()))
@@ -551,24 +551,40 @@ impl Runner {
         if theirs.policy != self.cfg.policy {
             return Err(problem("its [policy] (network sizes, heads, noise bounds) differs from this config's".into()));
         }
-        self.load_network(&s, &p)?;
+        // Their observation layouts (from the policy metadata exported with their
+        // checkpoint); a run of this config's task may add observation terms, which
+        // start with zero weights (see `ActorCritic::with_inputs`).
+        let (obs_rows, critic_rows) = match exported_layouts(&dir)? {
+            Some((o, c)) => (
+                crate::env::input_rows(&o, &self.spec.obs_layout).map_err(problem)?,
+                crate::env::input_rows(&c, &self.spec.critic_obs_layout).map_err(problem)?,
+            ),
+            None => ((0..self.spec.obs_dim).map(Some).collect(), (0..self.spec.critic_obs_dim).map(Some).collect()),
+        };
+        let same = |rows: &[Option<usize>]| rows.iter().enumerate().all(|(i, r)| *r == Some(i));
+        let (their_obs, their_critic) = (obs_rows.iter().flatten().count(), critic_rows.iter().flatten().count());
+        let st: RunnerState =
+            serde_json::from_slice(s.get("runner.json")?).map_err(|source| RunnerError::RunnerState { file: p.clone(), source })?;
+        if same(&obs_rows) && same(&critic_rows) && their_obs == self.spec.obs_dim && their_critic == self.spec.critic_obs_dim {
+            self.ppo.net = load_network(self.ppo.net.clone(), &s, &p)?;
+            st.obs_norm.restore(&mut self.obs_norm, &p)?;
+            st.critic_norm.restore(&mut self.critic_norm, &p)?;
+        } else {
+            let device = self.ppo.net.log_std.val().device();
+            let mut rng = ChaCha8Rng::seed_from_u64(0);
+            let shape = ActorCritic::new(their_obs, their_critic, self.spec.action_dim, &self.cfg.policy, &mut rng, &device, DType::F32);
+            self.ppo.net = load_network(shape, &s, &p)?.with_inputs(&obs_rows, &critic_rows);
+            let (mut o, mut c) = (Normalizer::new(their_obs, true), Normalizer::new(their_critic, true));
+            st.obs_norm.restore(&mut o, &p)?;
+            st.critic_norm.restore(&mut c, &p)?;
+            self.obs_norm = o.with_inputs(&obs_rows, &self.step_out.obs);
+            self.critic_norm = c.with_inputs(&critic_rows, &self.step_out.critic_obs);
+        }
         if let Some(std) = self.cfg.runner.warm_start_noise_std {
             self.ppo.net.reset_noise_std(std);
         }
-        let st: RunnerState =
-            serde_json::from_slice(s.get("runner.json")?).map_err(|source| RunnerError::RunnerState { file: p.clone(), source })?;
-        st.obs_norm.restore(&mut self.obs_norm, &p)?;
-        st.critic_norm.restore(&mut self.critic_norm, &p)?;
         self.obs_norm.apply(&self.step_out.obs, &mut self.norm_obs);
         self.critic_norm.apply(&self.step_out.critic_obs, &mut self.norm_critic_obs);
-        Ok(())
-    }
-
-    /// The actor-critic's weights from a checkpoint's `model.bpk` (`file` names it in errors).
-    fn load_network(&mut self, s: &checkpoint::Sections, file: &str) -> Result<()> {
-        let bad = |e: &dyn std::fmt::Display| RunnerError::NetworkRecord { file: file.to_string(), message: e.to_string() };
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec())).map_err(|e| bad(&e))?;
-        self.ppo.net = self.ppo.net.clone().try_load_record(record).map_err(|e| bad(&e))?;
         Ok(())
     }
 
@@ -646,6 +662,27 @@ fn sanitize(values: &mut [f32]) -> usize {
 }
 
 /// The config stored in the checkpoint of the run in `dir`.
+/// `net` with the weights of a checkpoint's `model.bpk` (`file` names it in errors); the
+/// shapes must match.
+fn load_network(net: ActorCritic, s: &checkpoint::Sections, file: &str) -> Result<ActorCritic> {
+    let bad = |e: &dyn std::fmt::Display| RunnerError::NetworkRecord { file: file.to_string(), message: e.to_string() };
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(s.get("model.bpk")?.to_vec())).map_err(|e| bad(&e))?;
+    net.try_load_record(record).map_err(|e| bad(&e))
+}
+
+/// The actor and critic observation layouts of the policy a run exported (`policy.json`
+/// in its folder), None when it exported none.
+fn exported_layouts(dir: &Path) -> Result<Option<(Vec<crate::env::Segment>, Vec<crate::env::Segment>)>> {
+    let path = dir.join("policy.json");
+    let Ok(text) = std::fs::read(&path) else { return Ok(None) };
+    let bad = |problem: String| RunnerError::WarmStart { file: path.display().to_string(), problem };
+    let meta: serde_json::Value = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
+    let layout = |key: &str| -> Result<Vec<crate::env::Segment>> {
+        serde_json::from_value(meta[key].clone()).map_err(|e| bad(format!("{key}: {e}")))
+    };
+    Ok(Some((layout("observation_layout")?, layout("critic_observation_layout")?)))
+}
+
 pub fn checkpoint_config(dir: &Path) -> Result<TrainConfig> {
     let s = checkpoint::Sections::read(&dir.join(CHECKPOINT_FILE))?;
     let p = s.path().to_string();

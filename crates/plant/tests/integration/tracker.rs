@@ -141,6 +141,53 @@ fn resumed_tracker_training_continues_bit_for_bit() {
     }
 }
 
+/// A warm start into a run whose actor sees one more term (`base_lin_vel`) keeps the
+/// policy: the new inputs' first-layer weights start at zero and every other weight and
+/// normalizer statistic is carried over, so it acts as the run it came from; a run that
+/// drops a term of the checkpoint is refused, naming it.
+#[test]
+fn warm_start_adds_an_observation_term_without_changing_the_policy() {
+    let setup = common::setup();
+    let refs = references(&setup);
+    let cfg = config(2, 2);
+    let dir = tempfile::tempdir().unwrap();
+    let stop = AtomicBool::new(false);
+    let mut first = Runner::with_env(cfg.clone(), env(&setup, &refs, &cfg)).unwrap();
+    first.train(&dir.path().join("first"), &stop, None).unwrap();
+
+    let terms: Vec<String> = TrackerTaskConfig::parse(&cfg.task).unwrap().observation;
+    let mut wider = cfg.clone();
+    let mut with_vel = terms.clone();
+    with_vel.insert(3, "base_lin_vel".into());
+    wider.task.params.insert("observation".into(), toml::Value::Array(with_vel.iter().cloned().map(toml::Value::String).collect()));
+    wider.runner.init_from = Some(dir.path().join("first"));
+    let mut next = Runner::with_env(wider.clone(), env(&setup, &refs, &wider)).unwrap();
+    next.warm_start().unwrap();
+    assert_eq!(next.spec.obs_dim, first.spec.obs_dim + 3);
+    let seg = next.spec.obs_layout.iter().find(|s| s.name == "base_lin_vel").unwrap().clone();
+    // Any observation of the wider run, and the same without its base_lin_vel values.
+    let obs: Vec<f32> = (0..next.spec.obs_dim).map(|k| ((k * 7 % 13) as f32) * 0.1 - 0.5).collect();
+    let old: Vec<f32> = obs.iter().enumerate().filter(|(k, _)| !(seg.offset..seg.offset + seg.len).contains(k)).map(|(_, x)| *x).collect();
+    let (a, b) = (next.act_deterministic(&obs), first.act_deterministic(&old));
+    let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "actions differ by {worst}");
+    assert!(a.iter().any(|x| *x != 0.0), "the trained policy acts");
+    let keep = |k: usize| if k < seg.offset { k } else { k - seg.len };
+    for k in (0..next.spec.obs_dim).filter(|k| !(seg.offset..seg.offset + seg.len).contains(k)) {
+        assert_eq!(next.obs_norm.mean[k], first.obs_norm.mean[keep(k)]);
+    }
+    assert!((seg.offset..seg.offset + seg.len).all(|k| next.obs_norm.var[k] > 0.0));
+    next.train(&dir.path().join("next"), &stop, None).unwrap();
+
+    let mut narrower = cfg.clone();
+    let fewer: Vec<toml::Value> = terms.iter().filter(|t| *t != "joint_vel").cloned().map(toml::Value::String).collect();
+    narrower.task.params.insert("observation".into(), toml::Value::Array(fewer));
+    narrower.runner.init_from = Some(dir.path().join("first"));
+    let mut refused = Runner::with_env(narrower.clone(), env(&setup, &refs, &narrower)).unwrap();
+    let err = refused.warm_start().unwrap_err().to_string();
+    assert!(err.contains("joint_vel") && err.contains("init_from"), "{err}");
+}
+
 /// The harness curriculum's signal: every environment's falls, or only the supported
 /// ones' (every one's again once nothing is supported); the log splits the falls by
 /// support, and with every reset at strength 0 all of them are unsupported.
