@@ -230,9 +230,26 @@ fn harness_curriculum_steers_on_the_falls_its_config_names() {
 fn harness_zero_stages_chain_from_the_committed_run() {
     let base = TrainConfig::load(&common::root().join("configs/tracker.toml")).unwrap();
     let stage = |f: &str| TrainConfig::load(&common::root().join("configs/tracker_h0").join(f)).unwrap();
-    let stages = [stage("stage1_h0.toml"), stage("stage2_noise.toml"), stage("stage3_no_pushes.toml"), stage("stage4_pushes.toml")];
+    let stages = [
+        stage("stage1_h0.toml"),
+        stage("stage2_noise.toml"),
+        stage("stage3_no_pushes.toml"),
+        stage("stage4_pushes.toml"),
+        stage("stage5_failure_credit.toml"),
+        stage("stage6_posture.toml"),
+        stage("stage7_base_lin_vel.toml"),
+    ];
     let from: Vec<_> = stages.iter().map(|c| c.runner.init_from.clone().unwrap()).collect();
-    assert_eq!(from, ["runs/tracker", "runs/tracker_h0_1", "runs/tracker_h0_2", "runs/tracker_h0_3"].map(std::path::PathBuf::from));
+    let runs = [
+        "runs/tracker",
+        "runs/tracker_h0_1",
+        "runs/tracker_h0_2",
+        "runs/tracker_h0_3",
+        "runs/tracker_h0_4",
+        "runs/tracker_h0_5",
+        "runs/tracker_h0_6",
+    ];
+    assert_eq!(from, runs.map(std::path::PathBuf::from));
     for c in &stages {
         assert_eq!(c.policy, base.policy, "a warm start needs the same [policy]");
         let task = TrackerTaskConfig::parse(&c.task).unwrap();
@@ -240,6 +257,27 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         assert_eq!(task.corpus, TrackerTaskConfig::parse(&base.task).unwrap().corpus);
     }
     let pushes = |c: &TrainConfig| TrackerTaskConfig::parse(&c.task).unwrap().pushes.enabled;
-    assert_eq!(stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(), [None, Some(0.3), Some(0.3), Some(0.3)]);
-    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true]);
+    assert_eq!(
+        stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(),
+        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3)]
+    );
+    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true]);
+    use bodyhand_plant::tracker_task::curriculum::StartCredit;
+    let task = |i: usize| TrackerTaskConfig::parse(&stages[i].task).unwrap();
+    assert_eq!(
+        (0..7).map(|i| task(i).start_sampling.credit).collect::<Vec<_>>()[3..],
+        [StartCredit::Start, StartCredit::Failure, StartCredit::Failure, StartCredit::Failure]
+    );
+    assert_eq!((stages[3].algorithm.lr_min, stages[4].algorithm.lr_min), (1e-4, 3e-5));
+    assert_eq!(
+        (task(5).reward.sigma_body_pos_m, task(5).reward.sigma_joint_pos_rad, task(5).reward.sigma_anchor_ori_rad),
+        (0.15, 0.3, 0.25)
+    );
+    assert!(!task(5).observation.contains(&"base_lin_vel".to_string()) && task(6).observation.contains(&"base_lin_vel".to_string()));
+    // The committed harness-0 tracker is stage 6's run at 1,400 iterations: its resolved
+    // configuration is the stage-6 file's with `--max-iterations 1400`.
+    let mut asset = TrainConfig::load(&common::root().join("assets/trackers/ao29_h0/config.toml")).unwrap();
+    assert_eq!(asset.runner.max_iterations, 1400);
+    asset.runner.max_iterations = stages[5].runner.max_iterations;
+    assert_eq!(asset, stages[5]);
 }
