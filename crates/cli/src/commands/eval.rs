@@ -112,111 +112,98 @@ pub fn run_conditions(
     Ok(reports)
 }
 
-/// Replays replica 0 of motion `motion` under every condition in turn; `visit` sees
-/// (condition index, name, environment) after the reset and after every step.
-fn replay_episode(
-    model: &bodyhand_plant::PlantModel,
-    reference: &Arc<bodyhand_plant::PlantReference>,
+/// One episode of the suite (replica 0 of motion `motion`) replayed under every named
+/// condition in turn, for a recording or a trace.
+struct EpisodeReplay<'a> {
+    model: &'a bodyhand_plant::PlantModel,
+    reference: &'a Arc<bodyhand_plant::PlantReference>,
     motion: usize,
-    names: &[String],
-    runs: &std::path::Path,
-    opt: &EvalOptions,
-    mut visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv),
-) -> Result<()> {
-    use bodyhand_plant::env::PlantEnv;
-    use bodyhand_plant::eval::{replica_seed, run_episode};
-    let learned = load_conditions(names, runs, model)?;
-    for (k, (name, l)) in names.iter().zip(&learned).enumerate() {
-        let cond = condition(model, name, l);
-        let mut m = model.clone();
-        m.layout = cond.layout.clone();
-        m.cfg.max_episode_steps = usize::MAX;
-        let mut env = PlantEnv::new(Arc::new(m), reference.clone());
-        env.set_overrides(cond.overrides);
-        env.corrupt_observations = opt.randomize;
-        let (mut obs, mut u) = (vec![0f32; env.actor_dim()], vec![0f32; model.residual_dim()]);
-        let mut scratch = cond.policy.map(|p| p.scratch());
-        let policy = cond.policy.zip(scratch.as_mut());
-        run_episode(&mut env, reference.clone(), replica_seed(opt.seed, motion, 0), opt.into(), policy, &mut obs, &mut u, |env| {
-            visit(k, name, env)
-        });
-    }
-    Ok(())
+    names: &'a [String],
+    runs: &'a std::path::Path,
+    opt: &'a EvalOptions,
 }
 
-/// Records replica 0 of motion `motion` under every condition into one rerun file: the
-/// human reference once, each condition's robot and per-frame errors side by side.
-fn record_episode(
-    path: &std::path::Path,
-    model: &bodyhand_plant::PlantModel,
-    reference: &Arc<bodyhand_plant::PlantReference>,
-    motion: usize,
-    names: &[String],
-    runs: &std::path::Path,
-    opt: &EvalOptions,
-) -> Result<u64> {
-    use bodyhand_plant::metrics::FrameErrors;
-    let mut rec = bodyhand_record::EpisodeRecording::create(path, "bodyhand_eval")?;
-    let mut failure: Option<anyhow::Error> = None;
-    let mut bodies = Vec::new();
-    let mut tree_logged = false;
-    replay_episode(model, reference, motion, names, runs, opt, |k, name, env| {
-        if !tree_logged {
-            rec.robot_tree(&env.sim.body_parents());
-            tree_logged = true;
+impl EpisodeReplay<'_> {
+    /// `visit` sees (condition index, name, environment) after the reset and after every
+    /// step.
+    fn run(&self, mut visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv)) -> Result<()> {
+        use bodyhand_plant::env::PlantEnv;
+        use bodyhand_plant::eval::{replica_seed, run_episode};
+        let (model, opt) = (self.model, self.opt);
+        let learned = load_conditions(self.names, self.runs, model)?;
+        for (k, (name, l)) in self.names.iter().zip(&learned).enumerate() {
+            let cond = condition(model, name, l);
+            let mut m = model.clone();
+            m.layout = cond.layout.clone();
+            m.cfg.max_episode_steps = usize::MAX;
+            let mut env = PlantEnv::new(Arc::new(m), self.reference.clone());
+            env.set_overrides(cond.overrides);
+            env.corrupt_observations = opt.randomize;
+            let (mut obs, mut u) = (vec![0f32; env.actor_dim()], vec![0f32; model.residual_dim()]);
+            let mut scratch = cond.policy.map(|p| p.scratch());
+            let policy = cond.policy.zip(scratch.as_mut());
+            let seed = replica_seed(opt.seed, self.motion, 0);
+            run_episode(&mut env, self.reference.clone(), seed, opt.into(), policy, &mut obs, &mut u, |env| visit(k, name, env));
         }
-        let t = env.t;
-        rec.set_frame(t as i64, t as f64 * bodyhand_plant::reward::CONTROL_DT);
-        let r = &env.reference;
-        env.sim.body_positions(&mut bodies);
-        let tips: Vec<[f64; 3]> = env.robot_geometry.tips.iter().flatten().copied().collect();
-        let errors = FrameErrors::of(&env.robot_geometry, &r.geometry[t], &r.human_thumb_dist[t]);
-        let mut log = || -> Result<()> {
-            if k == 0 {
-                rec.log_human(&r.human[t])?;
-                let g = env.overrides().action.unwrap_or(r.gate[t]);
-                rec.log_signal("gate_manip", g.manip)?;
-                rec.log_signal("gate_loco", g.loco)?;
+        Ok(())
+    }
+
+    /// Writes one rerun file: the human reference once, each condition's robot and
+    /// per-frame errors side by side; returns the number of frames.
+    fn record(&self, path: &std::path::Path) -> Result<u64> {
+        use bodyhand_plant::metrics::FrameErrors;
+        let mut rec = bodyhand_record::EpisodeRecording::create(path, "bodyhand_eval")?;
+        let mut failure: Option<anyhow::Error> = None;
+        let mut bodies = Vec::new();
+        let mut tree_logged = false;
+        self.run(|k, name, env| {
+            if !tree_logged {
+                rec.robot_tree(&env.sim.body_parents());
+                tree_logged = true;
             }
-            rec.log_robot(name, &bodies)?;
-            rec.log_robot_points(name, "fingertips", &tips)?;
-            for (key, v) in errors.named() {
-                if let Some(v) = v {
-                    rec.log_error(name, key, v)?;
+            let t = env.t;
+            rec.set_frame(t as i64, t as f64 * bodyhand_plant::reward::CONTROL_DT);
+            let r = &env.reference;
+            env.sim.body_positions(&mut bodies);
+            let tips: Vec<[f64; 3]> = env.robot_geometry.tips.iter().flatten().copied().collect();
+            let errors = FrameErrors::of(&env.robot_geometry, &r.geometry[t], &r.human_thumb_dist[t]);
+            let mut log = || -> Result<()> {
+                if k == 0 {
+                    rec.log_human(&r.human[t])?;
+                    let g = env.overrides().action.unwrap_or(r.gate[t]);
+                    rec.log_signal("gate_manip", g.manip)?;
+                    rec.log_signal("gate_loco", g.loco)?;
                 }
+                rec.log_robot(name, &bodies)?;
+                rec.log_robot_points(name, "fingertips", &tips)?;
+                for (key, v) in errors.named() {
+                    if let Some(v) = v {
+                        rec.log_error(name, key, v)?;
+                    }
+                }
+                Ok(())
+            };
+            if let Err(e) = log() {
+                failure.get_or_insert(e);
             }
-            Ok(())
-        };
-        if let Err(e) = log() {
-            failure.get_or_insert(e);
+        })?;
+        if let Some(e) = failure {
+            return Err(e.context(format!("{}: writing the recording", path.display())));
         }
-    })?;
-    if let Some(e) = failure {
-        return Err(e.context(format!("{}: writing the recording", path.display())));
+        let frames = rec.frames();
+        rec.finish()?;
+        Ok(frames)
     }
-    let frames = rec.frames();
-    rec.finish()?;
-    Ok(frames)
-}
 
-/// Writes the frame-by-frame CSV trace (`bodyhand_plant::trace`) of replica 0 of motion
-/// `motion` under every condition; returns the number of rows.
-fn trace_episode(
-    path: &std::path::Path,
-    model: &bodyhand_plant::PlantModel,
-    reference: &Arc<bodyhand_plant::PlantReference>,
-    motion: usize,
-    names: &[String],
-    runs: &std::path::Path,
-    opt: &EvalOptions,
-) -> Result<usize> {
-    let mut trace: Option<bodyhand_plant::trace::EpisodeTrace> = None;
-    replay_episode(model, reference, motion, names, runs, opt, |_, name, env| {
-        trace.get_or_insert_with(|| bodyhand_plant::trace::EpisodeTrace::new(env)).push(name, env)
-    })?;
-    let trace = trace.unwrap_or_default();
-    bodyhand_fileio::write_atomic(path, trace.csv().as_bytes()).with_context(|| format!("{}: writing the trace", path.display()))?;
-    Ok(trace.rows().count())
+    /// Writes the frame-by-frame CSV trace (`bodyhand_plant::trace`); returns the number
+    /// of rows.
+    fn trace(&self, path: &std::path::Path) -> Result<usize> {
+        let mut trace: Option<bodyhand_plant::trace::EpisodeTrace> = None;
+        self.run(|_, name, env| trace.get_or_insert_with(|| bodyhand_plant::trace::EpisodeTrace::new(env)).push(name, env))?;
+        let trace = trace.unwrap_or_default();
+        bodyhand_fileio::write_atomic(path, trace.csv().as_bytes()).with_context(|| format!("{}: writing the trace", path.display()))?;
+        Ok(trace.rows().count())
+    }
 }
 
 #[derive(clap::Args)]
@@ -331,19 +318,21 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         None => (a.record.is_some() || a.trace.is_some()).then_some(0),
     };
     let reports = run_conditions(ctx, &model, &refs, &names, &a.runs, &opt)?;
-    let recording = match (&a.record, record_index) {
-        (Some(path), Some(i)) => {
-            let frames = record_episode(path, &model, &refs[i], i, &names, &a.runs, &opt)?;
-            ctx.info(format!("eval: recorded {} ({} conditions, {frames} frames) to {}", refs[i].name, names.len(), path.display()));
-            json!({"path": path.display().to_string(), "motion": refs[i].name, "frames": frames})
+    let replay =
+        record_index.map(|i| EpisodeReplay { model: &model, reference: &refs[i], motion: i, names: &names, runs: &a.runs, opt: &opt });
+    let recording = match (&a.record, &replay) {
+        (Some(path), Some(r)) => {
+            let frames = r.record(path)?;
+            ctx.info(format!("eval: recorded {} ({} conditions, {frames} frames) to {}", r.reference.name, names.len(), path.display()));
+            json!({"path": path.display().to_string(), "motion": r.reference.name, "frames": frames})
         }
         _ => serde_json::Value::Null,
     };
-    let trace = match (&a.trace, record_index) {
-        (Some(path), Some(i)) => {
-            let rows = trace_episode(path, &model, &refs[i], i, &names, &a.runs, &opt)?;
-            ctx.info(format!("eval: traced {} ({} conditions, {rows} rows) to {}", refs[i].name, names.len(), path.display()));
-            json!({"path": path.display().to_string(), "motion": refs[i].name, "rows": rows})
+    let trace = match (&a.trace, &replay) {
+        (Some(path), Some(r)) => {
+            let rows = r.trace(path)?;
+            ctx.info(format!("eval: traced {} ({} conditions, {rows} rows) to {}", r.reference.name, names.len(), path.display()));
+            json!({"path": path.display().to_string(), "motion": r.reference.name, "rows": rows})
         }
         _ => serde_json::Value::Null,
     };
