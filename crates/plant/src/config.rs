@@ -92,14 +92,13 @@ impl TerminationConfig {
     pub fn cause(&self, robot: &RobotGeometry, reference: &FrameGeometry, height: f64) -> Option<TerminationCause> {
         let root_limit = self.root_error_per_height * height;
         let distal_limit = self.distal_height_error_per_height * height;
-        let root_err = crate::geometry::dist(robot.root_pos, reference.root_pos);
-        let distal_err = (0..5).map(|i| (robot.distal[i][2] - reference.ref_distal[i][2]).abs()).fold(0.0, f64::max);
+        let TerminationErrors { root: root_err, root_height: root_height_err, distal_height: distal_err } =
+            TerminationErrors::of(robot, reference);
         // Written as the failure test, so a NaN error is no failure.
         let failed = root_err > root_limit || distal_err > distal_limit;
         if !failed {
             return None;
         }
-        let root_height_err = (robot.root_pos[2] - reference.root_pos[2]).abs();
         Some(if root_height_err > root_limit {
             TerminationCause::RootHeight
         } else if distal_err > distal_limit {
@@ -107,6 +106,27 @@ impl TerminationConfig {
         } else {
             TerminationCause::RootPosition
         })
+    }
+}
+
+/// The errors the termination tests compare with their limits (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TerminationErrors {
+    /// Root position error.
+    pub root: f64,
+    /// Its vertical part.
+    pub root_height: f64,
+    /// The largest height error of head, wrists and ankles.
+    pub distal_height: f64,
+}
+
+impl TerminationErrors {
+    pub fn of(robot: &RobotGeometry, reference: &FrameGeometry) -> TerminationErrors {
+        TerminationErrors {
+            root: crate::geometry::dist(robot.root_pos, reference.root_pos),
+            root_height: (robot.root_pos[2] - reference.root_pos[2]).abs(),
+            distal_height: (0..5).map(|i| (robot.distal[i][2] - reference.ref_distal[i][2]).abs()).fold(0.0, f64::max),
+        }
     }
 }
 

@@ -6,9 +6,9 @@
 //! In: a [`PlantEnv`] after its reset and after every step (`eval::run_episode`'s
 //! `observe`). Out: one row per call; [`EpisodeTrace::csv`] writes the rows with a header.
 
-use crate::config::TerminationCause;
+use crate::config::{TerminationCause, TerminationErrors};
 use crate::env::PlantEnv;
-use crate::geometry::{dist, V3};
+use crate::geometry::V3;
 use crate::reward::CONTROL_DT;
 use std::fmt::Write;
 
@@ -62,7 +62,9 @@ pub struct TraceRow {
 /// The rows of one or more episodes, each tagged with its condition.
 #[derive(Debug, Clone, Default)]
 pub struct EpisodeTrace {
-    rows: Vec<(String, TraceRow)>,
+    /// Condition names; each row holds the index of its own.
+    conditions: Vec<String>,
+    rows: Vec<(usize, TraceRow)>,
     root_limit: f64,
     distal_limit: f64,
 }
@@ -77,9 +79,8 @@ impl TraceRow {
         let (fx, fy) = (goal.root_rot[(0, 0)], goal.root_rot[(1, 0)]);
         let n = fx.hypot(fy).max(1e-9);
         let (fx, fy) = (fx / n, fy / n);
-        let up = |r: &crate::geometry::Mat3| [r[(0, 2)], r[(1, 2)], r[(2, 2)]];
-        let (a, b) = (up(&robot.root_rot), up(&goal.root_rot));
-        let cos = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0);
+        let up = |m: &crate::geometry::Mat3| m.column(2).into_owned();
+        let errors = TerminationErrors::of(robot, goal);
         let prev = &reference[t.saturating_sub(1)];
         let ref_speed =
             if t == 0 { 0.0 } else { (goal.root_pos[0] - prev.root_pos[0]).hypot(goal.root_pos[1] - prev.root_pos[1]) / CONTROL_DT };
@@ -89,12 +90,12 @@ impl TraceRow {
             frame: t,
             root: robot.root_pos,
             ref_root: goal.root_pos,
-            root_err: dist(robot.root_pos, goal.root_pos),
+            root_err: errors.root,
             along: d[0] * fx + d[1] * fy,
             cross: -d[0] * fy + d[1] * fx,
-            root_height_err: d[2].abs(),
-            distal_height_err: (0..5).map(|i| (robot.distal[i][2] - goal.ref_distal[i][2]).abs()).fold(0.0, f64::max),
-            tilt_deg: cos.acos().to_degrees(),
+            root_height_err: errors.root_height,
+            distal_height_err: errors.distal_height,
+            tilt_deg: up(&robot.root_rot).angle(&up(&goal.root_rot)).to_degrees(),
             speed: qvel[v].hypot(qvel[v + 1]),
             ref_speed,
             termination: env.termination,
@@ -106,22 +107,31 @@ impl EpisodeTrace {
     /// An empty trace for `env`'s robot (its termination limits go in every row).
     pub fn new(env: &PlantEnv) -> EpisodeTrace {
         let (cfg, h) = (&env.model.cfg.termination, env.model.height);
-        EpisodeTrace { rows: Vec::new(), root_limit: cfg.root_error_per_height * h, distal_limit: cfg.distal_height_error_per_height * h }
+        EpisodeTrace {
+            conditions: Vec::new(),
+            rows: Vec::new(),
+            root_limit: cfg.root_error_per_height * h,
+            distal_limit: cfg.distal_height_error_per_height * h,
+        }
     }
 
     pub fn push(&mut self, condition: &str, env: &PlantEnv) {
-        self.rows.push((condition.to_string(), TraceRow::of(env)));
+        if self.conditions.last().is_none_or(|c| c != condition) {
+            self.conditions.push(condition.to_string());
+        }
+        self.rows.push((self.conditions.len() - 1, TraceRow::of(env)));
     }
 
-    pub fn rows(&self) -> impl Iterator<Item = &(String, TraceRow)> {
-        self.rows.iter()
+    /// (condition, row) in the order they were pushed.
+    pub fn rows(&self) -> impl Iterator<Item = (&str, &TraceRow)> {
+        self.rows.iter().map(|(c, r)| (self.conditions[*c].as_str(), r))
     }
 
     /// The trace as CSV text, header first.
     pub fn csv(&self) -> String {
         let mut s = COLUMNS.join(",");
         s.push('\n');
-        for (c, r) in &self.rows {
+        for (c, r) in self.rows() {
             let cause =
                 r.termination.map(|c| serde_json::to_value(c).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default());
             let _ = writeln!(
