@@ -29,6 +29,10 @@ pub struct PlantConfig {
     pub reward: RewardConfig,
     /// Training episodes start at a random frame and last at most this many steps.
     pub max_episode_steps: usize,
+    /// Joint position targets move at most the robot profile's group rates
+    /// (`max_rate_rad_per_s`) per tick, as the live safety filter lets them
+    /// (`control::command_rate`). Off only to measure what the limit costs.
+    pub command_rate_limit: bool,
 }
 
 impl Default for PlantConfig {
@@ -41,6 +45,7 @@ impl Default for PlantConfig {
             randomization: Randomization { friction: 0.2, link_mass: 0.05, pd_gains: 0.05 },
             reward: RewardConfig::default(),
             max_episode_steps: 500,
+            command_rate_limit: true,
         }
     }
 }

@@ -7,7 +7,9 @@
 //! termination, the per-episode metrics, and observations (written by `observation`).
 
 use crate::config::{PlantConfig, TerminationCause};
-use crate::control::{actuate, Anchor, BodyTracker, ClipWindow, Controller, HandCouplings, ReferenceTracker, RobotState};
+use crate::control::{
+    actuate, hold_placed_pose, Anchor, BodyTracker, ClipWindow, CommandRateLimit, Controller, HandCouplings, ReferenceTracker, RobotState,
+};
 use crate::error::PlantError;
 use crate::geometry::RobotGeometry;
 use crate::harness::Harness;
@@ -64,6 +66,8 @@ pub struct PlantModel {
     /// Which channels follow the locomotion gate (lower-body correction cost).
     pub leg_channels: Vec<bool>,
     pub tracker: Box<dyn BodyTracker>,
+    /// The profile's command rate limit, applied unless `cfg.command_rate_limit` is off.
+    pub rate_limit: CommandRateLimit,
 }
 
 impl Clone for PlantModel {
@@ -79,6 +83,7 @@ impl Clone for PlantModel {
             mass: self.mass,
             leg_channels: self.leg_channels.clone(),
             tracker: self.tracker.boxed_clone(),
+            rate_limit: self.rate_limit.clone(),
         }
     }
 }
@@ -103,7 +108,8 @@ impl PlantModel {
             .collect();
         let mass = Sim::new(&robot).body_mass_total();
         let tracker = Box::new(ReferenceTracker::new(&robot));
-        Ok(PlantModel { robot, sites, hand_kinematics, couplings, layout, cfg, height, mass, leg_channels, tracker })
+        let rate_limit = CommandRateLimit::of_profile(&robot, crate::reward::CONTROL_DT);
+        Ok(PlantModel { robot, sites, hand_kinematics, couplings, layout, cfg, height, mass, leg_channels, tracker, rate_limit })
     }
 
     pub fn with_tracker(mut self, tracker: Box<dyn BodyTracker>) -> PlantModel {
@@ -284,6 +290,8 @@ impl PlantEnv {
             off += n;
         }
         self.sim.qpos_mut().copy_from_slice(&q);
+        // The episode's first command is rate-limited from the pose it starts in.
+        hold_placed_pose(&mut self.sim, &self.model.robot);
         if default_pose {
             let d = self.model.robot.root_dof_adr;
             let v = self.sim.qvel_mut();
@@ -391,7 +399,17 @@ impl PlantEnv {
         let harness = self.harness();
         let window = ClipWindow::new(&reference, t);
         let anchor = Anchor::of_frame(&crate::control::ReferenceWindow::frame(&window, 0), robot.root_dof_adr);
-        actuate(&mut self.sim, robot, &harness, &model.couplings, &anchor, body_targets, hand_targets, model.cfg.substeps);
+        actuate(
+            &mut self.sim,
+            robot,
+            &harness,
+            &model.couplings,
+            &anchor,
+            body_targets,
+            hand_targets,
+            model.cfg.command_rate_limit.then_some(&model.rate_limit),
+            model.cfg.substeps,
+        );
         if self.sim.diverged() {
             self.terminate(TerminationCause::Diverged);
             return false;

@@ -91,7 +91,8 @@ impl From<&EvalOptions> for Disturbance {
 }
 
 /// Runs one episode of `reference` from its first frame to its end (or a termination);
-/// `observe` sees the environment after the reset and after every step (recordings).
+/// `observe` sees the environment after the reset and after every step (recordings,
+/// traces), with the root kick applied just before that step, if any.
 #[allow(clippy::too_many_arguments)]
 pub fn run_episode(
     env: &mut PlantEnv,
@@ -101,11 +102,11 @@ pub fn run_episode(
     policy: Option<(&DeployedActor, &mut ActorScratch)>,
     obs: &mut [f32],
     u: &mut [f32],
-    mut observe: impl FnMut(&PlantEnv),
+    mut observe: impl FnMut(&PlantEnv, Option<&[f64; 6]>),
 ) -> (EpisodeMetrics, usize) {
     let mut policy = policy;
     env.reset(reference, 0, seed, disturbance.randomize);
-    observe(env);
+    observe(env, None);
     // Its own stream, so pushes leave the randomization and noise draws as they were.
     let mut push_rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD1B5_4A32_D192_ED03);
     let pushes = disturbance.pushes.filter(|p| p.enabled);
@@ -113,8 +114,9 @@ pub fn run_episode(
     let root_dof = env.model.robot.root_dof_adr;
     let mut steps = 0;
     loop {
+        let mut kick = None;
         if let Some(p) = pushes.filter(|_| steps >= next_push) {
-            p.kick(env.sim.qvel_mut(), root_dof, &mut push_rng);
+            kick = Some(p.kick(env.sim.qvel_mut(), root_dof, &mut push_rng));
             next_push = steps.saturating_add(p.steps_to_next(&mut push_rng));
         }
         let out = match &mut policy {
@@ -126,7 +128,7 @@ pub fn run_episode(
             None => env.step(None),
         };
         steps += 1;
-        observe(env);
+        observe(env, kick.as_ref());
         if out.terminated || env.remaining() == 0 {
             break;
         }
@@ -166,7 +168,7 @@ pub fn evaluate(
                 env.corrupt_observations = opt.randomize;
                 let policy = cond.policy.zip(scratch.as_mut());
                 let (metrics, steps) =
-                    run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.into(), policy, obs, u, |_| {});
+                    run_episode(env, references[i].clone(), replica_seed(opt.seed, i, r), opt.into(), policy, obs, u, |_, _| {});
                 tick();
                 (i, metrics, steps)
             },

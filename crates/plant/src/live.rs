@@ -2,11 +2,12 @@
 //! runtime each 50 Hz tick, the same actuation step as the training environment
 //! (`control::actuate`: PD targets, harness, substeps), with the harness anchored at the
 //! tick's reference frame by the same rule ([`Anchor::of_frame`]); the robot's state
-//! out. Each tick is measured against its reference with the eval metrics and
+//! out. The targets arrive through the safety filter, which applies the command rate
+//! limit the offline episodes apply in `actuate`. Each tick is measured against its reference with the eval metrics and
 //! terminations, so a live run and an offline `bodyhand eval` read the same numbers.
 
 use crate::config::{PlantConfig, TerminationCause};
-use crate::control::{actuate, Anchor, HandCouplings, ReferenceFrame, RobotState};
+use crate::control::{actuate, hold_placed_pose, Anchor, HandCouplings, ReferenceFrame, RobotState};
 use crate::error::PlantError;
 use crate::geometry::{quat_to_mat, RobotGeometry};
 use crate::harness::Harness;
@@ -109,17 +110,13 @@ impl LivePlant {
     }
 
     fn hold_current(&mut self) {
-        let robot = self.robot.clone();
-        for j in robot.body_joints.iter().chain(&robot.hand_joints) {
-            let q = self.sim.qpos()[j.qpos_adr];
-            self.sim.ctrl_mut()[j.actuator_id] = q;
-        }
+        hold_placed_pose(&mut self.sim, &self.robot);
     }
 
     /// One control tick: body and hand position targets (profile order), the harness
     /// pulling the root to `anchor`.
     pub fn step(&mut self, body: &[f64], hand: &[f64], anchor: &Anchor) {
-        actuate(&mut self.sim, &self.robot, &self.harness, &self.couplings, anchor, body, hand, self.substeps);
+        actuate(&mut self.sim, &self.robot, &self.harness, &self.couplings, anchor, body, hand, None, self.substeps);
         self.state.copy_from_sim(&self.sim);
     }
 
@@ -131,7 +128,7 @@ impl LivePlant {
         let pos = [q[a], q[a + 1], q[a + 2]];
         let rot = quat_to_mat([q[a + 3], q[a + 4], q[a + 5], q[a + 6]]);
         let anchor = Anchor { pos, rot: &rot, vel: Vector3::zeros(), ang_vel: Vector3::zeros() };
-        actuate(&mut self.sim, &self.robot, &self.harness, &self.couplings, &anchor, body, hand, self.substeps);
+        actuate(&mut self.sim, &self.robot, &self.harness, &self.couplings, &anchor, body, hand, None, self.substeps);
         self.state.copy_from_sim(&self.sim);
     }
 

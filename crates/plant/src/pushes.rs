@@ -36,8 +36,8 @@ impl Pushes {
     }
 
     /// Adds one kick, uniform within the bounds, to the root's velocity (linear then
-    /// angular, starting at `root_dof` in `qvel`).
-    pub fn kick(&self, qvel: &mut [f64], root_dof: usize, rng: &mut impl Rng) {
+    /// angular, starting at `root_dof` in `qvel`); returns it.
+    pub fn kick(&self, qvel: &mut [f64], root_dof: usize, rng: &mut impl Rng) -> [f64; 6] {
         let kick = [
             rng.gen_range(-self.lin_xy_m_s..=self.lin_xy_m_s),
             rng.gen_range(-self.lin_xy_m_s..=self.lin_xy_m_s),
@@ -49,6 +49,7 @@ impl Pushes {
         for (k, dv) in kick.iter().enumerate() {
             qvel[root_dof + k] += dv;
         }
+        kick
     }
 
     /// The bounds are ordered and non-negative.

@@ -163,6 +163,9 @@ impl Sim {
     pub fn qvel_mut(&mut self) -> &mut [f64] {
         self.physics.qvel_mut()
     }
+    pub fn ctrl(&self) -> &[f64] {
+        self.physics.ctrl()
+    }
     pub fn ctrl_mut(&mut self) -> &mut [f64] {
         self.physics.ctrl_mut()
     }

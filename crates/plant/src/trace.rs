@@ -13,7 +13,7 @@ use crate::reward::CONTROL_DT;
 use std::fmt::Write;
 
 /// Columns of [`EpisodeTrace::csv`], in order.
-pub const COLUMNS: [&str; 20] = [
+pub const COLUMNS: [&str; 21] = [
     "condition",
     "frame",
     "time_s",
@@ -31,6 +31,7 @@ pub const COLUMNS: [&str; 20] = [
     "tilt_deg",
     "speed_m_s",
     "ref_speed_m_s",
+    "push_m_s",
     "root_limit_m",
     "distal_limit_m",
     "termination",
@@ -56,6 +57,9 @@ pub struct TraceRow {
     /// difference).
     pub speed: f64,
     pub ref_speed: f64,
+    /// Horizontal size of the root kick (`eval --pushes`) applied just before this
+    /// frame's step; 0 without one.
+    pub push: f64,
     pub termination: Option<TerminationCause>,
 }
 
@@ -70,7 +74,7 @@ pub struct EpisodeTrace {
 }
 
 impl TraceRow {
-    pub fn of(env: &PlantEnv) -> TraceRow {
+    pub fn of(env: &PlantEnv, kick: Option<&[f64; 6]>) -> TraceRow {
         let t = env.t;
         let reference = &env.reference.geometry;
         let (robot, goal) = (&env.robot_geometry, &reference[t]);
@@ -98,6 +102,7 @@ impl TraceRow {
             tilt_deg: up(&robot.root_rot).angle(&up(&goal.root_rot)).to_degrees(),
             speed: qvel[v].hypot(qvel[v + 1]),
             ref_speed,
+            push: kick.map_or(0.0, |k| k[0].hypot(k[1])),
             termination: env.termination,
         }
     }
@@ -115,11 +120,11 @@ impl EpisodeTrace {
         }
     }
 
-    pub fn push(&mut self, condition: &str, env: &PlantEnv) {
+    pub fn push(&mut self, condition: &str, env: &PlantEnv, kick: Option<&[f64; 6]>) {
         if self.conditions.last().is_none_or(|c| c != condition) {
             self.conditions.push(condition.to_string());
         }
-        self.rows.push((self.conditions.len() - 1, TraceRow::of(env)));
+        self.rows.push((self.conditions.len() - 1, TraceRow::of(env, kick)));
     }
 
     /// (condition, row) in the order they were pushed.
@@ -136,7 +141,7 @@ impl EpisodeTrace {
                 r.termination.map(|c| serde_json::to_value(c).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default());
             let _ = writeln!(
                 s,
-                "{c},{},{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.3},{:.3},{:.4},{:.4},{}",
+                "{c},{},{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.3},{:.3},{:.3},{:.4},{:.4},{}",
                 r.frame,
                 r.frame as f64 * CONTROL_DT,
                 r.root[0],
@@ -153,6 +158,7 @@ impl EpisodeTrace {
                 r.tilt_deg,
                 r.speed,
                 r.ref_speed,
+                r.push,
                 self.root_limit,
                 self.distal_limit,
                 cause.unwrap_or_default()

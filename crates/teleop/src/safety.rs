@@ -13,6 +13,7 @@
 //! no other constructor or setter can turn that on.
 
 use bodyhand_fileio::InvalidSetting;
+use bodyhand_plant::control::{rate_limited, CommandRateLimit, DEFAULT_RATE_RAD_PER_S};
 use bodyhand_robot::Robot;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -35,7 +36,12 @@ pub struct SafetyConfig {
 
 impl Default for SafetyConfig {
     fn default() -> Self {
-        SafetyConfig { default_rate_rad_per_s: 6.0, group_rate_rad_per_s: BTreeMap::new(), hold_blend_s: 2.0, resume_blend_s: 1.0 }
+        SafetyConfig {
+            default_rate_rad_per_s: DEFAULT_RATE_RAD_PER_S,
+            group_rate_rad_per_s: BTreeMap::new(),
+            hold_blend_s: 2.0,
+            resume_blend_s: 1.0,
+        }
     }
 }
 
@@ -195,22 +201,16 @@ impl SafetyFilter {
                 return Err(SafetyError::UnknownGroup { group: g.clone(), robot: robot.name.clone() });
             }
         }
-        let nb = robot.body_joints.len();
         let joints: Vec<_> = robot.body_joints.iter().chain(&robot.hand_joints).collect();
-        let mut rate = vec![cfg.default_rate_rad_per_s; joints.len()];
-        for g in &robot.groups {
-            let offset = if g.kind == bodyhand_robot::GroupKind::Body { 0 } else { nb };
-            // The teleop configuration's rate for the group wins over the profile's.
-            if let Some(r) = cfg.group_rate_rad_per_s.get(&g.name).copied().or(g.max_rate_rad_per_s) {
-                for i in g.range.clone() {
-                    rate[offset + i] = r;
-                }
-            }
-        }
+        // The same limit the offline episodes apply (`command_rate`), with the teleop
+        // configuration's rate for a group winning over the profile's.
+        let rate = CommandRateLimit::from_robot(robot, dt, cfg.default_rate_rad_per_s, |g| {
+            cfg.group_rate_rad_per_s.get(&g.name).copied().or(g.max_rate_rad_per_s)
+        });
         let mut f = SafetyFilter::new(
             joints.iter().map(|j| j.range[0]).collect(),
             joints.iter().map(|j| j.range[1]).collect(),
-            rate.iter().map(|r| r * dt).collect(),
+            rate.max_step().to_vec(),
             joints.iter().map(|j| j.default_pos).collect(),
             dt,
             cfg,
@@ -422,12 +422,11 @@ impl SafetyFilter {
     /// blend, whose limiting is not a violation by the command source.
     fn emit(&mut self, out: &mut [f64], count: bool) {
         for i in 0..self.len() {
-            let step = self.target[i] - self.last[i];
-            let limited = step.clamp(-self.max_step[i], self.max_step[i]);
-            if count && limited != step {
+            let limited = rate_limited(self.last[i], self.target[i], self.max_step[i]);
+            if count && (self.target[i] - self.last[i]).abs() > self.max_step[i] {
                 self.counters.rate_violations += 1;
             }
-            self.last[i] = (self.last[i] + limited).clamp(self.lo[i], self.hi[i]);
+            self.last[i] = limited.clamp(self.lo[i], self.hi[i]);
         }
         out.copy_from_slice(&self.last);
     }

@@ -124,9 +124,9 @@ struct EpisodeReplay<'a> {
 }
 
 impl EpisodeReplay<'_> {
-    /// `visit` sees (condition index, name, environment) after the reset and after every
-    /// step.
-    fn run(&self, mut visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv)) -> Result<()> {
+    /// `visit` sees (condition index, name, environment, the root kick before this step)
+    /// after the reset and after every step.
+    fn run(&self, mut visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv, Option<&[f64; 6]>)) -> Result<()> {
         use bodyhand_plant::env::PlantEnv;
         use bodyhand_plant::eval::{replica_seed, run_episode};
         let (model, opt) = (self.model, self.opt);
@@ -143,7 +143,9 @@ impl EpisodeReplay<'_> {
             let mut scratch = cond.policy.map(|p| p.scratch());
             let policy = cond.policy.zip(scratch.as_mut());
             let seed = replica_seed(opt.seed, self.motion, 0);
-            run_episode(&mut env, self.reference.clone(), seed, opt.into(), policy, &mut obs, &mut u, |env| visit(k, name, env));
+            run_episode(&mut env, self.reference.clone(), seed, opt.into(), policy, &mut obs, &mut u, |env, kick| {
+                visit(k, name, env, kick)
+            });
         }
         Ok(())
     }
@@ -156,7 +158,7 @@ impl EpisodeReplay<'_> {
         let mut failure: Option<anyhow::Error> = None;
         let mut bodies = Vec::new();
         let mut tree_logged = false;
-        self.run(|k, name, env| {
+        self.run(|k, name, env, _| {
             if !tree_logged {
                 rec.robot_tree(&env.sim.body_parents());
                 tree_logged = true;
@@ -199,7 +201,7 @@ impl EpisodeReplay<'_> {
     /// of rows.
     fn trace(&self, path: &std::path::Path) -> Result<usize> {
         let mut trace: Option<bodyhand_plant::trace::EpisodeTrace> = None;
-        self.run(|_, name, env| trace.get_or_insert_with(|| bodyhand_plant::trace::EpisodeTrace::new(env)).push(name, env))?;
+        self.run(|_, name, env, kick| trace.get_or_insert_with(|| bodyhand_plant::trace::EpisodeTrace::new(env)).push(name, env, kick))?;
         let trace = trace.unwrap_or_default();
         bodyhand_fileio::write_atomic(path, trace.csv().as_bytes()).with_context(|| format!("{}: writing the trace", path.display()))?;
         Ok(trace.rows().count())

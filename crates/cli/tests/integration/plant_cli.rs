@@ -89,7 +89,8 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let last = rows.last().unwrap();
     let (root, height, distal) = (col(last, "root_err_m"), col(last, "root_height_err_m"), col(last, "distal_height_err_m"));
     let (root_limit, distal_limit) = (col(last, "root_limit_m"), col(last, "distal_limit_m"));
-    match last[19] {
+    let end = header.iter().position(|h| *h == "termination").unwrap();
+    match last[end] {
         "root_height" => assert!(height > root_limit, "{last:?}"),
         "distal_height" => assert!(height <= root_limit && distal > distal_limit, "{last:?}"),
         "root_position" => assert!(root > root_limit && height <= root_limit && distal <= distal_limit, "{last:?}"),
@@ -98,7 +99,23 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let within = |row: &Vec<&str>| {
         col(row, "root_err_m") <= col(row, "root_limit_m") && col(row, "distal_height_err_m") <= col(row, "distal_limit_m")
     };
-    assert!(rows[..rows.len() - 1].iter().all(|row| row[19].is_empty() && within(row)));
+    assert!(rows[..rows.len() - 1].iter().all(|row| row[end].is_empty() && within(row)));
+    assert!(rows.iter().all(|row| col(row, "push_m_s") == 0.0), "no kicks without --pushes");
+    // With --pushes (harnessed, so the walk lasts), the kicks show where they land: every
+    // 1-3 s, each at most 0.5 m/s per horizontal axis.
+    let pushed = dir.path().join("pushed.csv");
+    let args = ["eval", "--suite", s, "--replicas", "1", "--pushes", "--trace", pushed.to_str().unwrap(), "--record-motion", &walk];
+    assert!(bodyhand().args(args).output().unwrap().status.success());
+    let text = std::fs::read_to_string(&pushed).unwrap();
+    let kicks: Vec<(usize, f64)> = text
+        .lines()
+        .skip(1)
+        .enumerate()
+        .map(|(i, l)| (i, l.split(',').nth(header.iter().position(|h| *h == "push_m_s").unwrap()).unwrap().parse().unwrap()))
+        .filter(|(_, k)| *k > 0.0)
+        .collect();
+    assert!(!kicks.is_empty() && kicks.iter().all(|(_, k)| *k <= 0.5 * 2f64.sqrt() + 1e-3), "{kicks:?}");
+    assert!(kicks.windows(2).all(|w| (50..=150).contains(&(w[1].0 - w[0].0))), "kicks 1-3 s apart: {kicks:?}");
     let out = bodyhand().args(["eval", "--suite", s, "--record-motion", &walk]).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--trace"));
 

@@ -7,6 +7,7 @@
 //! harness wrench set here feed `step2`, and after the last substep the kinematics (site
 //! poses, contacts) already describe the new state without another pass.
 
+use crate::control::command_rate::{rate_limited, CommandRateLimit};
 use crate::control::window::ReferenceFrame;
 pub use crate::harness::Anchor;
 use crate::harness::Harness;
@@ -116,7 +117,9 @@ impl HandCouplings {
 
 /// Writes the body and hand joint position targets (rad, profile order) into the
 /// actuators and advances the physics by `substeps`, the harness pulling the root to
-/// `anchor` and the couplings holding the passive hand joints.
+/// `anchor` and the couplings holding the passive hand joints. With `rate`, each target
+/// moves at most its step from the actuator's last control (the offline stand-in for
+/// the live safety filter, which limits what reaches the live plant itself).
 #[allow(clippy::too_many_arguments)]
 pub fn actuate(
     sim: &mut Sim,
@@ -126,16 +129,32 @@ pub fn actuate(
     anchor: &Anchor,
     body_targets: &[f64],
     hand_targets: &[f64],
+    rate: Option<&CommandRateLimit>,
     substeps: usize,
 ) {
-    for (j, t) in robot.body_joints.iter().zip(body_targets).chain(robot.hand_joints.iter().zip(hand_targets)) {
+    let joints = robot.body_joints.iter().zip(body_targets).chain(robot.hand_joints.iter().zip(hand_targets));
+    for (i, (j, &t)) in joints.enumerate() {
         let r = sim.ctrl_range(j.actuator_id);
-        sim.ctrl_mut()[j.actuator_id] = t.clamp(r[0], r[1]);
+        let c = &mut sim.ctrl_mut()[j.actuator_id];
+        let t = match rate {
+            Some(l) => rate_limited(*c, t, l.max_step()[i]),
+            None => t,
+        };
+        *c = t.clamp(r[0], r[1]);
     }
     for _ in 0..substeps {
         harness.apply(sim, robot.root_body, robot.root_qpos_adr, anchor);
         couplings.apply(sim);
         sim.step2();
         sim.step1();
+    }
+}
+
+/// Holds the robot where it was placed: every command joint's actuator controls its
+/// current position (the last command a rate limit then starts from).
+pub fn hold_placed_pose(sim: &mut Sim, robot: &Robot) {
+    for j in robot.body_joints.iter().chain(&robot.hand_joints) {
+        let q = sim.qpos()[j.qpos_adr];
+        sim.ctrl_mut()[j.actuator_id] = q;
     }
 }

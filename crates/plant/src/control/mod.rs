@@ -17,9 +17,12 @@
 //!
 //! Offline the window is a view into a clip's precomputed reference ([`ClipWindow`]);
 //! live it is the ring the live reference builder (`crate::live::LiveReference`) fills
-//! tick by tick. The plant's actuation ([`actuation`]) is shared the same way.
+//! tick by tick. The plant's actuation ([`actuation`]) is shared the same way, and so is
+//! the command rate limit ([`command_rate`]): offline in the actuation step, live in the
+//! safety filter.
 
 pub mod actuation;
+pub mod command_rate;
 pub mod controller;
 pub mod learned_tracker;
 pub mod observation;
@@ -28,7 +31,8 @@ pub mod tracker;
 pub mod tracker_observation;
 pub mod window;
 
-pub use actuation::{actuate, Anchor, HandCouplings};
+pub use actuation::{actuate, hold_placed_pose, Anchor, HandCouplings};
+pub use command_rate::{rate_limited, CommandRateLimit, DEFAULT_RATE_RAD_PER_S};
 pub use controller::{Controller, ControllerState, PolicySizeError, ResidualPolicy};
 pub use learned_tracker::LearnedTracker;
 pub use state::RobotState;

@@ -163,7 +163,7 @@ fn episode(setup: &PlantSetup, reference: &Arc<PlantReference>) -> bodyhand_plan
     }
     let (mut obs, mut u) = (vec![0f32; a.len()], vec![0f32; model.residual_dim()]);
     let (m, steps) =
-        run_episode(&mut env, reference.clone(), 7, Disturbance { randomize: true, pushes: None }, None, &mut obs, &mut u, |_| {});
+        run_episode(&mut env, reference.clone(), 7, Disturbance { randomize: true, pushes: None }, None, &mut obs, &mut u, |_, _| {});
     eprintln!("{}: {steps} steps, {m:?}", model.robot.name);
     assert!(steps > 10 && m.frames == steps, "{steps} steps, {m:?}");
     for x in [m.root_xy_m, m.root_ori_deg, m.wrist_dist_cm, m.wrist_rot_deg, m.mpjpe_global_mm, m.body_pos_err_per_height] {

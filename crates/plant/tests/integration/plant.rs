@@ -55,6 +55,45 @@ fn zero_heads_with_live_bounds_are_direct_composition_too() {
 }
 
 #[test]
+fn offline_commands_move_no_faster_than_the_profiles_rate_limit() {
+    // Saturating random heads through the live bounds ask for jumps far past any group's
+    // rate; what reaches the actuators is what the live safety filter would let through.
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::Locomotion, 6.0, 8);
+    let run = |limited: bool| {
+        let mut model = (*setup.model).clone();
+        model.cfg.command_rate_limit = limited;
+        let robot = model.robot.clone();
+        let max_step = model.rate_limit.max_step().to_vec();
+        let mut env = PlantEnv::new(Arc::new(model), r.clone());
+        env.reset(r.clone(), 0, 3, false);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let joints: Vec<_> = robot.body_joints.iter().chain(&robot.hand_joints).cloned().collect();
+        let ctrl = |env: &PlantEnv| joints.iter().map(|j| env.sim.ctrl()[j.actuator_id]).collect::<Vec<f64>>();
+        // The first command starts from the pose the episode starts in.
+        let placed: Vec<f64> = joints.iter().map(|j| env.sim.qpos()[j.qpos_adr]).collect();
+        assert_eq!(ctrl(&env), placed);
+        let (mut fastest, mut prev) = (0.0f64, placed);
+        for _ in 0..30 {
+            let u: Vec<f32> = (0..setup.model.residual_dim()).map(|_| if rng.gen_bool(0.5) { 20.0 } else { -20.0 }).collect();
+            if env.step(Some(&u)).terminated {
+                break;
+            }
+            let now = ctrl(&env);
+            for i in 0..now.len() {
+                fastest = fastest.max((now[i] - prev[i]).abs() / max_step[i]);
+            }
+            prev = now;
+        }
+        fastest
+    };
+    let limited = run(true);
+    assert!(limited <= 1.0 + 1e-12, "a command moved {limited:.3} times its rate limit");
+    // Without the limit the same heads move some joint about 1.5 steps' worth a tick.
+    assert!(run(false) > 1.2, "the heads should ask for more than the limit allows");
+}
+
+#[test]
 fn same_seed_same_episode_and_replicas_differ() {
     let setup = common::setup();
     let r = common::reference(&setup, Regime::LowActivity, 6.0, 5);
@@ -81,9 +120,10 @@ fn eval_pushes_kick_the_root_the_same_way_for_the_same_seed() {
     let run = |seed: u64, pushes: Option<Pushes>| {
         let mut env = PlantEnv::new(setup.model.clone(), r.clone());
         let mut root = Vec::new();
-        let (m, steps) = run_episode(&mut env, r.clone(), seed, Disturbance { randomize: false, pushes }, None, &mut [], &mut [], |e| {
-            root.push(e.sim.qvel()[e.model.robot.root_dof_adr])
-        });
+        let (m, steps) =
+            run_episode(&mut env, r.clone(), seed, Disturbance { randomize: false, pushes }, None, &mut [], &mut [], |e, _| {
+                root.push(e.sim.qvel()[e.model.robot.root_dof_adr])
+            });
         (m.to_aggregate().root_xy_m, steps, root)
     };
     let strong = Pushes { interval_s: [0.5, 0.5], lin_xy_m_s: 1.0, ..Pushes::default() };

@@ -22,6 +22,18 @@ fn check_step(f: &SafetyFilter, prev: &[f64], out: &[f64]) {
 }
 
 #[test]
+fn the_filter_limits_at_the_rates_offline_episodes_are_limited_at() {
+    // With no teleop override the live filter's steps are the plant's own
+    // (`command_rate_limit` in training and evaluation), joint for joint.
+    let r = robot();
+    let f = SafetyFilter::from_robot(&r, CONTROL_DT, &SafetyConfig::default()).unwrap();
+    let plant = bodyhand_plant::control::CommandRateLimit::of_profile(&r, CONTROL_DT);
+    assert_eq!(f.max_step(), plant.max_step());
+    let legs = r.group("legs").unwrap();
+    assert_eq!(plant.max_step()[legs.range.start], legs.max_rate_rad_per_s.unwrap() * CONTROL_DT);
+}
+
+#[test]
 fn random_commands_never_break_limits_or_rates() {
     let r = robot();
     let mut cfg = SafetyConfig::default();
