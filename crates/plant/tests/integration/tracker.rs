@@ -238,6 +238,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         stage("stage5_failure_credit.toml"),
         stage("stage6_posture.toml"),
         stage("stage7_base_lin_vel.toml"),
+        stage("stage8_exploration.toml"),
     ];
     let from: Vec<_> = stages.iter().map(|c| c.runner.init_from.clone().unwrap()).collect();
     let runs = [
@@ -248,6 +249,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         "runs/tracker_h0_4",
         "runs/tracker_h0_5",
         "runs/tracker_h0_6",
+        "runs/tracker_h0_7",
     ];
     assert_eq!(from, runs.map(std::path::PathBuf::from));
     for c in &stages {
@@ -259,14 +261,14 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     let pushes = |c: &TrainConfig| TrackerTaskConfig::parse(&c.task).unwrap().pushes.enabled;
     assert_eq!(
         stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(),
-        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3)]
+        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.6)]
     );
-    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true]);
+    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true, true]);
     use bodyhand_plant::tracker_task::curriculum::StartCredit;
     let task = |i: usize| TrackerTaskConfig::parse(&stages[i].task).unwrap();
     assert_eq!(
-        (0..7).map(|i| task(i).start_sampling.credit).collect::<Vec<_>>()[3..],
-        [StartCredit::Start, StartCredit::Failure, StartCredit::Failure, StartCredit::Failure]
+        (0..8).map(|i| task(i).start_sampling.credit).collect::<Vec<_>>()[3..],
+        [StartCredit::Start, StartCredit::Failure, StartCredit::Failure, StartCredit::Failure, StartCredit::Failure]
     );
     assert_eq!((stages[3].algorithm.lr_min, stages[4].algorithm.lr_min), (1e-4, 3e-5));
     assert_eq!(
@@ -274,10 +276,15 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         (0.15, 0.3, 0.25)
     );
     assert!(!task(5).observation.contains(&"base_lin_vel".to_string()) && task(6).observation.contains(&"base_lin_vel".to_string()));
-    // The committed harness-0 tracker is stage 6's run at 1,400 iterations: its resolved
-    // configuration is the stage-6 file's with `--max-iterations 1400`.
-    let mut asset = TrainConfig::load(&common::root().join("assets/trackers/ao29_h0/config.toml")).unwrap();
-    assert_eq!(asset.runner.max_iterations, 1400);
-    asset.runner.max_iterations = stages[5].runner.max_iterations;
-    assert_eq!(asset, stages[5]);
+    assert_eq!(task(7).observation, task(6).observation);
+    // The committed harness-0 tracker is stage 8's run at 700 iterations: its resolved
+    // configuration is the stage-8 file's with `--max-iterations 700`, and its plant
+    // configuration applies the command rate limit (stages 0-7 predate it).
+    let asset_dir = common::root().join("assets/trackers/ao29_h0");
+    let mut asset = TrainConfig::load(&asset_dir.join("config.toml")).unwrap();
+    assert_eq!(asset.runner.max_iterations, 700);
+    asset.runner.max_iterations = stages[7].runner.max_iterations;
+    assert_eq!(asset, stages[7]);
+    let plant = bodyhand_plant::PlantConfig::load(&asset_dir.join("plant.toml")).unwrap();
+    assert!(plant.command_rate_limit);
 }
