@@ -55,7 +55,7 @@ impl LivePlant {
             state,
         };
         p.harness.set_damping(&mut p.sim, p.robot.root_dof_adr);
-        p.hold_current();
+        hold_placed_pose(&mut p.sim, &p.robot);
         p.sim.forward();
         p.state.copy_from_sim(&p.sim);
         Ok(p)
@@ -104,13 +104,9 @@ impl LivePlant {
         if let Some(v) = qvel {
             self.sim.qvel_mut().copy_from_slice(v);
         }
-        self.hold_current();
+        hold_placed_pose(&mut self.sim, &self.robot);
         self.sim.forward();
         self.state.copy_from_sim(&self.sim);
-    }
-
-    fn hold_current(&mut self) {
-        hold_placed_pose(&mut self.sim, &self.robot);
     }
 
     /// One control tick: body and hand position targets (profile order), the harness

@@ -107,13 +107,8 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let args = ["eval", "--suite", s, "--replicas", "1", "--pushes", "--trace", pushed.to_str().unwrap(), "--record-motion", &walk];
     assert!(bodyhand().args(args).output().unwrap().status.success());
     let text = std::fs::read_to_string(&pushed).unwrap();
-    let kicks: Vec<(usize, f64)> = text
-        .lines()
-        .skip(1)
-        .enumerate()
-        .map(|(i, l)| (i, l.split(',').nth(header.iter().position(|h| *h == "push_m_s").unwrap()).unwrap().parse().unwrap()))
-        .filter(|(_, k)| *k > 0.0)
-        .collect();
+    let pushed_rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let kicks: Vec<(usize, f64)> = pushed_rows.iter().map(|row| col(row, "push_m_s")).enumerate().filter(|(_, k)| *k > 0.0).collect();
     assert!(!kicks.is_empty() && kicks.iter().all(|(_, k)| *k <= 0.5 * 2f64.sqrt() + 1e-3), "{kicks:?}");
     assert!(kicks.windows(2).all(|w| (50..=150).contains(&(w[1].0 - w[0].0))), "kicks 1-3 s apart: {kicks:?}");
     let out = bodyhand().args(["eval", "--suite", s, "--record-motion", &walk]).output().unwrap();
