@@ -28,6 +28,11 @@ pub fn calibration(setup: &PlantSetup) -> bodyhand_calibrate::Calibration {
 
 /// A plant reference of a synthesized clip (regime, seconds, seed).
 pub fn reference(setup: &PlantSetup, regime: Regime, seconds: f64, seed: u64) -> Arc<PlantReference> {
+    reference_and_height(setup, regime, seconds, seed).0
+}
+
+/// [`reference`] and the clip's subject height (m), which the live reference scales by.
+pub fn reference_and_height(setup: &PlantSetup, regime: Regime, seconds: f64, seed: u64) -> (Arc<PlantReference>, f64) {
     let robot = &setup.model.robot;
     let cal = calibration(setup);
     let synth = synthesize_clip(regime, seconds, seed).unwrap();
@@ -38,5 +43,8 @@ pub fn reference(setup: &PlantSetup, regime: Regime, seconds: f64, seed: u64) ->
     let rt = Retargeter::new(robot, &cal, IkConfig::default()).unwrap();
     let mut ik = rt.solver();
     let clip = rt.retarget(&mut ik, &human);
-    Arc::new(PlantReference::build(robot, &setup.model.sites, setup.hands_cfg.as_ref(), &setup.gate_cfg, &clip).unwrap())
+    (
+        Arc::new(PlantReference::build(robot, &setup.model.sites, setup.hands_cfg.as_ref(), &setup.gate_cfg, &clip).unwrap()),
+        human.subject_height,
+    )
 }

@@ -315,3 +315,41 @@ fn live_reference_aligns_the_feet_to_the_floor_as_curation_does() {
     assert!(shifts.windows(2).all(|w| (w[1] - w[0]).abs() <= 0.02 * 0.02 + 1e-12), "bounded rate");
     assert!(offline.abs() > 1e-3, "the clip needs a shift ({:.2} mm): the test would pass unaligned", offline * 1e3);
 }
+
+/// The live reference's body posture, solved tick by tick at 50 Hz from the window's
+/// newest frame, is the posture the clip cache holds (the whole clip retargeted at its
+/// own rate, then resampled): the live tracker is commanded what it was trained and
+/// evaluated on. The IK differs (rate, warm start, smoothness weight), so the two agree
+/// to a tolerance, not bit for bit.
+#[test]
+fn live_body_reference_follows_the_clip_cache() {
+    use bodyhand_plant::{LiveReference, ReferenceWindow};
+    let setup = common::setup();
+    let robot = &setup.model.robot;
+    let cal = common::calibration(&setup);
+    let (r, subject_height) = common::reference_and_height(&setup, Regime::GateTransition, 12.0, 11);
+    let mut live = LiveReference::new(robot.clone(), &cal, setup.hands_cfg.as_ref(), &setup.gate_cfg).unwrap();
+    live.set_subject_height(subject_height);
+    // The clip cache here is uncurated (no foot-height shift), so neither side aligns.
+    live.set_floor_alignment(None);
+    let a = robot.root_qpos_adr;
+    let last = r.frames() as isize - 1;
+    let (mut window, mut root_err, mut joint_err, mut worst) = (Vec::with_capacity(25), 0.0f64, Vec::new(), 0.0f64);
+    for t in 0..r.frames() {
+        window.clear();
+        window.extend((0..25).map(|k| r.human[(t as isize + k as isize - 15).clamp(0, last) as usize].clone()));
+        live.update(&window);
+        let (q, c) = (live.frame(0).q_ref, &r.q_ref[t]);
+        root_err = root_err.max((0..3).map(|k| (q[a + k] - c[a + k]).powi(2)).sum::<f64>().sqrt());
+        let d: Vec<f64> = (a + 7..c.len()).map(|i| (q[i] - c[i]).abs()).collect();
+        worst = worst.max(d.iter().copied().fold(0.0, f64::max));
+        joint_err.push(d.iter().sum::<f64>() / d.len() as f64);
+    }
+    let mean = joint_err.iter().sum::<f64>() / joint_err.len() as f64;
+    eprintln!("root {:.2} mm, joints mean {:.4} rad, worst {:.3} rad", root_err * 1e3, mean, worst);
+    assert!(root_err < 5e-3, "root {:.2} mm off the cache", root_err * 1e3);
+    assert!(mean < 0.01, "joints {mean:.4} rad off the cache on average");
+    assert!(worst < 0.3, "a joint {worst:.3} rad off the cache");
+    // It is not the cache replayed: the live solve is its own.
+    assert!(mean > 0.0);
+}

@@ -277,12 +277,12 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     );
     assert!(!task(5).observation.contains(&"base_lin_vel".to_string()) && task(6).observation.contains(&"base_lin_vel".to_string()));
     assert_eq!(task(7).observation, task(6).observation);
-    // The committed harness-0 tracker is stage 8's run at 700 iterations: its resolved
-    // configuration is the stage-8 file's with `--max-iterations 700`, and its plant
+    // The committed harness-0 tracker is stage 8's run at 2,100 iterations: its resolved
+    // configuration is the stage-8 file's with `--max-iterations 2100`, and its plant
     // configuration applies the command rate limit (stages 0-7 predate it).
     let asset_dir = common::root().join("assets/trackers/ao29_h0");
     let mut asset = TrainConfig::load(&asset_dir.join("config.toml")).unwrap();
-    assert_eq!(asset.runner.max_iterations, 700);
+    assert_eq!(asset.runner.max_iterations, 2100);
     asset.runner.max_iterations = stages[7].runner.max_iterations;
     assert_eq!(asset, stages[7]);
     let plant = bodyhand_plant::PlantConfig::load(&asset_dir.join("plant.toml")).unwrap();
