@@ -239,6 +239,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         stage("stage6_posture.toml"),
         stage("stage7_base_lin_vel.toml"),
         stage("stage8_exploration.toml"),
+        stage("stage9_dense_pushes.toml"),
     ];
     let from: Vec<_> = stages.iter().map(|c| c.runner.init_from.clone().unwrap()).collect();
     let runs = [
@@ -250,6 +251,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         "runs/tracker_h0_5",
         "runs/tracker_h0_6",
         "runs/tracker_h0_7",
+        "runs/tracker_h0_8",
     ];
     assert_eq!(from, runs.map(std::path::PathBuf::from));
     for c in &stages {
@@ -261,9 +263,19 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     let pushes = |c: &TrainConfig| TrackerTaskConfig::parse(&c.task).unwrap().pushes.enabled;
     assert_eq!(
         stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(),
-        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.6)]
+        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.6), Some(0.5)]
     );
-    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true, true]);
+    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true, true, true]);
+    // Stage 9 pushes twice as often as `eval --pushes` (its kick sizes unchanged); the
+    // stages before it at the eval's schedule.
+    let schedule = |c: &TrainConfig| {
+        let p = TrackerTaskConfig::parse(&c.task).unwrap().pushes;
+        (p.interval_s, p.lin_xy_m_s, p.lin_z_m_s, p.ang_rad_s)
+    };
+    let eval_pushes = bodyhand_plant::pushes::Pushes::default();
+    let at_eval = (eval_pushes.interval_s, eval_pushes.lin_xy_m_s, eval_pushes.lin_z_m_s, eval_pushes.ang_rad_s);
+    assert!(stages[..8].iter().all(|c| schedule(c) == at_eval));
+    assert_eq!(schedule(&stages[8]), ([0.5, 1.5], at_eval.1, at_eval.2, at_eval.3));
     use bodyhand_plant::tracker_task::curriculum::StartCredit;
     let task = |i: usize| TrackerTaskConfig::parse(&stages[i].task).unwrap();
     assert_eq!(
@@ -277,14 +289,22 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     );
     assert!(!task(5).observation.contains(&"base_lin_vel".to_string()) && task(6).observation.contains(&"base_lin_vel".to_string()));
     assert_eq!(task(7).observation, task(6).observation);
-    // The committed harness-0 tracker is stage 8's run at 2,100 iterations: its resolved
-    // configuration is the stage-8 file's with `--max-iterations 2100`, and its plant
+    // Stage 9 is stage 8 but for its pushes and its warm start (it names stage 7's file as
+    // its base: the loader follows at most 8).
+    let mut nine = stages[8].clone();
+    let eight_pushes = stages[7].task.params["pushes"].clone();
+    nine.task.params.insert("pushes".into(), eight_pushes);
+    nine.runner.init_from = stages[7].runner.init_from.clone();
+    nine.runner.warm_start_noise_std = stages[7].runner.warm_start_noise_std;
+    assert_eq!(nine, stages[7]);
+    // The committed harness-0 tracker is stage 9's run at 700 iterations: its resolved
+    // configuration is the stage-9 file's with `--max-iterations 700`, and its plant
     // configuration applies the command rate limit (stages 0-7 predate it).
     let asset_dir = common::root().join("assets/trackers/ao29_h0");
     let mut asset = TrainConfig::load(&asset_dir.join("config.toml")).unwrap();
-    assert_eq!(asset.runner.max_iterations, 2100);
-    asset.runner.max_iterations = stages[7].runner.max_iterations;
-    assert_eq!(asset, stages[7]);
+    assert_eq!(asset.runner.max_iterations, 700);
+    asset.runner.max_iterations = stages[8].runner.max_iterations;
+    assert_eq!(asset, stages[8]);
     let plant = bodyhand_plant::PlantConfig::load(&asset_dir.join("plant.toml")).unwrap();
     assert!(plant.command_rate_limit);
 }
