@@ -240,6 +240,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         stage("stage7_base_lin_vel.toml"),
         stage("stage8_exploration.toml"),
         stage("stage9_dense_pushes.toml"),
+        stage("stage10_harder_pushes.toml"),
     ];
     let from: Vec<_> = stages.iter().map(|c| c.runner.init_from.clone().unwrap()).collect();
     let runs = [
@@ -252,6 +253,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
         "runs/tracker_h0_6",
         "runs/tracker_h0_7",
         "runs/tracker_h0_8",
+        "runs/tracker_h0_9",
     ];
     assert_eq!(from, runs.map(std::path::PathBuf::from));
     for c in &stages {
@@ -263,11 +265,12 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     let pushes = |c: &TrainConfig| TrackerTaskConfig::parse(&c.task).unwrap().pushes.enabled;
     assert_eq!(
         stages.iter().map(|c| c.runner.warm_start_noise_std).collect::<Vec<_>>(),
-        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.6), Some(0.5)]
+        [None, Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.3), Some(0.6), Some(0.5), Some(0.5)]
     );
-    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true, true, true]);
-    // Stage 9 pushes twice as often as `eval --pushes` (its kick sizes unchanged); the
-    // stages before it at the eval's schedule.
+    assert_eq!(stages.iter().map(pushes).collect::<Vec<_>>(), [true, true, false, true, true, true, true, true, true, true]);
+    // Stage 9 pushes twice as often as `eval --pushes` (its kick sizes unchanged), stage 10
+    // as often with kicks 1.5x the eval's (vertical unchanged); the stages before them at
+    // the eval's schedule.
     let schedule = |c: &TrainConfig| {
         let p = TrackerTaskConfig::parse(&c.task).unwrap().pushes;
         (p.interval_s, p.lin_xy_m_s, p.lin_z_m_s, p.ang_rad_s)
@@ -276,6 +279,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     let at_eval = (eval_pushes.interval_s, eval_pushes.lin_xy_m_s, eval_pushes.lin_z_m_s, eval_pushes.ang_rad_s);
     assert!(stages[..8].iter().all(|c| schedule(c) == at_eval));
     assert_eq!(schedule(&stages[8]), ([0.5, 1.5], at_eval.1, at_eval.2, at_eval.3));
+    assert_eq!(schedule(&stages[9]), ([0.5, 1.5], 1.5 * at_eval.1, at_eval.2, 1.5 * at_eval.3));
     use bodyhand_plant::tracker_task::curriculum::StartCredit;
     let task = |i: usize| TrackerTaskConfig::parse(&stages[i].task).unwrap();
     assert_eq!(
@@ -297,6 +301,11 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     nine.runner.init_from = stages[7].runner.init_from.clone();
     nine.runner.warm_start_noise_std = stages[7].runner.warm_start_noise_std;
     assert_eq!(nine, stages[7]);
+    // Stage 10 is stage 9 but for its kick sizes and its warm start (stage 7's file again).
+    let mut ten = stages[9].clone();
+    ten.task.params.insert("pushes".into(), stages[8].task.params["pushes"].clone());
+    ten.runner.init_from = stages[8].runner.init_from.clone();
+    assert_eq!(ten, stages[8]);
     // The committed harness-0 tracker is stage 9's run at 700 iterations: its resolved
     // configuration is the stage-9 file's with `--max-iterations 700`, and its plant
     // configuration applies the command rate limit (stages 0-7 predate it).
