@@ -293,19 +293,18 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     );
     assert!(!task(5).observation.contains(&"base_lin_vel".to_string()) && task(6).observation.contains(&"base_lin_vel".to_string()));
     assert_eq!(task(7).observation, task(6).observation);
-    // Stage 9 is stage 8 but for its pushes and its warm start (it names stage 7's file as
-    // its base: the loader follows at most 8).
-    let mut nine = stages[8].clone();
-    let eight_pushes = stages[7].task.params["pushes"].clone();
-    nine.task.params.insert("pushes".into(), eight_pushes);
-    nine.runner.init_from = stages[7].runner.init_from.clone();
-    nine.runner.warm_start_noise_std = stages[7].runner.warm_start_noise_std;
-    assert_eq!(nine, stages[7]);
-    // Stage 10 is stage 9 but for its kick sizes and its warm start (stage 7's file again).
-    let mut ten = stages[9].clone();
-    ten.task.params.insert("pushes".into(), stages[8].task.params["pushes"].clone());
-    ten.runner.init_from = stages[8].runner.init_from.clone();
-    assert_eq!(ten, stages[8]);
+    // Stage 9 is stage 8 but for its pushes and its warm start, stage 10 stage 9 but for
+    // its kick sizes and its warm start (both name stage 7's file as their base: the loader
+    // follows at most 8).
+    let but_for_pushes_and_warm_start = |later: &TrainConfig, earlier: &TrainConfig| {
+        let mut c = later.clone();
+        c.task.params.insert("pushes".into(), earlier.task.params["pushes"].clone());
+        c.runner.init_from = earlier.runner.init_from.clone();
+        c.runner.warm_start_noise_std = earlier.runner.warm_start_noise_std;
+        c
+    };
+    assert_eq!(but_for_pushes_and_warm_start(&stages[8], &stages[7]), stages[7]);
+    assert_eq!(but_for_pushes_and_warm_start(&stages[9], &stages[8]), stages[8]);
     // The committed harness-0 tracker is stage 9's run at 700 iterations: its resolved
     // configuration is the stage-9 file's with `--max-iterations 700`, and its plant
     // configuration applies the command rate limit (stages 0-7 predate it).
