@@ -198,18 +198,24 @@ pub enum ConfigError {
 /// Reads a config file as a TOML table with its `base` chain resolved: a file may name
 /// another (`base = "residual.toml"`, relative to itself) and give only what differs —
 /// tables merge key by key, every other value (arrays of tables included) replaces.
-fn load_table(path: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
+/// A chain may be as long as a curriculum needs; one that comes back to a file already in
+/// it is refused, naming that file.
+fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, ConfigError> {
     let p = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
+    // Canonical, so `a/../b.toml` and `b.toml` are one file; the read above has shown it exists.
+    let identity = path.canonicalize().map_err(|source| ConfigError::Read { path: p.clone(), source })?;
+    if let Some(first) = chain.iter().position(|f| *f == identity) {
+        let names: Vec<String> = chain[first..].iter().chain([&identity]).map(|f| f.display().to_string()).collect();
+        return Err(ConfigError::Invalid { path: p, msg: format!("base files form a cycle: {}", names.join(" -> ")) });
+    }
+    chain.push(identity);
     let mut table: toml::Table = toml::from_str(&text).map_err(|source| ConfigError::Parse { path: p.clone(), source })?;
     let Some(base) = table.remove("base") else { return Ok(table) };
     let base = base
         .as_str()
         .ok_or_else(|| ConfigError::Invalid { path: p.clone(), msg: "base must be the path of another config file".into() })?;
-    if depth >= 8 {
-        return Err(ConfigError::Invalid { path: p, msg: "base files nest more than 8 deep (a cycle?)".into() });
-    }
-    let mut merged = load_table(&path.parent().unwrap_or(Path::new(".")).join(base), depth + 1)?;
+    let mut merged = load_table(&path.parent().unwrap_or(Path::new(".")).join(base), chain)?;
     overlay(&mut merged, table);
     Ok(merged)
 }
@@ -228,7 +234,7 @@ fn overlay(base: &mut toml::Table, top: toml::Table) {
 impl TrainConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let table = load_table(path, 0)?;
+        let table = load_table(path, &mut Vec::new())?;
         let cfg: TrainConfig = toml::Value::Table(table).try_into().map_err(|source| ConfigError::Parse { path: p.clone(), source })?;
         cfg.validate().map_err(|e| ConfigError::Invalid { path: p, msg: e.to_string() })?;
         Ok(cfg)

@@ -4,6 +4,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod config_base;
 mod engine;
 mod inference;
 mod tracker_files;

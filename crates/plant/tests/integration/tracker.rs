@@ -230,18 +230,27 @@ fn harness_curriculum_steers_on_the_falls_its_config_names() {
 fn harness_zero_stages_chain_from_the_committed_run() {
     let base = TrainConfig::load(&common::root().join("configs/tracker.toml")).unwrap();
     let stage = |f: &str| TrainConfig::load(&common::root().join("configs/tracker_h0").join(f)).unwrap();
-    let stages = [
-        stage("stage1_h0.toml"),
-        stage("stage2_noise.toml"),
-        stage("stage3_no_pushes.toml"),
-        stage("stage4_pushes.toml"),
-        stage("stage5_failure_credit.toml"),
-        stage("stage6_posture.toml"),
-        stage("stage7_base_lin_vel.toml"),
-        stage("stage8_exploration.toml"),
-        stage("stage9_dense_pushes.toml"),
-        stage("stage10_harder_pushes.toml"),
+    let files = [
+        "stage1_h0.toml",
+        "stage2_noise.toml",
+        "stage3_no_pushes.toml",
+        "stage4_pushes.toml",
+        "stage5_failure_credit.toml",
+        "stage6_posture.toml",
+        "stage7_base_lin_vel.toml",
+        "stage8_exploration.toml",
+        "stage9_dense_pushes.toml",
+        "stage10_harder_pushes.toml",
     ];
+    // Each file names the stage before it as its base, so it states only what it changes.
+    let base_of = |f: &str| {
+        let text = std::fs::read_to_string(common::root().join("configs/tracker_h0").join(f)).unwrap();
+        toml::from_str::<toml::Table>(&text).unwrap()["base"].as_str().unwrap().to_string()
+    };
+    let mut predecessors = vec!["../tracker.toml"];
+    predecessors.extend(&files[..files.len() - 1]);
+    assert_eq!(files.map(base_of).to_vec(), predecessors);
+    let stages = files.map(stage);
     let from: Vec<_> = stages.iter().map(|c| c.runner.init_from.clone().unwrap()).collect();
     let runs = [
         "runs/tracker",
@@ -294,8 +303,7 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     assert!(!task(5).observation.contains(&"base_lin_vel".to_string()) && task(6).observation.contains(&"base_lin_vel".to_string()));
     assert_eq!(task(7).observation, task(6).observation);
     // Stage 9 is stage 8 but for its pushes and its warm start, stage 10 stage 9 but for
-    // its kick sizes and its warm start (both name stage 7's file as their base: the loader
-    // follows at most 8).
+    // its kick sizes and its warm start.
     let but_for_pushes_and_warm_start = |later: &TrainConfig, earlier: &TrainConfig| {
         let mut c = later.clone();
         c.task.params.insert("pushes".into(), earlier.task.params["pushes"].clone());
