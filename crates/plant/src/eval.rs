@@ -4,8 +4,9 @@
 
 use crate::env::{GateOverrides, PlantEnv, PlantModel};
 use crate::metrics::{mean_aggregates, AggregateMetrics, EpisodeMetrics};
-use crate::pushes::Pushes;
+use crate::pushes::{KickTally, Pushes, KICK_BINS_M_S, RECOVERY_WINDOW_S};
 use crate::reference::PlantReference;
+use crate::reward::CONTROL_DT;
 use bodyhand_coordination::MergeLayout;
 use bodyhand_learn::inference::{ActorScratch, DeployedActor};
 use rand::SeedableRng;
@@ -113,10 +114,17 @@ pub fn run_episode(
     let mut next_push = pushes.map_or(usize::MAX, |p| p.steps_to_next(&mut push_rng));
     let root_dof = env.model.robot.root_dof_adr;
     let mut steps = 0;
+    let mut kicks = KickTally::default();
+    // (step, horizontal size) of the latest kick.
+    let mut last_kick: Option<(usize, f64)> = None;
     loop {
         let mut kick = None;
         if let Some(p) = pushes.filter(|_| steps >= next_push) {
-            kick = Some(p.kick(env.sim.qvel_mut(), root_dof, &mut push_rng));
+            let k = p.kick(env.sim.qvel_mut(), root_dof, &mut push_rng);
+            let size = k[0].hypot(k[1]);
+            kicks.kick(size);
+            last_kick = Some((steps, size));
+            kick = Some(k);
             next_push = steps.saturating_add(p.steps_to_next(&mut push_rng));
         }
         let out = match &mut policy {
@@ -129,11 +137,17 @@ pub fn run_episode(
         };
         steps += 1;
         observe(env, kick.as_ref());
-        if out.terminated || env.remaining() == 0 {
+        if out.terminated {
+            kicks.ending(last_kick.map(|(at, size)| ((steps - at) as f64 * CONTROL_DT, size)));
+            break;
+        }
+        if env.remaining() == 0 {
             break;
         }
     }
-    (env.episode_metrics(), steps)
+    let mut metrics = env.episode_metrics();
+    metrics.kicks = kicks;
+    (metrics, steps)
 }
 
 /// Evaluates one condition on every reference × replica, on all cores.
@@ -262,6 +276,35 @@ pub fn tracking_table(reports: &[ConditionReport]) -> String {
             m.body_pos_err_per_height,
             m.root_ori_rad
         );
+    }
+    s
+}
+
+/// The push-recovery table (`eval --pushes`): per condition and horizontal kick size, the
+/// kicks dealt and the share an early ending followed within [`RECOVERY_WINDOW_S`]. Empty
+/// when no condition met a kick.
+pub fn push_recovery_table(reports: &[ConditionReport]) -> String {
+    if reports.iter().all(|r| r.overall.kicks.total_kicks() == 0) {
+        return String::new();
+    }
+    let edge = |b: usize| match KICK_BINS_M_S.get(b + 1) {
+        Some(hi) => format!("{:.1}-{hi:.1} m/s", KICK_BINS_M_S[b]),
+        None => format!("over {:.1} m/s", KICK_BINS_M_S[b]),
+    };
+    let mut s = format!(
+        "Kicks by horizontal size: endings within {RECOVERY_WINDOW_S} s / kicks (%).\n\n| Condition | {} | Endings with no kick before |\n|---|{}---:|\n",
+        (0..KICK_BINS_M_S.len()).map(edge).collect::<Vec<_>>().join(" | "),
+        "---:|".repeat(KICK_BINS_M_S.len())
+    );
+    for r in reports {
+        let k = &r.overall.kicks;
+        let cells: Vec<String> = (0..KICK_BINS_M_S.len())
+            .map(|b| match k.kicks[b] {
+                0 => "0 / 0".to_string(),
+                n => format!("{} / {n} ({:.1})", k.followed_by_ending[b], 100.0 * k.followed_by_ending[b] as f64 / n as f64),
+            })
+            .collect();
+        s += &format!("| {} | {} | {} |\n", r.name, cells.join(" | "), k.endings_without_kick);
     }
     s
 }

@@ -17,6 +17,7 @@
 
 use crate::config::TerminationCause;
 use crate::geometry::{dist, geodesic, inter_wrist, FingerSet, Mat3, RobotGeometry, V3};
+use crate::pushes::KickTally;
 use crate::reference::FrameGeometry;
 use serde::{Deserialize, Serialize};
 
@@ -134,6 +135,9 @@ pub struct EpisodeMetrics {
     #[serde(default)]
     pub termination: Option<TerminationCause>,
     pub frames: usize,
+    /// The root kicks of `eval --pushes` and the ending that followed one, if any.
+    #[serde(default)]
+    pub kicks: KickTally,
 }
 
 /// Early endings by [`TerminationCause`] (the `eval --json` `terminations` object).
@@ -256,6 +260,7 @@ impl MetricAccumulator {
             fell,
             termination,
             frames: self.n,
+            kicks: KickTally::default(),
         }
     }
 }
@@ -285,6 +290,7 @@ impl EpisodeMetrics {
                 0.0
             },
             episodes: 1,
+            kicks: self.kicks,
         }
     }
 }
@@ -322,6 +328,7 @@ pub fn mean_aggregates(items: &[AggregateMetrics]) -> AggregateMetrics {
         minutes,
         falls_per_min: if minutes > 0.0 { falls as f64 / minutes } else { 0.0 },
         episodes: items.iter().map(|e| e.episodes).sum(),
+        kicks: KickTally::sum(items.iter().map(|e| e.kicks)),
     }
 }
 
@@ -352,4 +359,7 @@ pub struct AggregateMetrics {
     pub minutes: f64,
     pub falls_per_min: f64,
     pub episodes: usize,
+    /// Every episode's kicks pooled (`eval --pushes`; zero without).
+    #[serde(default)]
+    pub kicks: KickTally,
 }

@@ -2,7 +2,8 @@
 //! trains under them and `eval --pushes` measures under the same schedule.
 //!
 //! In: the push bounds and a random stream. Out: the control steps until the next push,
-//! and the velocity change added to the root's six velocity coordinates.
+//! the velocity change added to the root's six velocity coordinates, and (for `eval`) a
+//! tally of the kicks by size with the early endings that followed them.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -69,5 +70,78 @@ impl Pushes {
             }
         }
         Ok(())
+    }
+}
+
+/// Lower edges of the horizontal kick sizes [`KickTally`] counts by (m/s); the last bin is
+/// open. The eval's kicks are uniform per axis up to 0.5 m/s, so up to 0.71 m/s across.
+pub const KICK_BINS_M_S: [f64; 4] = [0.0, 0.2, 0.4, 0.6];
+
+/// An ending this soon after a kick (s), before the next one, is counted against it: a
+/// robot that loses its balance to a kick leaves the termination limits within about a
+/// second.
+pub const RECOVERY_WINDOW_S: f64 = 1.5;
+
+/// The kicks of one or more episodes by horizontal size ([`KICK_BINS_M_S`]), and how many
+/// of them an early ending followed within [`RECOVERY_WINDOW_S`]: the push-recovery curve
+/// behind a success rate under pushes. Endings with no kick in the window are counted
+/// apart.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct KickTally {
+    /// [`KICK_BINS_M_S`] and [`RECOVERY_WINDOW_S`], so the JSON says what it counts.
+    pub bin_lower_edges_m_s: [f64; 4],
+    pub window_s: f64,
+    pub kicks: [usize; 4],
+    pub followed_by_ending: [usize; 4],
+    pub endings_without_kick: usize,
+}
+
+impl Default for KickTally {
+    fn default() -> Self {
+        KickTally {
+            bin_lower_edges_m_s: KICK_BINS_M_S,
+            window_s: RECOVERY_WINDOW_S,
+            kicks: [0; 4],
+            followed_by_ending: [0; 4],
+            endings_without_kick: 0,
+        }
+    }
+}
+
+impl KickTally {
+    /// The bin of a kick of horizontal size `size` (m/s).
+    pub fn bin(size: f64) -> usize {
+        KICK_BINS_M_S.iter().rposition(|&lo| size >= lo).unwrap_or(0)
+    }
+
+    /// Counts a kick of horizontal `size`.
+    pub fn kick(&mut self, size: f64) {
+        self.kicks[Self::bin(size)] += 1;
+    }
+
+    /// Counts an early ending; `last_kick` is the latest kick before it as (seconds
+    /// before the ending, horizontal size), if the episode had one.
+    pub fn ending(&mut self, last_kick: Option<(f64, f64)>) {
+        match last_kick {
+            Some((ago, size)) if ago <= RECOVERY_WINDOW_S => self.followed_by_ending[Self::bin(size)] += 1,
+            _ => self.endings_without_kick += 1,
+        }
+    }
+
+    pub fn total_kicks(&self) -> usize {
+        self.kicks.iter().sum()
+    }
+
+    pub fn sum(items: impl IntoIterator<Item = KickTally>) -> KickTally {
+        let mut t = KickTally::default();
+        for k in items {
+            for b in 0..KICK_BINS_M_S.len() {
+                t.kicks[b] += k.kicks[b];
+                t.followed_by_ending[b] += k.followed_by_ending[b];
+            }
+            t.endings_without_kick += k.endings_without_kick;
+        }
+        t
     }
 }

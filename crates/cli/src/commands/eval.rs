@@ -5,7 +5,7 @@
 
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
-use bodyhand_plant::eval::{evaluate, geometry_table, tracking_table, Condition, ConditionReport, EvalOptions};
+use bodyhand_plant::eval::{evaluate, geometry_table, push_recovery_table, tracking_table, Condition, ConditionReport, EvalOptions};
 use bodyhand_plant::setup::load_setup_with_hands;
 use bodyhand_plant::suite::{load_references, SuiteManifest};
 use bodyhand_plant::training::{TrainedRun, Variant, CONDITIONS, RESIDUAL_OFF};
@@ -345,6 +345,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     }
     if a.tracking {
         md += &format!("\n## Tracking preservation\n\n{}", tracking_table(&reports));
+    }
+    let recovery = push_recovery_table(&reports);
+    if !recovery.is_empty() {
+        md += &format!("\n## Push recovery\n\n{recovery}");
     }
     let training = training_table(&names, &a.runs);
     if !training.is_empty() {

@@ -138,6 +138,66 @@ fn eval_pushes_kick_the_root_the_same_way_for_the_same_seed() {
     assert_eq!(run(7, Some(Pushes { enabled: false, ..strong })), calm, "disabled pushes change nothing");
 }
 
+/// `eval --pushes` tallies every kick by its horizontal size and counts an early ending
+/// against the latest kick when it came within the recovery window: the unharnessed
+/// reference tracker, kicked hard on a walk, falls once, and the tally says after which kick.
+#[test]
+fn eval_tallies_kicks_and_the_ending_that_follows_one() {
+    use bodyhand_plant::eval::{run_episode, Disturbance};
+    use bodyhand_plant::pushes::{KickTally, Pushes, RECOVERY_WINDOW_S};
+    assert_eq!([0.0, 0.19, 0.2, 0.45, 0.6, 0.71].map(KickTally::bin), [0, 0, 1, 2, 3, 3]);
+    let setup = common::setup();
+    let r = common::reference(&setup, Regime::Locomotion, 8.0, 6);
+    let mut free = (*setup.model).clone();
+    free.cfg.harness.strength = 0.0;
+    let free = std::sync::Arc::new(free);
+    let run = |model: &std::sync::Arc<bodyhand_plant::PlantModel>, pushes: Option<Pushes>| {
+        let mut env = PlantEnv::new(model.clone(), r.clone());
+        let mut seen = Vec::new();
+        let mut frame = 0usize;
+        let (m, steps) = run_episode(&mut env, r.clone(), 4, Disturbance { randomize: false, pushes }, None, &mut [], &mut [], |_, k| {
+            if let Some(k) = k {
+                seen.push((frame, k[0].hypot(k[1])));
+            }
+            frame += 1;
+        });
+        (m, steps, seen)
+    };
+    let strong = Pushes { interval_s: [0.4, 0.8], lin_xy_m_s: 0.6, ..Pushes::default() };
+    for model in [&setup.model, &free] {
+        let (m, steps, seen) = run(model, Some(strong));
+        let mut expected = KickTally::default();
+        for &(_, size) in &seen {
+            expected.kick(size);
+        }
+        eprintln!("harness {}: {} steps, fell {}, kicks {:?}, tally {:?}", model.cfg.harness.strength, steps, m.fell, seen, m.kicks);
+        eprintln!("harness {}: {steps} steps, fell {}, {} kicks, {:?}", model.cfg.harness.strength, m.fell, seen.len(), m.kicks);
+        assert!(!seen.is_empty());
+        assert_eq!(m.kicks.kicks, expected.kicks, "every kick counted in its size bin");
+        let endings = m.kicks.followed_by_ending.iter().sum::<usize>() + m.kicks.endings_without_kick;
+        assert_eq!(endings, m.fell as usize);
+        if m.fell {
+            // The observer's frame 0 is the reset, so a kick before step s shows at frame s + 1.
+            let (at, size) = *seen.last().unwrap();
+            let ago = (steps + 1 - at) as f64 * bodyhand_plant::reward::CONTROL_DT;
+            let mut one = KickTally::default();
+            one.ending((ago <= RECOVERY_WINDOW_S).then_some((ago, size)));
+            assert_eq!(m.kicks.followed_by_ending, one.followed_by_ending, "ended {ago:.2} s after a {size:.2} m/s kick");
+        }
+    }
+    let (held, _, seen) = run(&setup.model, Some(strong));
+    assert!(!held.fell && seen.len() >= 8, "the harness holds it through {} kicks", seen.len());
+    let (m, _, _) = run(&free, Some(strong));
+    assert!(m.fell, "the unharnessed reference tracker falls under the kicks");
+    let (calm, _, seen) = run(&setup.model, None);
+    assert!(seen.is_empty());
+    assert_eq!(calm.kicks, KickTally::default());
+    // Unkicked, it falls on the walk all the same: an ending no kick came before.
+    let (fall, _, _) = run(&free, None);
+    assert!(fall.fell);
+    assert_eq!(fall.kicks, KickTally { endings_without_kick: 1, ..KickTally::default() });
+}
+
 #[test]
 fn harnessed_reference_tracker_completes_motions_and_harness_matters() {
     let setup = common::setup();
