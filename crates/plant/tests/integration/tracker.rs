@@ -313,12 +313,12 @@ fn harness_zero_stages_chain_from_the_committed_run() {
     };
     assert_eq!(but_for_pushes_and_warm_start(&stages[8], &stages[7]), stages[7]);
     assert_eq!(but_for_pushes_and_warm_start(&stages[9], &stages[8]), stages[8]);
-    // The committed harness-0 tracker is stage 9's run at 700 iterations: its resolved
-    // configuration is the stage-9 file's with `--max-iterations 700`, and its plant
+    // The committed harness-0 tracker is stage 9's run at 2,800 iterations: its resolved
+    // configuration is the stage-9 file's with `--max-iterations 2800`, and its plant
     // configuration applies the command rate limit (stages 0-7 predate it).
     let asset_dir = common::root().join("assets/trackers/ao29_h0");
     let mut asset = TrainConfig::load(&asset_dir.join("config.toml")).unwrap();
-    assert_eq!(asset.runner.max_iterations, 700);
+    assert_eq!(asset.runner.max_iterations, 2800);
     asset.runner.max_iterations = stages[8].runner.max_iterations;
     assert_eq!(asset, stages[8]);
     let plant = bodyhand_plant::PlantConfig::load(&asset_dir.join("plant.toml")).unwrap();
