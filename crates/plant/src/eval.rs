@@ -4,7 +4,7 @@
 
 use crate::env::{GateOverrides, PlantEnv, PlantModel};
 use crate::metrics::{mean_aggregates, AggregateMetrics, EpisodeMetrics};
-use crate::pushes::{KickTally, Pushes, KICK_BINS_M_S, RECOVERY_WINDOW_S};
+use crate::pushes::{horizontal_size, KickTally, Pushes, KICK_BINS_M_S, RECOVERY_WINDOW_S};
 use crate::reference::PlantReference;
 use crate::reward::CONTROL_DT;
 use bodyhand_coordination::MergeLayout;
@@ -121,7 +121,7 @@ pub fn run_episode(
         let mut kick = None;
         if let Some(p) = pushes.filter(|_| steps >= next_push) {
             let k = p.kick(env.sim.qvel_mut(), root_dof, &mut push_rng);
-            let size = k[0].hypot(k[1]);
+            let size = horizontal_size(&k);
             kicks.kick(size);
             last_kick = Some((steps, size));
             kick = Some(k);
@@ -292,7 +292,7 @@ pub fn push_recovery_table(reports: &[ConditionReport]) -> String {
         None => format!("over {:.1} m/s", KICK_BINS_M_S[b]),
     };
     let mut s = format!(
-        "Kicks by horizontal size: endings within {RECOVERY_WINDOW_S} s / kicks (%).\n\n| Condition | {} | Endings with no kick before |\n|---|{}---:|\n",
+        "Kicks by horizontal size: endings within {RECOVERY_WINDOW_S} s / kicks (%).\n\n| Condition | {} | Endings with no kick in the {RECOVERY_WINDOW_S} s before |\n|---|{}---:|\n",
         (0..KICK_BINS_M_S.len()).map(edge).collect::<Vec<_>>().join(" | "),
         "---:|".repeat(KICK_BINS_M_S.len())
     );

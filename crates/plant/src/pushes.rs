@@ -109,6 +109,11 @@ impl Default for KickTally {
     }
 }
 
+/// The horizontal size of a kick from [`Pushes::kick`] (m/s).
+pub fn horizontal_size(kick: &[f64; 6]) -> f64 {
+    kick[0].hypot(kick[1])
+}
+
 impl KickTally {
     /// The bin of a kick of horizontal size `size` (m/s).
     pub fn bin(size: f64) -> usize {

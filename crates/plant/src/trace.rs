@@ -102,7 +102,7 @@ impl TraceRow {
             tilt_deg: up(&robot.root_rot).angle(&up(&goal.root_rot)).to_degrees(),
             speed: qvel[v].hypot(qvel[v + 1]),
             ref_speed,
-            push: kick.map_or(0.0, |k| k[0].hypot(k[1])),
+            push: kick.map_or(0.0, crate::pushes::horizontal_size),
             termination: env.termination,
         }
     }
