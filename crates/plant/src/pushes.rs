@@ -86,27 +86,12 @@ pub const RECOVERY_WINDOW_S: f64 = 1.5;
 /// of them an early ending followed within [`RECOVERY_WINDOW_S`]: the push-recovery curve
 /// behind a success rate under pushes. Endings with no kick in the window are counted
 /// apart.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct KickTally {
-    /// [`KICK_BINS_M_S`] and [`RECOVERY_WINDOW_S`], so the JSON says what it counts.
-    pub bin_lower_edges_m_s: [f64; 4],
-    pub window_s: f64,
     pub kicks: [usize; 4],
     pub followed_by_ending: [usize; 4],
     pub endings_without_kick: usize,
-}
-
-impl Default for KickTally {
-    fn default() -> Self {
-        KickTally {
-            bin_lower_edges_m_s: KICK_BINS_M_S,
-            window_s: RECOVERY_WINDOW_S,
-            kicks: [0; 4],
-            followed_by_ending: [0; 4],
-            endings_without_kick: 0,
-        }
-    }
 }
 
 /// The horizontal size of a kick from [`Pushes::kick`] (m/s).

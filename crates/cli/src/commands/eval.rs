@@ -373,6 +373,9 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "gate_config": setup.gate_cfg_path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "built-in defaults".into()),
         "randomize": !a.no_randomize,
         "pushes": pushes,
+        // What each condition's `kicks` counts by: bin lower edges and the ending window.
+        "kick_bins_m_s": bodyhand_plant::pushes::KICK_BINS_M_S,
+        "recovery_window_s": bodyhand_plant::pushes::RECOVERY_WINDOW_S,
         "conditions": conditions,
         "recording": recording,
         "trace": trace,
