@@ -3,13 +3,13 @@
 use crate::common;
 
 use bodyhand_learn::actor_critic::ActorCritic;
-use bodyhand_learn::inference::DeployedActor;
 use bodyhand_learn::{Runner, TrainConfig};
 use bodyhand_motion::synth::Regime;
 use bodyhand_plant::observation::{actor_layout, critic_layout, dim};
 use bodyhand_plant::training::{parse_task, ConstantGates, Variant};
 use bodyhand_plant::vec_env::PlantVecEnv;
 use bodyhand_plant::{GateOverrides, PlantEnv, ReferenceTracker};
+use bodyhand_policy::inference::DeployedActor;
 
 /// ao29's command sizes: 29 body and 32 hand joints.
 const BODY_DOF: usize = 29;
@@ -49,7 +49,7 @@ fn ablation_configs_differ_from_full_only_in_their_variant() {
     }
     let full = config("learned_tracker/residual.toml");
     let task = parse_task(&full.task).unwrap();
-    assert_eq!(task.tracker, "assets/trackers/ao29/policy.onnx");
+    assert_eq!(task.tracker, "assets/trackers/ao29_h0/policy.onnx");
     assert!(common::root().join(&task.tracker).is_file());
     let plant = bodyhand_plant::PlantConfig::load(&common::root().join(task.plant_config.as_ref().unwrap())).unwrap();
     assert_eq!(plant.harness.strength, 0.0);
@@ -163,7 +163,7 @@ fn resumed_residual_training_continues_bit_for_bit() {
     for h in &mut cfg.policy.actor_heads {
         h.hidden_dims = vec![16];
     }
-    let env = |c: &TrainConfig| -> Box<dyn bodyhand_learn::Env> {
+    let env = |c: &TrainConfig| -> Box<dyn bodyhand_policy::Env> {
         Box::new(PlantVecEnv::new(setup.model.clone(), refs.clone(), c.task.num_envs, GateOverrides::default()))
     };
     let dir = tempfile::tempdir().unwrap();
