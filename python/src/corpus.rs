@@ -26,7 +26,7 @@ fn summary<'py>(py: Python<'py>, m: &Manifest) -> PyResult<Bound<'py, PyDict>> {
 /// command lists them.
 #[pyfunction]
 fn motion_files(input: PathBuf) -> PyResult<Vec<PathBuf>> {
-    crate::inputs::motion_files(&input).map_err(|e| err_line(&e))
+    bodyhand_motion::source::motion_files(&input).map_err(|e| err_line(&e))
 }
 
 /// Retargets the inputs of `input` that `shard` ("I/N", or None for all) owns into `out`,
@@ -48,18 +48,18 @@ fn retarget_shard<'py>(
     let shard: Option<Shard> = shard.map(|s| s.parse()).transpose().map_err(|e| err_line(&e))?;
     let exports: Vec<Export> = exports.iter().map(|e| e.parse()).collect::<Result<_, _>>().map_err(|e| err_line(&e))?;
     let (robot, cal) = (robot.robot.clone(), calibration.cal.clone());
-    let mut source = crate::inputs::MotionSource::default();
+    let mut source = bodyhand_motion::source::MotionSource::default();
     if let Some(r) = rigs {
         source.rigs = r;
     }
     let m = py.detach(move || -> Result<Manifest, AnyError> {
-        let files = crate::inputs::motion_files(&input)?;
+        let files = bodyhand_motion::source::motion_files(&input)?;
         let input_dir = if input.is_dir() { input.clone() } else { input.parent().map(Path::to_path_buf).unwrap_or_default() };
-        let labels = crate::inputs::corpus_labels(&input_dir);
+        let labels = bodyhand_motion::source::corpus_labels(&input_dir);
         let retargeter = Retargeter::new(&robot, &cal, IkConfig::default())?;
         // The command's loader: a clip without a regime takes its corpus manifest's label.
         let load = |p: &Path| {
-            let mut clip = source.load(p).map_err(|e| crate::inputs::error_line(&e))?;
+            let mut clip = source.load(p).map_err(|e| bodyhand_fileio::error_line(&e))?;
             if clip.regime.is_none() {
                 let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
                 clip.regime = labels.get(stem).cloned();
@@ -76,7 +76,7 @@ fn retarget_shard<'py>(
 /// of `input`'s files); refuses while a shard's manifest is missing.
 #[pyfunction]
 fn merge_retarget_shards<'py>(py: Python<'py>, input: PathBuf, out: PathBuf, count: usize) -> PyResult<Bound<'py, PyDict>> {
-    let files = crate::inputs::motion_files(&input).map_err(|e| err_line(&e))?;
+    let files = bodyhand_motion::source::motion_files(&input).map_err(|e| err_line(&e))?;
     let m = merge_manifests(&out, count, &files).map_err(|e| err_line(&e))?;
     summary(py, &m)
 }

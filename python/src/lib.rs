@@ -14,11 +14,9 @@ use pyo3::prelude::*;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-// The CLI's motion-input rules (rig detection, shipped mappings, SMPL body models), used
-// as they are so `load_motion` reads a file exactly as `bodyhand ... --input` does.
-#[path = "../../crates/cli/src/inputs.rs"]
-#[allow(dead_code)]
-mod inputs;
+// The motion-source rules (rig detection, shipped mappings, SMPL body models) are the
+// library's, so `load_motion` reads a file exactly as `bodyhand ... --input` does.
+use bodyhand_motion::source as inputs;
 
 mod corpus;
 mod policy;
@@ -29,7 +27,7 @@ create_exception!(_bodyhand, BodyhandError, PyException, "A bodyhand input or pi
 
 /// The CLI's error line: the error and its chain of causes joined by ": ".
 pub(crate) fn err_line(e: &(dyn std::error::Error + 'static)) -> PyErr {
-    BodyhandError::new_err(inputs::error_line(e))
+    BodyhandError::new_err(bodyhand_fileio::error_line(e))
 }
 
 pub(crate) fn to_py<T, E: std::error::Error + 'static>(r: Result<T, E>) -> PyResult<T> {
@@ -501,10 +499,10 @@ impl PyHandRetargeter {
 /// the Rust trainer steps them: flat float32 observations, self-resetting.
 #[pyclass(name = "VecEnv", module = "bodyhand")]
 pub struct PyVecEnv {
-    env: Mutex<Box<dyn bodyhand_learn::Env>>,
-    buffers: bodyhand_learn::StepBuffers,
+    env: Mutex<Box<dyn bodyhand_policy::Env>>,
+    buffers: bodyhand_policy::StepBuffers,
     actions: Vec<f32>,
-    spec: bodyhand_learn::EnvSpec,
+    spec: bodyhand_policy::EnvSpec,
 }
 
 #[pymethods]
@@ -513,24 +511,20 @@ impl PyVecEnv {
     #[new]
     #[pyo3(signature = (config, num_envs=None, corpus=None))]
     fn new(py: Python<'_>, config: PathBuf, num_envs: Option<usize>, corpus: Option<PathBuf>) -> PyResult<PyVecEnv> {
-        let env = py.detach(|| -> Result<Box<dyn bodyhand_learn::Env>, AnyError> {
-            let mut cfg = bodyhand_learn::TrainConfig::load(&config)?;
+        let env = py.detach(|| -> Result<Box<dyn bodyhand_policy::Env>, AnyError> {
+            let mut cfg = bodyhand_policy::TrainConfig::load(&config)?;
             if let Some(n) = num_envs {
                 cfg.task.num_envs = n;
             }
             if let Some(c) = corpus {
                 cfg.task.params.insert("corpus".into(), toml::Value::String(c.display().to_string()));
             }
-            match cfg.task.name.as_str() {
-                bodyhand_plant::training::TASK => Ok(Box::new(bodyhand_plant::training::make_residual_task(&cfg.task)?.env)),
-                bodyhand_plant::tracker_task::TASK => Ok(Box::new(bodyhand_plant::tracker_task::make_tracker_task(&cfg.task)?.env)),
-                other => Err(format!("{}: task '{other}' has no Python environment (residual or tracker)", config.display()).into()),
-            }
+            Ok(bodyhand_tasks::make_env(&cfg.task)?)
         });
         let env = env.map_err(|e| err_line(&*e))?;
         let spec = env.spec().clone();
         Ok(PyVecEnv {
-            buffers: bodyhand_learn::StepBuffers::new(&spec),
+            buffers: bodyhand_policy::StepBuffers::new(&spec),
             actions: vec![0.0; spec.num_envs * spec.action_dim],
             spec,
             env: Mutex::new(env),

@@ -5,7 +5,7 @@
 //! shape, and the model's metadata.
 
 use crate::{f32_array, msg_err, shaped, to_py};
-use bodyhand_learn::inference::DeployedActor;
+use bodyhand_policy::inference::DeployedActor;
 use numpy::{PyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

@@ -60,11 +60,15 @@ def test_trained_two_head_residual_policy_matches_onnxruntime(corpus, tmp_path):
     assert (policy.action_dim, policy.input_name, policy.output_name) == (61, "obs", "actions")
     assert policy.metadata is not None and '"residual"' in policy.metadata
     # The heads start at zero and one update moves them only a little, so the actions are
-    # small: compared here without assert_agree's magnitude check.
+    # small: an absolute tolerance would pass any evaluator. They are compared relative to
+    # their own size instead, and must vary with the observation.
     obs = observations(policy.obs_dim, seed=1, scale=1.0)
     ours, ref = policy.act(obs), reference(path, obs)
     assert ours.shape == ref.shape == (100, 61)
-    assert float(np.max(np.abs(ours - ref))) <= 1e-5
+    size = float(np.max(np.abs(ref)))
+    assert size > 0.0 and float(np.std(ref)) > 0.01 * size, "one update moved the heads off zero"
+    worst = float(np.max(np.abs(ours - ref)))
+    assert worst <= 1e-4 * size, f"bodyhand and ONNX Runtime differ by {worst:e} on actions of size {size:e}"
     # The same model from bytes.
     np.testing.assert_array_equal(bodyhand.Policy.from_bytes(path.read_bytes()).act(obs), ours)
 

@@ -149,7 +149,7 @@ pub struct PoseFit {
 
 struct Fitter<'a> {
     robot: &'a Robot,
-    data: bodyhand_robot::mujoco_rs::prelude::MjData<std::sync::Arc<bodyhand_robot::mujoco_rs::prelude::MjModel>>,
+    data: bodyhand_robot::mj::MjData<std::sync::Arc<bodyhand_robot::mj::MjModel>>,
     limbs: Vec<Limb>,
     root_eff: usize,
     head_eff: Option<usize>,
@@ -207,10 +207,9 @@ impl<'a> Fitter<'a> {
                     return Err(AuthorError::ShortLimb { effector: robot.effectors[e].name.clone() });
                 }
                 // the middle joint: the hinge that changes the limb's length the most
-                let length =
-                    |d: &bodyhand_robot::mujoco_rs::prelude::MjData<std::sync::Arc<bodyhand_robot::mujoco_rs::prelude::MjModel>>| {
-                        (Vector3::from(d.site_xpos()[robot.effectors[e].site_id]) - Vector3::from(d.xpos()[c[0]])).norm()
-                    };
+                let length = |d: &bodyhand_robot::mj::MjData<std::sync::Arc<bodyhand_robot::mj::MjModel>>| {
+                    (Vector3::from(d.site_xpos()[robot.effectors[e].site_id]) - Vector3::from(d.xpos()[c[0]])).norm()
+                };
                 let l0 = length(&data);
                 let mut best = (0.0, None);
                 for &b in &c[1..] {

@@ -5,7 +5,7 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
-mod inputs;
+mod motion_args;
 mod report;
 
 #[derive(Parser)]

@@ -6,8 +6,8 @@
 use crate::config::RobotParts;
 use crate::error::CurateError;
 use bodyhand_robot::geometry::{geom_lowest_z, subtree_collision_geoms};
-use bodyhand_robot::mujoco_rs::prelude::*;
-use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+use bodyhand_robot::mj::MjtObjBase;
+use bodyhand_robot::mj::*;
 use bodyhand_robot::physics::mat_to_quat;
 use bodyhand_robot::Robot;
 use std::sync::Arc;

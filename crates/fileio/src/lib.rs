@@ -14,6 +14,19 @@ pub use setting::InvalidSetting;
 use std::io::Write;
 use std::path::Path;
 
+/// An error and its chain of sources on one line, joined by ": " — the line the command
+/// prints after `error: `, and the text of the Python package's `BodyhandError`.
+pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        line.push_str(": ");
+        line.push_str(&c.to_string());
+        cause = c.source();
+    }
+    line
+}
+
 /// Writes `bytes` to `path` atomically (creating parent directories).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_atomic_with(path, |w| w.write_all(bytes))

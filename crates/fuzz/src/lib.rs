@@ -8,7 +8,6 @@
 //! (`fuzz/corpus/<target>/`) in the normal test suite on stable.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 pub mod seeds;
 
@@ -43,20 +42,23 @@ pub fn corpus_dir(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus").join(name)
 }
 
-/// A folder for the file-based parsers' inputs, one per process (in memory where the
-/// system has /dev/shm), holding a copy of the ao29 MJCF for the profile target.
-fn scratch() -> &'static Path {
-    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let shm = Path::new("/dev/shm");
-        let dir = if shm.is_dir() { tempfile::tempdir_in(shm) } else { tempfile::tempdir() }.expect("a scratch folder");
-        let ao29 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/ao29");
-        for f in ["ao29.xml", "hands.toml"] {
-            std::fs::copy(ao29.join(f), dir.path().join(f)).expect("the ao29 model files");
-        }
-        dir
-    })
-    .path()
+/// A folder for the file-based parsers' inputs, one per thread (in memory where the
+/// system has /dev/shm), holding a copy of the ao29 MJCF for the profile target. Per
+/// thread, because the test harness runs the corpus replay and the seed check at once
+/// in one process, and each writes its inputs under the same names.
+fn scratch() -> PathBuf {
+    thread_local! {
+        static DIR: tempfile::TempDir = {
+            let shm = Path::new("/dev/shm");
+            let dir = if shm.is_dir() { tempfile::tempdir_in(shm) } else { tempfile::tempdir() }.expect("a scratch folder");
+            let ao29 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/ao29");
+            for f in ["ao29.xml", "hands.toml"] {
+                std::fs::copy(ao29.join(f), dir.path().join(f)).expect("the ao29 model files");
+            }
+            dir
+        };
+    }
+    DIR.with(|d| d.path().to_path_buf())
 }
 
 fn as_file(data: &[u8], name: &str) -> PathBuf {
@@ -116,7 +118,7 @@ pub fn robot_profile(data: &[u8]) -> bool {
 /// A training configuration (TOML).
 pub fn train_config(data: &[u8]) -> bool {
     let Ok(text) = std::str::from_utf8(data) else { return false };
-    bodyhand_learn::TrainConfig::parse(text, "fuzz.toml").is_ok()
+    bodyhand_policy::TrainConfig::parse(text, "fuzz.toml").is_ok()
 }
 
 /// The teleop runtime's configuration (TOML).

@@ -9,8 +9,8 @@
 //! checks the result against MuJoCo's `site_xpos` to 1e-9 m. MuJoCo stays the one source
 //! of the robot's kinematics.
 
-use bodyhand_robot::mujoco_rs::prelude::*;
-use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+use bodyhand_robot::mj::MjtObjBase;
+use bodyhand_robot::mj::*;
 use bodyhand_robot::{Hand, Robot};
 
 /// Most active joints one hand may have.

@@ -4,7 +4,7 @@
 //! In: normalized actor / critic observations (`rows x dim` tensors). Out: action means,
 //! log-probabilities, entropy, values.
 
-use crate::config::PolicyConfig;
+use bodyhand_policy::config::PolicyConfig;
 use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::tensor::{DType, Device, Tensor, TensorData};

@@ -3,8 +3,8 @@
 //! `epochs x minibatches` passes of one rollout.
 
 use crate::actor_critic::{tensor_f32, ActorCritic};
-use crate::config::{LrSchedule, PpoConfig};
 use crate::storage::{Minibatch, RolloutStorage};
+use bodyhand_policy::config::{LrSchedule, PpoConfig};
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};

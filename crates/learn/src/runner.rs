@@ -7,16 +7,15 @@
 //! `checkpoint.ckpt`, `policy.onnx`, `policy.json`, `config.toml`.
 
 use crate::actor_critic::{tensor_f32, ActorCritic};
-use crate::checkpoint;
-use crate::config::ConfigError;
-use crate::config::TrainConfig;
 use crate::curves::{self, IterationLog};
-use crate::env::{Env, EnvSpec, StateError, StepBuffers};
+use crate::export;
 use crate::normalizer::Normalizer;
-use crate::onnx;
 use crate::ppo::{Ppo, UpdateStats};
 use crate::storage::RolloutStorage;
-use crate::tasks::{self, TaskError};
+use bodyhand_policy::checkpoint::{self, RunConfigError};
+use bodyhand_policy::config::ConfigError;
+use bodyhand_policy::config::TrainConfig;
+use bodyhand_policy::env::{Env, EnvSpec, StateError, StepBuffers};
 use burn::module::Module;
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, DType, Device};
@@ -37,8 +36,6 @@ pub enum RunnerError {
     /// The config fails validation or does not fit the task.
     #[error("config: {0}")]
     Config(String),
-    #[error(transparent)]
-    Task(#[from] TaskError),
     /// The caller's environment constructor failed (tasks defined in other crates).
     #[error(transparent)]
     MakeEnv(Box<dyn std::error::Error + Send + Sync>),
@@ -81,15 +78,15 @@ pub enum RunnerError {
     RngSeed { file: String, source: std::array::TryFromSliceError },
     #[error("{file}: bad RNG position")]
     RngPosition { file: String, source: std::num::ParseIntError },
-    #[error("{file}: config is not UTF-8")]
-    ConfigUtf8 { file: String, source: std::str::Utf8Error },
+    #[error(transparent)]
+    RunConfig(#[from] RunConfigError),
 }
 
 type Result<T, E = RunnerError> = std::result::Result<T, E>;
 use std::time::Instant;
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
-pub const CHECKPOINT_FILE: &str = "checkpoint.ckpt";
+pub use bodyhand_policy::checkpoint::CHECKPOINT_FILE;
 
 /// When the success return was first reached.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
@@ -187,11 +184,8 @@ impl NormState {
 }
 
 impl Runner {
-    /// A runner for a task of the built-in registry (`tasks::make_env`), warm-started
-    /// when the config says `runner.init_from`.
-    pub fn new(cfg: TrainConfig) -> Result<Self> {
-        cfg.validate().map_err(|e| RunnerError::Config(e.to_string()))?;
-        let env = tasks::make_env(&cfg.task)?;
+    /// [`Runner::with_env`], warm-started when the config says `runner.init_from`.
+    pub fn new(cfg: TrainConfig, env: Box<dyn Env>) -> Result<Self> {
         let mut r = Self::with_env(cfg, env)?;
         r.warm_start()?;
         Ok(r)
@@ -466,15 +460,11 @@ impl Runner {
         Ok(())
     }
 
-    /// Resumes the run whose checkpoint is `dir/checkpoint.ckpt`. With `config`, the run
-    /// continues under it; it may change only the runner's schedule
-    /// (max_iterations, save_interval, stop_when_solved).
-    pub fn resume(dir: &Path, config: Option<TrainConfig>) -> Result<Self> {
-        Self::resume_with(dir, config, |cfg| Ok(tasks::make_env(&cfg.task)?))
-    }
-
-    /// [`Runner::resume`] for an environment built by the caller from the run's config.
-    /// The constructor's error is returned as [`RunnerError::MakeEnv`], worded as it is.
+    /// Resumes the run whose checkpoint is `dir/checkpoint.ckpt`, on an environment built
+    /// by `make_env` from the run's config (a task registry's constructor). With `config`,
+    /// the run continues under it; it may change only the runner's schedule
+    /// (max_iterations, save_interval, stop_when_solved). The constructor's error is
+    /// returned as [`RunnerError::MakeEnv`], worded as it is.
     pub fn resume_with(
         dir: &Path,
         config: Option<TrainConfig>,
@@ -556,8 +546,8 @@ impl Runner {
         // start with zero weights (see `ActorCritic::with_inputs`).
         let (obs_rows, critic_rows) = match exported_layouts(&dir)? {
             Some((o, c)) => (
-                crate::env::input_rows(&o, &self.spec.obs_layout).map_err(problem)?,
-                crate::env::input_rows(&c, &self.spec.critic_obs_layout).map_err(problem)?,
+                bodyhand_policy::env::input_rows(&o, &self.spec.obs_layout).map_err(problem)?,
+                bodyhand_policy::env::input_rows(&c, &self.spec.critic_obs_layout).map_err(problem)?,
             ),
             None => ((0..self.spec.obs_dim).map(Some).collect(), (0..self.spec.critic_obs_dim).map(Some).collect()),
         };
@@ -594,7 +584,7 @@ impl Runner {
         serde_json::json!({
             "format": "bodyhand policy 1",
             "task": self.spec.task,
-            "onnx": {"input": "obs", "output": "actions", "opset": onnx::OPSET,
+            "onnx": {"input": "obs", "output": "actions", "opset": bodyhand_policy::onnx::OPSET,
                      "normalization": "folded into the first layer: feed raw observations"},
             "obs_dim": self.spec.obs_dim,
             "action_dim": self.spec.action_dim,
@@ -619,7 +609,7 @@ impl Runner {
         let meta = self.policy_metadata();
         let meta_text = serde_json::to_string(&meta)?;
         let net = self.ppo.inference_net();
-        let bytes = onnx::export_actor(&net, &self.obs_norm, &self.spec, &meta_text, &self.env.onnx_metadata());
+        let bytes = export::export_actor(&net, &self.obs_norm, &self.spec, &meta_text, &self.env.onnx_metadata());
         let (op, jp) = (out.join("policy.onnx"), out.join("policy.json"));
         bodyhand_fileio::write_atomic(&op, &bytes).map_err(|source| RunnerError::Write { file: op.clone(), source })?;
         bodyhand_fileio::write_json_atomic(&jp, &meta).map_err(|source| RunnerError::Write { file: jp.clone(), source })?;
@@ -672,22 +662,20 @@ fn load_network(net: ActorCritic, s: &checkpoint::Sections, file: &str) -> Resul
 
 /// The actor and critic observation layouts of the policy a run exported (`policy.json`
 /// in its folder), None when it exported none.
-fn exported_layouts(dir: &Path) -> Result<Option<(Vec<crate::env::Segment>, Vec<crate::env::Segment>)>> {
+fn exported_layouts(dir: &Path) -> Result<Option<(Vec<bodyhand_policy::env::Segment>, Vec<bodyhand_policy::env::Segment>)>> {
     let path = dir.join("policy.json");
     let Ok(text) = std::fs::read(&path) else { return Ok(None) };
     let bad = |problem: String| RunnerError::WarmStart { file: path.display().to_string(), problem };
     let meta: serde_json::Value = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
-    let layout = |key: &str| -> Result<Vec<crate::env::Segment>> {
+    let layout = |key: &str| -> Result<Vec<bodyhand_policy::env::Segment>> {
         serde_json::from_value(meta[key].clone()).map_err(|e| bad(format!("{key}: {e}")))
     };
     Ok(Some((layout("observation_layout")?, layout("critic_observation_layout")?)))
 }
 
+/// The training configuration a run folder's checkpoint was written with.
 pub fn checkpoint_config(dir: &Path) -> Result<TrainConfig> {
-    let s = checkpoint::Sections::read(&dir.join(CHECKPOINT_FILE))?;
-    let p = s.path().to_string();
-    let text = std::str::from_utf8(s.get("config.toml")?).map_err(|source| RunnerError::ConfigUtf8 { file: p.clone(), source })?;
-    Ok(TrainConfig::parse(text, &format!("{p} (config section)"))?)
+    Ok(checkpoint::run_config(dir)?)
 }
 
 fn finite(v: f64) -> serde_json::Value {

@@ -11,7 +11,9 @@ pub mod error;
 pub mod ops;
 pub mod pickle;
 pub mod rig;
+pub mod seed;
 pub mod smpl;
+pub mod source;
 pub mod synth;
 pub mod timing;
 

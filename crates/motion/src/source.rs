@@ -1,16 +1,17 @@
-//! Turning a user's motion file into a canonical clip: canonical clip files as they
-//! are, BVH through a rig mapping (given, or built from the joint names and the tree, or a
-//! shipped `assets/rigs/*.toml` whose joints the file has), and
-//! SMPL-family `.npz` parameter files through a user-supplied body model.
+//! The motion-source choice: a user's motion file in, a canonical clip out. Canonical
+//! clip files as they are, BVH through a rig mapping (given, or built from the joint
+//! names and the tree, or a shipped `assets/rigs/*.toml` whose joints the file has), and
+//! SMPL-family `.npz` parameter files through a user-supplied body model. The command
+//! line and the Python package both build a [`MotionSource`] from their own flags.
 
-use bodyhand_motion::bvh::Bvh;
-use bodyhand_motion::canonical::HumanClip;
-use bodyhand_motion::rig::{convert_with, detect_mapping, detect_rig, load_rig_dir, unit_scale, Conversion, ConvertOptions, RigMapping};
-use bodyhand_motion::MotionError;
+use crate::bvh::Bvh;
+use crate::canonical::HumanClip;
+use crate::rig::{convert_with, detect_mapping, detect_rig, load_rig_dir, unit_scale, Conversion, ConvertOptions, RigMapping};
+use crate::MotionError;
 use std::path::{Path, PathBuf};
 
-/// Why a motion input could not be read: one line naming the file (or the flag) and the
-/// problem; an underlying error is the `source`. Shared with the Python package.
+/// Why a motion input could not be read: one line naming the file (or the option) and the
+/// problem; an underlying error is the `source`.
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error(transparent)]
@@ -21,7 +22,7 @@ pub enum InputError {
     RigDir { dir: PathBuf, source: MotionError },
     /// Neither the joint names and tree nor a shipped mapping fit the BVH file.
     #[error(transparent)]
-    NoMapping(bodyhand_motion::rig::DetectError),
+    NoMapping(crate::rig::DetectError),
     #[error("{}: SMPL parameter files need --body-model", file.display())]
     BodyModel { file: PathBuf },
     #[error("{}: unknown motion format (expected .bvh, a canonical clip, or an SMPL .npz)", file.display())]
@@ -34,48 +35,28 @@ pub enum InputError {
 
 type Result<T, E = InputError> = std::result::Result<T, E>;
 
-/// An error and its chain of sources on one line, joined by ": " — the line the CLI
-/// prints after `error: `, for loaders whose callers keep errors as text.
-pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut line = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        line.push_str(": ");
-        line.push_str(&c.to_string());
-        cause = c.source();
-    }
-    line
-}
-
 /// Where to find rig mappings and body models for motion inputs, and overrides of what
 /// the BVH conversion would otherwise detect.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
 pub struct MotionSource {
-    /// Rig mapping TOML for BVH input (default: built from the joint names and the
-    /// skeleton's tree; `bodyhand motion map-rig` writes the built one to correct).
-    #[arg(long)]
+    /// Rig mapping TOML for BVH input (None: built from the joint names and the
+    /// skeleton's tree).
     pub mapping: Option<PathBuf>,
     /// Directory of rig mappings tried when the joint names and tree give no mapping.
-    #[arg(long, default_value = "assets/rigs")]
     pub rigs: PathBuf,
     /// SMPL-family body model .npz for AMASS / GRAB parameter files, or a directory of
     /// them (the one whose path names the file's gender, e.g. SMPLX_FEMALE.npz or
     /// smplh/male/model.npz; `neutral` for a file without a gender).
-    #[arg(long)]
     pub body_model: Option<PathBuf>,
     /// BVH length unit: m, cm, mm, inch, cmu (inch / 0.45) or metres per unit
     /// (default: the unit that makes the measured subject height plausible).
-    #[arg(long)]
     pub unit: Option<String>,
     /// BVH up axis: x, y, z with an optional sign (default: measured from the motion).
-    #[arg(long, allow_hyphen_values = true)]
     pub up: Option<String>,
     /// The direction the BVH subject faces in the file: x, y, z with an optional sign
     /// (default: the rest pose's facing, or the first frame's).
-    #[arg(long, allow_hyphen_values = true)]
     pub forward: Option<String>,
     /// The subject's standing height (m): sets the BVH length unit from the measured height.
-    #[arg(long = "subject-height")]
     pub subject_height: Option<f64>,
 }
 
@@ -165,14 +146,14 @@ impl MotionSource {
 
     /// Loads an SMPL-family parameter file with `--body-model` (a model file, or a
     /// directory holding one per gender).
-    pub fn convert_smpl(&self, path: &Path) -> Result<bodyhand_motion::smpl::SmplConversion> {
+    pub fn convert_smpl(&self, path: &Path) -> Result<crate::smpl::SmplConversion> {
         let model = self.body_model.as_ref().ok_or_else(|| InputError::BodyModel { file: path.to_path_buf() })?;
-        Ok(bodyhand_motion::smpl::load_smpl_clip(path, model)?)
+        Ok(crate::smpl::load_smpl_clip(path, model)?)
     }
 
     pub fn load(&self, path: &Path) -> Result<HumanClip> {
-        if bodyhand_motion::clipfile::is_clip_file(path) {
-            return Ok(bodyhand_motion::clipfile::load_clip(path)?);
+        if crate::clipfile::is_clip_file(path) {
+            return Ok(crate::clipfile::load_clip(path)?);
         }
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         match ext.as_str() {

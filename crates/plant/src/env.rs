@@ -19,7 +19,7 @@ use crate::reward::{RewardContext, RewardTerms};
 use crate::sim::{Sim, SimState};
 use bodyhand_coordination::{GateChannel, GateMultipliers, MergeLayout, RewardGates};
 use bodyhand_hands::{HandKinematics, HandsConfig};
-use bodyhand_learn::env::StateError;
+use bodyhand_policy::env::StateError;
 use bodyhand_robot::Robot;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -2,7 +2,7 @@
 //! that does not fit. Each variant renders one line naming the file (or clip) and the
 //! problem; an underlying error is kept as its `source`, which a printed error chain
 //! (the CLI's `error:` line) adds after it. Restoring saved environments fails with
-//! [`bodyhand_learn::env::StateError`] instead.
+//! [`bodyhand_policy::env::StateError`] instead.
 
 use std::path::PathBuf;
 
@@ -22,7 +22,7 @@ pub enum PlantError {
     #[error(transparent)]
     Clip(#[from] bodyhand_retarget::ClipError),
     #[error(transparent)]
-    Actor(#[from] bodyhand_learn::inference::ActorLoadError),
+    Actor(#[from] bodyhand_policy::inference::ActorLoadError),
     #[error(transparent)]
     Io(#[from] std::io::Error),
 
@@ -81,7 +81,7 @@ pub enum PlantError {
     #[error("{file}")]
     ConstantGates { file: PathBuf, source: serde_json::Error },
     #[error("{dir}: not a trained run folder")]
-    NotARun { dir: PathBuf, source: Box<bodyhand_learn::runner::RunnerError> },
+    NotARun { dir: PathBuf, source: Box<bodyhand_policy::checkpoint::RunConfigError> },
     #[error("{dir}: trained task '{task}', not the residual")]
     NotResidual { dir: PathBuf, task: String },
     #[error("{dir}")]

@@ -8,7 +8,7 @@ use crate::pushes::{horizontal_size, KickTally, Pushes, KICK_BINS_M_S, RECOVERY_
 use crate::reference::PlantReference;
 use crate::reward::CONTROL_DT;
 use bodyhand_coordination::MergeLayout;
-use bodyhand_learn::inference::{ActorScratch, DeployedActor};
+use bodyhand_policy::inference::{ActorScratch, DeployedActor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -70,11 +70,7 @@ pub struct ConditionReport {
 
 /// The seed of replica `r` of motion `m`: shared by every condition.
 pub fn replica_seed(seed: u64, motion: usize, replica: usize) -> u64 {
-    let mut z = seed ^ ((motion as u64) << 32) ^ replica as u64;
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    bodyhand_motion::seed::splitmix64(seed ^ ((motion as u64) << 32) ^ replica as u64)
 }
 
 /// How one episode is disturbed: domain randomization and observation corruption, and

@@ -13,6 +13,7 @@
 //! [`live_reference`] builds the reference window tick by tick for the same controller,
 //! and [`live`] is the plant it drives with `teleop --sim`.
 
+pub mod conditions;
 pub mod config;
 pub mod control;
 pub mod env;

@@ -8,7 +8,7 @@ use crate::control::observation::{write_body_reference, ObsWriter, BODY_REFERENC
 use crate::control::ReferenceWindow;
 use crate::env::PlantEnv;
 use crate::geometry::{dist, inter_wrist, v, FingerSet};
-use bodyhand_learn::env::Segment;
+use bodyhand_policy::env::Segment;
 
 pub use crate::control::observation::{actor_layout, dim, ACTOR_FUTURE};
 

@@ -24,7 +24,7 @@ use bodyhand_motion::canonical::{HandFrame, HumanFrame, FINGERTIPS};
 use bodyhand_motion::ops;
 use bodyhand_motion::timing::{CONTROL_DT, CONTROL_HZ};
 use bodyhand_retarget::RetargetedClip;
-use bodyhand_robot::mujoco_rs::prelude::{MjData, MjModel};
+use bodyhand_robot::mj::{MjData, MjModel};
 use bodyhand_robot::{Robot, NO_SITE};
 use std::sync::Arc;
 

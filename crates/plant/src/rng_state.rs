@@ -1,7 +1,7 @@
 //! A ChaCha8 generator's exact position as checkpoint data (seed, stream, word
 //! position), so a resumed environment draws the same numbers it would have drawn.
 
-use bodyhand_learn::env::StateError;
+use bodyhand_policy::env::StateError;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 

@@ -6,7 +6,7 @@
 //! the slices of [`bodyhand_robot::physics::Physics`], so the per-step path allocates
 //! nothing.
 
-use bodyhand_robot::mujoco_rs::mujoco_c::{mjtTimer, mjtWarning};
+use bodyhand_robot::mj::{mjtTimer, mjtWarning};
 pub use bodyhand_robot::physics::enable_stage_timers;
 use bodyhand_robot::physics::Physics;
 use bodyhand_robot::Robot;

@@ -13,7 +13,7 @@ use crate::env::PlantModel;
 use crate::reference::PlantReference;
 use crate::sim::SimState;
 use crate::vec_env::PlantVecEnv;
-use bodyhand_learn::{Env, StepBuffers};
+use bodyhand_policy::{Env, StepBuffers};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::Serialize;

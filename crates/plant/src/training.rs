@@ -9,7 +9,7 @@ use crate::setup::{load_setup, PlantSetup};
 use crate::suite::{load_references, SuiteManifest};
 use crate::vec_env::{Curriculum, PlantVecEnv};
 use bodyhand_coordination::{GateMultipliers, RewardGates};
-use bodyhand_learn::config::TaskConfig;
+use bodyhand_policy::config::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -228,7 +228,7 @@ pub fn with_task_tracker(setup: &PlantSetup, cfg: &ResidualTaskConfig) -> Result
 /// the profile's body and hand command joint counts (the hand head dropped for a robot
 /// without hand joints), a single head their sum. Any other head list is left as written
 /// for the runner to check against the action size.
-pub fn fit_policy_heads(cfg: &mut bodyhand_learn::TrainConfig) -> Result<(), PlantError> {
+pub fn fit_policy_heads(cfg: &mut bodyhand_policy::TrainConfig) -> Result<(), PlantError> {
     if cfg.task.name != TASK || cfg.policy.actor_heads.is_empty() {
         return Ok(());
     }
@@ -267,7 +267,7 @@ pub fn fit_policy_heads(cfg: &mut bodyhand_learn::TrainConfig) -> Result<(), Pla
 /// written by `bodyhand train`).
 pub struct TrainedRun {
     pub dir: PathBuf,
-    pub actor: Arc<bodyhand_learn::inference::DeployedActor>,
+    pub actor: Arc<bodyhand_policy::inference::DeployedActor>,
     pub variant: Variant,
     /// The body tracker it trained on (its config's `tracker`).
     pub tracker: String,
@@ -282,8 +282,8 @@ pub const RUN_GATE_CONFIG: &str = "gate.toml";
 
 impl TrainedRun {
     pub fn load(dir: &Path) -> Result<TrainedRun, PlantError> {
-        let actor = bodyhand_learn::inference::DeployedActor::load(&dir.join("policy.onnx"))?;
-        let cfg = bodyhand_learn::runner::checkpoint_config(dir)
+        let actor = bodyhand_policy::inference::DeployedActor::load(&dir.join("policy.onnx"))?;
+        let cfg = bodyhand_policy::checkpoint::run_config(dir)
             .map_err(|e| PlantError::NotARun { dir: dir.to_path_buf(), source: Box::new(e) })?;
         if cfg.task.name != TASK {
             return Err(PlantError::NotResidual { dir: dir.to_path_buf(), task: cfg.task.name });

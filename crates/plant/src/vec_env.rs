@@ -7,8 +7,8 @@ use crate::env::{EpisodeStart, GateOverrides, PlantEnv, PlantEnvState, PlantMode
 use crate::observation::{actor_layout, critic_layout, dim};
 use crate::reference::PlantReference;
 use crate::rng_state::RngState;
-use bodyhand_learn::env::StateError;
-use bodyhand_learn::{Env, EnvSpec, StepBuffers};
+use bodyhand_policy::env::StateError;
+use bodyhand_policy::{Env, EnvSpec, StepBuffers};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;

@@ -124,3 +124,25 @@ mod tests {
         assert_eq!(cause.as_deref(), Some("file is truncated"));
     }
 }
+
+/// Why a run's configuration could not be read back from its checkpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum RunConfigError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{file}: the checkpoint's config section is not UTF-8")]
+    Utf8 { file: String, source: std::str::Utf8Error },
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+}
+
+/// The file name of a run's checkpoint inside its folder.
+pub const CHECKPOINT_FILE: &str = "checkpoint.ckpt";
+
+/// The training configuration a run folder's checkpoint was written with.
+pub fn run_config(dir: &Path) -> std::result::Result<crate::config::TrainConfig, RunConfigError> {
+    let s = Sections::read(&dir.join(CHECKPOINT_FILE))?;
+    let p = s.path().to_string();
+    let text = std::str::from_utf8(s.get("config.toml")?).map_err(|source| RunConfigError::Utf8 { file: p.clone(), source })?;
+    Ok(crate::config::TrainConfig::parse(text, &format!("{p} (config section)"))?)
+}

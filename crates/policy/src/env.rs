@@ -17,7 +17,7 @@ pub enum StateError {
     Json(#[from] serde_json::Error),
     /// MuJoCo refused the saved physics state.
     #[error("restoring MuJoCo state")]
-    Physics(#[source] bodyhand_robot::mujoco_rs::error::MjDataError),
+    Physics(#[source] bodyhand_robot::mj::MjDataError),
 }
 
 /// A named, contiguous slice of an observation or action vector.

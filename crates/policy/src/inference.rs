@@ -1,5 +1,5 @@
 //! Deployment-time inference of an MLP policy stored as ONNX: the project's own
-//! `policy.onnx` ([`crate::onnx::export_actor`]) and the MLP graphs other tools write
+//! `policy.onnx` (`bodyhand_learn::export::export_actor`) and the MLP graphs other tools write
 //! (PyTorch's exporter, onnx.helper scripts: BeyondMimic-style trackers). In: the model
 //! bytes. Out: a compiled evaluator that maps one observation to one action vector in
 //! plain Rust, with every intermediate value in one buffer allocated once

@@ -63,9 +63,8 @@ pub fn export_beyondmimic(robot: &Robot, clip: &RetargetedClip, path: &Path) -> 
             }
         }
     }
-    let body_names: Vec<String> = (1..=nb)
-        .map(|b| robot.model.id_to_name(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_BODY, b).unwrap_or("").to_string())
-        .collect();
+    let body_names: Vec<String> =
+        (1..=nb).map(|b| robot.model.id_to_name(bodyhand_robot::mj::MjtObjBase::mjOBJ_BODY, b).unwrap_or("").to_string()).collect();
     let joint_names: Vec<&str> = robot.body_joints.iter().map(|j| j.name.as_str()).collect();
     let mut out = NpzOut::new();
     out.f64("fps", &[1], vec![fps])

@@ -3,7 +3,7 @@
 use crate::error::SetupError;
 use crate::linalg::cholesky_solve;
 use bodyhand_calibrate::{CalibratedTargets, Calibration};
-use bodyhand_robot::mujoco_rs::prelude::*;
+use bodyhand_robot::mj::*;
 use bodyhand_robot::physics::jac_site_into;
 use bodyhand_robot::Robot;
 use serde::{Deserialize, Serialize};

@@ -65,13 +65,9 @@ fn to_local(p: V3, r: &[f64; 9], x: V3) -> V3 {
     [r[0] * d[0] + r[3] * d[1] + r[6] * d[2], r[1] * d[0] + r[4] * d[1] + r[7] * d[2], r[2] * d[0] + r[5] * d[1] + r[8] * d[2]]
 }
 
-/// Rotation matrix (columns x, y, z) to a unit quaternion (w, x, y, z).
+/// Rotation matrix (rows as given) to a unit quaternion (w, x, y, z).
 fn mat_to_quat(m: [[f64; 3]; 3]) -> [f64; 4] {
-    let mut q = [0.0; 4];
-    let flat = [m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2]];
-    // SAFETY: fixed-size arrays of the sizes MuJoCo expects.
-    unsafe { mujoco_rs::mujoco_c::mju_mat2Quat(&mut q, &flat) };
-    q
+    crate::physics::mat_to_quat(&[m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2]])
 }
 
 fn fmt_v(v: &[f64]) -> String {
@@ -631,19 +627,10 @@ pub fn draft_profile(mjcf: &Path, out: &Path) -> Result<Draft, RobotError> {
     // Home-pose self-contacts become excluded pairs.
     tree.d.collision();
     let mut exclude: Vec<(usize, usize)> = Vec::new();
-    {
-        let d = tree.d.ffi();
-        for i in 0..d.ncon as usize {
-            // SAFETY: contact has ncon valid entries after mj_collision.
-            let c = unsafe { &*d.contact.add(i) };
-            let (b1, b2) = (m.geom_bodyid()[c.geom[0] as usize] as usize, m.geom_bodyid()[c.geom[1] as usize] as usize);
-            if b1 == 0 || b2 == 0 || c.dist > -1e-4 {
-                continue;
-            }
-            let pair = (b1.min(b2), b1.max(b2));
-            if !exclude.contains(&pair) {
-                exclude.push(pair);
-            }
+    for (b1, b2, _) in crate::physics::self_penetrations(m, &tree.d) {
+        let pair = (b1.min(b2), b1.max(b2));
+        if !exclude.contains(&pair) {
+            exclude.push(pair);
         }
     }
     if !exclude.is_empty() {

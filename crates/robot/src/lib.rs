@@ -18,4 +18,13 @@ pub use robot::{Contacts, Effector, Group, Hand, JointInfo, Robot, RobotError, F
 pub use stats::{hold_pose_check, standing_height, step_timing, HoldCheck};
 
 /// Re-export of the MuJoCo binding so downstream crates use the exact same version.
-pub use mujoco_rs;
+/// The MuJoCo types other crates name: models and data (with the prelude's traits),
+/// object kinds, state signatures, timer and warning enums, errors. MuJoCo's raw C API
+/// stays inside this crate (`physics`), so no other crate needs `unsafe`.
+pub mod mj {
+    pub use mujoco_rs::error::{MjDataError, MjModelError};
+    pub use mujoco_rs::mujoco_c::{mjtTimer, mjtWarning};
+    pub use mujoco_rs::prelude::*;
+    pub use mujoco_rs::wrappers::mj_data::MjtState;
+    pub use mujoco_rs::wrappers::mj_model::MjtObjBase;
+}

@@ -76,20 +76,14 @@ pub fn lint(robot: &Robot) -> Vec<LintCheck> {
     // 3. home-pose self-contacts
     d.collision();
     let mut touching = Vec::new();
-    {
-        let dd = d.ffi();
-        for i in 0..dd.ncon as usize {
-            // SAFETY: contact has ncon valid entries after mj_collision.
-            let c = unsafe { &*dd.contact.add(i) };
-            let (b1, b2) = (m.geom_bodyid()[c.geom[0] as usize] as usize, m.geom_bodyid()[c.geom[1] as usize] as usize);
-            if b1 == 0 || b2 == 0 || c.dist > -1e-4 || robot.contacts.excludes(b1, b2) {
-                continue;
-            }
-            let n = |b: usize| m.id_to_name(mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_BODY, b).unwrap_or("?").to_string();
-            let pair = format!("{}/{} ({:.1} mm)", n(b1), n(b2), -c.dist * 1e3);
-            if !touching.contains(&pair) {
-                touching.push(pair);
-            }
+    for (b1, b2, depth) in crate::physics::self_penetrations(m, &d) {
+        if robot.contacts.excludes(b1, b2) {
+            continue;
+        }
+        let n = |b: usize| m.id_to_name(mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_BODY, b).unwrap_or("?").to_string();
+        let pair = format!("{}/{} ({:.1} mm)", n(b1), n(b2), depth * 1e3);
+        if !touching.contains(&pair) {
+            touching.push(pair);
         }
     }
     out.push(check(

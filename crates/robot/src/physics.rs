@@ -300,6 +300,29 @@ pub fn jac_site_into<M: ModelType>(data: &MjData<M>, site: usize, jacp: &mut [f6
     unsafe { mj_jacSite(model.ffi(), data.ffi(), jacp.as_mut_ptr(), jacr.as_mut_ptr(), site as i32) }
 }
 
+/// The robot-robot penetrations among the contacts of `data`'s last collision pass:
+/// (body a, body b, depth in metres) for every contact between two bodies other than the
+/// world whose signed distance is below -0.1 mm, in MuJoCo's contact order. The one walk
+/// over MuJoCo's contact array for `robot init` and `robot lint`.
+pub fn self_penetrations<M: ModelType>(model: &MjModel, data: &MjData<M>) -> Vec<(usize, usize, f64)> {
+    let d = data.ffi();
+    let n = d.ncon.max(0) as usize;
+    if n == 0 || d.contact.is_null() {
+        return Vec::new();
+    }
+    // SAFETY: after a collision pass `contact` holds `ncon` valid entries owned by
+    // `data`, which the borrow keeps alive and unchanged while the slice is read.
+    let contacts = unsafe { std::slice::from_raw_parts(d.contact, n) };
+    let body = model.geom_bodyid();
+    contacts
+        .iter()
+        .filter_map(|c| {
+            let (b1, b2) = (body[c.geom[0] as usize] as usize, body[c.geom[1] as usize] as usize);
+            (b1 != 0 && b2 != 0 && c.dist <= -1e-4).then_some((b1, b2, -c.dist))
+        })
+        .collect()
+}
+
 /// Unit quaternion (w, x, y, z) of a row-major rotation matrix.
 pub fn mat_to_quat(mat: &[f64; 9]) -> [f64; 4] {
     let mut quat = [0.0; 4];

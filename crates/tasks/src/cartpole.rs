@@ -8,9 +8,9 @@
 //! Actor observation: cart position, cos θ, sin θ, cart velocity, θ̇. The critic also
 //! sees the previous action and the elapsed fraction of the episode.
 
-use crate::env::{layout, Env, EnvSpec, StateError, StepBuffers};
-use bodyhand_robot::mujoco_rs::prelude::*;
-use bodyhand_robot::mujoco_rs::wrappers::mj_data::MjtState;
+use bodyhand_policy::env::{layout, Env, EnvSpec, StateError, StepBuffers};
+use bodyhand_robot::mj::MjtState;
+use bodyhand_robot::mj::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -24,7 +24,7 @@ use std::sync::Arc;
 #[derive(Debug, thiserror::Error)]
 pub enum CartPoleError {
     #[error("{mjcf}")]
-    Model { mjcf: PathBuf, source: bodyhand_robot::mujoco_rs::error::MjModelError },
+    Model { mjcf: PathBuf, source: bodyhand_robot::mj::MjModelError },
     #[error("{mjcf}: a cart-pole needs 2 joints (slider, hinge) and 1 actuator, found nq={nq} nu={nu}")]
     Shape { mjcf: PathBuf, nq: i64, nu: i64 },
     #[error("{mjcf}: control_dt {control_dt} is not a whole multiple of the physics timestep {timestep}")]

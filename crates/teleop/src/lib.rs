@@ -25,6 +25,7 @@ pub mod protocol;
 pub mod replay;
 pub mod runtime;
 pub mod safety;
+pub mod setup;
 pub mod state_stream;
 
 pub use auth::{Authentication, KeyProblem, LinkKey, LinkKeyError};
@@ -38,4 +39,5 @@ pub use protocol::{decode, encode, DecodeError, OperatorMode, XrPacket};
 pub use replay::{replay, ReplayControl, ReplayError, ReplayOptions, ReplayPlan, ReplayReport};
 pub use runtime::{BindError, CommandSink, CommandSource, EngageRequest, Engagement, LocalControl, Runtime, RuntimeReport};
 pub use safety::{SafetyConfig, SafetyError, SafetyFilter};
+pub use setup::{LiveOptions, LiveSetup, LiveSetupError};
 pub use state_stream::RobotLink;

@@ -5,11 +5,11 @@
 //! or synthesized (seeded) and retargeted with the triaxial calibration first; only
 //! the curation is timed, and plots are not drawn.
 
-use crate::inputs::{motion_files, MotionSource};
 use crate::report::Ctx;
 use anyhow::{Context, Result};
 use bodyhand_calibrate::{calibrate, Mode, PairSet};
 use bodyhand_curate::{curate_corpus, list_clips, select_corpus, worker_threads, write_decisions, CurateConfig, Curator};
+use bodyhand_motion::source::{motion_files, MotionSource};
 use bodyhand_robot::Robot;
 use serde_json::json;
 use std::path::PathBuf;

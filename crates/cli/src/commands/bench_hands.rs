@@ -1,7 +1,7 @@
 //! `bodyhand bench hands`: time per hand per frame of the DexPilot retargeter on one
 //! core (p50 / p99 / max) and solver iterations per solve.
 
-use crate::inputs::MotionSource;
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::{Context, Result};
 use bodyhand_hands::{HandRetargeter, PinchSequence};
@@ -22,7 +22,7 @@ pub struct Args {
     #[arg(long)]
     input: Option<PathBuf>,
     #[command(flatten)]
-    source: MotionSource,
+    source: MotionSourceArgs,
     /// Pinch cycles of the synthetic sequence (each about 7 s at 50 Hz).
     #[arg(long, default_value_t = 6)]
     cycles: usize,
@@ -38,7 +38,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let cfg = super::hands::load_config(&robot, a.config.as_deref())?;
     let (frames, label): (Vec<[HandFrame; 2]>, String) = match &a.input {
         Some(p) => {
-            let clip = a.source.load(p).with_context(|| format!("loading {}", p.display()))?;
+            let clip = a.source.source().load(p).with_context(|| format!("loading {}", p.display()))?;
             (clip.frames.iter().map(|f| f.hands).collect(), clip.name)
         }
         None => (

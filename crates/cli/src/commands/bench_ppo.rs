@@ -54,7 +54,8 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         cfg.runner.seed = seed;
         let dir = out.join(format!("seed_{seed}"));
         let ts = Instant::now();
-        let mut runner = Runner::new(cfg)?;
+        let env = bodyhand_tasks::make_env(&cfg.task)?;
+        let mut runner = Runner::new(cfg, env)?;
         let pb = ctx.progress(runner.cfg.runner.max_iterations as u64, &format!("seed {seed}"));
         let outcome = runner.train(&dir, &stop, Some(&pb))?;
         pb.finish_and_clear();

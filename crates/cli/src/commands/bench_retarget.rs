@@ -1,10 +1,11 @@
 //! `bodyhand bench retarget`: body-IK frames/s on one core over a corpus, and output
 //! jitter against the source motion's.
 
-use crate::inputs::{motion_files, MotionSource};
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::Result;
 use bodyhand_calibrate::{calibrate, Mode, PairSet};
+use bodyhand_motion::source::motion_files;
 use bodyhand_retarget::{IkConfig, Retargeter};
 use bodyhand_robot::Robot;
 use serde_json::json;
@@ -38,7 +39,7 @@ pub struct Args {
     #[arg(long)]
     no_hold_at_limits: bool,
     #[command(flatten)]
-    source: MotionSource,
+    source: MotionSourceArgs,
 }
 
 /// CPU seconds the calling thread has used, from /proc/thread-self/stat (10 ms ticks);
@@ -102,8 +103,9 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let mut cpu = Some(0.0f64);
     let (mut root_mm, mut wrist_mm, mut ankle_mm, mut n_wrist, mut n_ankle) = (0.0, 0.0, 0.0, 0usize, 0usize);
     let (mut out_raw, mut out_smooth, mut src_raw, mut src_smooth) = (0.0, 0.0, 0.0, 0.0);
+    let source = a.source.source();
     for f in files {
-        let clip = a.source.load(f)?;
+        let clip = source.load(f)?;
         let t0 = Instant::now();
         let c0 = thread_cpu_s();
         let r = retargeter.retarget(&mut ik, &clip);

@@ -38,8 +38,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         None => {
             let tmp = tempfile::tempdir()?;
             ctx.info("bench sim: building a 5-motion suite (one per regime)");
-            let spec =
-                super::suite::SuiteSpec { per_regime: 1, seed: a.seed ^ 0xBE7C, seconds: 12.0, spare: 2.0, regimes: &[], mirror: false };
+            let spec = bodyhand_pipeline::SuiteSpec {
+                per_regime: 1,
+                seed: a.seed ^ 0xBE7C,
+                seconds: 12.0,
+                spare: 2.0,
+                regimes: &[],
+                mirror: false,
+            };
             let m =
                 super::suite::build_suite(ctx, &a.robot, std::path::Path::new("assets/calibration/ao29_pairs.json"), tmp.path(), &spec)?;
             load_references(&setup.model, setup.hands_cfg.as_ref(), &setup.gate_cfg, tmp.path(), &m)?

@@ -3,7 +3,7 @@
 //! UDP into the runtime, the online command pipeline producing commands and the UDP
 //! command stream as the output.
 
-use crate::commands::teleop::{live_setup, load_calibration, load_config, report_human, robot_safety, run_loop};
+use crate::commands::teleop::{load_calibration, load_config, report_human, robot_safety, run_loop};
 use crate::report::Ctx;
 use anyhow::{bail, Result};
 use bodyhand_calibrate::{calibrate, Mode, PairSet};
@@ -14,6 +14,7 @@ use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::CommandOut;
 use bodyhand_teleop::runtime::CommandSink;
 use bodyhand_teleop::{replay, Authentication, CommandSender, LinkKey, ReplayControl, ReplayOptions};
+use bodyhand_teleop::{LiveOptions, LiveSetup};
 use rand::{RngCore, SeedableRng};
 use serde_json::json;
 use std::net::UdpSocket;
@@ -54,7 +55,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if !(a.seconds.is_finite() && a.seconds >= Regime::GateTransition.min_seconds() && a.seconds <= 600.0) {
         bail!("--seconds {}: must be in [{}, 600]", a.seconds, Regime::GateTransition.min_seconds());
     }
-    let setup = live_setup(&a.robot, a.policy.as_deref(), &a.tracker, None, None, None, None)?;
+    let setup = LiveSetup::load(&a.robot, &LiveOptions { policy: a.policy.as_deref(), tracker: &a.tracker, ..Default::default() })?;
     let robot: Arc<Robot> = setup.robot.clone();
     let mut cfg = load_config(&a.config)?;
     // Stop right after the stream ends so that hold ticks do not dilute the figures.

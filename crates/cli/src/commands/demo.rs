@@ -1,9 +1,9 @@
 //! `bodyhand demo`: every stage that exists, end to end on bundled data, deterministic.
 
-use crate::inputs::{motion_files, MotionSource};
 use crate::report::Ctx;
 use anyhow::{Context, Result};
 use bodyhand_calibrate::{calibrate, Mode, PairSet};
+use bodyhand_motion::source::{motion_files, MotionSource};
 use bodyhand_robot::{hold_pose_check, Robot};
 use serde_json::json;
 use std::path::PathBuf;
@@ -168,7 +168,8 @@ fn curate_step(ctx: &Ctx, robot: &Robot, a: &Args, stages: usize) -> Result<serd
 /// Stages 7 and 8: a small held-out suite with the Residual Off table, then a small
 /// residual trained for a few minutes on a disjoint training corpus and compared.
 fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Value> {
-    use super::suite::{build_suite, SuiteSpec};
+    use super::suite::build_suite;
+    use bodyhand_pipeline::SuiteSpec;
     use bodyhand_plant::eval::{geometry_table, EvalOptions};
     let suite_dir = a.out.join("suite");
     let train_dir = a.out.join("train_corpus");
@@ -213,7 +214,7 @@ fn residual_steps(ctx: &Ctx, a: &Args, stages: usize) -> Result<serde_json::Valu
         &train_dir,
         &SuiteSpec { per_regime: 2, seed: 1234 + a.seed, seconds: a.seconds.max(12.0), spare: 1.0, regimes: &regimes, mirror: true },
     )?;
-    let mut cfg = bodyhand_learn::TrainConfig::load(std::path::Path::new("configs/residual.toml"))?;
+    let mut cfg = bodyhand_policy::TrainConfig::load(std::path::Path::new("configs/residual.toml"))?;
     cfg.task.params.insert("corpus".into(), toml::Value::String(train_dir.display().to_string()));
     cfg.task.params.insert("robot".into(), toml::Value::String(a.robot.display().to_string()));
     cfg.task.num_envs = 32;

@@ -5,89 +5,50 @@
 
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
-use bodyhand_plant::eval::{evaluate, geometry_table, push_recovery_table, tracking_table, Condition, ConditionReport, EvalOptions};
+use bodyhand_plant::eval::{evaluate, geometry_table, push_recovery_table, tracking_table, ConditionReport, EvalOptions};
 use bodyhand_plant::setup::load_setup_with_hands;
 use bodyhand_plant::suite::{load_references, SuiteManifest};
-use bodyhand_plant::training::{TrainedRun, Variant, CONDITIONS, RESIDUAL_OFF};
+use bodyhand_plant::training::{TrainedRun, CONDITIONS, RESIDUAL_OFF};
 
-fn variant_of(name: &str) -> Result<Variant> {
-    match Variant::from_name(name) {
-        Some(v) => Ok(v),
-        None => bail!("unknown condition '{name}' (known: {})", CONDITIONS.join(", ")),
-    }
-}
-
-fn suffix(v: Variant) -> String {
-    if v == Variant::Full {
-        String::new()
-    } else {
-        format!("_{}", v.name().replace('-', "_"))
-    }
-}
-
+use bodyhand_plant::conditions::condition;
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-/// Loads the trained run of each named condition from `<runs>/<name>/` (None for
-/// residual-off, which needs no training); a run trained as another variant than its
-/// folder's name is refused.
-pub fn load_conditions(names: &[String], runs: &std::path::Path, model: &bodyhand_plant::PlantModel) -> Result<Vec<Option<TrainedRun>>> {
-    let evaluated = model.tracker.info().source.clone();
-    let mut learned = Vec::new();
-    for name in names {
-        if name == RESIDUAL_OFF {
-            learned.push(None);
-            continue;
-        }
-        let variant = variant_of(name)?;
-        let dir = runs.join(name);
-        let run = TrainedRun::load(&dir)
-            .with_context(|| format!("condition {name}: train it with configs/residual{}.toml into {}", suffix(variant), dir.display()))?;
-        if run.variant != variant {
-            bail!("{}: trained as {}, not {name}", dir.display(), run.variant.name());
-        }
-        let (o, a) = (
-            bodyhand_plant::observation::dim(&bodyhand_plant::observation::actor_layout(model.body_dof(), model.hand_dof())),
-            model.residual_dim(),
-        );
-        if run.actor.obs_dim != o || run.actor.action_dim != a {
-            bail!(
-                "{}: policy has {} inputs / {} outputs, this robot's residual needs {o} / {a}",
-                dir.display(),
-                run.actor.obs_dim,
-                run.actor.action_dim
-            );
-        }
-        // A residual corrects the tracker it trained with; on another one the comparison
-        // changes two things at once, which can be meant (the tracker's effect) but is
-        // said.
-        let trained = (run.tracker != "reference").then(|| PathBuf::from(&run.tracker));
-        let same = match (&trained, &evaluated) {
-            (Some(a), Some(b)) => a.canonicalize().ok() == b.canonicalize().ok(),
-            (a, b) => a == b,
-        };
-        if !same {
-            eprintln!(
-                "warning: {} trained on tracker {}, evaluated on {}",
-                dir.display(),
-                run.tracker,
-                evaluated.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "reference".into())
-            );
-        }
-        learned.push(Some(run));
+/// The trained runs of the named conditions (`bodyhand_plant::conditions`), with their
+/// warnings printed.
+fn load_conditions(
+    ctx: &Ctx,
+    names: &[String],
+    runs: &std::path::Path,
+    model: &bodyhand_plant::PlantModel,
+) -> Result<Vec<Option<TrainedRun>>> {
+    let loaded = bodyhand_plant::conditions::load_conditions(names, runs, model)?;
+    for w in &loaded.warnings {
+        ctx.info(format!("warning: {w}"));
     }
-    Ok(learned)
+    Ok(loaded.runs)
 }
 
-/// The benchmark condition `name` on `model` (its layout, gate overrides and policy).
-pub fn condition<'a>(model: &bodyhand_plant::PlantModel, name: &str, learned: &'a Option<TrainedRun>) -> Condition<'a> {
-    match learned {
-        None => Condition::residual_off(model),
-        Some(r) => {
-            Condition { name: name.to_string(), layout: r.layout(&model.layout), overrides: r.overrides(), policy: Some(r.actor.as_ref()) }
-        }
+/// Evaluates each named condition on `refs`, with a progress bar per condition.
+fn evaluate_conditions(
+    ctx: &Ctx,
+    model: &bodyhand_plant::PlantModel,
+    refs: &[Arc<bodyhand_plant::PlantReference>],
+    names: &[String],
+    learned: &[Option<TrainedRun>],
+    opt: &EvalOptions,
+) -> Vec<ConditionReport> {
+    let mut reports = Vec::new();
+    for (name, l) in names.iter().zip(learned) {
+        let cond = condition(model, name, l);
+        let pb = ctx.progress((refs.len() * opt.replicas) as u64, name);
+        let r = evaluate(model, refs, &cond, opt, || pb.inc(1));
+        pb.finish_and_clear();
+        ctx.info(format!("  {name}: {} episodes, {} control steps in {:.1} s", r.episodes, r.control_steps, r.wall_s));
+        reports.push(r);
     }
+    reports
 }
 
 /// Evaluates each named condition on `refs`; learned ones load `<runs>/<name>/`.
@@ -99,17 +60,8 @@ pub fn run_conditions(
     runs: &std::path::Path,
     opt: &EvalOptions,
 ) -> Result<Vec<ConditionReport>> {
-    let learned = load_conditions(names, runs, model)?;
-    let mut reports = Vec::new();
-    for (name, l) in names.iter().zip(&learned) {
-        let cond = condition(model, name, l);
-        let pb = ctx.progress((refs.len() * opt.replicas) as u64, name);
-        let r = evaluate(model, refs, &cond, opt, || pb.inc(1));
-        pb.finish_and_clear();
-        ctx.info(format!("  {name}: {} episodes, {} control steps in {:.1} s", r.episodes, r.control_steps, r.wall_s));
-        reports.push(r);
-    }
-    Ok(reports)
+    let learned = load_conditions(ctx, names, runs, model)?;
+    Ok(evaluate_conditions(ctx, model, refs, names, &learned, opt))
 }
 
 /// One episode of the suite (replica 0 of motion `motion`) replayed under every named
@@ -119,34 +71,13 @@ struct EpisodeReplay<'a> {
     reference: &'a Arc<bodyhand_plant::PlantReference>,
     motion: usize,
     names: &'a [String],
-    runs: &'a std::path::Path,
+    learned: &'a [Option<TrainedRun>],
     opt: &'a EvalOptions,
 }
 
 impl EpisodeReplay<'_> {
-    /// `visit` sees (condition index, name, environment, the root kick before this step)
-    /// after the reset and after every step.
-    fn run(&self, mut visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv, Option<&[f64; 6]>)) -> Result<()> {
-        use bodyhand_plant::env::PlantEnv;
-        use bodyhand_plant::eval::{replica_seed, run_episode};
-        let (model, opt) = (self.model, self.opt);
-        let learned = load_conditions(self.names, self.runs, model)?;
-        for (k, (name, l)) in self.names.iter().zip(&learned).enumerate() {
-            let cond = condition(model, name, l);
-            let mut m = model.clone();
-            m.layout = cond.layout.clone();
-            m.cfg.max_episode_steps = usize::MAX;
-            let mut env = PlantEnv::new(Arc::new(m), self.reference.clone());
-            env.set_overrides(cond.overrides);
-            env.corrupt_observations = opt.randomize;
-            let (mut obs, mut u) = (vec![0f32; env.actor_dim()], vec![0f32; model.residual_dim()]);
-            let mut scratch = cond.policy.map(|p| p.scratch());
-            let policy = cond.policy.zip(scratch.as_mut());
-            let seed = replica_seed(opt.seed, self.motion, 0);
-            run_episode(&mut env, self.reference.clone(), seed, opt.into(), policy, &mut obs, &mut u, |env, kick| {
-                visit(k, name, env, kick)
-            });
-        }
+    fn run(&self, visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv, Option<&[f64; 6]>)) -> Result<()> {
+        bodyhand_plant::conditions::replay_episode(self.model, self.reference, self.motion, self.names, self.learned, self.opt, visit);
         Ok(())
     }
 
@@ -319,9 +250,10 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         ),
         None => (a.record.is_some() || a.trace.is_some()).then_some(0),
     };
-    let reports = run_conditions(ctx, &model, &refs, &names, &a.runs, &opt)?;
+    let learned = load_conditions(ctx, &names, &a.runs, &model)?;
+    let reports = evaluate_conditions(ctx, &model, &refs, &names, &learned, &opt);
     let replay =
-        record_index.map(|i| EpisodeReplay { model: &model, reference: &refs[i], motion: i, names: &names, runs: &a.runs, opt: &opt });
+        record_index.map(|i| EpisodeReplay { model: &model, reference: &refs[i], motion: i, names: &names, learned: &learned, opt: &opt });
     let recording = match (&a.record, &replay) {
         (Some(path), Some(r)) => {
             let frames = r.record(path)?;

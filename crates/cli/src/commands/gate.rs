@@ -2,12 +2,13 @@
 //! 50 Hz — summary statistics of m^M and m^L, optionally a PNG of both over time and a
 //! per-frame JSON of multipliers, raw scores and features.
 
-use crate::inputs::{corpus_labels, MotionSource};
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_coordination::timeline_plot::plot_gate_timeline;
 use bodyhand_coordination::{gate_clip, GateConfig, GateOutput, GATE_FPS};
 use bodyhand_motion::canonical::HumanClip;
+use bodyhand_motion::source::corpus_labels;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -28,7 +29,7 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     #[command(flatten)]
-    source: MotionSource,
+    source: MotionSourceArgs,
 }
 
 fn check_finite(clip: &HumanClip, path: &Path) -> Result<()> {
@@ -73,7 +74,7 @@ fn regime_of(clip: &HumanClip, path: &Path) -> Option<String> {
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let cfg = GateConfig::load(&a.config)?;
-    let clip = a.source.load(&a.clip)?;
+    let clip = a.source.source().load(&a.clip)?;
     if clip.frames.is_empty() {
         bail!("{}: the clip has no frames", a.clip.display());
     }

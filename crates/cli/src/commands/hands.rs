@@ -2,7 +2,7 @@
 //! (the profile's `hand_joints`, 32 for ao29) and how well they keep the human's
 //! thumb–fingertip geometry.
 
-use crate::inputs::MotionSource;
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_hands::{BimanualRetargeter, ClipMetrics, HandsConfig, MetricsAccumulator, StepReport};
@@ -27,7 +27,7 @@ pub struct Args {
     #[arg(long, visible_alias = "hands-config")]
     config: Option<PathBuf>,
     #[command(flatten)]
-    source: MotionSource,
+    source: MotionSourceArgs,
 }
 
 /// One frame whose keypoints could not be retargeted (the previous targets were held).
@@ -106,7 +106,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         bail!("{}: the profile has no [hands]; nothing to retarget", a.robot.display());
     }
     let cfg = load_config(&robot, a.config.as_deref())?;
-    let clip = a.source.load(&a.input)?;
+    let clip = a.source.source().load(&a.input)?;
     if clip.frames.is_empty() {
         bail!("{}: the clip has no frames", a.input.display());
     }

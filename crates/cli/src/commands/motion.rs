@@ -2,13 +2,14 @@
 //! parameter files, canonical clips). Each subcommand is one variant of [`Cmd`]; the
 //! synthesizer's `synth` / `synth-corpus` live in motion_synth.rs.
 
-use crate::inputs::MotionSource;
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_motion::bvh::Bvh;
 use bodyhand_motion::canonical::HumanClip;
 use bodyhand_motion::clipfile::{is_clip_file, load_clip, save_clip};
 use bodyhand_motion::rig::{UpAxisChoice, FINGERS};
+use bodyhand_motion::source::MotionSource;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -30,7 +31,7 @@ enum Cmd {
         #[arg(long)]
         explain: bool,
         #[command(flatten)]
-        source: MotionSource,
+        source: MotionSourceArgs,
     },
     /// Write the rig mapping a BVH file gets (built from its joint names and tree) as a
     /// mapping TOML to correct and pass back with --mapping.
@@ -39,7 +40,7 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
         #[command(flatten)]
-        source: MotionSource,
+        source: MotionSourceArgs,
     },
     /// Convert a motion file to a canonical clip (.hclip binary, or .clip.json).
     Convert {
@@ -47,7 +48,7 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
         #[command(flatten)]
-        source: MotionSource,
+        source: MotionSourceArgs,
         /// Resample to this frame rate (slerp for rotations).
         #[arg(long)]
         fps: Option<f64>,
@@ -69,12 +70,12 @@ enum Cmd {
 
 pub fn run(ctx: &Ctx, args: Args) -> Result<()> {
     match args.cmd {
-        Cmd::Inspect { file, explain, source } => inspect(ctx, &file, &source, explain),
-        Cmd::MapRig { file, out, source } => map_rig(ctx, &file, &out, &source),
+        Cmd::Inspect { file, explain, source } => inspect(ctx, &file, &source.source(), explain),
+        Cmd::MapRig { file, out, source } => map_rig(ctx, &file, &out, &source.source()),
         Cmd::Synth(a) => super::motion_synth::run_synth(ctx, a),
         Cmd::SynthCorpus(a) => super::motion_synth::run_synth_corpus(ctx, a),
         Cmd::Convert { input, out, source, fps, mirror, start, end } => {
-            let (mut clip, _) = load_any(&input, &source)?;
+            let (mut clip, _) = load_any(&input, &source.source())?;
             if start.is_some() || end.is_some() {
                 clip = bodyhand_motion::ops::trim(&clip, start.unwrap_or(0.0), end.unwrap_or(clip.duration()))?;
             }

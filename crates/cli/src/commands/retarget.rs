@@ -1,10 +1,11 @@
 //! `bodyhand retarget`: canonical clips -> robot motion on all cores (resumable), and
 //! `--compare scalar,triaxial`, Table I (design.md §6.5) on the same clips.
 
-use crate::inputs::{corpus_labels, motion_files, MotionSource};
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_calibrate::{calibrate, Calibration, Mode, PairSet};
+use bodyhand_motion::source::{corpus_labels, motion_files, MotionSource};
 use bodyhand_retarget::shard::{merge_manifests, Shard};
 use bodyhand_retarget::{retarget_batch_shard, Export, IkConfig, Manifest, Retargeter};
 use bodyhand_robot::Robot;
@@ -50,7 +51,7 @@ pub struct Args {
     #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u16).range(1..=24))]
     strip_frames: u16,
     #[command(flatten)]
-    source: MotionSource,
+    source: MotionSourceArgs,
 }
 
 /// Draws the strip of every clip in `m` (read back from `out`): into `strip` itself for a
@@ -143,7 +144,7 @@ pub fn run_batch_labelled(
         exports,
         shard,
         |p| {
-            let mut clip = source.load(p).map_err(|e| crate::inputs::error_line(&e))?;
+            let mut clip = source.load(p).map_err(|e| bodyhand_fileio::error_line(&e))?;
             if clip.regime.is_none() {
                 let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
                 clip.regime = labels.get(stem).cloned();
@@ -214,7 +215,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             let cal = calibrate(&robot, &pairs, *mode, &a.pairs)?;
             let dir = a.out.join(name);
             bodyhand_fileio::write_json_atomic(&dir.join("calibration.json"), &cal)?;
-            let m = run_batch(ctx, &robot, &cal, &files, &input_dir, &a.source, &dir, &a.export, name)?;
+            let m = run_batch(ctx, &robot, &cal, &files, &input_dir, &a.source.source(), &dir, &a.export, name)?;
             if m.clips.is_empty() {
                 bail!("no clip could be retargeted with the {name} calibration");
             }
@@ -238,7 +239,7 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         return Ok(());
     }
     let cal = calibration.expect("loaded above when not comparing");
-    let m = run_batch_shard(ctx, &robot, &cal, &files, &input_dir, &a.source, &a.out, &a.export, a.shard, "retarget")?;
+    let m = run_batch_shard(ctx, &robot, &cal, &files, &input_dir, &a.source.source(), &a.out, &a.export, a.shard, "retarget")?;
     let mut v = summary(&m);
     if let Some(strip) = &a.strip {
         let written = draw_strips(&robot, &m, &a.out, strip, a.input.is_file(), a.strip_frames as usize)?;

@@ -6,22 +6,19 @@
 //! `--allow-unauthenticated`; engage / disengage / e-stop come from the operator's
 //! packets or, on the runtime's side, SIGUSR1 / SIGUSR2 / SIGQUIT (Ctrl-\).
 
-use crate::inputs::MotionSource;
+use crate::motion_args::MotionSourceArgs;
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_calibrate::Calibration;
-use bodyhand_coordination::GateConfig;
 use bodyhand_curate::CurateConfig;
-use bodyhand_hands::HandsConfig;
-use bodyhand_plant::control::{ReferenceWindow, ResidualPolicy};
+use bodyhand_plant::control::ReferenceWindow;
 use bodyhand_plant::metrics::FrameErrors;
-use bodyhand_plant::training::TrainedRun;
-use bodyhand_plant::{LivePlant, LiveReference, PlantConfig, PlantModel};
+use bodyhand_plant::LivePlant;
 use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport, Transition};
 use bodyhand_teleop::{
-    replay, Authentication, ControlledSource, LinkKey, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink,
+    replay, Authentication, LinkKey, LiveOptions, LiveSetup, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink,
     TeleopConfig, CONTROL_DT,
 };
 use serde_json::json;
@@ -144,7 +141,7 @@ pub struct ReplayArgs {
     #[arg(long, value_enum, default_value = "engaged")]
     mode: ModeArg,
     #[command(flatten)]
-    source: MotionSource,
+    source: MotionSourceArgs,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -219,7 +216,7 @@ fn run_replay(ctx: &Ctx, a: ReplayArgs) -> Result<()> {
         key,
     };
     opts.validate()?;
-    let clip = a.source.load(&a.clip)?;
+    let clip = a.source.source().load(&a.clip)?;
     if clip.frames.is_empty() {
         bail!("{}: the clip has no frames", a.clip.display());
     }
@@ -432,109 +429,6 @@ pub fn report_human(r: &RuntimeReport) -> String {
     )
 }
 
-/// Where a configuration came from, for the `--json` summary.
-fn provenance(path: &Option<PathBuf>) -> serde_json::Value {
-    match path {
-        Some(p) => json!(p.display().to_string()),
-        None => json!("built-in defaults"),
-    }
-}
-
-/// Everything the live controller is built from: the robot, its plant model (tracker,
-/// merge layout of the policy's variant), the configurations and where each came from,
-/// and the policy.
-pub struct LiveSetup {
-    pub robot: Arc<Robot>,
-    pub model: PlantModel,
-    /// None for a hand-less robot.
-    pub hands_cfg: Option<HandsConfig>,
-    pub gate_cfg: GateConfig,
-    pub run: Option<TrainedRun>,
-    pub plant_config: Option<PathBuf>,
-    pub gate_config: Option<PathBuf>,
-    pub hands_config: Option<PathBuf>,
-    /// The curation settings the live floor alignment uses, and their file; None: the
-    /// built-in ones.
-    pub curate: Option<(PathBuf, CurateConfig)>,
-}
-
-/// Resolves the live setup: explicit flags first, then the policy run's own
-/// configurations, then the built-in defaults; a named file that does not exist is an
-/// error.
-#[allow(clippy::too_many_arguments)]
-pub fn live_setup(
-    robot: &Path,
-    policy: Option<&Path>,
-    tracker: &str,
-    plant_config: Option<&Path>,
-    gate_config: Option<&Path>,
-    hands_config: Option<&Path>,
-    harness: Option<f64>,
-) -> Result<LiveSetup> {
-    let robot = Arc::new(Robot::load(robot)?);
-    let run = policy.map(TrainedRun::load).transpose()?;
-    let plant_config = plant_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.plant_config.clone()));
-    let gate_config = gate_config.map(Path::to_path_buf).or_else(|| run.as_ref().and_then(|r| r.gate_config.clone()));
-    let mut plant_cfg = match &plant_config {
-        Some(p) => PlantConfig::load(p)?,
-        None => PlantConfig::default(),
-    };
-    if let Some(h) = harness {
-        if !(h >= 0.0 && h.is_finite()) {
-            bail!("--harness must be a non-negative number, got {h}");
-        }
-        plant_cfg.harness.strength = h;
-    }
-    let gate_cfg = match &gate_config {
-        Some(p) => GateConfig::load(p)?,
-        None => GateConfig::default(),
-    };
-    let hands_cfg = bodyhand_plant::setup::hands_config(&robot, hands_config)?;
-    let hands_config = hands_cfg.as_ref().map(|_| hands_config.map(Path::to_path_buf).unwrap_or_else(|| robot.hands_config.clone()));
-    let mut model = PlantModel::new(robot.clone(), hands_cfg.as_ref(), plant_cfg)?
-        .with_tracker(bodyhand_plant::control::tracker::load(tracker, &robot)?);
-    if let Some(r) = &run {
-        model.layout = r.layout(&model.layout);
-    }
-    Ok(LiveSetup { robot, model, hands_cfg, gate_cfg, run, plant_config, gate_config, hands_config, curate: None })
-}
-
-impl LiveSetup {
-    /// Aligns the live reference to the floor with the settings of `cfg` (loaded from
-    /// `path`) instead of curation's built-in ones.
-    pub fn with_curate_config(mut self, path: &Path, cfg: CurateConfig) -> LiveSetup {
-        self.curate = Some((path.to_path_buf(), cfg.for_robot(&self.robot)));
-        self
-    }
-
-    /// The live command source for `calibration`: the reference builder, the controller
-    /// (with the run's constant gates where its variant fixes them) and the policy.
-    pub fn source(&self, calibration: &Calibration) -> Result<ControlledSource> {
-        let mut reference = LiveReference::new(self.robot.clone(), calibration, self.hands_cfg.as_ref(), &self.gate_cfg)?;
-        if let Some((_, c)) = &self.curate {
-            reference.set_floor_alignment(Some((&c.robot, &c.align)));
-        }
-        let mut controller = self.model.controller();
-        controller.gate_override = self.run.as_ref().and_then(|r| r.overrides().action);
-        let policy = self.run.as_ref().map(|r| ResidualPolicy::new(r.actor.clone()));
-        ControlledSource::new(reference, controller, policy)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", self.run.as_ref().map(|r| r.dir.display().to_string()).unwrap_or_default()))
-    }
-
-    /// The `--json` fields naming what ran.
-    pub fn describe(&self) -> serde_json::Value {
-        json!({
-            "tracker": self.model.tracker.info(),
-            "harness_strength": self.model.cfg.harness.strength,
-            "policy": self.run.as_ref().map(|r| json!({"dir": r.dir.display().to_string(), "variant": r.variant.name()})),
-            "plant_config": provenance(&self.plant_config),
-            "gate_config": provenance(&self.gate_config),
-            "hands_config": self.hands_config.as_ref().map(|p| p.display().to_string()),
-            "curate_config": self.curate.as_ref().map(|(p, _)| p.display().to_string()),
-        })
-    }
-}
-
 fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     let listen = parse_udp("--listen", a.listen.as_deref().unwrap_or_default())?;
     if let Some(d) = a.duration {
@@ -554,14 +448,16 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
     let auth = link_authentication(ctx, a.link_key.as_deref(), a.allow_unauthenticated)?;
     let calib = a.calib.as_deref().context("--calib is required (a calibration JSON from `bodyhand calibrate`)")?;
     let calibration = load_calibration(calib)?;
-    let setup = live_setup(
+    let setup = LiveSetup::load(
         &a.robot,
-        a.policy.as_deref(),
-        &a.tracker,
-        a.plant_config.as_deref(),
-        a.gate_config.as_deref(),
-        a.hands_config.as_deref(),
-        a.harness,
+        &LiveOptions {
+            policy: a.policy.as_deref(),
+            tracker: &a.tracker,
+            plant_config: a.plant_config.as_deref(),
+            gate_config: a.gate_config.as_deref(),
+            hands_config: a.hands_config.as_deref(),
+            harness: a.harness,
+        },
     )?;
     let setup = match curate {
         Some((p, c)) => setup.with_curate_config(p, c),
@@ -572,8 +468,8 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             "[teleop] residual {} ({}), with its run's configurations: plant {}, gate {}",
             r.dir.display(),
             r.variant.name(),
-            provenance(&setup.plant_config),
-            provenance(&setup.gate_config)
+            bodyhand_teleop::setup::provenance(&setup.plant_config),
+            bodyhand_teleop::setup::provenance(&setup.gate_config)
         ));
     }
     let robot = setup.robot.clone();

@@ -1,10 +1,12 @@
-//! `bodyhand train`: PPO on a registered task (bodyhand-learn). The config defaults to
+//! `bodyhand train`: PPO (bodyhand-learn) on a task of the registry (bodyhand-tasks). The config defaults to
 //! `configs/<task>.toml`; `--resume DIR` continues the run checkpointed in DIR.
 //! Ctrl-C finishes the current iteration, writes a checkpoint and the policy, and exits.
 
 use crate::report::Ctx;
 use anyhow::{bail, Context, Result};
 use bodyhand_learn::{runner, Outcome, Runner, TrainConfig};
+use bodyhand_policy::{Env, StepBuffers};
+use bodyhand_tasks::Task;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -64,65 +66,63 @@ pub fn install_stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// The environment of `cfg`'s task: the plant's residual or tracker task, or the learn
-/// registry's.
-/// For the residual task the constant gates of its training corpus are written to `out`.
-/// Also returns figures measured while building it (the tracker task's raw physics rate).
-fn make_env(
-    ctx: &Ctx,
-    cfg: &TrainConfig,
-    out: &Path,
-) -> Result<(Box<dyn bodyhand_learn::Env>, serde_json::Map<String, serde_json::Value>)> {
+/// The environment of `cfg`'s task, from the task registry (bodyhand-tasks). For the
+/// plant's tasks the run folder `out` keeps the configurations it trains with (eval and
+/// teleop --policy use them), and the residual task's constant gates of its corpus. Also
+/// returns figures measured while building it (the tracker task's raw physics rate).
+fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<(Box<dyn Env>, serde_json::Map<String, serde_json::Value>)> {
     let mut extra = serde_json::Map::new();
-    if cfg.task.name == bodyhand_plant::training::TASK {
-        ctx.info("residual: loading the training corpus (generators and gates run once per clip)");
-        let task = bodyhand_plant::training::make_residual_task(&cfg.task)?;
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        bodyhand_fileio::write_json_atomic(&out.join("constant_gates.json"), &task.constant_gates)?;
-        // The run keeps the configurations it trains with: eval and teleop --policy use them.
-        bodyhand_plant::training::write_run_configs(out, &task.setup)?;
-        ctx.info(format!(
-            "residual: {} clips, {} frames, variant {}; constant gates m^M {:.4} m^L {:.4}, reward gates {:.4} / {:.4} / {:.4}",
-            task.references.len(),
-            task.constant_gates.frames,
-            task.task.variant.name(),
-            task.constant_gates.action_manip,
-            task.constant_gates.action_loco,
-            task.constant_gates.interhand_tips,
-            task.constant_gates.inter_wrist,
-            task.constant_gates.wrist_dir_far
-        ));
-        return Ok((Box::new(task.env), extra));
+    if cfg.task.name != "cartpole" {
+        ctx.info(format!("{}: loading the training corpus", cfg.task.name));
     }
-    if cfg.task.name == bodyhand_plant::tracker_task::TASK {
-        ctx.info("tracker: loading the training corpus");
-        let task = bodyhand_plant::tracker_task::make_tracker_task(&cfg.task)?;
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-        bodyhand_plant::training::write_run_configs(out, &task.setup)?;
-        ctx.info(format!(
-            "tracker: {} clips, {} frames; harness h_max from {} (zero share {}), pushes {}",
-            task.clips,
-            task.frames,
-            task.task.harness.initial_max,
-            task.task.harness.zero_share,
-            if task.task.pushes.enabled { "on" } else { "off" }
-        ));
-        // The physical limit of this run's stepping, on copies of its first states.
-        let mut env = task.env;
-        let mut buf = bodyhand_learn::StepBuffers::new(bodyhand_learn::Env::spec(&env));
-        bodyhand_learn::Env::reset(&mut env, cfg.runner.seed, false, &mut buf);
-        let raw = env.raw_mj_steps_per_s(2.0);
-        let substeps = task.setup.model.cfg.substeps;
-        ctx.info(format!(
-            "tracker: raw mj_step {raw:.0}/s on {} threads (physical limit {:.0} env steps/s)",
-            rayon::current_num_threads(),
-            raw / substeps as f64
-        ));
-        extra.insert("raw_mj_steps_per_s".into(), json!(raw));
-        extra.insert("physical_limit_env_steps_per_s".into(), json!(raw / substeps as f64));
-        return Ok((Box::new(env), extra));
-    }
-    Ok((bodyhand_learn::tasks::make_env(&cfg.task)?, extra))
+    let env: Box<dyn Env> = match bodyhand_tasks::make_task(&cfg.task)? {
+        Task::CartPole(env) => env,
+        Task::Residual(task) => {
+            std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+            bodyhand_fileio::write_json_atomic(&out.join("constant_gates.json"), &task.constant_gates)?;
+            bodyhand_plant::training::write_run_configs(out, &task.setup)?;
+            let g = &task.constant_gates;
+            ctx.info(format!(
+                "residual: {} clips, {} frames, variant {}; constant gates m^M {:.4} m^L {:.4}, reward gates {:.4} / {:.4} / {:.4}",
+                task.references.len(),
+                g.frames,
+                task.task.variant.name(),
+                g.action_manip,
+                g.action_loco,
+                g.interhand_tips,
+                g.inter_wrist,
+                g.wrist_dir_far
+            ));
+            Box::new(task.env)
+        }
+        Task::Tracker(task) => {
+            std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+            bodyhand_plant::training::write_run_configs(out, &task.setup)?;
+            ctx.info(format!(
+                "tracker: {} clips, {} frames; harness h_max from {} (zero share {}), pushes {}",
+                task.clips,
+                task.frames,
+                task.task.harness.initial_max,
+                task.task.harness.zero_share,
+                if task.task.pushes.enabled { "on" } else { "off" }
+            ));
+            // The physical limit of this run's stepping, on copies of its first states.
+            let substeps = task.setup.model.cfg.substeps;
+            let mut env = task.env;
+            let mut buf = StepBuffers::new(env.spec());
+            env.reset(cfg.runner.seed, false, &mut buf);
+            let raw = env.raw_mj_steps_per_s(2.0);
+            ctx.info(format!(
+                "tracker: raw mj_step {raw:.0}/s on {} threads (physical limit {:.0} env steps/s)",
+                rayon::current_num_threads(),
+                raw / substeps as f64
+            ));
+            extra.insert("raw_mj_steps_per_s".into(), json!(raw));
+            extra.insert("physical_limit_env_steps_per_s".into(), json!(raw / substeps as f64));
+            Box::new(env)
+        }
+    };
+    Ok((env, extra))
 }
 
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {

@@ -109,9 +109,7 @@ fn chains_cover_all_sixteen_joints_and_couple_the_dips() {
         q[pip] = 1.0;
         kin.write_qpos(&q, &mut qpos);
         let m = &robot.model;
-        let dip = m
-            .name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, &format!("{}_index_dip", &hand.side[..1]))
-            .unwrap();
+        let dip = m.name_to_id(bodyhand_robot::mj::MjtObjBase::mjOBJ_JOINT, &format!("{}_index_dip", &hand.side[..1])).unwrap();
         assert!((qpos[m.jnt_qposadr()[dip] as usize] - 0.7).abs() < 1e-12, "dip = 0.7 pip");
     }
 }

@@ -63,10 +63,7 @@ fn three_finger_kinematics_match_mujoco_with_both_kinds_of_coupling() {
             }
         }
         // the coupled distal joints follow their sources
-        let jid = |n: &str| {
-            r.model.jnt_qposadr()[r.model.name_to_id(bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase::mjOBJ_JOINT, n).unwrap()]
-                as usize
-        };
+        let jid = |n: &str| r.model.jnt_qposadr()[r.model.name_to_id(bodyhand_robot::mj::MjtObjBase::mjOBJ_JOINT, n).unwrap()] as usize;
         let s = &h.side[..1];
         assert!((qpos[jid(&format!("{s}index_dip"))] - 0.8 * q[3]).abs() < 1e-12);
         assert!((qpos[jid(&format!("{s}middle_dip"))] - q[5]).abs() < 1e-12);
@@ -105,7 +102,9 @@ fn three_finger_hands_retarget_with_their_own_vector_set() {
         let pinch_gap = thumb_index_gap(&rt);
         assert!(pinch_gap < 0.6 * open_gap, "{} hand: thumb-index gap {pinch_gap:.4} m pinched vs {open_gap:.4} m open", rt.side());
     }
-    // both hands through the bimanual retargeter fill the 12 hand joints
+    // Both hands through the bimanual retargeter fill the 12 hand joints, left hand first,
+    // each with what its own retargeter makes of the same frame, and a fist is not the
+    // open hand.
     let mut bi = BimanualRetargeter::new(&r, &cfg).unwrap();
     assert_eq!(bi.ndof(), 12);
     let frames = [
@@ -113,9 +112,19 @@ fn three_finger_hands_retarget_with_their_own_vector_set() {
         HumanHandModel::adult(true, 1.0).frame(&HumanHandPose::fist(), [0.0; 3], &IDENTITY),
     ];
     let mut out = vec![0.0; 12];
-    let mut reports = vec![bi.hands[0].step(&frames[0]); 2];
+    let mut reports = vec![HandRetargeter::new(&r, 0, &cfg).unwrap().step(&frames[0]); 2];
     bi.step(&frames, &mut out, &mut reports);
-    assert!(out.iter().all(|v| v.is_finite()));
+    for (i, right) in [(0usize, false), (1, true)] {
+        let mut alone = HandRetargeter::new(&r, i, &cfg).unwrap();
+        let rest = alone.output().to_vec();
+        alone.step(&frames[i]);
+        assert_eq!(&out[6 * i..6 * (i + 1)], alone.output(), "hand {i}: the bimanual output is its retargeter's");
+        let open = HumanHandModel::adult(right, 1.0).frame(&HumanHandPose::open(), [0.0; 3], &IDENTITY);
+        let mut opened = HandRetargeter::new(&r, i, &cfg).unwrap();
+        opened.step(&open);
+        let closing = alone.output().iter().zip(opened.output()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(closing > 0.3, "hand {i}: fist and open hand differ by {closing:.3} rad at most (rest {rest:?})");
+    }
 }
 
 #[test]

@@ -1,9 +1,9 @@
 //! Helpers shared by the inference tests: small ONNX graphs built from the prost types
-//! in `bodyhand_learn::onnx`, and the evaluator run row by row. (ONNX Runtime, the
+//! in `bodyhand_policy::onnx`, and the evaluator run row by row. (ONNX Runtime, the
 //! reference implementation, checks the evaluator from Python: python/tests/test_onnx.py.)
 #![allow(dead_code)]
 
-use bodyhand_learn::onnx::*;
+use bodyhand_policy::onnx::*;
 
 pub enum Dim {
     Param(&'static str),
@@ -85,7 +85,7 @@ pub fn model(
 }
 
 /// Every row of `obs` through the deployment evaluator, one call per row.
-pub fn deployed_run(actor: &bodyhand_learn::inference::DeployedActor, obs: &[f32]) -> Vec<f32> {
+pub fn deployed_run(actor: &bodyhand_policy::inference::DeployedActor, obs: &[f32]) -> Vec<f32> {
     let mut scratch = actor.scratch();
     let mut out = vec![0.0; actor.action_dim];
     let mut all = Vec::new();

@@ -1,8 +1,8 @@
 //! `base` chains in training configs: a curriculum of many stages, each file naming the one
 //! before it, resolves with the last word winning; a chain that loops is refused by name.
 
-use bodyhand_learn::config::ConfigError;
 use bodyhand_learn::TrainConfig;
+use bodyhand_policy::config::ConfigError;
 use std::path::{Path, PathBuf};
 
 fn cartpole() -> PathBuf {

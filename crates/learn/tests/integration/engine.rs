@@ -2,7 +2,18 @@
 //! differences, bit-exact resume, ONNX export against the training model, and learning progress.
 
 use bodyhand_learn::actor_critic::{tensor, to_vec, ActorCritic, Mlp};
-use bodyhand_learn::{Outcome, Runner, TrainConfig};
+use bodyhand_learn::{Outcome, Runner, RunnerError, TrainConfig};
+
+/// A runner on the registry's environment for `cfg`'s task (cart-pole here).
+fn runner(cfg: TrainConfig) -> Result<Runner, RunnerError> {
+    let env = bodyhand_tasks::make_env(&cfg.task).expect("the cart-pole task builds");
+    Runner::new(cfg, env)
+}
+
+/// The run in `dir` resumed on the registry's environment.
+fn resume(dir: &std::path::Path, cfg: Option<TrainConfig>) -> Result<Runner, RunnerError> {
+    Runner::resume_with(dir, cfg, |c| Ok(bodyhand_tasks::make_env(&c.task)?))
+}
 use burn::module::Param;
 use burn::nn::Linear;
 use burn::tensor::{DType, Device, Tensor};
@@ -108,7 +119,7 @@ fn objective(net: &ActorCritic, b: &Batch, device: &Device) -> Tensor<1> {
 fn actor_critic_gradients_match_finite_differences() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let device = Device::flex().autodiff();
-    let cfg = bodyhand_learn::config::PolicyConfig {
+    let cfg = bodyhand_policy::config::PolicyConfig {
         actor_hidden_dims: vec![7, 5],
         critic_hidden_dims: vec![6],
         init_noise_std: 0.7,
@@ -168,14 +179,14 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
     let mut cfg = cartpole_config(16, 16, total);
     cfg.runner.save_interval = 2;
 
-    let mut whole = Runner::new(cfg.clone()).unwrap();
+    let mut whole = runner(cfg.clone()).unwrap();
     assert_eq!(whole.train(&dir.path().join("whole"), &never, None).unwrap(), Outcome::Finished);
 
     // The first part stops at iteration 3 the way Ctrl-C stops it: stop flag raised,
     // checkpoint written, process gone.
     let part_dir = dir.path().join("part");
     {
-        let mut first = Runner::new(cfg.clone()).unwrap();
+        let mut first = runner(cfg.clone()).unwrap();
         for _ in 0..3 {
             first.iterate();
         }
@@ -183,7 +194,7 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
         assert_eq!(first.train(&part_dir, &stop, None).unwrap(), Outcome::Interrupted);
         assert_eq!(first.iteration, 3);
     }
-    let mut resumed = Runner::resume(&part_dir, None).unwrap();
+    let mut resumed = resume(&part_dir, None).unwrap();
     assert_eq!(resumed.iteration, 3);
     assert_eq!(resumed.train(&part_dir, &never, None).unwrap(), Outcome::Finished);
     assert_eq!(resumed.iteration, total);
@@ -198,7 +209,7 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
     let ret = |r: &Runner| r.log.iter().map(|l| (l.env_steps, l.mean_return.to_bits(), l.kl.to_bits())).collect::<Vec<_>>();
     assert_eq!(ret(&whole), ret(&resumed));
     // And training actually changed the weights.
-    let init = Runner::new(cfg).unwrap().flat_parameters();
+    let init = runner(cfg).unwrap().flat_parameters();
     let moved = a.iter().zip(&init).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     assert!(moved > 1e-3, "weights barely moved ({moved:e})");
     eprintln!("resume: worst weight difference {worst:e}, weights moved by up to {moved:.3}");
@@ -206,7 +217,7 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
     // A checkpoint from another config is refused with a clear error.
     let mut other = cartpole_config(8, 16, total);
     other.runner.save_interval = 2;
-    let err = Runner::resume(&part_dir, Some(other)).err().expect("mismatched config must fail");
+    let err = resume(&part_dir, Some(other)).err().expect("mismatched config must fail");
     assert!(format!("{err:#}").contains("differs"), "{err:#}");
 }
 
@@ -219,14 +230,14 @@ fn warm_start_continues_from_another_runs_networks() {
     let never = AtomicBool::new(false);
     let mut cfg = cartpole_config(16, 16, 4);
     cfg.runner.save_interval = 2;
-    let mut first = Runner::new(cfg.clone()).unwrap();
+    let mut first = runner(cfg.clone()).unwrap();
     first.train(&dir.path().join("first"), &never, None).unwrap();
 
     let mut next_cfg = cfg.clone();
     next_cfg.runner.init_from = Some(dir.path().join("first"));
     next_cfg.runner.seed = 99;
     next_cfg.algorithm.learning_rate *= 0.5;
-    let mut next = Runner::new(next_cfg.clone()).unwrap();
+    let mut next = runner(next_cfg.clone()).unwrap();
     assert_eq!(next.iteration, 0);
     assert_eq!(next.env_steps, 0);
     assert_eq!(next.flat_parameters(), first.flat_parameters());
@@ -237,13 +248,13 @@ fn warm_start_continues_from_another_runs_networks() {
     assert_eq!(next.ppo.learning_rate, next_cfg.algorithm.learning_rate);
     let obs: Vec<f32> = (0..next.spec.obs_dim).map(|k| 0.1 * k as f32 - 0.2).collect();
     assert_eq!(next.act_deterministic(&obs), first.act_deterministic(&obs));
-    let cold = Runner::new(cfg.clone()).unwrap();
+    let cold = runner(cfg.clone()).unwrap();
     assert_ne!(cold.flat_parameters(), first.flat_parameters(), "the warm start is not the initialization");
     next.train(&dir.path().join("next"), &never, None).unwrap();
     assert_ne!(next.flat_parameters(), first.flat_parameters(), "it trains on");
     // Resuming the warm-started run needs its own checkpoint only.
     std::fs::remove_dir_all(dir.path().join("first")).unwrap();
-    let resumed = Runner::resume(&dir.path().join("next"), None).unwrap();
+    let resumed = resume(&dir.path().join("next"), None).unwrap();
     assert_eq!(resumed.flat_parameters(), next.flat_parameters());
 
     // With a noise restart the actor's weights are the other run's and every action's
@@ -251,7 +262,7 @@ fn warm_start_continues_from_another_runs_networks() {
     let mut quiet = cfg.clone();
     quiet.runner.init_from = Some(dir.path().join("next"));
     quiet.runner.warm_start_noise_std = Some(0.2);
-    let quiet = Runner::new(quiet).unwrap();
+    let quiet = runner(quiet).unwrap();
     assert_eq!(quiet.act_deterministic(&obs), resumed.act_deterministic(&obs));
     let stds = quiet.ppo.net.std();
     assert!(stds.iter().all(|s| (s - 0.2).abs() < 1e-6), "{stds:?}");
@@ -266,7 +277,7 @@ fn warm_start_continues_from_another_runs_networks() {
     let mut other = cfg.clone();
     other.policy.actor_hidden_dims = vec![8];
     other.runner.init_from = Some(dir.path().join("next"));
-    let err = Runner::new(other).err().expect("another architecture must be refused");
+    let err = runner(other).err().expect("another architecture must be refused");
     assert!(format!("{err:#}").contains("[policy]"), "{err:#}");
 }
 
@@ -276,11 +287,11 @@ fn warm_start_continues_from_another_runs_networks() {
 fn exported_onnx_matches_the_rust_actor_in_the_deployment_evaluator() {
     // The training model against its export run by the evaluator the 50 Hz loop uses;
     // the evaluator itself is checked against ONNX Runtime by python/tests/test_onnx.py.
-    use bodyhand_learn::inference::DeployedActor;
+    use bodyhand_policy::inference::DeployedActor;
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = cartpole_config(16, 16, 2);
     cfg.policy.actor_hidden_dims = vec![32, 16];
-    let mut runner = Runner::new(cfg).unwrap();
+    let mut runner = runner(cfg).unwrap();
     runner.train(dir.path(), &AtomicBool::new(false), None).unwrap();
     assert!(runner.obs_norm.count > 0, "normalization statistics must be non-trivial");
 
@@ -322,7 +333,7 @@ fn exported_onnx_matches_the_rust_actor_in_the_deployment_evaluator() {
 fn cartpole_return_rises_with_training() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = cartpole_config(64, 32, 40);
-    let mut runner = Runner::new(cfg).unwrap();
+    let mut runner = runner(cfg).unwrap();
     runner.train(dir.path(), &AtomicBool::new(false), None).unwrap();
     let first = runner.log.iter().find(|l| l.mean_return.is_finite()).unwrap().mean_return;
     let last = runner.log.last().unwrap().mean_return;

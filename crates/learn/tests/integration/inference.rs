@@ -8,11 +8,12 @@
 use crate::common;
 
 use bodyhand_learn::actor_critic::{tensor_f32, to_vec, ActorCritic};
-use bodyhand_learn::config::{HeadConfig, PolicyConfig};
-use bodyhand_learn::env::{layout, EnvSpec};
-use bodyhand_learn::inference::DeployedActor;
+use bodyhand_learn::export::export_actor;
 use bodyhand_learn::normalizer::Normalizer;
-use bodyhand_learn::onnx::{export_actor, AttributeProto};
+use bodyhand_policy::config::{HeadConfig, PolicyConfig};
+use bodyhand_policy::env::{layout, EnvSpec};
+use bodyhand_policy::inference::DeployedActor;
+use bodyhand_policy::onnx::AttributeProto;
 use burn::module::Param;
 use burn::tensor::{DType, Device};
 use common::*;
@@ -353,15 +354,15 @@ fn metadata_props_and_names_are_kept_in_file_order() {
 // ---------------------------------------------------------------- refusals
 
 fn one_node_error(
-    n: bodyhand_learn::onnx::NodeProto,
-    inits: Vec<bodyhand_learn::onnx::TensorProto>,
-    inputs: Vec<bodyhand_learn::onnx::ValueInfoProto>,
+    n: bodyhand_policy::onnx::NodeProto,
+    inits: Vec<bodyhand_policy::onnx::TensorProto>,
+    inputs: Vec<bodyhand_policy::onnx::ValueInfoProto>,
 ) -> String {
     let bytes = model(vec![n], inits, inputs, vec![value_info("actions", &[Dim::Param("b"), Dim::Value(2)])], &[]);
     format!("{:#}", DeployedActor::from_bytes(&bytes).err().expect("the graph must be refused"))
 }
 
-fn obs2() -> Vec<bodyhand_learn::onnx::ValueInfoProto> {
+fn obs2() -> Vec<bodyhand_policy::onnx::ValueInfoProto> {
     vec![value_info("obs", &[Dim::Param("b"), Dim::Value(2)])]
 }
 
@@ -398,7 +399,7 @@ fn unsupported_graphs_are_refused_naming_node_and_operator() {
     let e = one_node_error(node("MatMul", "mm", &["obs", "w"], &["actions"], vec![]), vec![raw_tensor("w", &[3, 2], &[0.0; 6])], obs2());
     assert!(e.contains("'mm' (MatMul)") && e.contains("[3, 2]"), "{e}");
 
-    let ints = bodyhand_learn::onnx::TensorProto {
+    let ints = bodyhand_policy::onnx::TensorProto {
         dims: vec![2],
         data_type: 7,
         name: "offset".into(),

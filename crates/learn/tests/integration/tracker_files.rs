@@ -7,7 +7,7 @@
 
 use crate::common;
 
-use bodyhand_learn::inference::DeployedActor;
+use bodyhand_policy::inference::DeployedActor;
 use common::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

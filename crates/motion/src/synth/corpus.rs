@@ -12,12 +12,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use crate::seed::splitmix64 as splitmix;
 
 /// The seed of clip `index` of `regime` in the corpus seeded `corpus_seed`.
 pub fn clip_seed(corpus_seed: u64, regime: Regime, index: usize) -> u64 {

@@ -63,7 +63,7 @@ impl HandCouplings {
     /// Resolves the couplings by joint name (the hands crate has checked them against the
     /// hand chains); a joint or source the model lacks is skipped.
     pub fn new(robot: &Robot, couplings: &[bodyhand_hands::Coupling]) -> HandCouplings {
-        use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+        use bodyhand_robot::mj::MjtObjBase;
         let m = &robot.model;
         let omega = 2.0 * std::f64::consts::PI * COUPLING_HZ;
         let joints = couplings

@@ -1,5 +1,5 @@
 //! A learned whole-body tracker loaded from an ONNX file, run per tick by the
-//! project's allocation-free inference (`bodyhand_learn::inference::DeployedActor`).
+//! project's allocation-free inference (`bodyhand_policy::inference::DeployedActor`).
 //!
 //! The file declares its interface in its `metadata_props` (BeyondMimic's style; the
 //! keys and observation terms are listed in [`tracker_observation`]). Robot body joints
@@ -12,8 +12,8 @@ use crate::control::tracker::{BodyTracker, TrackerInfo};
 use crate::control::tracker_observation::{InterfaceProblem, TrackerInterfaceError, TrackerObservation};
 use crate::control::window::ReferenceWindow;
 use crate::error::PlantError;
-use bodyhand_learn::env::StateError;
-use bodyhand_learn::inference::{ActorScratch, DeployedActor};
+use bodyhand_policy::env::StateError;
+use bodyhand_policy::inference::{ActorScratch, DeployedActor};
 use bodyhand_robot::Robot;
 use std::path::Path;
 use std::sync::Arc;

@@ -9,7 +9,7 @@
 
 use crate::control::state::RobotState;
 use crate::control::window::ReferenceWindow;
-use bodyhand_learn::env::StateError;
+use bodyhand_policy::env::StateError;
 use bodyhand_robot::{JointInfo, Robot};
 use serde::Serialize;
 use std::path::PathBuf;

@@ -28,7 +28,7 @@
 use crate::control::state::RobotState;
 use crate::control::window::{ReferenceFrame, ReferenceWindow, HORIZON};
 use crate::geometry::{v, Mat3};
-use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+use bodyhand_robot::mj::MjtObjBase;
 use bodyhand_robot::Robot;
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};

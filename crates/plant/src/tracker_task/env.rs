@@ -318,9 +318,9 @@ impl TrackerEnv {
     }
 
     /// Restores a state saved by [`TrackerEnv::save`] on the clip `reference`.
-    pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> Result<(), bodyhand_learn::env::StateError> {
+    pub fn restore(&mut self, st: &TrackerEnvState, reference: Arc<PlantReference>) -> Result<(), bodyhand_policy::env::StateError> {
         if st.action.len() != self.action.len() || st.prev_action.len() != self.action.len() {
-            return Err(bodyhand_learn::env::StateError::Mismatch("environment state does not match this robot".into()));
+            return Err(bodyhand_policy::env::StateError::Mismatch("environment state does not match this robot".into()));
         }
         self.plant.restore(&st.plant, reference)?;
         self.clip = st.clip;

@@ -19,7 +19,7 @@ use crate::control::{TrackerObservation, TrackerTerm};
 use crate::error::PlantError;
 use crate::training::{default_robot, load_training_corpus};
 use bodyhand_fileio::InvalidSetting;
-use bodyhand_learn::config::TaskConfig;
+use bodyhand_policy::config::TaskConfig;
 use bodyhand_robot::Robot;
 use curriculum::{HarnessCurriculum, StartSampling};
 use env::{Pushes, StartPerturbation, TrackerTerminations};

@@ -9,7 +9,7 @@ use crate::tracker_task::curriculum::{HarnessCurriculum, StartSampler};
 use crate::tracker_task::env::{TrackerEnv, TrackerEnvState};
 use crate::tracker_task::reward::TrackingTerms;
 use crate::tracker_task::TrackerTaskConfig;
-use bodyhand_learn::{Env, EnvSpec, StepBuffers};
+use bodyhand_policy::{Env, EnvSpec, StepBuffers};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -72,7 +72,7 @@ impl TrackerVecEnv {
         assert!(!references.is_empty(), "TrackerVecEnv needs at least one reference");
         let probe = TrackerEnv::new(model.clone(), references[0].clone(), cfg);
         let interface = probe.interface.clone();
-        let obs_layout = bodyhand_learn::env::layout(&interface.segments());
+        let obs_layout = bodyhand_policy::env::layout(&interface.segments());
         let mut critic_parts = interface.segments();
         critic_parts.extend([
             ("root_height", 1),
@@ -83,7 +83,7 @@ impl TrackerVecEnv {
             ("key_sites_h", 15),
             ("reference_key_sites_h", 15),
         ]);
-        let critic_layout = bodyhand_learn::env::layout(&critic_parts);
+        let critic_layout = bodyhand_policy::env::layout(&critic_parts);
         let robot = &model.robot;
         let spec = EnvSpec {
             task: super::TASK.into(),
@@ -333,13 +333,13 @@ impl Env for TrackerVecEnv {
         serde_json::to_vec(&st).unwrap_or_default()
     }
 
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), bodyhand_learn::env::StateError> {
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), bodyhand_policy::env::StateError> {
         let st: VecState = serde_json::from_slice(bytes)?;
         let refs = &self.references;
         crate::vec_env::restore_slots(&mut self.slots, &st.slots, |slot, s| {
             let r = refs
                 .get(s.env.clip)
-                .ok_or_else(|| bodyhand_learn::env::StateError::Mismatch(format!("saved clip {} is not in the corpus", s.env.clip)))?;
+                .ok_or_else(|| bodyhand_policy::env::StateError::Mismatch(format!("saved clip {} is not in the corpus", s.env.clip)))?;
             slot.env.restore(&s.env, r.clone())?;
             slot.rng = s.rng.to_rng()?;
             slot.term_sums = s.term_sums;

@@ -9,13 +9,13 @@
 
 use crate::common;
 use bodyhand_calibrate::{calibrate, Mode, PairSet, PosePair, RobotPose};
-use bodyhand_learn::inference::DeployedActor;
 use bodyhand_learn::{Runner, TrainConfig};
 use bodyhand_motion::synth::{synthesize_clip, Regime};
 use bodyhand_plant::eval::{evaluate, geometry_table, run_episode, Condition, Disturbance, EvalOptions};
 use bodyhand_plant::observation::{actor_layout, critic_layout, dim};
 use bodyhand_plant::vec_env::PlantVecEnv;
 use bodyhand_plant::{load_setup, GateOverrides, PlantEnv, PlantReference, PlantSetup};
+use bodyhand_policy::inference::DeployedActor;
 use bodyhand_retarget::{IkConfig, Retargeter};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -237,7 +237,7 @@ fn three_finger_robot_with_14_body_dof_runs_the_plant_and_trains_a_residual() {
     let hands_cfg = setup.hands_cfg.as_ref().unwrap();
     assert!(!hands_cfg.couplings.is_empty() && !model.couplings.is_empty());
     let coupling_error = |model: Arc<bodyhand_plant::PlantModel>| {
-        use bodyhand_robot::mujoco_rs::wrappers::mj_model::MjtObjBase;
+        use bodyhand_robot::mj::MjtObjBase;
         let m = &model.robot.model;
         let adr = |n: &str| m.jnt_qposadr()[m.name_to_id(MjtObjBase::mjOBJ_JOINT, n).unwrap()] as usize;
         let mut env = PlantEnv::new(model.clone(), refs[0].clone());

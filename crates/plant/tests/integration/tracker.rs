@@ -4,11 +4,12 @@
 
 use crate::common;
 
-use bodyhand_learn::{Env, Runner, StepBuffers, TrainConfig};
+use bodyhand_learn::{Runner, TrainConfig};
 use bodyhand_motion::synth::Regime;
 use bodyhand_plant::control::{BodyTracker, ClipWindow, LearnedTracker, ReferenceWindow};
 use bodyhand_plant::tracker_task::{TrackerTaskConfig, TrackerVecEnv};
 use bodyhand_plant::{PlantReference, PlantSetup};
+use bodyhand_policy::{Env, StepBuffers};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 

@@ -23,12 +23,31 @@ fn check_step(f: &SafetyFilter, prev: &[f64], out: &[f64]) {
 
 #[test]
 fn the_filter_limits_at_the_rates_offline_episodes_are_limited_at() {
-    // With no teleop override the live filter's steps are the plant's own
-    // (`command_rate_limit` in training and evaluation), joint for joint.
+    // With no teleop override the live filter's steps and the plant's own
+    // (`command_rate_limit` in training and evaluation) are both the profile's group
+    // rates times the tick, joint for joint: each is checked against the profile's
+    // numbers, not against the other.
+    use bodyhand_plant::control::{CommandRateLimit, DEFAULT_RATE_RAD_PER_S};
+    use bodyhand_robot::GroupKind;
     let r = robot();
     let f = SafetyFilter::from_robot(&r, CONTROL_DT, &SafetyConfig::default()).unwrap();
-    let plant = bodyhand_plant::control::CommandRateLimit::of_profile(&r, CONTROL_DT);
-    assert_eq!(f.max_step(), plant.max_step());
+    let plant = CommandRateLimit::of_profile(&r, CONTROL_DT);
+    let nb = r.body_joints.len();
+    let mut expected = vec![DEFAULT_RATE_RAD_PER_S * CONTROL_DT; nb + r.hand_joints.len()];
+    for g in &r.groups {
+        let offset = if g.kind == GroupKind::Body { 0 } else { nb };
+        for i in g.range.clone() {
+            expected[offset + i] = g.max_rate_rad_per_s.unwrap_or(DEFAULT_RATE_RAD_PER_S) * CONTROL_DT;
+        }
+    }
+    let mut distinct: Vec<f64> = expected.clone();
+    distinct.sort_by(f64::total_cmp);
+    distinct.dedup();
+    assert!(distinct.len() >= 2, "ao29's profile gives its groups different rates: {distinct:?}");
+    for (i, e) in expected.iter().enumerate() {
+        assert!((f.max_step()[i] - e).abs() < 1e-15, "live filter, joint {i}: {} vs the profile's {e}", f.max_step()[i]);
+        assert!((plant.max_step()[i] - e).abs() < 1e-15, "plant, joint {i}: {} vs the profile's {e}", plant.max_step()[i]);
+    }
     let legs = r.group("legs").unwrap();
     assert_eq!(plant.max_step()[legs.range.start], legs.max_rate_rad_per_s.unwrap() * CONTROL_DT);
 }

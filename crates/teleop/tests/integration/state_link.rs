@@ -7,7 +7,7 @@ use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
 use bodyhand_teleop::runtime::CommandSink;
 use bodyhand_teleop::state_stream::{encode, StatePacket};
-use bodyhand_teleop::{Authentication, RobotLink};
+use bodyhand_teleop::{Authentication, LinkKey, RobotLink};
 use std::net::UdpSocket;
 use std::time::Duration;
 
@@ -16,10 +16,11 @@ fn ao29() -> Robot {
 }
 
 /// Polls until a datagram sent to the link has been read (the loopback delivers at once,
-/// but the read is non-blocking).
+/// but the read is non-blocking). Bounded by a count of polls, not by a deadline: a
+/// loaded machine only makes it poll longer.
 fn poll_until(link: &mut RobotLink, received: u64) -> bool {
     let mut fresh = false;
-    for _ in 0..200 {
+    for _ in 0..5000 {
         fresh |= link.poll_state().expect("the link carries state");
         if link.counters.received >= received {
             return fresh;
@@ -92,6 +93,60 @@ fn state_packets_become_the_robot_state_and_bad_ones_are_counted() {
     let s = link.state().unwrap();
     assert!(s.base_position_known);
     assert_eq!(s.root_pos(), [5.0, 5.0, 5.0]);
+}
+
+/// With a link key the state must carry a tag made with that key: an unsigned packet, one
+/// signed with another key and a signed one altered on the way are counted as bad MACs
+/// and change nothing; the same packet signed with the link's key becomes the state. The
+/// commands the link sends are signed with its key too.
+#[test]
+fn a_keyed_link_takes_only_state_signed_with_its_key() {
+    let robot = ao29();
+    let names: Vec<&str> = robot.body_joints.iter().chain(&robot.hand_joints).map(|j| j.name.as_str()).collect();
+    let n = names.len();
+    let key = LinkKey::from_bytes(&[7u8; 32]).unwrap();
+    let wrong = LinkKey::from_bytes(&[8u8; 32]).unwrap();
+    let peer = UdpSocket::bind("127.0.0.1:0").unwrap();
+    peer.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut link = RobotLink::new(&robot, peer.local_addr().unwrap(), &Authentication::Key(key.clone())).unwrap();
+    let targets = vec![0.0; n];
+    link.send(
+        &CommandOut { seq: 0, time: 0.0, state: 0, tracking: true, engaged: true, estop: false, authority: 1.0, targets: &targets },
+        None,
+    );
+    let mut buf = [0u8; 4096];
+    let (len, link_addr) = peer.recv_from(&mut buf).unwrap();
+    assert!(key.verify_datagram(&buf[..len]), "the command is signed with the link's key");
+    assert!(!wrong.verify_datagram(&buf[..len]));
+
+    let p = StatePacket {
+        seq: 1,
+        stream_id: 5,
+        time: 10.0,
+        names_hash: names_hash(&names),
+        base_quat: [1.0, 0.0, 0.0, 0.0],
+        base_ang_vel: [0.0; 3],
+        base_pos: Some([0.5, -0.25, 0.75]),
+        joint_pos: (0..n).map(|i| 0.01 * i as f32).collect(),
+        joint_vel: vec![0.0; n],
+    };
+    let mut altered = encode(&p, Some(&key));
+    altered[bodyhand_teleop::state_stream::encoded_len(n) - 1] ^= 0x10; // a bit of the last joint's velocity
+    for bytes in [encode(&p, None), encode(&p, Some(&wrong)), altered] {
+        peer.send_to(&bytes, link_addr).unwrap();
+    }
+    assert!(!poll_until(&mut link, 3), "no unsigned, foreign-keyed or altered state is taken");
+    let c = link.counters;
+    assert_eq!((c.bad_mac, c.accepted, c.malformed), (3, 0, 0), "{c:?}");
+    assert!(link.state().is_none());
+
+    peer.send_to(&encode(&p, Some(&key)), link_addr).unwrap();
+    assert!(poll_until(&mut link, 4), "the signed state is taken");
+    assert_eq!((link.counters.bad_mac, link.counters.accepted), (3, 1));
+    let s = link.state().unwrap();
+    assert_eq!(s.root_pos(), [0.5, -0.25, 0.75]);
+    let last = robot.hand_joints.last().unwrap();
+    assert!((s.qpos[last.qpos_adr] - 0.01 * (n - 1) as f64).abs() < 1e-6);
 }
 
 /// The residual's authority follows the robot state's freshness as well as the input
