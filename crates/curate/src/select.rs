@@ -4,13 +4,79 @@
 //! neighbourhood: mirrored copies first, then the less dynamic member of the closest
 //! pair (a near-duplicate when closer than `near_duplicate_distance`).
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+/// The weight of each descriptor group (`descriptors::GROUPS`) in the selection distance.
+/// A config file names them in a table (`[selection.group_weights]`, a missing group
+/// weighs 1) or, as older files do, lists all eight in `GROUPS` order. Written as that
+/// list, so the folders' fingerprints do not change with the spelling.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroupWeights {
+    pub locomotion: f64,
+    pub posture: f64,
+    pub gait: f64,
+    pub workspace: f64,
+    pub joint_range: f64,
+    pub dynamics: f64,
+    pub periodicity: f64,
+    pub symmetry: f64,
+}
+
+impl Default for GroupWeights {
+    fn default() -> Self {
+        GroupWeights::from_array([1.0; 8])
+    }
+}
+
+impl GroupWeights {
+    /// The weights in `descriptors::GROUPS` order.
+    pub fn as_array(&self) -> [f64; 8] {
+        [self.locomotion, self.posture, self.gait, self.workspace, self.joint_range, self.dynamics, self.periodicity, self.symmetry]
+    }
+
+    pub fn from_array(w: [f64; 8]) -> GroupWeights {
+        let [locomotion, posture, gait, workspace, joint_range, dynamics, periodicity, symmetry] = w;
+        GroupWeights { locomotion, posture, gait, workspace, joint_range, dynamics, periodicity, symmetry }
+    }
+}
+
+impl Serialize for GroupWeights {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.as_array().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for GroupWeights {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<GroupWeights, D::Error> {
+        use crate::descriptors::GROUPS;
+        // A map reads only from a table, so a short list cannot pass as one.
+        #[derive(Deserialize)]
+        #[serde(untagged, expecting = "a table of descriptor-group weights, or a list of all eight in GROUPS order")]
+        enum Spelled {
+            List([f64; 8]),
+            Table(std::collections::BTreeMap<String, f64>),
+        }
+        match Spelled::deserialize(d)? {
+            Spelled::List(w) => Ok(GroupWeights::from_array(w)),
+            Spelled::Table(t) => {
+                let mut w = GroupWeights::default().as_array();
+                for (name, v) in t {
+                    let i = GROUPS.iter().position(|g| *g == name).ok_or_else(|| {
+                        serde::de::Error::custom(format!("unknown descriptor group '{name}' (known: {})", GROUPS.join(", ")))
+                    })?;
+                    w[i] = v;
+                }
+                Ok(GroupWeights::from_array(w))
+            }
+        }
+    }
+}
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SelectConfig {
-    /// Weights of the descriptor groups, in `descriptors::GROUPS` order.
-    pub group_weights: [f64; 8],
+    /// Weights of the descriptor groups.
+    pub group_weights: GroupWeights,
     /// Closest-pair distance below which the removal counts as a near-duplicate (at
     /// least 1.5 percentile steps, 1.5/(n-1), for small corpora).
     pub near_duplicate_distance: f64,
@@ -18,7 +84,7 @@ pub struct SelectConfig {
 
 impl Default for SelectConfig {
     fn default() -> Self {
-        SelectConfig { group_weights: [1.0; 8], near_duplicate_distance: 0.05 }
+        SelectConfig { group_weights: GroupWeights::default(), near_duplicate_distance: 0.05 }
     }
 }
 
@@ -102,7 +168,7 @@ impl Metric {
 pub fn select(cands: &[Candidate], groups: &[usize], cfg: &SelectConfig, target: Option<Target>) -> Selection {
     let n = cands.len();
     let p = percentile_normalize(cands);
-    let metric = Metric::new(groups, &cfg.group_weights);
+    let metric = Metric::new(groups, &cfg.group_weights.as_array());
     let mut alive = vec![true; n];
     let mut removed: Vec<Option<(&'static str, f64)>> = vec![None; n];
     let nearest = |i: usize, alive: &[bool]| -> (usize, f64) {
@@ -184,4 +250,20 @@ pub fn coverage(input: &[&[f64]], kept: &[&[f64]]) -> Vec<Coverage> {
             Coverage { input: range(input, k), retained: range(kept, k), input_min_max: [lo, hi] }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn group_weights_read_by_name_or_as_a_list_and_are_written_as_the_list() {
+        let named: SelectConfig = toml::from_str("[group_weights]\ngait = 2.0\nsymmetry = 0.5\n").unwrap();
+        assert_eq!(named.group_weights.as_array(), [1.0, 1.0, 2.0, 1.0, 1.0, 1.0, 1.0, 0.5]);
+        let listed: SelectConfig = toml::from_str("group_weights = [1.0, 1.0, 2.0, 1.0, 1.0, 1.0, 1.0, 0.5]\n").unwrap();
+        assert_eq!(listed.group_weights, named.group_weights);
+        assert_eq!(serde_json::to_value(named.group_weights).unwrap(), serde_json::json!([1.0, 1.0, 2.0, 1.0, 1.0, 1.0, 1.0, 0.5]));
+        assert!(toml::from_str::<SelectConfig>("[group_weights]\ngaits = 2.0\n").is_err(), "a misspelt group is refused");
+        assert!(toml::from_str::<SelectConfig>("group_weights = [1.0, 2.0]\n").is_err(), "a list names all eight");
+    }
 }

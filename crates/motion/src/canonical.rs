@@ -9,6 +9,25 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Indices into [`BODY_JOINTS`] of the joints the loaders measure the subject with.
+pub mod joint {
+    pub const PELVIS: usize = 0;
+    pub const L_HIP: usize = 1;
+    pub const R_HIP: usize = 2;
+    pub const L_KNEE: usize = 4;
+    pub const R_KNEE: usize = 5;
+    pub const L_ANKLE: usize = 7;
+    pub const R_ANKLE: usize = 8;
+    pub const HEAD: usize = 15;
+    pub const L_WRIST: usize = 20;
+    pub const R_WRIST: usize = 21;
+}
+
+/// The head joint's height over the soles as a share of standing height (the head joint
+/// sits at the skull base; the rest is the head above it): a subject's height from a
+/// skeleton without a head-top joint is its head joint's height divided by this.
+pub const HEAD_JOINT_HEIGHT_SHARE: f64 = 0.93;
+
 /// The 22 SMPL body joints, in SMPL order.
 pub const BODY_JOINTS: [&str; 22] = [
     "pelvis",

@@ -112,7 +112,7 @@ pub fn replay_episode(
     names: &[String],
     learned: &[Option<TrainedRun>],
     opt: &EvalOptions,
-    mut visit: impl FnMut(usize, &str, &PlantEnv, Option<&[f64; 6]>),
+    mut visit: impl FnMut(usize, &str, &PlantEnv, Option<&crate::pushes::Kick>),
 ) {
     for (k, (name, l)) in names.iter().zip(learned).enumerate() {
         let cond = condition(model, name, l);

@@ -4,7 +4,7 @@
 
 use crate::env::{GateOverrides, PlantEnv, PlantModel};
 use crate::metrics::{mean_aggregates, AggregateMetrics, EpisodeMetrics};
-use crate::pushes::{horizontal_size, KickTally, Pushes, KICK_BINS_M_S, RECOVERY_WINDOW_S};
+use crate::pushes::{Kick, KickTally, Pushes, KICK_BINS_M_S, RECOVERY_WINDOW_S};
 use crate::reference::PlantReference;
 use crate::reward::CONTROL_DT;
 use bodyhand_coordination::MergeLayout;
@@ -99,7 +99,7 @@ pub fn run_episode(
     policy: Option<(&DeployedActor, &mut ActorScratch)>,
     obs: &mut [f32],
     u: &mut [f32],
-    mut observe: impl FnMut(&PlantEnv, Option<&[f64; 6]>),
+    mut observe: impl FnMut(&PlantEnv, Option<&Kick>),
 ) -> (EpisodeMetrics, usize) {
     let mut policy = policy;
     env.reset(reference, 0, seed, disturbance.randomize);
@@ -117,7 +117,7 @@ pub fn run_episode(
         let mut kick = None;
         if let Some(p) = pushes.filter(|_| steps >= next_push) {
             let k = p.kick(env.sim.qvel_mut(), root_dof, &mut push_rng);
-            let size = horizontal_size(&k);
+            let size = k.horizontal_size();
             kicks.kick(size);
             last_kick = Some((steps, size));
             kick = Some(k);

@@ -38,19 +38,16 @@ impl Pushes {
 
     /// Adds one kick, uniform within the bounds, to the root's velocity (linear then
     /// angular, starting at `root_dof` in `qvel`); returns it.
-    pub fn kick(&self, qvel: &mut [f64], root_dof: usize, rng: &mut impl Rng) -> [f64; 6] {
-        let kick = [
-            rng.gen_range(-self.lin_xy_m_s..=self.lin_xy_m_s),
-            rng.gen_range(-self.lin_xy_m_s..=self.lin_xy_m_s),
-            rng.gen_range(-self.lin_z_m_s..=self.lin_z_m_s),
-            rng.gen_range(-self.ang_rad_s..=self.ang_rad_s),
-            rng.gen_range(-self.ang_rad_s..=self.ang_rad_s),
-            rng.gen_range(-self.ang_rad_s..=self.ang_rad_s),
-        ];
-        for (k, dv) in kick.iter().enumerate() {
+    pub fn kick(&self, qvel: &mut [f64], root_dof: usize, rng: &mut impl Rng) -> Kick {
+        // Drawn in this order (x, y, z, then the three angular axes) since the first
+        // pushed evaluations: the same seed gives the same kicks.
+        let (xy, z, ang) = (self.lin_xy_m_s, self.lin_z_m_s, self.ang_rad_s);
+        let linear = [rng.gen_range(-xy..=xy), rng.gen_range(-xy..=xy), rng.gen_range(-z..=z)];
+        let angular = [rng.gen_range(-ang..=ang), rng.gen_range(-ang..=ang), rng.gen_range(-ang..=ang)];
+        for (k, dv) in linear.iter().chain(&angular).enumerate() {
             qvel[root_dof + k] += dv;
         }
-        kick
+        Kick { linear, angular }
     }
 
     /// The bounds are ordered and non-negative.
@@ -94,9 +91,19 @@ pub struct KickTally {
     pub endings_without_kick: usize,
 }
 
-/// The horizontal size of a kick from [`Pushes::kick`] (m/s).
-pub fn horizontal_size(kick: &[f64; 6]) -> f64 {
-    kick[0].hypot(kick[1])
+/// One root kick: the change of the free joint's velocity, linear (m/s) then angular
+/// (rad/s), in MuJoCo's free-joint velocity coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kick {
+    pub linear: [f64; 3],
+    pub angular: [f64; 3],
+}
+
+impl Kick {
+    /// The horizontal size of the kick (m/s), what the push-recovery table bins by.
+    pub fn horizontal_size(&self) -> f64 {
+        self.linear[0].hypot(self.linear[1])
+    }
 }
 
 impl KickTally {

@@ -9,6 +9,7 @@
 use crate::config::{TerminationCause, TerminationErrors};
 use crate::env::PlantEnv;
 use crate::geometry::V3;
+use crate::pushes::Kick;
 use crate::reward::CONTROL_DT;
 use std::fmt::Write;
 
@@ -74,7 +75,7 @@ pub struct EpisodeTrace {
 }
 
 impl TraceRow {
-    pub fn of(env: &PlantEnv, kick: Option<&[f64; 6]>) -> TraceRow {
+    pub fn of(env: &PlantEnv, kick: Option<&Kick>) -> TraceRow {
         let t = env.t;
         let reference = &env.reference.geometry;
         let (robot, goal) = (&env.robot_geometry, &reference[t]);
@@ -102,7 +103,7 @@ impl TraceRow {
             tilt_deg: up(&robot.root_rot).angle(&up(&goal.root_rot)).to_degrees(),
             speed: qvel[v].hypot(qvel[v + 1]),
             ref_speed,
-            push: kick.map_or(0.0, crate::pushes::horizontal_size),
+            push: kick.map_or(0.0, Kick::horizontal_size),
             termination: env.termination,
         }
     }
@@ -120,7 +121,7 @@ impl EpisodeTrace {
         }
     }
 
-    pub fn push(&mut self, condition: &str, env: &PlantEnv, kick: Option<&[f64; 6]>) {
+    pub fn push(&mut self, condition: &str, env: &PlantEnv, kick: Option<&Kick>) {
         if self.conditions.last().is_none_or(|c| c != condition) {
             self.conditions.push(condition.to_string());
         }

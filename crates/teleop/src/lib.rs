@@ -37,7 +37,7 @@ pub use link::{LinkConfig, LinkMonitor, LinkState};
 pub use live_control::{ControlledSource, SimSink};
 pub use protocol::{decode, encode, DecodeError, OperatorMode, XrPacket};
 pub use replay::{replay, ReplayControl, ReplayError, ReplayOptions, ReplayPlan, ReplayReport};
-pub use runtime::{BindError, CommandSink, CommandSource, EngageRequest, Engagement, LocalControl, Runtime, RuntimeReport};
+pub use runtime::{BindError, CommandSink, CommandSource, EngageRequest, Engagement, LocalControl, Runtime, RuntimeReport, TickClock};
 pub use safety::{SafetyConfig, SafetyError, SafetyFilter};
 pub use setup::{LiveOptions, LiveSetup, LiveSetupError};
 pub use state_stream::RobotLink;

@@ -258,8 +258,30 @@ pub struct TickReport {
     pub latency_s: f64,
 }
 
+/// What paces the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TickClock {
+    /// The 50 Hz wall-clock grid: a tick that overruns is counted, and the ticks it ran
+    /// into are skipped so the loop stays on the grid. What a robot is driven by.
+    #[default]
+    Wall,
+    /// The operator's stream: a tick for every frame that arrives (or, once the stream has
+    /// stopped, every 20 ms), on a link clock that advances 20 ms per tick, and never
+    /// faster than the 50 Hz grid. A stall of this machine or of the sender delays ticks
+    /// instead of skipping them, so a replayed clip is run by the same ticks however loaded
+    /// the machine is; the loop then runs behind the stream by the stalls.
+    Stream,
+}
+
+/// How long the stream clock waits for a frame while the stream flows, before it ticks
+/// without one (a lost packet, or the stream's end).
+const STREAM_PATIENCE: Duration = Duration::from_secs(1);
+
 #[derive(Debug, Clone, Serialize)]
 pub struct RuntimeReport {
+    /// What paced the loop.
+    pub clock: TickClock,
     pub ticks: u64,
     pub deadline_misses: u64,
     /// Ticks skipped after an overrun so the loop stays on the 50 Hz grid.
@@ -355,6 +377,11 @@ pub struct Runtime {
     lost_since: Option<f64>,
     /// Link clock (s since start) of the last tick.
     last_tick: f64,
+    clock: TickClock,
+    /// Frames accepted while the stream clock waited, counted into the next tick.
+    pending_frames: usize,
+    /// Ticks since the first accepted frame (the stream clock keeps one per frame).
+    paced_ticks: u64,
 }
 
 /// Why [`Runtime::bind`] could not start a runtime.
@@ -431,7 +458,15 @@ impl Runtime {
             ever_live: false,
             lost_since: None,
             last_tick: 0.0,
+            clock: TickClock::Wall,
+            pending_frames: 0,
+            paced_ticks: 0,
         })
+    }
+
+    /// Paces [`Runtime::run`] by `clock` (default: the wall clock).
+    pub fn set_clock(&mut self, clock: TickClock) {
+        self.clock = clock;
     }
 
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
@@ -647,7 +682,7 @@ impl Runtime {
                 self.request(r, RequestSource::Local);
             }
         }
-        let frames = self.drain();
+        let frames = self.drain() + std::mem::take(&mut self.pending_frames);
         let before = self.link.update(now, frames);
         let state = self.link.state();
         if state == LinkState::Lost && before != LinkState::Lost {
@@ -775,9 +810,22 @@ impl Runtime {
         end > 0.0 && self.ever_live && self.lost_since.is_some_and(|t| self.last_tick - t >= end)
     }
 
-    /// Runs ticks on the 50 Hz grid until `stop` is set, `duration_s` has passed, or
-    /// the stream has ended.
+    /// Runs ticks until `stop` is set, `duration_s` has passed (on the loop's clock), or
+    /// the stream has ended, paced by the runtime's [`TickClock`].
     pub fn run(
+        &mut self,
+        source: &mut dyn CommandSource,
+        sink: &mut dyn CommandSink,
+        stop: &AtomicBool,
+        duration_s: Option<f64>,
+    ) -> RuntimeReport {
+        match self.clock {
+            TickClock::Wall => self.run_on_wall_clock(source, sink, stop, duration_s),
+            TickClock::Stream => self.run_on_stream_clock(source, sink, stop, duration_s),
+        }
+    }
+
+    fn run_on_wall_clock(
         &mut self,
         source: &mut dyn CommandSource,
         sink: &mut dyn CommandSink,
@@ -811,10 +859,71 @@ impl Runtime {
         self.report()
     }
 
+    fn run_on_stream_clock(
+        &mut self,
+        source: &mut dyn CommandSource,
+        sink: &mut dyn CommandSink,
+        stop: &AtomicBool,
+        duration_s: Option<f64>,
+    ) -> RuntimeReport {
+        let period = Duration::from_secs_f64(CONTROL_DT);
+        let mut last: Option<Instant> = None;
+        let mut patience = STREAM_PATIENCE;
+        loop {
+            if stop.load(Ordering::Relaxed) || duration_s.is_some_and(|d| self.ticks as f64 * CONTROL_DT >= d) || self.stream_ended() {
+                break;
+            }
+            // A tick is owed for every frame accepted beyond the ticks run since the
+            // first: a burst of late frames is ticked through, not left in the buffer.
+            let owed = self.rx.accepted > self.paced_ticks;
+            let got = owed || self.wait_for_frame(patience, stop);
+            // While the stream flows, wait long for its next frame; once it has stopped,
+            // tick every period so outages and the end are seen in stream time.
+            patience = if got { STREAM_PATIENCE } else { period };
+            if let Some(t) = last {
+                let since = t.elapsed();
+                if since < period {
+                    std::thread::sleep(period - since);
+                }
+            }
+            last = Some(Instant::now());
+            let at = self.start + period.mul_f64((self.ticks + 1) as f64);
+            self.tick_at(at, source, sink);
+            if self.rx.accepted > 0 {
+                self.paced_ticks += 1;
+            }
+        }
+        self.report()
+    }
+
+    /// Reads datagrams until one becomes a frame or `patience` has passed, blocking in
+    /// the kernel between reads; the frames are counted into the next tick.
+    fn wait_for_frame(&mut self, patience: Duration, stop: &AtomicBool) -> bool {
+        let until = Instant::now() + patience;
+        loop {
+            self.pending_frames += self.drain();
+            if self.pending_frames > 0 {
+                return true;
+            }
+            let now = Instant::now();
+            if now >= until || stop.load(Ordering::Relaxed) {
+                return false;
+            }
+            // Short slices keep the stop flag responsive. A failed wait only costs a
+            // spin; the socket is made non-blocking again either way.
+            let slice = (until - now).min(Duration::from_millis(50));
+            if self.socket.set_nonblocking(false).is_ok() && self.socket.set_read_timeout(Some(slice)).is_ok() {
+                let _ = self.socket.peek_from(&mut [0u8; 1]);
+            }
+            let _ = self.socket.set_nonblocking(true);
+        }
+    }
+
     pub fn report(&self) -> RuntimeReport {
         let s = self.safety.counters();
         let b = self.buffer.counters();
         RuntimeReport {
+            clock: self.clock,
             ticks: self.ticks,
             deadline_misses: self.deadline_misses,
             skipped_ticks: self.skipped_ticks,

@@ -76,7 +76,7 @@ struct EpisodeReplay<'a> {
 }
 
 impl EpisodeReplay<'_> {
-    fn run(&self, visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv, Option<&[f64; 6]>)) -> Result<()> {
+    fn run(&self, visit: impl FnMut(usize, &str, &bodyhand_plant::env::PlantEnv, Option<&bodyhand_plant::pushes::Kick>)) -> Result<()> {
         bodyhand_plant::conditions::replay_episode(self.model, self.reference, self.motion, self.names, self.learned, self.opt, visit);
         Ok(())
     }
@@ -206,7 +206,8 @@ pub struct Args {
     record_motion: Option<String>,
 }
 
-pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+/// Refuses flag combinations that cannot run, before any work.
+fn check_args(a: &Args) -> Result<()> {
     if a.replicas == 0 {
         bail!("--replicas must be at least 1");
     }
@@ -222,21 +223,92 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if a.record_motion.is_some() && a.record.is_none() && a.trace.is_none() {
         bail!("--record-motion names the episode of --record or --trace; give one of them");
     }
-    let suite = SuiteManifest::load(&a.suite)?;
-    let names: Vec<String> =
-        if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
-    let (run_plant, run_gate) = run_configs(&names, &a.runs)?;
+    if let Some(h) = a.harness {
+        if !(h >= 0.0 && h.is_finite()) {
+            bail!("--harness must be a non-negative number, got {h}");
+        }
+    }
+    Ok(())
+}
+
+/// The plant setup the conditions run on: the runs' own plant and gate configurations
+/// unless the flags name others, the tracker and the harness of the flags.
+fn load_model(a: &Args, names: &[String]) -> Result<(bodyhand_plant::PlantSetup, bodyhand_plant::PlantModel)> {
+    let (run_plant, run_gate) = run_configs(names, &a.runs)?;
     let plant_config = a.plant_config.clone().or(run_plant);
     let gate_config = a.gate_config.clone().or(run_gate);
     let setup = load_setup_with_hands(&a.robot, plant_config.as_deref(), gate_config.as_deref(), a.hands_config.as_deref())?;
     let tracker = bodyhand_plant::control::tracker::load(&a.tracker, &setup.model.robot)?;
     let mut model = (*setup.model).clone().with_tracker(tracker);
     if let Some(h) = a.harness {
-        if !(h >= 0.0 && h.is_finite()) {
-            bail!("--harness must be a non-negative number, got {h}");
-        }
         model.cfg.harness.strength = h;
     }
+    Ok((setup, model))
+}
+
+/// `--record` and `--trace` of one episode: their `--json` entries (null when not asked).
+fn record_and_trace(ctx: &Ctx, a: &Args, replay: Option<&EpisodeReplay>) -> Result<(serde_json::Value, serde_json::Value)> {
+    let n = replay.map_or(0, |r| r.names.len());
+    let recording = match (&a.record, replay) {
+        (Some(path), Some(r)) => {
+            let frames = r.record(path)?;
+            ctx.info(format!("eval: recorded {} ({n} conditions, {frames} frames) to {}", r.reference.name, path.display()));
+            json!({"path": path.display().to_string(), "motion": r.reference.name, "frames": frames})
+        }
+        _ => serde_json::Value::Null,
+    };
+    let trace = match (&a.trace, replay) {
+        (Some(path), Some(r)) => {
+            let rows = r.trace(path)?;
+            ctx.info(format!("eval: traced {} ({n} conditions, {rows} rows) to {}", r.reference.name, path.display()));
+            json!({"path": path.display().to_string(), "motion": r.reference.name, "rows": rows})
+        }
+        _ => serde_json::Value::Null,
+    };
+    Ok((recording, trace))
+}
+
+/// The Markdown report: Table III overall and per regime, Table IV with `--tracking`, the
+/// push-recovery table with `--pushes`, and the runs' training table.
+fn markdown_report(a: &Args, names: &[String], motions: usize, reports: &[ConditionReport]) -> String {
+    let mut md = format!("## Overall ({motions} motions x {} replicas)\n\n{}", a.replicas, geometry_table(reports, None));
+    let regimes: std::collections::BTreeSet<String> = reports.iter().flat_map(|r| r.per_regime.keys().cloned()).collect();
+    for k in &regimes {
+        md += &format!("\n## {k}\n\n{}", geometry_table(reports, Some(k)));
+    }
+    if a.tracking {
+        md += &format!("\n## Tracking preservation\n\n{}", tracking_table(reports));
+    }
+    let recovery = push_recovery_table(reports);
+    if !recovery.is_empty() {
+        md += &format!("\n## Push recovery\n\n{recovery}");
+    }
+    let training = training_table(names, &a.runs);
+    if !training.is_empty() {
+        md += &format!("\n## Training\n\n{training}");
+    }
+    md
+}
+
+/// Each condition's overall figures, with its per-regime ones, episodes and wall time.
+fn conditions_json(reports: &[ConditionReport]) -> Result<serde_json::Map<String, serde_json::Value>> {
+    let mut conditions = serde_json::Map::new();
+    for r in reports {
+        let mut c = serde_json::to_value(&r.overall)?;
+        c["per_regime"] = serde_json::to_value(&r.per_regime)?;
+        c["episodes"] = json!(r.episodes);
+        c["wall_s"] = json!(r.wall_s);
+        conditions.insert(r.name.clone(), c);
+    }
+    Ok(conditions)
+}
+
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    check_args(&a)?;
+    let suite = SuiteManifest::load(&a.suite)?;
+    let names: Vec<String> =
+        if a.conditions.iter().any(|c| c == "all") { CONDITIONS.iter().map(|s| s.to_string()).collect() } else { a.conditions.clone() };
+    let (setup, model) = load_model(&a, &names)?;
     ctx.info(format!("eval: {} motions from {}", suite.motions.len(), a.suite.display()));
     let refs = load_references(&model, setup.hands_cfg.as_ref(), &setup.gate_cfg, &a.suite, &suite)?;
     let refs: Vec<_> = refs.into_iter().map(Arc::new).collect();
@@ -254,46 +326,9 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     let reports = evaluate_conditions(ctx, &model, &refs, &names, &learned, &opt);
     let replay =
         record_index.map(|i| EpisodeReplay { model: &model, reference: &refs[i], motion: i, names: &names, learned: &learned, opt: &opt });
-    let recording = match (&a.record, &replay) {
-        (Some(path), Some(r)) => {
-            let frames = r.record(path)?;
-            ctx.info(format!("eval: recorded {} ({} conditions, {frames} frames) to {}", r.reference.name, names.len(), path.display()));
-            json!({"path": path.display().to_string(), "motion": r.reference.name, "frames": frames})
-        }
-        _ => serde_json::Value::Null,
-    };
-    let trace = match (&a.trace, &replay) {
-        (Some(path), Some(r)) => {
-            let rows = r.trace(path)?;
-            ctx.info(format!("eval: traced {} ({} conditions, {rows} rows) to {}", r.reference.name, names.len(), path.display()));
-            json!({"path": path.display().to_string(), "motion": r.reference.name, "rows": rows})
-        }
-        _ => serde_json::Value::Null,
-    };
-    let mut md = format!("## Overall ({} motions x {} replicas)\n\n{}", refs.len(), a.replicas, geometry_table(&reports, None));
-    let regimes: std::collections::BTreeSet<String> = reports.iter().flat_map(|r| r.per_regime.keys().cloned()).collect();
-    for k in &regimes {
-        md += &format!("\n## {k}\n\n{}", geometry_table(&reports, Some(k)));
-    }
-    if a.tracking {
-        md += &format!("\n## Tracking preservation\n\n{}", tracking_table(&reports));
-    }
-    let recovery = push_recovery_table(&reports);
-    if !recovery.is_empty() {
-        md += &format!("\n## Push recovery\n\n{recovery}");
-    }
-    let training = training_table(&names, &a.runs);
-    if !training.is_empty() {
-        md += &format!("\n## Training\n\n{training}");
-    }
-    let mut conditions = serde_json::Map::new();
-    for r in &reports {
-        let mut c = serde_json::to_value(&r.overall)?;
-        c["per_regime"] = serde_json::to_value(&r.per_regime)?;
-        c["episodes"] = json!(r.episodes);
-        c["wall_s"] = json!(r.wall_s);
-        conditions.insert(r.name.clone(), c);
-    }
+    let (recording, trace) = record_and_trace(ctx, &a, replay.as_ref())?;
+    let md = markdown_report(&a, &names, refs.len(), &reports);
+    let config_of = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "built-in defaults".into());
     let summary = json!({
         "suite": a.suite.display().to_string(),
         "motions": refs.len(),
@@ -301,14 +336,14 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         "seed": a.seed,
         "harness_strength": model.cfg.harness.strength,
         "tracker": model.tracker.info(),
-        "plant_config": setup.plant_cfg_path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "built-in defaults".into()),
-        "gate_config": setup.gate_cfg_path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "built-in defaults".into()),
+        "plant_config": config_of(&setup.plant_cfg_path),
+        "gate_config": config_of(&setup.gate_cfg_path),
         "randomize": !a.no_randomize,
         "pushes": pushes,
         // What each condition's `kicks` counts by: bin lower edges and the ending window.
         "kick_bins_m_s": bodyhand_plant::pushes::KICK_BINS_M_S,
         "recovery_window_s": bodyhand_plant::pushes::RECOVERY_WINDOW_S,
-        "conditions": conditions,
+        "conditions": conditions_json(&reports)?,
         "recording": recording,
         "trace": trace,
     });

@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use bodyhand_calibrate::{calibrate, Calibration, Mode, PairSet};
 use bodyhand_motion::source::{corpus_labels, motion_files, MotionSource};
 use bodyhand_retarget::shard::{merge_manifests, Shard};
-use bodyhand_retarget::{retarget_batch_shard, Export, IkConfig, Manifest, Retargeter};
+use bodyhand_retarget::{Export, Manifest};
 use bodyhand_robot::Robot;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -134,31 +134,7 @@ pub fn run_batch_labelled(
     shard: Option<Shard>,
     label: &str,
 ) -> Result<Manifest> {
-    let retargeter = Retargeter::new(robot, cal, IkConfig::default())?;
-    let count = shard.map(|s| s.select(files).len()).unwrap_or(files.len());
-    let pb = ctx.progress(count as u64, label);
-    let manifest = retarget_batch_shard(
-        &retargeter,
-        files,
-        out,
-        exports,
-        shard,
-        |p| {
-            let mut clip = source.load(p).map_err(|e| bodyhand_fileio::error_line(&e))?;
-            if clip.regime.is_none() {
-                let stem = p.file_name().and_then(|s| s.to_str()).unwrap_or("").split('.').next().unwrap_or("");
-                clip.regime = labels.get(stem).cloned();
-            }
-            Ok::<_, String>(clip)
-        },
-        || pb.inc(1),
-    )
-    .with_context(|| format!("writing into {}", out.display()))?;
-    pb.finish_and_clear();
-    for (src, e) in &manifest.failed {
-        ctx.info(format!("failed: {src}: {e}"));
-    }
-    Ok(manifest)
+    Ok(bodyhand_pipeline::retarget_files(robot, cal, files, labels, source, out, exports, shard, label, &ctx.bars())?)
 }
 
 fn summary(m: &Manifest) -> serde_json::Value {

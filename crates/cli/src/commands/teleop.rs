@@ -16,7 +16,7 @@ use bodyhand_plant::metrics::FrameErrors;
 use bodyhand_plant::LivePlant;
 use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
-use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport, Transition};
+use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport, TickClock, Transition};
 use bodyhand_teleop::{
     replay, Authentication, LinkKey, LiveOptions, LiveSetup, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink,
     TeleopConfig, CONTROL_DT,
@@ -103,10 +103,31 @@ pub struct LiveArgs {
     /// Stop after this many seconds (default: Ctrl-C, or the stream ending).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// What paces the loop: `wall`, the 50 Hz grid (ticks a loaded machine overruns are
+    /// skipped), or `stream`, a tick per arriving frame on a 20 ms-per-tick link clock and
+    /// never faster than 50 Hz (a replay runs the same ticks however loaded the machine
+    /// is, behind the stream by its stalls; --duration then counts stream time).
+    #[arg(long, value_enum, default_value = "wall")]
+    pub clock: ClockArg,
     /// Write a rerun recording (.rrd): per tick the operator's frame, the link signals
     /// and, with --sim, the robot and its per-tick errors.
     #[arg(long)]
     pub record: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ClockArg {
+    Wall,
+    Stream,
+}
+
+impl From<ClockArg> for TickClock {
+    fn from(c: ClockArg) -> TickClock {
+        match c {
+            ClockArg::Wall => TickClock::Wall,
+            ClockArg::Stream => TickClock::Stream,
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -352,6 +373,7 @@ pub fn report_json(robot: &Robot, r: &RuntimeReport, output: &str) -> serde_json
     json!({
         "robot": robot.name,
         "output": output,
+        "clock": r.clock,
         "ticks": r.ticks,
         "deadline_misses": r.deadline_misses,
         "skipped_ticks": r.skipped_ticks,
@@ -490,6 +512,7 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
                 control_by_signals(rt)?;
                 rt.on_transition(log_transition);
+                rt.set_clock(a.clock.into());
                 ctx.info(format!("[teleop] listening on udp://{}, sending to udp://{to}; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops", rt.local_addr()?));
                 Ok(())
             })?;
@@ -506,6 +529,7 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
                 control_by_signals(rt)?;
                 rt.on_transition(log_transition);
+                rt.set_clock(a.clock.into());
                 ctx.info(format!("[teleop] listening on udp://{}, stepping the MuJoCo plant; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops", rt.local_addr()?));
                 Ok(())
             })?;

@@ -125,50 +125,75 @@ fn make_env(ctx: &Ctx, cfg: &TrainConfig, out: &Path) -> Result<(Box<dyn Env>, s
     Ok((env, extra))
 }
 
+type Extra = serde_json::Map<String, serde_json::Value>;
+
+/// The run's configuration with the flags' overrides, the policy heads fitted to the task.
+fn configured(mut cfg: TrainConfig, a: &Args) -> Result<TrainConfig> {
+    if let Some(s) = a.seed {
+        cfg.runner.seed = s;
+    }
+    if let Some(m) = a.max_iterations {
+        cfg.runner.max_iterations = m;
+    }
+    bodyhand_plant::training::fit_policy_heads(&mut cfg)?;
+    Ok(cfg)
+}
+
+/// The run in `dir` resumed, under its own configuration or the one the flags name.
+fn resume(ctx: &Ctx, a: &Args, dir: &Path) -> Result<(Runner, Extra)> {
+    let cfg = match (&a.config, &a.task) {
+        (None, None) => runner::checkpoint_config(dir)?,
+        _ => resolve_config(a.task.as_deref(), a.config.as_deref())?,
+    };
+    let cfg = configured(cfg, a)?;
+    let mut measured = None;
+    let r = Runner::resume_with(dir, Some(cfg), |c| {
+        let (env, extra) = make_env(ctx, c, &a.out)?;
+        measured = Some(extra);
+        Ok(env)
+    })?;
+    ctx.info(format!("resuming {} at iteration {} ({} env steps)", dir.display(), r.iteration, r.env_steps));
+    Ok((r, measured.unwrap_or_default()))
+}
+
+/// A new run, warm-started when its config says `runner.init_from`.
+fn start(ctx: &Ctx, a: &Args) -> Result<(Runner, Extra)> {
+    let cfg = configured(resolve_config(a.task.as_deref(), a.config.as_deref())?, a)?;
+    let (env, mut extra) = make_env(ctx, &cfg, &a.out)?;
+    let mut r = Runner::with_env(cfg, env)?;
+    if let Some(from) = r.cfg.runner.init_from.clone() {
+        r.warm_start()?;
+        ctx.info(format!("warm start: the networks and normalizers of {}", from.display()));
+        extra.insert("init_from".into(), json!(from));
+    }
+    Ok((r, extra))
+}
+
+/// The human summary of a finished invocation.
+fn summary_line(runner: &Runner, outcome: Outcome, wall_s: f64, out: &Path) -> String {
+    let how = match outcome {
+        Outcome::Finished => "finished",
+        Outcome::Solved => "solved",
+        Outcome::Interrupted => "interrupted (resume with --resume)",
+    };
+    format!(
+        "{}: {how} after {} iterations, {} env steps, {:.1} s; mean return {}; solved: {}\n  checkpoint {}\n  policy {}\n  curves {}",
+        runner.spec.task,
+        runner.iteration,
+        runner.env_steps,
+        wall_s,
+        runner.log.last().map(|r| format!("{:.1}", r.mean_return)).unwrap_or_else(|| "-".into()),
+        runner.solved.map(|s| format!("at {} env steps", s.env_steps)).unwrap_or_else(|| "no".into()),
+        out.join(runner::CHECKPOINT_FILE).display(),
+        out.join("policy.onnx").display(),
+        out.join("curves.png").display()
+    )
+}
+
 pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
-    let mut extra: serde_json::Map<String, serde_json::Value>;
-    let mut runner = match &a.resume {
-        Some(dir) => {
-            let mut cfg = match (&a.config, &a.task) {
-                (None, None) => runner::checkpoint_config(dir)?,
-                _ => resolve_config(a.task.as_deref(), a.config.as_deref())?,
-            };
-            if let Some(s) = a.seed {
-                cfg.runner.seed = s;
-            }
-            if let Some(m) = a.max_iterations {
-                cfg.runner.max_iterations = m;
-            }
-            bodyhand_plant::training::fit_policy_heads(&mut cfg)?;
-            let mut measured = None;
-            let r = Runner::resume_with(dir, Some(cfg), |c| {
-                let (env, extra) = make_env(ctx, c, &a.out)?;
-                measured = Some(extra);
-                Ok(env)
-            })?;
-            extra = measured.unwrap_or_default();
-            ctx.info(format!("resuming {} at iteration {} ({} env steps)", dir.display(), r.iteration, r.env_steps));
-            r
-        }
-        None => {
-            let mut cfg = resolve_config(a.task.as_deref(), a.config.as_deref())?;
-            if let Some(s) = a.seed {
-                cfg.runner.seed = s;
-            }
-            if let Some(m) = a.max_iterations {
-                cfg.runner.max_iterations = m;
-            }
-            bodyhand_plant::training::fit_policy_heads(&mut cfg)?;
-            let (env, measured) = make_env(ctx, &cfg, &a.out)?;
-            extra = measured;
-            let mut r = Runner::with_env(cfg, env)?;
-            if let Some(from) = r.cfg.runner.init_from.clone() {
-                r.warm_start()?;
-                ctx.info(format!("warm start: the networks and normalizers of {}", from.display()));
-                extra.insert("init_from".into(), json!(from));
-            }
-            r
-        }
+    let (mut runner, mut extra) = match &a.resume {
+        Some(dir) => resume(ctx, &a, dir)?,
+        None => start(ctx, &a)?,
     };
     let net = runner.ppo.inference_net();
     let heads = net.actor_heads.len().max(1);
@@ -209,24 +234,6 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
     if let Some(m) = v.as_object_mut() {
         m.extend(extra);
     }
-    ctx.emit(&v, || {
-        let how = match outcome {
-            Outcome::Finished => "finished",
-            Outcome::Solved => "solved",
-            Outcome::Interrupted => "interrupted (resume with --resume)",
-        };
-        format!(
-            "{}: {how} after {} iterations, {} env steps, {:.1} s; mean return {}; solved: {}\n  checkpoint {}\n  policy {}\n  curves {}",
-            runner.spec.task,
-            runner.iteration,
-            runner.env_steps,
-            wall_s,
-            last.map(|r| format!("{:.1}", r.mean_return)).unwrap_or_else(|| "-".into()),
-            runner.solved.map(|s| format!("at {} env steps", s.env_steps)).unwrap_or_else(|| "no".into()),
-            a.out.join(runner::CHECKPOINT_FILE).display(),
-            a.out.join("policy.onnx").display(),
-            a.out.join("curves.png").display()
-        )
-    });
+    ctx.emit(&v, || summary_line(&runner, outcome, wall_s, &a.out));
     Ok(())
 }

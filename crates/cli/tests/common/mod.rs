@@ -46,3 +46,80 @@ pub fn kill_at_seeded_points(
     }
     interrupted
 }
+
+/// Every file of the output folder `a` is in `b` with the same content, and `b` has no
+/// other: `.npz` archives array by array, bit for bit, and their `meta` text; `.hclip`
+/// clips loaded and compared as JSON (which writes every f64 exactly); text files
+/// with each folder's own path written as OUT and the `resumed` flags of retarget
+/// manifests (true for clips a rerun kept) left out; anything else byte for byte.
+pub fn assert_same_tree(a: &Path, b: &Path) {
+    fn files(root: &Path, dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                files(root, &p, out);
+            } else {
+                out.push(p.strip_prefix(root).unwrap().to_path_buf());
+            }
+        }
+    }
+    let (mut fa, mut fb) = (Vec::new(), Vec::new());
+    files(a, a, &mut fa);
+    files(b, b, &mut fb);
+    fa.sort();
+    fb.sort();
+    assert_eq!(fa, fb, "the two folders hold other files");
+    let text = |root: &Path, bytes: Vec<u8>| -> Option<String> {
+        let t = String::from_utf8(bytes).ok()?;
+        let t = t.replace(root.to_str().unwrap(), "OUT").replace("\"resumed\": true", "\"resumed\": false");
+        Some(t.replace("\"resumed\":true", "\"resumed\":false"))
+    };
+    for f in &fa {
+        let (pa, pb) = (a.join(f), b.join(f));
+        if f.extension().is_some_and(|e| e == "npz") {
+            let (mut za, mut zb) = (bodyhand_fileio::npz::NpzIn::open(&pa).unwrap(), bodyhand_fileio::npz::NpzIn::open(&pb).unwrap());
+            let (mut na, mut nb) = (za.names(), zb.names());
+            na.sort();
+            nb.sort();
+            assert_eq!(na, nb, "{}: other arrays", f.display());
+            for n in &na {
+                match za.f64(n) {
+                    Ok(Some(x)) => {
+                        let y = zb.f64(n).unwrap().unwrap();
+                        assert!(
+                            x.0 == y.0 && x.1.iter().zip(&y.1).all(|(p, q)| p.to_bits() == q.to_bits()),
+                            "{}: array {n} differs",
+                            f.display()
+                        );
+                    }
+                    _ => {
+                        let (x, y) = (za.bytes(n).unwrap().unwrap(), zb.bytes(n).unwrap().unwrap());
+                        assert_eq!(text(a, x), text(b, y), "{}: entry {n} differs", f.display());
+                    }
+                }
+            }
+            continue;
+        }
+        if f.extension().is_some_and(|e| e == "hclip") {
+            let as_json = |p: &Path| serde_json::to_vec(&bodyhand_motion::clipfile::load_clip(p).unwrap()).unwrap();
+            assert_eq!(text(a, as_json(&pa)), text(b, as_json(&pb)), "{} differs", f.display());
+            continue;
+        }
+        let (x, y) = (std::fs::read(&pa).unwrap(), std::fs::read(&pb).unwrap());
+        match (text(a, x.clone()), text(b, y.clone())) {
+            (Some(s), Some(t)) => assert_eq!(s, t, "{} differs", f.display()),
+            _ => assert!(x == y, "{} differs", f.display()),
+        }
+    }
+}
+
+/// The inode of each `*.retarget.npz` in `dir`, by name: a clip a rerun keeps keeps its
+/// inode, a rewritten one (temporary file and rename) gets a new one.
+pub fn retargeted_inodes(dir: &Path) -> std::collections::BTreeMap<String, u64> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(rd) = std::fs::read_dir(dir) else { return Default::default() };
+    rd.filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".retarget.npz"))
+        .map(|e| (e.file_name().to_string_lossy().into_owned(), e.metadata().unwrap().ino()))
+        .collect()
+}

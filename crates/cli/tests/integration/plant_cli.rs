@@ -152,9 +152,7 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
         .map(String::from)
         .to_vec()
     };
-    let started = std::time::Instant::now();
     json(&bodyhand().args(train_args(t)).output().unwrap());
-    let uninterrupted = started.elapsed();
     let (a, b) = (seeds(&suite), seeds(&train));
     assert!(!a.is_empty() && !b.is_empty());
     assert!(a.is_disjoint(&b), "suite and training corpus share seeds: {:?}", a.intersection(&b).collect::<Vec<_>>());
@@ -182,53 +180,28 @@ fn suite_eval_and_bench_sim_on_a_small_suite() {
     let err = String::from_utf8_lossy(&other.stderr);
     assert!(err.contains("another seed") && err.lines().count() == 1, "{err}");
 
-    // SIGKILL at seeded random moments of the build (a fraction of the uninterrupted run's
-    // duration: synthesis, retargeting or curation), then a rerun: the same manifest and
-    // curated clips: every array bit for bit, the metadata the same but for the folder
-    // (each clip names its source file).
+    // SIGKILL at seeded points of the build (after a seeded number of clips have been
+    // retargeted, plus a seeded delay: retargeting or curation), then a rerun: the clips
+    // retargeted before it are kept, not redone, and the whole folder is what the
+    // uninterrupted build wrote (arrays bit for bit, text but for the folder's own path).
     let killed = dir.path().join("killed").join("train");
     let k = killed.to_str().unwrap();
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(5);
-    let mut interrupted = 0;
-    for _ in 0..2 {
-        use rand::Rng;
-        let mut child =
-            bodyhand().args(train_args(k)).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
-        std::thread::sleep(uninterrupted.mul_f64(rng.gen_range(0.1..0.9)));
-        interrupted += child.try_wait().unwrap().is_none() as usize;
-        let _ = child.kill();
-        let _ = child.wait();
-    }
+    let args = train_args(k);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let retargeted = |d: &Path| common::retargeted_inodes(&d.join("retarget")).len();
+    let interrupted = common::kill_at_seeded_points(&args, || retargeted(&killed), 5, 2, 1..=3, 300);
     assert!(interrupted > 0, "no kill interrupted the build");
-    json(&bodyhand().args(train_args(k)).output().unwrap());
-    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{}: {e}", d.join(f).display()));
-    assert!(read(&killed, "suite.json") == read(&train, "suite.json"));
-    let manifest: serde_json::Value = serde_json::from_slice(&read(&train, "suite.json")).unwrap();
-    for m in manifest["motions"].as_array().unwrap() {
-        let f = m["file"].as_str().unwrap();
-        let (mut a, mut b) =
-            (bodyhand_fileio::npz::NpzIn::open(&killed.join(f)).unwrap(), bodyhand_fileio::npz::NpzIn::open(&train.join(f)).unwrap());
-        let sorted = |z: &bodyhand_fileio::npz::NpzIn<_>| {
-            let mut n = z.names();
-            n.sort();
-            n
-        };
-        assert_eq!(sorted(&a), sorted(&b), "{f}");
-        for n in sorted(&a) {
-            if n == "meta" {
-                let meta = |z: &mut bodyhand_fileio::npz::NpzIn<std::io::BufReader<std::fs::File>>, d: &Path| {
-                    String::from_utf8(z.bytes("meta").unwrap().unwrap()).unwrap().replace(d.to_str().unwrap(), "OUT")
-                };
-                assert_eq!(meta(&mut a, &killed), meta(&mut b, &train), "{f}");
-            } else {
-                let (x, y) = (a.f64(&n).unwrap().unwrap(), b.f64(&n).unwrap().unwrap());
-                assert!(
-                    x.0 == y.0 && x.1.iter().zip(&y.1).all(|(p, q)| p.to_bits() == q.to_bits()),
-                    "{f}: array {n} differs from the uninterrupted build's"
-                );
-            }
-        }
+    let kept = common::retargeted_inodes(&killed.join("retarget"));
+    assert!(!kept.is_empty(), "the kills came after some clips were retargeted");
+    json(&bodyhand().args(&args).output().unwrap());
+    let after = common::retargeted_inodes(&killed.join("retarget"));
+    for (name, inode) in &kept {
+        assert_eq!(after.get(name), Some(inode), "{name}: retargeted before the kill, redone by the rerun");
     }
+    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(killed.join("retarget/manifest.json")).unwrap()).unwrap();
+    let resumed = manifest["clips"].as_array().unwrap().iter().filter(|c| c["resumed"] == true).count();
+    assert_eq!(resumed, kept.len(), "the rerun's manifest lists the kept clips as resumed");
+    common::assert_same_tree(&train, &killed);
 }
 
 #[test]

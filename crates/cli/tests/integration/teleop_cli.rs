@@ -3,7 +3,9 @@
 //! match what arrived, one-line errors for bad input and a missing or short link key;
 //! the live loop on `--send` against a robot on localhost that answers with its signed
 //! state, whose every command is checked against each group's rate limit across a
-//! sender restart and a backwards clock step; and on `--sim`. The tests wait on
+//! sender restart and a backwards clock step; and on `--sim`. The loops that are checked tick
+//! by the operator's stream (`--clock stream`), so a loaded machine delays ticks instead of
+//! skipping them. The tests wait on
 //! readiness (the "listening on" line, the first packet, a process's exit), never on
 //! sleeps or wall-clock deadlines.
 
@@ -536,6 +538,8 @@ fn send_stream_obeys_the_rate_limits_across_a_restart_and_a_clock_step() {
         &format!("udp://{robot_addr}"),
         "--duration",
         "60",
+        "--clock",
+        "stream",
     ]);
     let to = teleop.addr;
     let xr = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -566,6 +570,7 @@ fn send_stream_obeys_the_rate_limits_across_a_restart_and_a_clock_step() {
     let cmds = robot.join().unwrap();
     eprintln!("{err}");
     assert_eq!((v["clock_steps"].as_u64(), v["stream_restarts"].as_u64()), (Some(1), Some(1)), "{v}");
+    assert_eq!((v["clock"].as_str(), v["skipped_ticks"].as_u64()), (Some("stream"), Some(0)), "one tick per operator frame");
     assert_eq!(v["commands_out_of_rate"], 0);
     let rejected: u64 = v["rejected"].as_object().unwrap().values().map(|x| x.as_u64().unwrap()).sum();
     assert_eq!(rejected, 0, "{}", v["rejected"]);
@@ -700,11 +705,17 @@ fn live_teleop_steps_the_plant_with_sim() {
     }
 }
 
-/// A held-out suite motion replayed over localhost UDP into `teleop --sim` is scored with
-/// the eval metrics, and they agree with `bodyhand eval` of the same motion within 10%:
-/// for Residual Off, for a residual policy whose output heads are not zero (so any
-/// difference between the offline and the live observation or merge shows), and with a
-/// learned tracker loaded from an ONNX file another tool wrote.
+/// Relative agreement of live (`teleop --sim`) and offline (`eval`) metrics of one clip.
+const LIVE_TOLERANCE: f64 = 0.10;
+
+/// A held-out suite motion replayed over localhost UDP into `teleop --sim --clock stream`
+/// (one tick per arriving frame, so a loaded machine delays ticks instead of skipping
+/// them) is scored with the eval metrics, and they agree with `bodyhand eval` of the same
+/// motion: for Residual Off, for a residual policy whose output heads are not zero (so any
+/// difference between the offline and the live observation or merge shows), and with the
+/// trained learned tracker. The residual's effect (Full minus Off) is at least three times
+/// the tolerance, and live it is what it is offline: a live path that ignored the
+/// residual, or applied another one, fails.
 #[test]
 fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     let dir = tempfile::tempdir().unwrap();
@@ -750,7 +761,7 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(runs.join("full/plant.toml").is_file() && runs.join("full/gate.toml").is_file(), "the run keeps its configurations");
 
-    let tracker = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/tests/data/tracker_ao29.onnx");
+    let tracker = root().join("assets/trackers/ao29_h0/policy.onnx");
     let eval = |extra: &[&str]| -> serde_json::Value {
         let out = bodyhand()
             .args([
@@ -775,10 +786,8 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
     assert_eq!(offline["harness_strength"], 1.0);
     let off = offline["conditions"]["residual-off"].clone();
     let full = offline["conditions"]["full"].clone();
-    let moved = |k: &str| (full[k].as_f64().unwrap() - off[k].as_f64().unwrap()).abs() / off[k].as_f64().unwrap();
-    assert!(moved("wrist_dist_cm") > 0.02 || moved("wrist_rot_deg") > 0.02, "the random heads change the motion: off {off}, full {full}");
     let with_tracker = eval(&["--conditions", "residual-off", "--tracker", tracker.to_str().unwrap()]);
-    assert_eq!(with_tracker["tracker"]["name"], "tracker_ao29");
+    assert_eq!(with_tracker["tracker"]["source"], tracker.to_str().unwrap());
 
     let out = bodyhand().args(["motion", "inspect", bvh.to_str().unwrap(), "--json"]).output().unwrap();
     let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -797,6 +806,8 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
         cfg.to_str().unwrap(),
         "--duration",
         "40",
+        "--clock",
+        "stream",
         "--link-key",
         key,
     ];
@@ -806,19 +817,21 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
         ("full", &full, vec!["--policy", full_dir.to_str().unwrap()]),
         ("residual-off, learned tracker", &with_tracker["conditions"]["residual-off"], vec!["--tracker", tracker.to_str().unwrap()]),
     ];
+    let mut live_of = Vec::new();
     for (label, offline, extra) in cases {
         let args: Vec<&str> = common.iter().copied().chain(extra).collect();
         let (v, _) = replay_into_sim(&bvh, &args, &["--link-key", key]);
-        let live = &v["sim"]["metrics"];
+        let live = v["sim"]["metrics"].clone();
         eprintln!(
-            "{label}: offline: {offline}\nlive: {live}\nmeasured ticks: {}, deadline misses: {}, latency: {}",
-            v["sim"]["measured_ticks"], v["deadline_misses"], v["latency_us"]
+            "{label}: offline: {offline}\nlive: {live}\nmeasured ticks: {}, skipped ticks: {}, latency: {}",
+            v["sim"]["measured_ticks"], v["skipped_ticks"], v["latency_us"]
         );
+        assert_eq!((v["clock"].as_str(), v["skipped_ticks"].as_u64()), (Some("stream"), Some(0)), "{label}: every tick ran");
         assert_eq!(live["success_rate"], offline["success_rate"], "{label}");
         assert!(v["sim"]["measured_ticks"].as_u64().unwrap() > 500, "12 s at 50 Hz, less the buffer: {}", v["sim"]);
         assert_eq!(v["harness_strength"], 1.0);
-        // Relative 10%; the root errors of a standing motion are a millimetre and a few
-        // tenths of a degree, so they may also agree to within 2 mm / 0.25 deg.
+        // The root errors of a standing motion are a millimetre and a few tenths of a
+        // degree, so they may also agree to within 2 mm / 0.25 deg.
         for (key, floor) in [
             ("wrist_dist_cm", 0.0),
             ("wrist_rot_deg", 0.0),
@@ -828,9 +841,27 @@ fn live_sim_metrics_match_the_offline_eval_of_the_same_clip() {
             ("root_ori_deg", 0.25),
         ] {
             let (a, b) = (live[key].as_f64().unwrap(), offline[key].as_f64().unwrap());
-            assert!((a - b).abs() <= (0.10 * b.abs()).max(floor), "{label}: {key}: live {a} vs offline {b}");
+            assert!((a - b).abs() <= (LIVE_TOLERANCE * b.abs()).max(floor), "{label}: {key}: live {a} vs offline {b}");
         }
+        live_of.push(live);
     }
+    // The residual's effect: large against the tolerance, and the same live as offline.
+    let mut effects = Vec::new();
+    for key in ["wrist_dist_cm", "wrist_rot_deg", "interhand_tips_cm"] {
+        let m = |v: &serde_json::Value| v[key].as_f64().unwrap();
+        let (offline_effect, live_effect) = (m(&full) - m(&off), m(&live_of[1]) - m(&live_of[0]));
+        eprintln!("{key}: Full - Off offline {offline_effect:+.4}, live {live_effect:+.4} (Off offline {:.4})", m(&off));
+        effects.push(offline_effect.abs() / m(&off));
+        assert!(
+            (live_effect - offline_effect).abs() <= LIVE_TOLERANCE * offline_effect.abs(),
+            "{key}: the residual moves it by {live_effect:+.4} live, {offline_effect:+.4} offline"
+        );
+    }
+    let largest = effects.iter().copied().fold(0.0, f64::max);
+    assert!(
+        largest >= 3.0 * LIVE_TOLERANCE,
+        "the random heads move the geometry by {largest:.3} of Off at most: too little to test against"
+    );
 
     // A tracker made for another robot is refused with one line naming a joint it lacks.
     let other = Path::new(env!("CARGO_MANIFEST_DIR")).join("../plant/tests/data/tracker_other_robot.onnx");

@@ -24,7 +24,7 @@ use super::mapping::{LengthUnit, RestPose, RigMapping, Source, UpAxis};
 use super::neutral_hand::neutral_open_hand;
 use crate::bvh::fk::{end_site_world, eval, eval_joints};
 use crate::bvh::{Bvh, JointFrames};
-use crate::canonical::{ClipFlags, HandFrame, HumanClip, HumanFrame, BODY_JOINTS};
+use crate::canonical::{joint, ClipFlags, HandFrame, HumanClip, HumanFrame, BODY_JOINTS, HEAD_JOINT_HEIGHT_SHARE};
 use crate::error::{MotionError, Result};
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
@@ -269,7 +269,7 @@ fn hand_pointer(bvh: &Bvh, body: &Resolved) -> Option<Resolved> {
 fn take_samples(bvh: &Bvh, plan: &Plan) -> Vec<Sample> {
     let nf = bvh.num_frames();
     let m = nf.min(MAX_SAMPLES);
-    let pointers = [hand_pointer(bvh, &plan.body[20]), hand_pointer(bvh, &plan.body[21])];
+    let pointers = [hand_pointer(bvh, &plan.body[joint::L_WRIST]), hand_pointer(bvh, &plan.body[joint::R_WRIST])];
     let toe_tips: Vec<Option<Resolved>> = [10usize, 11]
         .iter()
         .map(|&k| match &plan.body[k] {
@@ -393,8 +393,8 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
             UpAxis::Auto => {
                 let mut v = Vector3::zeros();
                 for s in &samples {
-                    let top = s.head_top.unwrap_or(s.body[15].0);
-                    let d = top - (s.body[7].0 + s.body[8].0) * 0.5;
+                    let top = s.head_top.unwrap_or(s.body[joint::HEAD].0);
+                    let d = top - (s.body[joint::L_ANKLE].0 + s.body[joint::R_ANKLE].0) * 0.5;
                     if d.norm() > 0.0 {
                         v += d / d.norm();
                     }
@@ -409,7 +409,7 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
     };
 
     // Left/forward from the rest pose first; the rest kind decides whether it stands.
-    let left_rest = rest_body[1].0 - rest_body[2].0;
+    let left_rest = rest_body[joint::L_HIP].0 - rest_body[joint::R_HIP].0;
     let forward_override = match &opt.forward {
         Some(f) => {
             let (a, s) = parse_axis(f).ok_or_else(|| bad(format!("--forward {f:?}: expected x, y or z with an optional sign")))?;
@@ -432,7 +432,7 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
     let (c_mat, forward_axis) = match (rest_kind, rest_basis, forward_override) {
         (RestKind::TPose | RestKind::APose, Some(b), _) | (_, Some(b), Some(_)) => b,
         _ => {
-            let left0 = samples[0].body[1].0 - samples[0].body[2].0;
+            let left0 = samples[0].body[joint::L_HIP].0 - samples[0].body[joint::R_HIP].0;
             basis(up, up_sign, &left0).ok_or_else(|| bad("cannot tell left from right: the hips coincide in the first frame".into()))?
         }
     };
@@ -451,7 +451,7 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
         }
         let h = match &plan.head_top {
             Some(t) => height_along(&t.pos(bvh, &rest)) - lo,
-            None => (height_along(&rest_body[15].0) - lo) / 0.93,
+            None => (height_along(&rest_body[joint::HEAD].0) - lo) / HEAD_JOINT_HEIGHT_SHARE,
         };
         (h, lo, "rest pose")
     } else {
@@ -461,7 +461,7 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
                 let lo = s.feet.iter().map(&height_along).fold(f64::INFINITY, f64::min);
                 match s.head_top {
                     Some(t) => height_along(&t) - lo,
-                    None => (height_along(&s.body[15].0) - lo) / 0.93,
+                    None => (height_along(&s.body[joint::HEAD].0) - lo) / HEAD_JOINT_HEIGHT_SHARE,
                 }
             })
             .collect();
@@ -470,10 +470,10 @@ pub fn convert_with(bvh: &Bvh, mapping: &RigMapping, source: &str, opt: &Convert
         let mut legs: Vec<f64> = samples
             .iter()
             .map(|s| {
-                0.5 * ((s.body[1].0 - s.body[4].0).norm()
-                    + (s.body[4].0 - s.body[7].0).norm()
-                    + (s.body[2].0 - s.body[5].0).norm()
-                    + (s.body[5].0 - s.body[8].0).norm())
+                0.5 * ((s.body[joint::L_HIP].0 - s.body[joint::L_KNEE].0).norm()
+                    + (s.body[joint::L_KNEE].0 - s.body[joint::L_ANKLE].0).norm()
+                    + (s.body[joint::R_HIP].0 - s.body[joint::R_KNEE].0).norm()
+                    + (s.body[joint::R_KNEE].0 - s.body[joint::R_ANKLE].0).norm())
             })
             .collect();
         let from_bones = percentile(&mut legs, 0.5) / 0.47;

@@ -208,12 +208,29 @@ impl Controller {
     }
 }
 
+/// The gate multipliers as `[m^M, m^L]` in checkpoints, as they were written before the
+/// state named them, so older checkpoints still load.
+mod gate_as_pair {
+    use bodyhand_coordination::GateMultipliers;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(g: &GateMultipliers, s: S) -> Result<S::Ok, S::Error> {
+        [g.manip, g.loco].serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<GateMultipliers, D::Error> {
+        let [manip, loco] = <[f64; 2]>::deserialize(d)?;
+        Ok(GateMultipliers { manip, loco })
+    }
+}
+
 /// A controller's state between ticks (checkpoints of training environments).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ControllerState {
     pub a_body: Vec<f64>,
     pub q_hand: Vec<f64>,
-    pub gate: [f64; 2],
+    #[serde(with = "gate_as_pair")]
+    pub gate: GateMultipliers,
     pub u: Vec<f64>,
     pub merged: Vec<f64>,
     pub applied: Vec<f64>,
@@ -227,7 +244,7 @@ impl Controller {
         ControllerState {
             a_body: self.a_body.clone(),
             q_hand: self.q_hand.clone(),
-            gate: [self.gate.manip, self.gate.loco],
+            gate: self.gate,
             u: self.u.clone(),
             merged: self.merged.clone(),
             applied: self.applied.clone(),
@@ -248,7 +265,7 @@ impl Controller {
         }
         self.a_body.copy_from_slice(&s.a_body);
         self.q_hand.copy_from_slice(&s.q_hand);
-        self.gate = GateMultipliers { manip: s.gate[0], loco: s.gate[1] };
+        self.gate = s.gate;
         self.u.copy_from_slice(&s.u);
         self.merged.copy_from_slice(&s.merged);
         self.applied.copy_from_slice(&s.applied);

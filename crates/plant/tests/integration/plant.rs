@@ -157,7 +157,7 @@ fn eval_tallies_kicks_and_the_ending_that_follows_one() {
         let mut frame = 0usize;
         let (m, steps) = run_episode(&mut env, r.clone(), 4, Disturbance { randomize: false, pushes }, None, &mut [], &mut [], |_, k| {
             if let Some(k) = k {
-                seen.push((frame, k[0].hypot(k[1])));
+                seen.push((frame, k.linear[0].hypot(k.linear[1])));
             }
             frame += 1;
         });
