@@ -378,6 +378,8 @@ pub struct Runtime {
     /// Link clock (s since start) of the last tick.
     last_tick: f64,
     clock: TickClock,
+    /// This tick's answer of the sink's state channel (None: the sink has none).
+    state_fresh: Option<bool>,
     /// Frames accepted while the stream clock waited, counted into the next tick.
     pending_frames: usize,
     /// Ticks since the first accepted frame (the stream clock keeps one per frame).
@@ -459,6 +461,7 @@ impl Runtime {
             lost_since: None,
             last_tick: 0.0,
             clock: TickClock::Wall,
+            state_fresh: None,
             pending_frames: 0,
             paced_ticks: 0,
         })
@@ -673,6 +676,35 @@ impl Runtime {
         let now = at.saturating_duration_since(self.start).as_secs_f64();
         self.last_tick = now;
         self.estop_this_tick = false;
+        self.take_local_requests();
+        let frames = self.drain() + std::mem::take(&mut self.pending_frames);
+        let state = self.update_link(now, frames);
+        let authority = self.residual_authority(now, sink);
+        self.seed_safety(sink);
+        let seeded = self.safety.is_seeded();
+        let tracking = self.play_and_command(state == LinkState::Lost, authority, source, sink);
+        let authority = if tracking { authority } else { 0.0 };
+        let out = CommandOut {
+            seq: self.seq_out,
+            time: now,
+            state: state.code(),
+            tracking: seeded && self.safety.tracking(),
+            engaged: self.engagement == Engagement::Engaged,
+            estop: self.engagement == Engagement::EStopped,
+            authority: authority as f32,
+            targets: if seeded { &self.safe } else { &[] },
+        };
+        sink.send(&out, if tracking { source.reference() } else { None });
+        self.commands += 1;
+        self.seq_out = self.seq_out.wrapping_add(1);
+        self.ticks += 1;
+        let latency_s = t0.elapsed().as_secs_f64();
+        self.latency.record(latency_s);
+        TickReport { state, engagement: self.engagement, authority, frames, tracking, targets: seeded, latency_s }
+    }
+
+    /// Engage, disengage and e-stop asked for locally (signals) since the last tick.
+    fn take_local_requests(&mut self) {
         for (flag, r) in [
             (self.local.estop.clone(), EngageRequest::EStop),
             (self.local.disengage.clone(), EngageRequest::Disengage),
@@ -682,7 +714,10 @@ impl Runtime {
                 self.request(r, RequestSource::Local);
             }
         }
-        let frames = self.drain() + std::mem::take(&mut self.pending_frames);
+    }
+
+    /// The input link's state after this tick's `frames`; an outage resets the stream.
+    fn update_link(&mut self, now: f64, frames: usize) -> LinkState {
         let before = self.link.update(now, frames);
         let state = self.link.state();
         if state == LinkState::Lost && before != LinkState::Lost {
@@ -704,8 +739,14 @@ impl Runtime {
             }
             LinkState::Stale => {}
         }
-        // The residual reads the robot's state: without a fresh one it fades out too.
+        state
+    }
+
+    /// The residual's authority this tick: the input link's and the robot state's
+    /// freshness (without a fresh state it fades out too), ramped in after an engage.
+    fn residual_authority(&mut self, now: f64, sink: &mut dyn CommandSink) -> f64 {
         let fresh = sink.poll_state();
+        self.state_fresh = fresh;
         let link_authority = match fresh {
             Some(f) => {
                 self.state_link.update(now, f as usize);
@@ -718,89 +759,81 @@ impl Runtime {
         } else {
             0.0
         };
-        let authority = link_authority.min(self.engage_authority);
-        // Start from where the robot stands: its measured pose once it reports one; a
-        // sink with no state channel is assumed at the hold pose once engaged.
-        if !self.safety.is_seeded() {
-            if let Some(s) = sink.state() {
-                if self.safety.measured(s, &mut self.measured) {
-                    self.safety.seed(&self.measured);
-                }
-            } else if fresh.is_none() && self.engagement == Engagement::Engaged {
-                self.measured.copy_from_slice(self.safety.hold_pose());
+        link_authority.min(self.engage_authority)
+    }
+
+    /// Starts from where the robot stands: its measured pose once it reports one; a sink
+    /// with no state channel is assumed at the hold pose once engaged.
+    fn seed_safety(&mut self, sink: &dyn CommandSink) {
+        if self.safety.is_seeded() {
+            return;
+        }
+        if let Some(s) = sink.state() {
+            if self.safety.measured(s, &mut self.measured) {
                 self.safety.seed(&self.measured);
             }
+        } else if self.state_fresh.is_none() && self.engagement == Engagement::Engaged {
+            self.measured.copy_from_slice(self.safety.hold_pose());
+            self.safety.seed(&self.measured);
         }
-        // Playback advances whatever the engagement, so an engage starts at the present.
-        let window = if state == LinkState::Lost { None } else { self.buffer.advance() };
-        let seeded = self.safety.is_seeded();
+    }
+
+    /// Advances the playback (whatever the engagement, so an engage starts at the
+    /// present) and, once the filter is seeded, makes this tick's safe command by
+    /// engagement, counted against the rate limit; true when it tracks the operator.
+    fn play_and_command(&mut self, lost: bool, authority: f64, source: &mut dyn CommandSource, sink: &dyn CommandSink) -> bool {
+        let window = if lost { None } else { self.buffer.advance() };
+        if !self.safety.is_seeded() {
+            return false;
+        }
         let mut tracking = false;
         // The simulated plant's placement jump is by design, not a rate fault.
         let placing = self.safety.joins_at_once();
-        if seeded {
-            match self.engagement {
-                Engagement::Idle => self.safety.idle(&mut self.safe),
-                Engagement::EStopped => {
-                    self.estop_ticks += 1;
-                    let measured = match sink.state() {
-                        Some(s) => self.safety.measured(s, &mut self.measured),
-                        None => false,
-                    };
-                    self.safety.estop(measured.then_some(&self.measured[..]), &mut self.safe);
-                }
-                Engagement::Disengaged => {
-                    self.safety.hold(&mut self.safe);
-                    self.hold_ticks += 1;
-                }
-                Engagement::Engaged => {
-                    self.engaged_ticks += 1;
-                    match window {
-                        Some(w) => {
-                            debug_assert_eq!(w.len(), WINDOW_LEN);
-                            source.tick(w, authority, sink.state(), &mut self.raw);
-                            self.safety.command(&self.raw, &mut self.safe);
-                            tracking = true;
-                        }
-                        // Before the stream was ever live there is nothing to return
-                        // from: the robot stays where it is. After, an outage holds.
-                        None if !self.ever_live => {
-                            self.safety.idle(&mut self.safe);
-                            self.hold_ticks += 1;
-                        }
-                        None => {
-                            self.safety.hold(&mut self.safe);
-                            self.hold_ticks += 1;
-                        }
+        match self.engagement {
+            Engagement::Idle => self.safety.idle(&mut self.safe),
+            Engagement::EStopped => {
+                self.estop_ticks += 1;
+                let measured = match sink.state() {
+                    Some(s) => self.safety.measured(s, &mut self.measured),
+                    None => false,
+                };
+                self.safety.estop(measured.then_some(&self.measured[..]), &mut self.safe);
+            }
+            Engagement::Disengaged => {
+                self.safety.hold(&mut self.safe);
+                self.hold_ticks += 1;
+            }
+            Engagement::Engaged => {
+                self.engaged_ticks += 1;
+                match window {
+                    Some(w) => {
+                        debug_assert_eq!(w.len(), WINDOW_LEN);
+                        source.tick(w, authority, sink.state(), &mut self.raw);
+                        self.safety.command(&self.raw, &mut self.safe);
+                        tracking = true;
+                    }
+                    // Before the stream was ever live there is nothing to return
+                    // from: the robot stays where it is. After, an outage holds.
+                    None if !self.ever_live => {
+                        self.safety.idle(&mut self.safe);
+                        self.hold_ticks += 1;
+                    }
+                    None => {
+                        self.safety.hold(&mut self.safe);
+                        self.hold_ticks += 1;
                     }
                 }
             }
-            let step = self.safety.max_step();
-            let placed = placing && !self.safety.joins_at_once();
-            if self.have_prev_sent && !placed && (0..self.safe.len()).any(|i| (self.safe[i] - self.prev_sent[i]).abs() > step[i] + 1e-9) {
-                self.commands_out_of_rate += 1;
-            }
-            self.prev_sent.copy_from_slice(&self.safe);
-            self.have_prev_sent = true;
-            self.commands_with_targets += 1;
         }
-        let authority = if tracking { authority } else { 0.0 };
-        let out = CommandOut {
-            seq: self.seq_out,
-            time: now,
-            state: state.code(),
-            tracking: seeded && self.safety.tracking(),
-            engaged: self.engagement == Engagement::Engaged,
-            estop: self.engagement == Engagement::EStopped,
-            authority: authority as f32,
-            targets: if seeded { &self.safe } else { &[] },
-        };
-        sink.send(&out, if tracking { source.reference() } else { None });
-        self.commands += 1;
-        self.seq_out = self.seq_out.wrapping_add(1);
-        self.ticks += 1;
-        let latency_s = t0.elapsed().as_secs_f64();
-        self.latency.record(latency_s);
-        TickReport { state, engagement: self.engagement, authority, frames, tracking, targets: seeded, latency_s }
+        let step = self.safety.max_step();
+        let placed = placing && !self.safety.joins_at_once();
+        if self.have_prev_sent && !placed && (0..self.safe.len()).any(|i| (self.safe[i] - self.prev_sent[i]).abs() > step[i] + 1e-9) {
+            self.commands_out_of_rate += 1;
+        }
+        self.prev_sent.copy_from_slice(&self.safe);
+        self.have_prev_sent = true;
+        self.commands_with_targets += 1;
+        tracking
     }
 
     /// True once the stream was live and has now been lost for `loop.stream_end_s`

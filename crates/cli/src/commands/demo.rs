@@ -2,8 +2,9 @@
 
 use crate::report::Ctx;
 use anyhow::{Context, Result};
-use bodyhand_calibrate::{calibrate, Mode, PairSet};
+use bodyhand_calibrate::{calibrate, Calibration, Mode, PairSet};
 use bodyhand_motion::source::{motion_files, MotionSource};
+use bodyhand_motion::synth::CorpusManifest;
 use bodyhand_robot::{hold_pose_check, Robot};
 use serde_json::json;
 use std::path::PathBuf;
@@ -31,8 +32,8 @@ pub struct Args {
     train_iterations: usize,
 }
 
-pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
-    let stages = 8;
+/// Stage 1: the robot loads and holds its home pose without support.
+fn robot_step(ctx: &Ctx, a: &Args, stages: usize) -> Result<(Robot, serde_json::Value, bodyhand_robot::HoldCheck)> {
     ctx.info(format!("[demo 1/{stages}] robot: {}", a.robot.display()));
     let robot = Robot::load(&a.robot)?;
     let info = super::robot::info_json(&robot);
@@ -46,26 +47,16 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         info["standing_height_m"].as_f64().unwrap_or(0.0),
         hold.pelvis_drift_m * 1e3
     ));
+    Ok((robot, info, hold))
+}
 
-    let corpus = a.out.join("corpus");
-    ctx.info(format!(
-        "[demo 2/{stages}] motion: synthesizing {} clips per regime ({} s, seed {}) into {}",
-        a.per_regime,
-        a.seconds,
-        a.seed,
-        corpus.display()
-    ));
-    let pb = ctx.progress((a.per_regime * 5) as u64, "synthesize");
-    let manifest = bodyhand_motion::synth::synth_corpus(&corpus, a.per_regime, a.seed, a.seconds, |_| pb.inc(1))?;
-    pb.finish_and_clear();
-    let hours: f64 = manifest.clips.iter().map(|c| c.duration).sum::<f64>() / 3600.0;
-    ctx.info(format!("  {} clips, {:.1} min of 120 Hz SOMA-rig BVH", manifest.clips.len(), hours * 60.0));
-
+/// Stage 3: both calibrations from the bundled pairs, written to `out`.
+fn calibrate_step(ctx: &Ctx, robot: &Robot, a: &Args, stages: usize) -> Result<Vec<(&'static str, Calibration)>> {
     let pairs = PairSet::load(&a.pairs)?;
     ctx.info(format!("[demo 3/{stages}] calibrate: {} poses from {}", pairs.poses.len(), a.pairs.display()));
     let mut cals = Vec::new();
     for mode in [Mode::Scalar, Mode::Triaxial] {
-        let cal = calibrate(&robot, &pairs, mode, &a.pairs)?;
+        let cal = calibrate(robot, &pairs, mode, &a.pairs)?;
         let name = if mode == Mode::Scalar { "scalar" } else { "triaxial" };
         bodyhand_fileio::write_json_atomic(&a.out.join(format!("calib_{name}.json")), &cal)?;
         let wrist = cal.effectors.iter().find(|e| e.name.contains("wrist"));
@@ -78,13 +69,24 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         ));
         cals.push((name, cal));
     }
+    Ok(cals)
+}
 
+/// Stage 4: body IK of the corpus with both calibrations, and Table I.
+fn retarget_step(
+    ctx: &Ctx,
+    robot: &Robot,
+    a: &Args,
+    cals: &[(&str, Calibration)],
+    stages: usize,
+) -> Result<serde_json::Map<String, serde_json::Value>> {
     ctx.info(format!("[demo 4/{stages}] retarget: body IK of the corpus with both calibrations (Table I)"));
+    let corpus = a.out.join("corpus");
     let files = motion_files(&corpus)?;
     let source = MotionSource::default();
     let mut table = serde_json::Map::new();
-    for (name, cal) in &cals {
-        let m = super::retarget::run_batch(ctx, &robot, cal, &files, &corpus, &source, &a.out.join("retarget").join(name), &[], name)
+    for (name, cal) in cals {
+        let m = super::retarget::run_batch(ctx, robot, cal, &files, &corpus, &source, &a.out.join("retarget").join(name), &[], name)
             .with_context(|| format!("retargeting with the {name} calibration"))?;
         let t = m.totals();
         table.insert(
@@ -102,14 +104,20 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
             r["ankle_mm"].as_f64().unwrap_or(f64::NAN)
         ));
     }
+    Ok(table)
+}
 
+/// Stage 5: DexPilot hand retargeting of the clips with hand work.
+fn hands_step(ctx: &Ctx, robot: &Robot, a: &Args, manifest: &CorpusManifest, stages: usize) -> Result<serde_json::Value> {
     ctx.info(format!("[demo 5/{stages}] hands: DexPilot retargeting of the manipulation and close-bimanual clips"));
-    let hands_cfg = super::hands::load_config(&robot, None)?;
+    let corpus = a.out.join("corpus");
+    let source = MotionSource::default();
+    let hands_cfg = super::hands::load_config(robot, None)?;
     let mut hand_rows = Vec::new();
     let (mut pinch_frames, mut pinch_ok, mut tip_err_sum, mut scored) = (0usize, 0.0f64, 0.0f64, 0usize);
     for c in manifest.clips.iter().filter(|c| matches!(c.regime.name(), "manipulation" | "close-bimanual")) {
         let clip = source.load(&corpus.join(&c.file))?;
-        let t = super::hands::retarget_clip(&robot, &hands_cfg, &clip, || {})?;
+        let t = super::hands::retarget_clip(robot, &hands_cfg, &clip, || {})?;
         let m = &t.metrics;
         pinch_frames += m.pinch_frames;
         pinch_ok += m.pinch_success.unwrap_or(0.0) * m.pinch_frames as f64;
@@ -125,13 +133,33 @@ pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
         ));
         hand_rows.push(json!({"clip": c.name, "metrics": m}));
     }
-    let hands_summary = json!({
+    Ok(json!({
         "clips": hand_rows,
         "pinch_frames": pinch_frames,
         "pinch_success": if pinch_frames > 0 { Some(pinch_ok / pinch_frames as f64) } else { None },
         "thumb_tip_err_cm": tip_err_sum / scored.max(1) as f64,
-    });
+    }))
+}
 
+pub fn run(ctx: &Ctx, a: Args) -> Result<()> {
+    let stages = 8;
+    let (robot, info, hold) = robot_step(ctx, &a, stages)?;
+    let corpus = a.out.join("corpus");
+    ctx.info(format!(
+        "[demo 2/{stages}] motion: synthesizing {} clips per regime ({} s, seed {}) into {}",
+        a.per_regime,
+        a.seconds,
+        a.seed,
+        corpus.display()
+    ));
+    let pb = ctx.progress((a.per_regime * 5) as u64, "synthesize");
+    let manifest = bodyhand_motion::synth::synth_corpus(&corpus, a.per_regime, a.seed, a.seconds, |_| pb.inc(1))?;
+    pb.finish_and_clear();
+    let hours: f64 = manifest.clips.iter().map(|c| c.duration).sum::<f64>() / 3600.0;
+    ctx.info(format!("  {} clips, {:.1} min of 120 Hz SOMA-rig BVH", manifest.clips.len(), hours * 60.0));
+    let cals = calibrate_step(ctx, &robot, &a, stages)?;
+    let table = retarget_step(ctx, &robot, &a, &cals, stages)?;
+    let hands_summary = hands_step(ctx, &robot, &a, &manifest, stages)?;
     let curation = curate_step(ctx, &robot, &a, stages)?;
     let residual = residual_steps(ctx, &a, stages)?;
 

@@ -18,8 +18,8 @@ use bodyhand_robot::Robot;
 use bodyhand_teleop::command_stream::{names_hash, CommandOut};
 use bodyhand_teleop::runtime::{CommandSink, CommandSource, Runtime, RuntimeReport, TickClock, Transition};
 use bodyhand_teleop::{
-    replay, Authentication, LinkKey, LiveOptions, LiveSetup, OperatorMode, ReplayControl, ReplayOptions, RobotLink, SafetyFilter, SimSink,
-    TeleopConfig, CONTROL_DT,
+    replay, Authentication, ControlledSource, LinkKey, LiveOptions, LiveSetup, OperatorMode, ReplayControl, ReplayOptions, RobotLink,
+    SafetyFilter, SimSink, TeleopConfig, CONTROL_DT,
 };
 use serde_json::json;
 use std::net::{SocketAddr, ToSocketAddrs};
@@ -451,23 +451,9 @@ pub fn report_human(r: &RuntimeReport) -> String {
     )
 }
 
-fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
-    let listen = parse_udp("--listen", a.listen.as_deref().unwrap_or_default())?;
-    if let Some(d) = a.duration {
-        if !(d.is_finite() && d > 0.0) {
-            bail!("--duration {d}: must be a positive number of seconds");
-        }
-    }
-    if let Some(path) = &a.record {
-        bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
-    }
-    let cfg = load_config(&a.config)?;
-    let curate = a.curate_config.as_deref().map(|p| CurateConfig::load(p).map(|c| (p, c))).transpose()?;
-    let send = a.send.as_deref().map(|s| parse_udp("--send", s)).transpose()?;
-    if !a.sim && send.is_none() {
-        bail!("teleop needs an output: --sim (MuJoCo plant) or --send udp://HOST:PORT");
-    }
-    let auth = link_authentication(ctx, a.link_key.as_deref(), a.allow_unauthenticated)?;
+/// The live controller of `a`: its setup (robot, policy run, configurations) and the
+/// command source for the calibration, with the operator's height applied.
+fn live_source(ctx: &Ctx, a: &LiveArgs, curate: Option<(&Path, CurateConfig)>) -> Result<(LiveSetup, ControlledSource)> {
     let calib = a.calib.as_deref().context("--calib is required (a calibration JSON from `bodyhand calibrate`)")?;
     let calibration = load_calibration(calib)?;
     let setup = LiveSetup::load(
@@ -494,7 +480,6 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
             bodyhand_teleop::setup::provenance(&setup.gate_config)
         ));
     }
-    let robot = setup.robot.clone();
     let mut source = setup.source(&calibration)?;
     if let Some(h) = a.subject_height {
         if !(h.is_finite() && (0.5..=2.5).contains(&h)) {
@@ -502,59 +487,117 @@ fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
         }
         source.reference.set_subject_height(h);
     }
-    let stop = stop_on_ctrl_c()?;
+    Ok((setup, source))
+}
+
+/// What one live run leaves for its summary.
+struct LiveRun {
+    report: RuntimeReport,
+    output: String,
+    sim: serde_json::Value,
+    recorder: Option<TickRecorder>,
+    state: serde_json::Value,
+}
+
+/// Where the loop's ticks go and what it was started with.
+struct LoopPlan<'a> {
+    ctx: &'a Ctx,
+    a: &'a LiveArgs,
+    cfg: TeleopConfig,
+    listen: SocketAddr,
+    auth: Authentication,
+    stop: Arc<AtomicBool>,
+}
+
+impl LoopPlan<'_> {
+    /// Runs the loop until the stream ends, into `sink` behind `safety`.
+    fn run(self, source: &mut ControlledSource, sink: &mut dyn CommandSink, safety: SafetyFilter, what: &str) -> Result<RuntimeReport> {
+        let (ctx, clock) = (self.ctx, self.a.clock);
+        run_loop(self.cfg, self.listen, safety, self.auth, source, sink, &self.stop, self.a.duration, |rt| {
+            control_by_signals(rt)?;
+            rt.on_transition(log_transition);
+            rt.set_clock(clock.into());
+            ctx.info(format!(
+                "[teleop] listening on udp://{}, {what}; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops",
+                rt.local_addr()?
+            ));
+            Ok(())
+        })
+    }
+}
+
+/// The loop on `--send`: commands to the robot at `to`, its state back.
+fn run_to_robot(
+    plan: LoopPlan,
+    robot: &Robot,
+    source: &mut ControlledSource,
+    recorder: Option<TickRecorder>,
+    to: SocketAddr,
+) -> Result<LiveRun> {
+    let link = RobotLink::new(robot, to, &plan.auth).with_context(|| format!("opening the command stream to udp://{to}"))?;
+    let mut sink = Recorded { inner: link, recorder, sim: false };
+    let safety = robot_safety(robot, &plan.cfg)?;
+    let report = plan.run(source, &mut sink, safety, &format!("sending to udp://{to}"))?;
+    let state = json!(sink.inner.counters);
+    Ok(LiveRun { report, output: format!("udp://{to}"), sim: serde_json::Value::Null, recorder: sink.recorder, state })
+}
+
+/// The loop on `--sim`: the MuJoCo plant, scored with the eval metrics.
+fn run_in_sim(plan: LoopPlan, setup: &LiveSetup, source: &mut ControlledSource, recorder: Option<TickRecorder>) -> Result<LiveRun> {
+    let robot = &setup.robot;
+    let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?.with_couplings(setup.model.couplings.clone());
+    // The simulated robot is placed at the operator's first pose; a physical one
+    // always blends there from where it stands.
+    let safety = SafetyFilter::for_simulated_plant(&plant, CONTROL_DT, &plan.cfg.safety)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
+    let mut sink = Recorded { inner: SimSink::new(plant), recorder, sim: true };
+    let report = plan.run(source, &mut sink, safety, "stepping the MuJoCo plant")?;
+    let s = &sink.inner;
+    let m = s.plant.metrics();
+    let sim = json!({"control_steps": s.steps, "diverged": s.diverged, "root_height_final_m": s.root_z(), "root_height_min_m": s.min_root_z,
+        "metrics": m.to_aggregate(), "measured_ticks": m.frames});
+    Ok(LiveRun { report, output: "sim".to_string(), sim, recorder: sink.recorder, state: serde_json::Value::Null })
+}
+
+fn run_live(ctx: &Ctx, a: LiveArgs) -> Result<()> {
+    let listen = parse_udp("--listen", a.listen.as_deref().unwrap_or_default())?;
+    if let Some(d) = a.duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration {d}: must be a positive number of seconds");
+        }
+    }
+    if let Some(path) = &a.record {
+        bodyhand_record::EpisodeRecording::check_target(path).context("--record")?;
+    }
+    let cfg = load_config(&a.config)?;
+    let curate = a.curate_config.as_deref().map(|p| CurateConfig::load(p).map(|c| (p, c))).transpose()?;
+    let send = a.send.as_deref().map(|s| parse_udp("--send", s)).transpose()?;
+    if !a.sim && send.is_none() {
+        bail!("teleop needs an output: --sim (MuJoCo plant) or --send udp://HOST:PORT");
+    }
+    let auth = link_authentication(ctx, a.link_key.as_deref(), a.allow_unauthenticated)?;
+    let (setup, mut source) = live_source(ctx, &a, curate)?;
     let recorder = a.record.as_deref().map(TickRecorder::create).transpose()?;
-    let (report, output, sim, recorder, state) = match send {
-        Some(to) => {
-            let link = RobotLink::new(&robot, to, &auth).with_context(|| format!("opening the command stream to udp://{to}"))?;
-            let mut sink = Recorded { inner: link, recorder, sim: false };
-            let safety = robot_safety(&robot, &cfg)?;
-            let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
-                control_by_signals(rt)?;
-                rt.on_transition(log_transition);
-                rt.set_clock(a.clock.into());
-                ctx.info(format!("[teleop] listening on udp://{}, sending to udp://{to}; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops", rt.local_addr()?));
-                Ok(())
-            })?;
-            let state = json!(sink.inner.counters);
-            (r, format!("udp://{to}"), serde_json::Value::Null, sink.recorder, state)
-        }
-        None => {
-            let plant = LivePlant::new(robot.clone(), &setup.model.cfg)?.with_couplings(setup.model.couplings.clone());
-            // The simulated robot is placed at the operator's first pose; a physical one
-            // always blends there from where it stands.
-            let safety = SafetyFilter::for_simulated_plant(&plant, CONTROL_DT, &cfg.safety)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", robot.profile_path.display()))?;
-            let mut sink = Recorded { inner: SimSink::new(plant), recorder, sim: true };
-            let r = run_loop(cfg, listen, safety, auth, &mut source, &mut sink, &stop, a.duration, |rt| {
-                control_by_signals(rt)?;
-                rt.on_transition(log_transition);
-                rt.set_clock(a.clock.into());
-                ctx.info(format!("[teleop] listening on udp://{}, stepping the MuJoCo plant; SIGUSR1 engages, SIGUSR2 disengages, SIGQUIT e-stops, Ctrl-C stops", rt.local_addr()?));
-                Ok(())
-            })?;
-            let s = &sink.inner;
-            let m = s.plant.metrics();
-            let sim = json!({"control_steps": s.steps, "diverged": s.diverged, "root_height_final_m": s.root_z(), "root_height_min_m": s.min_root_z,
-                "metrics": m.to_aggregate(), "measured_ticks": m.frames});
-            (r, "sim".to_string(), sim, sink.recorder, serde_json::Value::Null)
-        }
+    let plan = LoopPlan { ctx, a: &a, cfg, listen, auth, stop: stop_on_ctrl_c()? };
+    let run = match send {
+        Some(to) => run_to_robot(plan, &setup.robot, &mut source, recorder, to)?,
+        None => run_in_sim(plan, &setup, &mut source, recorder)?,
     };
-    let recording = match recorder {
+    let recording = match run.recorder {
         Some(r) => {
             let (path, frames) = r.finish()?;
             json!({"path": path.display().to_string(), "frames": frames})
         }
         None => serde_json::Value::Null,
     };
-    let mut v = report_json(&robot, &report, &output);
-    v["sim"] = sim;
-    v["robot_state"] = state;
+    let mut v = report_json(&setup.robot, &run.report, &run.output);
+    v["sim"] = run.sim;
+    v["robot_state"] = run.state;
     v["recording"] = recording;
     for (k, x) in setup.describe().as_object().into_iter().flatten() {
         v[k] = x.clone();
     }
-    ctx.emit(&v, || report_human(&report));
+    ctx.emit(&v, || report_human(&run.report));
     Ok(())
 }
 
