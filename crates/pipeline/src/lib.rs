@@ -14,6 +14,6 @@ pub mod progress;
 pub mod retarget_batch;
 pub mod suite;
 
-pub use progress::{Progress, Quiet};
+pub use progress::Progress;
 pub use retarget_batch::retarget_files;
 pub use suite::{build_suite, build_suite_job, Built, SuiteError, SuiteJob, SuiteSpec, SUITE_FINGERPRINT_FILE};

@@ -12,13 +12,3 @@ pub trait Progress: Sync {
     /// The current stage is over.
     fn end(&self);
 }
-
-/// Reports nothing.
-pub struct Quiet;
-
-impl Progress for Quiet {
-    fn info(&self, _: &str) {}
-    fn begin(&self, _: &str, _: u64) {}
-    fn step(&self) {}
-    fn end(&self) {}
-}

@@ -856,6 +856,13 @@ impl Runtime {
             TickClock::Wall => self.run_on_wall_clock(source, sink, stop, duration_s),
             TickClock::Stream => self.run_on_stream_clock(source, sink, stop, duration_s),
         }
+        self.report()
+    }
+
+    /// The loop ends on a stop request, after `duration_s` of `elapsed_s` (the clock's
+    /// own measure), or once the stream has ended.
+    fn finished(&self, stop: &AtomicBool, elapsed_s: f64, duration_s: Option<f64>) -> bool {
+        stop.load(Ordering::Relaxed) || duration_s.is_some_and(|d| elapsed_s >= d) || self.stream_ended()
     }
 
     fn run_on_wall_clock(
@@ -864,12 +871,12 @@ impl Runtime {
         sink: &mut dyn CommandSink,
         stop: &AtomicBool,
         duration_s: Option<f64>,
-    ) -> RuntimeReport {
+    ) {
         let period = Duration::from_secs_f64(CONTROL_DT);
         let begin = Instant::now();
         let mut next = begin;
         loop {
-            if stop.load(Ordering::Relaxed) || duration_s.is_some_and(|d| begin.elapsed().as_secs_f64() >= d) || self.stream_ended() {
+            if self.finished(stop, begin.elapsed().as_secs_f64(), duration_s) {
                 break;
             }
             let scheduled = next;
@@ -889,7 +896,6 @@ impl Runtime {
                 std::thread::sleep(next - now);
             }
         }
-        self.report()
     }
 
     fn run_on_stream_clock(
@@ -898,12 +904,12 @@ impl Runtime {
         sink: &mut dyn CommandSink,
         stop: &AtomicBool,
         duration_s: Option<f64>,
-    ) -> RuntimeReport {
+    ) {
         let period = Duration::from_secs_f64(CONTROL_DT);
         let mut last: Option<Instant> = None;
         let mut patience = STREAM_PATIENCE;
         loop {
-            if stop.load(Ordering::Relaxed) || duration_s.is_some_and(|d| self.ticks as f64 * CONTROL_DT >= d) || self.stream_ended() {
+            if self.finished(stop, self.ticks as f64 * CONTROL_DT, duration_s) {
                 break;
             }
             // A tick is owed for every frame accepted beyond the ticks run since the
@@ -926,7 +932,6 @@ impl Runtime {
                 self.paced_ticks += 1;
             }
         }
-        self.report()
     }
 
     /// Reads datagrams until one becomes a frame or `patience` has passed, blocking in
